@@ -1,0 +1,1 @@
+//! Compliant control laws. See the crate docs once filled.

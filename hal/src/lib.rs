@@ -1,0 +1,1 @@
+//! Pliant HAL: wire contract, `Hal` trait and backends. Filled by the three-process issue.

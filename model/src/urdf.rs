@@ -1,0 +1,232 @@
+//! URDF → [`Model`]: parse with urdf-rs, check, fold fixed joints into their
+//! parent body, order the moving joints depth-first from the root.
+
+use crate::error::ModelError;
+use crate::gen3;
+use crate::math::{Inertia, Isometry3, Matrix3, Real, Vector3};
+use crate::model::{AxisForm, Frame, FrameId, Joint, JointKind, Model};
+use nalgebra::{Translation3, Unit, UnitQuaternion};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Relative tolerance of the inertia checks: URDF inertias are printed with
+/// few digits, so a principal moment may miss the triangle inequality by rounding.
+const INERTIA_TOL: Real = 1e-9;
+
+fn pose(p: &urdf_rs::Pose) -> Isometry3 {
+    let rot = UnitQuaternion::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2]);
+    Isometry3::from_parts(Translation3::new(p.xyz[0], p.xyz[1], p.xyz[2]), rot)
+}
+
+/// Check a link's mass and inertia tensor and return its inertia about its
+/// centre of mass in the link frame.
+fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
+    let ine = &link.inertial;
+    let m = ine.mass.value;
+    if !(m.is_finite() && m >= 0.0) {
+        return Err(ModelError::BadMass { link: link.name.clone(), mass: m });
+    }
+    let i = &ine.inertia;
+    let i_frame = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    if i_frame.iter().any(|x| !x.is_finite()) {
+        return Err(ModelError::BadInertia { link: link.name.clone(), reason: "non-finite entry".into() });
+    }
+    let mut eig: Vec<Real> = i_frame.symmetric_eigenvalues().iter().copied().collect();
+    eig.sort_by(|a, b| a.total_cmp(b));
+    let scale = eig[2].abs().max(Real::MIN_POSITIVE);
+    if eig[0] < -INERTIA_TOL * scale {
+        return Err(ModelError::BadInertia {
+            link: link.name.clone(),
+            reason: format!(
+                "not positive semi-definite: principal moments {:.6e}, {:.6e}, {:.6e} kg·m²",
+                eig[0], eig[1], eig[2]
+            ),
+        });
+    }
+    if eig[0] + eig[1] < eig[2] * (1.0 - 1e-6) - INERTIA_TOL * scale {
+        return Err(ModelError::BadInertia {
+            link: link.name.clone(),
+            reason: format!(
+                "violates the triangle inequality: {:.6e} + {:.6e} < {:.6e} kg·m²",
+                eig[0], eig[1], eig[2]
+            ),
+        });
+    }
+    let x = pose(&ine.origin);
+    let r = x.rotation.to_rotation_matrix();
+    let i_c = r.matrix() * i_frame * r.matrix().transpose();
+    Ok(Inertia::from_com(m, &x.translation.vector, &i_c))
+}
+
+fn joint_kind(j: &urdf_rs::Joint) -> Result<Option<JointKind>, ModelError> {
+    use urdf_rs::JointType as T;
+    let unsupported = |k: &str| ModelError::UnsupportedJoint { joint: j.name.clone(), kind: k.into() };
+    match j.joint_type {
+        T::Revolute => Ok(Some(JointKind::Revolute)),
+        T::Continuous => Ok(Some(JointKind::Continuous)),
+        T::Prismatic => Ok(Some(JointKind::Prismatic)),
+        T::Fixed => Ok(None),
+        T::Floating => Err(unsupported("floating")),
+        T::Planar => Err(unsupported("planar")),
+        T::Spherical => Err(unsupported("spherical")),
+    }
+}
+
+fn axis_of(j: &urdf_rs::Joint) -> Result<(Unit<Vector3>, AxisForm), ModelError> {
+    let a = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
+    let n = a.norm();
+    if !(n.is_finite() && n > 1e-12) {
+        return Err(ModelError::BadJoint { joint: j.name.clone(), reason: format!("axis {:?} has no direction", j.axis.xyz.0) });
+    }
+    let u = Unit::new_normalize(a);
+    let form = if u.x == 1.0 {
+        AxisForm::X
+    } else if u.y == 1.0 {
+        AxisForm::Y
+    } else if u.z == 1.0 {
+        AxisForm::Z
+    } else {
+        AxisForm::General
+    };
+    Ok((u, form))
+}
+
+impl Model {
+    /// Build a model from URDF text.
+    pub fn from_urdf_str(xml: &str) -> Result<Model, ModelError> {
+        let robot = urdf_rs::read_from_string(xml).map_err(|e| ModelError::Parse(e.to_string()))?;
+        build(&robot)
+    }
+
+    /// Build a model from a URDF file.
+    pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Model, ModelError> {
+        let path = path.as_ref();
+        let xml = std::fs::read_to_string(path)
+            .map_err(|e| ModelError::Io { path: path.display().to_string(), reason: e.to_string() })?;
+        Model::from_urdf_str(&xml)
+    }
+
+    /// The embedded Gen3 when `path` is `None`, else the file.
+    pub fn from_urdf_or_gen3(path: Option<&Path>) -> Result<Model, ModelError> {
+        match path {
+            Some(p) => Model::from_urdf_file(p),
+            None => Model::from_urdf_str(gen3::GEN3_URDF),
+        }
+    }
+}
+
+fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
+    let link_index: HashMap<&str, usize> = robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+    if link_index.len() != robot.links.len() {
+        return Err(ModelError::Structure("two links share a name".into()));
+    }
+    let mut has_parent = vec![false; robot.links.len()];
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+    for (ji, j) in robot.joints.iter().enumerate() {
+        let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
+            ModelError::Structure(format!("joint '{}' names parent link '{}', which does not exist", j.name, j.parent.link))
+        })?;
+        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
+            ModelError::Structure(format!("joint '{}' names child link '{}', which does not exist", j.name, j.child.link))
+        })?;
+        if has_parent[c] {
+            return Err(ModelError::Structure(format!("link '{}' is the child of two joints", j.child.link)));
+        }
+        has_parent[c] = true;
+        children[p].push(ji);
+    }
+    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| !has_parent[i]).collect();
+    let root = match roots.as_slice() {
+        [r] => *r,
+        [] => return Err(ModelError::Structure("no root link (the joints form a loop)".into())),
+        many => {
+            let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
+            return Err(ModelError::Structure(format!("more than one root link: {}", names.join(", "))));
+        }
+    };
+
+    let mut model = Model {
+        name: robot.name.clone(),
+        joints: Vec::new(),
+        bodies: vec![link_inertia(&robot.links[root])?],
+        body_names: vec![robot.links[root].name.clone()],
+        frames: vec![Frame { name: robot.links[root].name.clone(), body: 0, placement: Isometry3::identity() }],
+        gravity: Vector3::new(0.0, 0.0, -9.81),
+        end_frame: FrameId(0),
+    };
+
+    let mut visited = 1usize;
+    walk(robot, &children, &link_index, root, 0, &Isometry3::identity(), &mut model, &mut visited)?;
+    if visited != robot.links.len() {
+        return Err(ModelError::Structure("some links are not connected to the root".into()));
+    }
+    // The end frame: the deepest frame on the last moving body, i.e. the last
+    // one pushed for it in depth-first order.
+    let last_body = model.joints.len();
+    model.end_frame = FrameId(model.frames.iter().rposition(|f| f.body == last_body).unwrap_or(0));
+    Ok(model)
+}
+
+/// Visit the joints below `link` (which belongs to `body`, its frame at
+/// `b_ml` in the body frame) depth-first in file order.
+#[allow(clippy::too_many_arguments)]
+fn walk(
+    robot: &urdf_rs::Robot,
+    children: &[Vec<usize>],
+    link_index: &HashMap<&str, usize>,
+    link: usize,
+    body: usize,
+    b_ml: &Isometry3,
+    model: &mut Model,
+    visited: &mut usize,
+) -> Result<(), ModelError> {
+    for &ji in &children[link] {
+        let j = &robot.joints[ji];
+        let child = link_index[j.child.link.as_str()];
+        let lnk = &robot.links[child];
+        let b_mj = b_ml * pose(&j.origin);
+        *visited += 1;
+        match joint_kind(j)? {
+            None => {
+                // Fixed: the child link is rigid in `body`; its frame stays addressable.
+                let ine = link_inertia(lnk)?.transformed(&b_mj);
+                model.bodies[body] = model.bodies[body] + ine;
+                model.frames.push(Frame { name: lnk.name.clone(), body, placement: b_mj });
+                walk(robot, children, link_index, child, body, &b_mj, model, visited)?;
+            }
+            Some(kind) => {
+                let (axis, axis_form) = axis_of(j)?;
+                let (lower, upper) = match kind {
+                    JointKind::Continuous => (Real::NEG_INFINITY, Real::INFINITY),
+                    _ => (j.limit.lower, j.limit.upper),
+                };
+                if lower.is_nan() || upper.is_nan() || lower > upper {
+                    return Err(ModelError::BadJoint {
+                        joint: j.name.clone(),
+                        reason: format!("limits lower {lower} > upper {upper}"),
+                    });
+                }
+                let idx = model.joints.len();
+                model.joints.push(Joint {
+                    name: j.name.clone(),
+                    kind,
+                    parent: body.checked_sub(1),
+                    parent_body: body,
+                    axis,
+                    origin: b_mj,
+                    lower,
+                    upper,
+                    velocity: j.limit.velocity,
+                    effort: j.limit.effort,
+                    axis_form,
+                });
+                let new_body = idx + 1;
+                model.bodies.push(link_inertia(lnk)?);
+                model.body_names.push(lnk.name.clone());
+                model.frames.push(Frame { name: lnk.name.clone(), body: new_body, placement: Isometry3::identity() });
+                walk(robot, children, link_index, child, new_body, &Isometry3::identity(), model, visited)?;
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,1 @@
+//! Simulated elastic-joint plant.

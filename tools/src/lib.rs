@@ -1,0 +1,1 @@
+//! Library side of the `pliant` command: the logic its subcommands call.
