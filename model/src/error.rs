@@ -18,7 +18,9 @@ pub enum ModelError {
     #[error("cannot parse URDF: {0}")]
     Parse(String),
     /// A joint type Pliant does not model (floating, planar, spherical).
-    #[error("joint '{joint}' has unsupported type '{kind}' (supported: revolute, continuous, prismatic, fixed)")]
+    #[error(
+        "joint '{joint}' has unsupported type '{kind}' (supported: revolute, continuous, prismatic, fixed)"
+    )]
     UnsupportedJoint {
         /// Joint name.
         joint: String,

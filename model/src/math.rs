@@ -85,7 +85,11 @@ pub struct Inertia {
 impl Inertia {
     /// No mass at all.
     pub fn zero() -> Self {
-        Self { m: 0.0, h: Vector3::zeros(), i_o: Matrix3::zeros() }
+        Self {
+            m: 0.0,
+            h: Vector3::zeros(),
+            i_o: Matrix3::zeros(),
+        }
     }
 
     /// From mass, centre of mass `c` and the inertia `i_c` about the centre of
@@ -97,7 +101,11 @@ impl Inertia {
 
     /// Centre of mass in the reference frame, or the origin for a massless body.
     pub fn com(&self) -> Vector3 {
-        if self.m > 0.0 { self.h / self.m } else { Vector3::zeros() }
+        if self.m > 0.0 {
+            self.h / self.m
+        } else {
+            Vector3::zeros()
+        }
     }
 
     /// Rotational inertia about the centre of mass.
@@ -119,7 +127,10 @@ impl Inertia {
     #[inline]
     pub fn mul_motion(&self, v: &Vector6) -> Vector6 {
         let (w, l) = (ang(v), lin(v));
-        spatial(&(self.i_o * w + self.h.cross(&l)), &(self.m * l - self.h.cross(&w)))
+        spatial(
+            &(self.i_o * w + self.h.cross(&l)),
+            &(self.m * l - self.h.cross(&w)),
+        )
     }
 
     /// The 6×6 spatial inertia matrix (angular block first).
@@ -129,14 +140,60 @@ impl Inertia {
         out.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.i_o);
         out.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
         out.fixed_view_mut::<3, 3>(3, 0).copy_from(&hx.transpose());
-        out.fixed_view_mut::<3, 3>(3, 3).copy_from(&(Matrix3::identity() * self.m));
+        out.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(Matrix3::identity() * self.m));
         out
+    }
+}
+
+/// A body's inertia kept about its centre of mass, the form that is cheapest
+/// to carry into world axes every cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ComInertia {
+    /// Mass, kg.
+    pub m: Real,
+    /// Centre of mass in the body frame, m.
+    pub c: Vector3,
+    /// Rotational inertia about the centre of mass, body axes, kg·m².
+    pub i_c: Matrix3,
+}
+
+impl ComInertia {
+    /// From the reference-point form.
+    pub fn from_inertia(i: &Inertia) -> Self {
+        Self {
+            m: i.m,
+            c: i.com(),
+            i_c: i.i_com(),
+        }
+    }
+
+    /// The body's [`Inertia`] in world axes at the world origin when the body
+    /// frame is placed at `o_mb`.
+    #[inline]
+    pub fn to_world(&self, o_mb: &Isometry3) -> Inertia {
+        let r = o_mb.rotation.to_rotation_matrix();
+        let r = r.matrix();
+        let c = o_mb.translation.vector + r * self.c;
+        let i_c = r * self.i_c * r.transpose();
+        let mc = self.m * c;
+        // Parallel axis: m (|c|² 1 − c cᵀ).
+        let i_o = i_c + Matrix3::from_diagonal_element(mc.dot(&c)) - mc * c.transpose();
+        Inertia {
+            m: self.m,
+            h: mc,
+            i_o,
+        }
     }
 }
 
 impl std::ops::Add for Inertia {
     type Output = Inertia;
     fn add(self, o: Inertia) -> Inertia {
-        Inertia { m: self.m + o.m, h: self.h + o.h, i_o: self.i_o + o.i_o }
+        Inertia {
+            m: self.m + o.m,
+            h: self.h + o.h,
+            i_o: self.i_o + o.i_o,
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! The immutable robot model: joints, body inertias and named frames.
 
 use crate::error::ModelError;
-use crate::math::{Inertia, Isometry3, Real, Vector3};
+use crate::math::{ComInertia, Inertia, Isometry3, Real, Vector3};
 use nalgebra::{Point3, Unit};
 
 /// The kinds of one-degree-of-freedom joint Pliant models.
@@ -87,6 +87,8 @@ pub struct Model {
     pub(crate) joints: Vec<Joint>,
     /// Inertia of each body in its own frame (index 0 = root).
     pub(crate) bodies: Vec<Inertia>,
+    /// The same inertias about their centres of mass (kept in step with `bodies`).
+    pub(crate) bodies_c: Vec<ComInertia>,
     pub(crate) body_names: Vec<String>,
     pub(crate) frames: Vec<Frame>,
     pub(crate) gravity: Vector3,
@@ -129,6 +131,12 @@ impl Model {
         self.bodies.iter().map(|b| b.m).collect()
     }
 
+    /// Inertia of each body in its own frame (index 0 = root), fixed links and
+    /// payloads folded in.
+    pub fn body_inertias(&self) -> &[Inertia] {
+        &self.bodies
+    }
+
     /// Total mass including the root body and payloads, kg.
     pub fn total_mass(&self) -> Real {
         self.bodies.iter().map(|b| b.m).sum()
@@ -152,12 +160,19 @@ impl Model {
 
     /// The frame called `name`, or an error that lists every frame.
     pub fn frame_id(&self, name: &str) -> Result<FrameId, ModelError> {
-        self.frames.iter().position(|f| f.name == name).map(FrameId).ok_or_else(|| {
-            ModelError::UnknownFrame {
+        self.frames
+            .iter()
+            .position(|f| f.name == name)
+            .map(FrameId)
+            .ok_or_else(|| ModelError::UnknownFrame {
                 name: name.to_string(),
-                known: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
-            }
-        })
+                known: self
+                    .frames
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// Index of the joint called `name`.
@@ -179,19 +194,30 @@ impl Model {
 
     /// Attach a point mass of `mass` kg at `position` (m, in the frame's axes)
     /// to frame `frame`, e.g. a gripper lumped at its centre of mass.
-    pub fn add_point_mass(&mut self, frame: &str, mass: Real, position: Vector3) -> Result<(), ModelError> {
+    pub fn add_point_mass(
+        &mut self,
+        frame: &str,
+        mass: Real,
+        position: Vector3,
+    ) -> Result<(), ModelError> {
         if !(mass.is_finite() && mass > 0.0) {
             return Err(ModelError::BadPayload { mass });
         }
         for (i, v) in position.iter().enumerate() {
             if !v.is_finite() {
-                return Err(ModelError::NonFinite { arg: "payload position".into(), index: i, value: *v });
+                return Err(ModelError::NonFinite {
+                    arg: "payload position".into(),
+                    index: i,
+                    value: *v,
+                });
             }
         }
         let id = self.frame_id(frame)?;
         let f = &self.frames[id.0];
         let c = f.placement * Point3::from(position);
-        self.bodies[f.body] = self.bodies[f.body] + Inertia::from_com(mass, &c.coords, &nalgebra::Matrix3::zeros());
+        self.bodies[f.body] =
+            self.bodies[f.body] + Inertia::from_com(mass, &c.coords, &nalgebra::Matrix3::zeros());
+        self.bodies_c[f.body] = ComInertia::from_inertia(&self.bodies[f.body]);
         Ok(())
     }
 
@@ -199,10 +225,18 @@ impl Model {
     /// `arg` names the argument in the error.
     pub fn check_vector(&self, arg: &str, v: &[Real]) -> Result<(), ModelError> {
         if v.len() != self.nq() {
-            return Err(ModelError::WrongLength { arg: arg.to_string(), got: v.len(), expected: self.nq() });
+            return Err(ModelError::WrongLength {
+                arg: arg.to_string(),
+                got: v.len(),
+                expected: self.nq(),
+            });
         }
         if let Some((index, value)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(ModelError::NonFinite { arg: arg.to_string(), index, value: *value });
+            return Err(ModelError::NonFinite {
+                arg: arg.to_string(),
+                index,
+                value: *value,
+            });
         }
         Ok(())
     }

@@ -3,7 +3,7 @@
 
 use crate::error::ModelError;
 use crate::gen3;
-use crate::math::{Inertia, Isometry3, Matrix3, Real, Vector3};
+use crate::math::{ComInertia, Inertia, Isometry3, Matrix3, Real, Vector3};
 use crate::model::{AxisForm, Frame, FrameId, Joint, JointKind, Model};
 use nalgebra::{Translation3, Unit, UnitQuaternion};
 use std::collections::HashMap;
@@ -24,12 +24,20 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     let ine = &link.inertial;
     let m = ine.mass.value;
     if !(m.is_finite() && m >= 0.0) {
-        return Err(ModelError::BadMass { link: link.name.clone(), mass: m });
+        return Err(ModelError::BadMass {
+            link: link.name.clone(),
+            mass: m,
+        });
     }
     let i = &ine.inertia;
-    let i_frame = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    let i_frame = Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
     if i_frame.iter().any(|x| !x.is_finite()) {
-        return Err(ModelError::BadInertia { link: link.name.clone(), reason: "non-finite entry".into() });
+        return Err(ModelError::BadInertia {
+            link: link.name.clone(),
+            reason: "non-finite entry".into(),
+        });
     }
     let mut eig: Vec<Real> = i_frame.symmetric_eigenvalues().iter().copied().collect();
     eig.sort_by(|a, b| a.total_cmp(b));
@@ -60,7 +68,10 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
 
 fn joint_kind(j: &urdf_rs::Joint) -> Result<Option<JointKind>, ModelError> {
     use urdf_rs::JointType as T;
-    let unsupported = |k: &str| ModelError::UnsupportedJoint { joint: j.name.clone(), kind: k.into() };
+    let unsupported = |k: &str| ModelError::UnsupportedJoint {
+        joint: j.name.clone(),
+        kind: k.into(),
+    };
     match j.joint_type {
         T::Revolute => Ok(Some(JointKind::Revolute)),
         T::Continuous => Ok(Some(JointKind::Continuous)),
@@ -76,7 +87,10 @@ fn axis_of(j: &urdf_rs::Joint) -> Result<(Unit<Vector3>, AxisForm), ModelError> 
     let a = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
     let n = a.norm();
     if !(n.is_finite() && n > 1e-12) {
-        return Err(ModelError::BadJoint { joint: j.name.clone(), reason: format!("axis {:?} has no direction", j.axis.xyz.0) });
+        return Err(ModelError::BadJoint {
+            joint: j.name.clone(),
+            reason: format!("axis {:?} has no direction", j.axis.xyz.0),
+        });
     }
     let u = Unit::new_normalize(a);
     let form = if u.x == 1.0 {
@@ -101,8 +115,10 @@ impl Model {
     /// Build a model from a URDF file.
     pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Model, ModelError> {
         let path = path.as_ref();
-        let xml = std::fs::read_to_string(path)
-            .map_err(|e| ModelError::Io { path: path.display().to_string(), reason: e.to_string() })?;
+        let xml = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
         Model::from_urdf_str(&xml)
     }
 
@@ -116,7 +132,12 @@ impl Model {
 }
 
 fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
-    let link_index: HashMap<&str, usize> = robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+    let link_index: HashMap<&str, usize> = robot
+        .links
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (l.name.as_str(), i))
+        .collect();
     if link_index.len() != robot.links.len() {
         return Err(ModelError::Structure("two links share a name".into()));
     }
@@ -124,13 +145,22 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
     for (ji, j) in robot.joints.iter().enumerate() {
         let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
-            ModelError::Structure(format!("joint '{}' names parent link '{}', which does not exist", j.name, j.parent.link))
+            ModelError::Structure(format!(
+                "joint '{}' names parent link '{}', which does not exist",
+                j.name, j.parent.link
+            ))
         })?;
         let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
-            ModelError::Structure(format!("joint '{}' names child link '{}', which does not exist", j.name, j.child.link))
+            ModelError::Structure(format!(
+                "joint '{}' names child link '{}', which does not exist",
+                j.name, j.child.link
+            ))
         })?;
         if has_parent[c] {
-            return Err(ModelError::Structure(format!("link '{}' is the child of two joints", j.child.link)));
+            return Err(ModelError::Structure(format!(
+                "link '{}' is the child of two joints",
+                j.child.link
+            )));
         }
         has_parent[c] = true;
         children[p].push(ji);
@@ -138,10 +168,17 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
     let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| !has_parent[i]).collect();
     let root = match roots.as_slice() {
         [r] => *r,
-        [] => return Err(ModelError::Structure("no root link (the joints form a loop)".into())),
+        [] => {
+            return Err(ModelError::Structure(
+                "no root link (the joints form a loop)".into(),
+            ));
+        }
         many => {
             let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
-            return Err(ModelError::Structure(format!("more than one root link: {}", names.join(", "))));
+            return Err(ModelError::Structure(format!(
+                "more than one root link: {}",
+                names.join(", ")
+            )));
         }
     };
 
@@ -149,21 +186,44 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
         name: robot.name.clone(),
         joints: Vec::new(),
         bodies: vec![link_inertia(&robot.links[root])?],
+        bodies_c: Vec::new(),
         body_names: vec![robot.links[root].name.clone()],
-        frames: vec![Frame { name: robot.links[root].name.clone(), body: 0, placement: Isometry3::identity() }],
+        frames: vec![Frame {
+            name: robot.links[root].name.clone(),
+            body: 0,
+            placement: Isometry3::identity(),
+        }],
         gravity: Vector3::new(0.0, 0.0, -9.81),
         end_frame: FrameId(0),
     };
 
     let mut visited = 1usize;
-    walk(robot, &children, &link_index, root, 0, &Isometry3::identity(), &mut model, &mut visited)?;
+    walk(
+        robot,
+        &children,
+        &link_index,
+        root,
+        0,
+        &Isometry3::identity(),
+        &mut model,
+        &mut visited,
+    )?;
+    model.bodies_c = model.bodies.iter().map(ComInertia::from_inertia).collect();
     if visited != robot.links.len() {
-        return Err(ModelError::Structure("some links are not connected to the root".into()));
+        return Err(ModelError::Structure(
+            "some links are not connected to the root".into(),
+        ));
     }
     // The end frame: the deepest frame on the last moving body, i.e. the last
     // one pushed for it in depth-first order.
     let last_body = model.joints.len();
-    model.end_frame = FrameId(model.frames.iter().rposition(|f| f.body == last_body).unwrap_or(0));
+    model.end_frame = FrameId(
+        model
+            .frames
+            .iter()
+            .rposition(|f| f.body == last_body)
+            .unwrap_or(0),
+    );
     Ok(model)
 }
 
@@ -191,8 +251,14 @@ fn walk(
                 // Fixed: the child link is rigid in `body`; its frame stays addressable.
                 let ine = link_inertia(lnk)?.transformed(&b_mj);
                 model.bodies[body] = model.bodies[body] + ine;
-                model.frames.push(Frame { name: lnk.name.clone(), body, placement: b_mj });
-                walk(robot, children, link_index, child, body, &b_mj, model, visited)?;
+                model.frames.push(Frame {
+                    name: lnk.name.clone(),
+                    body,
+                    placement: b_mj,
+                });
+                walk(
+                    robot, children, link_index, child, body, &b_mj, model, visited,
+                )?;
             }
             Some(kind) => {
                 let (axis, axis_form) = axis_of(j)?;
@@ -223,8 +289,21 @@ fn walk(
                 let new_body = idx + 1;
                 model.bodies.push(link_inertia(lnk)?);
                 model.body_names.push(lnk.name.clone());
-                model.frames.push(Frame { name: lnk.name.clone(), body: new_body, placement: Isometry3::identity() });
-                walk(robot, children, link_index, child, new_body, &Isometry3::identity(), model, visited)?;
+                model.frames.push(Frame {
+                    name: lnk.name.clone(),
+                    body: new_body,
+                    placement: Isometry3::identity(),
+                });
+                walk(
+                    robot,
+                    children,
+                    link_index,
+                    child,
+                    new_body,
+                    &Isometry3::identity(),
+                    model,
+                    visited,
+                )?;
             }
         }
     }

@@ -11,7 +11,13 @@ use super::kinematics::forward_kinematics;
 ///
 /// Every subtree must have inertia about its joint axis, or the articulated
 /// inertia `D` is zero and the result is not finite.
-pub fn aba<'a>(model: &Model, data: &'a mut Data, q: &JointVector, qd: &JointVector, tau: &JointVector) -> &'a JointVector {
+pub fn aba<'a>(
+    model: &Model,
+    data: &'a mut Data,
+    q: &JointVector,
+    qd: &JointVector,
+    tau: &JointVector,
+) -> &'a JointVector {
     debug_assert_eq!(qd.len(), model.nv(), "qd has the wrong length");
     debug_assert_eq!(tau.len(), model.nv(), "tau has the wrong length");
     forward_kinematics(model, data, q);
@@ -24,7 +30,7 @@ pub fn aba<'a>(model: &Model, data: &'a mut Data, q: &JointVector, qd: &JointVec
         let vj = data.s[i] * qd[i];
         data.v[b] = data.v[p] + vj;
         data.a[b] = cross_motion(&data.v[b], &vj);
-        let ine = model.bodies[b].transformed(&data.o_mi[b]);
+        let ine = model.bodies_c[b].to_world(&data.o_mi[b]);
         data.o_ia[b] = ine.matrix();
         data.p_a[b] = cross_force(&data.v[b], &ine.mul_motion(&data.v[b]));
     }

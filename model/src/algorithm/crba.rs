@@ -16,7 +16,7 @@ pub fn crba<'a>(model: &Model, data: &'a mut Data, q: &JointVector) -> &'a Joint
     forward_kinematics(model, data, q);
     let n = model.nq();
     for b in 1..=n {
-        data.o_inertia[b] = model.bodies[b].transformed(&data.o_mi[b]);
+        data.o_inertia[b] = model.bodies_c[b].to_world(&data.o_mi[b]);
     }
     for i in (0..n).rev() {
         let b = i + 1;
@@ -35,7 +35,12 @@ pub fn crba<'a>(model: &Model, data: &'a mut Data, q: &JointVector) -> &'a Joint
         }
     }
     // Joints on different branches of a tree do not couple.
-    if model.joints.iter().enumerate().any(|(i, j)| j.parent.is_some_and(|p| p + 1 != i)) {
+    if model
+        .joints
+        .iter()
+        .enumerate()
+        .any(|(i, j)| j.parent.is_some_and(|p| p + 1 != i))
+    {
         zero_uncoupled(model, &mut data.m);
     }
     &data.m
@@ -64,4 +69,3 @@ fn zero_uncoupled(model: &Model, m: &mut JointMatrix) {
         }
     }
 }
-

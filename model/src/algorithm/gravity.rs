@@ -30,7 +30,8 @@ pub fn gravity<'a>(model: &Model, data: &'a mut Data, q: &JointVector) -> &'a Jo
         // the joint supplies its negative projection.
         let n_o: Vector3 = h.cross(&g);
         let f = g * m;
-        data.g[i] = -(s[0] * n_o.x + s[1] * n_o.y + s[2] * n_o.z + s[3] * f.x + s[4] * f.y + s[5] * f.z);
+        data.g[i] =
+            -(s[0] * n_o.x + s[1] * n_o.y + s[2] * n_o.z + s[3] * f.x + s[4] * f.y + s[5] * f.z);
         let p = model.joints[i].parent_body;
         if p > 0 {
             data.sub_m[p] += m;

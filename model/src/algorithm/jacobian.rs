@@ -21,7 +21,13 @@ pub enum ReferenceFrame {
 /// of the frame origin (m/s per unit q̇), rows 3..6 angular velocity (rad/s),
 /// in the axes `reference` names. Columns of joints that do not move the frame
 /// are zero. Needs [`super::kinematics::forward_kinematics`] first.
-pub fn frame_jacobian(model: &Model, data: &Data, frame: FrameId, reference: ReferenceFrame, j: &mut Jacobian) {
+pub fn frame_jacobian(
+    model: &Model,
+    data: &Data,
+    frame: FrameId,
+    reference: ReferenceFrame,
+    j: &mut Jacobian,
+) {
     debug_assert_eq!(j.ncols(), model.nv(), "Jacobian has the wrong column count");
     j.fill(0.0);
     let o_mf = frame_placement(model, data, frame);

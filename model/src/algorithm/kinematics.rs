@@ -14,9 +14,15 @@ fn joint_placement(j: &Joint, q: Real) -> Isometry3 {
             // Half-angle quaternion about the axis, built directly for the
             // common unit axes to skip the normalisation.
             let r = match j.axis_form {
-                AxisForm::X => UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, s, 0.0, 0.0)),
-                AxisForm::Y => UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, 0.0, s, 0.0)),
-                AxisForm::Z => UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, 0.0, 0.0, s)),
+                AxisForm::X => {
+                    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, s, 0.0, 0.0))
+                }
+                AxisForm::Y => {
+                    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, 0.0, s, 0.0))
+                }
+                AxisForm::Z => {
+                    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, 0.0, 0.0, s))
+                }
                 AxisForm::General => {
                     let a = j.axis.into_inner() * s;
                     UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(c, a.x, a.y, a.z))
@@ -26,7 +32,10 @@ fn joint_placement(j: &Joint, q: Real) -> Isometry3 {
         }
         JointKind::Prismatic => {
             let d = j.origin.rotation * (j.axis.into_inner() * q);
-            Isometry3::from_parts(Translation3::from(j.origin.translation.vector + d), j.origin.rotation)
+            Isometry3::from_parts(
+                Translation3::from(j.origin.translation.vector + d),
+                j.origin.rotation,
+            )
         }
     }
 }
@@ -41,10 +50,24 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &JointVector) {
     for (i, j) in model.joints.iter().enumerate() {
         let o_mp = data.o_mi[j.parent_body];
         let o_mb = o_mp * joint_placement(j, q[i]);
-        let axis: Vector3 = o_mb.rotation * j.axis.into_inner();
+        let axis: Vector3 = match j.axis_form {
+            // The world z axis of the body: third column of its rotation.
+            AxisForm::Z => {
+                let qq = o_mb.rotation.quaternion();
+                let (w, x, y, z) = (qq.w, qq.i, qq.j, qq.k);
+                Vector3::new(
+                    2.0 * (x * z + w * y),
+                    2.0 * (y * z - w * x),
+                    1.0 - 2.0 * (x * x + y * y),
+                )
+            }
+            _ => o_mb.rotation * j.axis.into_inner(),
+        };
         data.s[i] = match j.kind {
             // Velocity of the body point at the world origin: p × ω.
-            JointKind::Revolute | JointKind::Continuous => spatial(&axis, &o_mb.translation.vector.cross(&axis)),
+            JointKind::Revolute | JointKind::Continuous => {
+                spatial(&axis, &o_mb.translation.vector.cross(&axis))
+            }
             JointKind::Prismatic => spatial(&Vector3::zeros(), &axis),
         };
         data.o_mi[i + 1] = o_mb;

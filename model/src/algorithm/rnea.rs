@@ -6,7 +6,13 @@ use crate::model::Model;
 
 use super::kinematics::forward_kinematics;
 
-fn rnea_impl(model: &Model, data: &mut Data, q: &JointVector, qd: &JointVector, qdd: Option<&JointVector>) {
+fn rnea_impl(
+    model: &Model,
+    data: &mut Data,
+    q: &JointVector,
+    qd: &JointVector,
+    qdd: Option<&JointVector>,
+) {
     debug_assert_eq!(qd.len(), model.nv(), "qd has the wrong length");
     forward_kinematics(model, data, q);
     data.v[0] = Vector6::zeros();
@@ -21,7 +27,7 @@ fn rnea_impl(model: &Model, data: &mut Data, q: &JointVector, qd: &JointVector, 
             a += data.s[i] * qdd[i];
         }
         data.a[b] = a;
-        let ine = model.bodies[b].transformed(&data.o_mi[b]);
+        let ine = model.bodies_c[b].to_world(&data.o_mi[b]);
         data.o_inertia[b] = ine;
         data.f[b] = ine.mul_motion(&a) + cross_force(&data.v[b], &ine.mul_motion(&data.v[b]));
     }
@@ -39,7 +45,13 @@ fn rnea_impl(model: &Model, data: &mut Data, q: &JointVector, qd: &JointVector, 
 /// Inverse dynamics τ = M(q) q̈ + C(q, q̇) q̇ + g(q): joint torques (Nm or N)
 /// for positions `q`, velocities `qd` and accelerations `qdd`.
 /// Result: `data.tau`.
-pub fn rnea<'a>(model: &Model, data: &'a mut Data, q: &JointVector, qd: &JointVector, qdd: &JointVector) -> &'a JointVector {
+pub fn rnea<'a>(
+    model: &Model,
+    data: &'a mut Data,
+    q: &JointVector,
+    qd: &JointVector,
+    qdd: &JointVector,
+) -> &'a JointVector {
     debug_assert_eq!(qdd.len(), model.nv(), "qdd has the wrong length");
     rnea_impl(model, data, q, qd, Some(qdd));
     &data.tau
@@ -47,7 +59,12 @@ pub fn rnea<'a>(model: &Model, data: &'a mut Data, q: &JointVector, qd: &JointVe
 
 /// Bias torques C(q, q̇) q̇ + g(q) (Nm or N), RNEA with q̈ = 0.
 /// Result: `data.nle`.
-pub fn nonlinear_effects<'a>(model: &Model, data: &'a mut Data, q: &JointVector, qd: &JointVector) -> &'a JointVector {
+pub fn nonlinear_effects<'a>(
+    model: &Model,
+    data: &'a mut Data,
+    q: &JointVector,
+    qd: &JointVector,
+) -> &'a JointVector {
     rnea_impl(model, data, q, qd, None);
     data.nle.copy_from(&data.tau);
     &data.nle

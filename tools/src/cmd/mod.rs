@@ -1,3 +1,22 @@
-//! One module per subcommand.
+//! One module per subcommand, each with its argument struct and a `run`.
 
 pub mod model;
+
+use anyhow::{Result, bail};
+
+/// Parse a comma-separated list of numbers; `name` is the argument's name in
+/// the error.
+pub fn parse_vector(name: &str, s: &str) -> Result<Vec<f64>> {
+    let mut out = Vec::new();
+    for (i, part) in s.split(',').enumerate() {
+        let part = part.trim();
+        match part.parse::<f64>() {
+            Ok(v) if v.is_finite() => out.push(v),
+            Ok(v) => bail!("argument '{name}' has non-finite value {v} at index {i}"),
+            Err(_) => bail!(
+                "argument '{name}': '{part}' at index {i} is not a number (expected comma-separated numbers)"
+            ),
+        }
+    }
+    Ok(out)
+}
