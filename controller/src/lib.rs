@@ -1,1 +1,57 @@
-//! Compliant control laws. See the crate docs once filled.
+//! The compliant control laws of Pliant: joint- and task-space control with
+//! a nominal motor plant and a friction observer, as formulated in the
+//! design's "The control law" (eqs. (1)–(7), (2'), (2.1')), IPC-free and
+//! allocation-free per step.
+//!
+//! ```
+//! use controller::{Controller, ControllerConfig, Reading, Setpoint};
+//! use model::Model;
+//!
+//! let model = Model::gen3();
+//! let n = model.nq();
+//! // Gen3 defaults with one gain overridden by a partial TOML.
+//! let config = ControllerConfig::gen3_default().merged_with_toml("[gains]\nkd = 3.0\n")?;
+//! let mut ctl = Controller::new(&config, model)?;
+//!
+//! let (q_s, qd_s, tau_s) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+//! let reading = Reading { q_s: &q_s, qd_s: &qd_s, tau_s: &tau_s };
+//! ctl.start(&reading)?; // q_n = q_s, q̇_n = 0, τ_s^f = τ_s; hold q_d = q_s
+//!
+//! let q_d = vec![0.1; n];
+//! ctl.set_setpoint(&Setpoint::Joint { q_d: &q_d, qd_d: None })?;
+//! let out = ctl.step(&reading)?; // one Δt = 1 ms
+//! assert_eq!(out.tau_c.len(), n);
+//! assert!(out.tau_c.iter().all(|t| t.is_finite()));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Where things are:
+//! - [`law`]: the equations, one small pure function each, named for its
+//!   quantity, and the task-space error (rotation vector, documented there).
+//! - [`Controller`]: state (q_n, q̇_n, τ_s^f), setpoint, preallocated
+//!   workspace; [`Controller::step`] composes the law. Start and restart
+//!   initialise from the reading and hold where the robot is.
+//! - [`config`]: [`ControllerConfig`] in TOML (serde), with the embedded Gen3
+//!   defaults [`config::GEN3_TOML`]; [`ControllerConfig::validate`] checks it
+//!   against a model ([`ConfigError`] names field, value and accepted range).
+//! - [`extensions`]: torque limit (on by default), torque-rate limit,
+//!   null-space term, setpoint filter, shortest path for continuous joints
+//!   (on by default), joint-limit push; each documented with its default.
+//!
+//! Units are SI: rad, rad/s, Nm (m, N for prismatic joints), s. Cartesian
+//! quantities are in the world frame (the URDF root).
+
+pub mod config;
+mod controller;
+pub mod extensions;
+mod io;
+pub mod law;
+mod params;
+
+pub use config::{ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, VectorSpec};
+pub use controller::Controller;
+pub use io::{
+    Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
+    StepOutput,
+};
+pub use params::{ConfigError, LimitPushParams, NullSpaceParams, Params};

@@ -1,0 +1,480 @@
+//! The controller: validated parameters, nominal state, setpoint and a
+//! preallocated workspace; [`Controller::step`] composes the law.
+
+use crate::config::{ControllerConfig, HoldMode};
+use crate::extensions;
+use crate::io::{
+    Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
+    StepOutput,
+};
+use crate::law;
+use crate::params::{ConfigError, Params};
+use model::math::{Isometry3, Jacobian, JointVector, Real, Vector6};
+use model::{Data, Model, gravity};
+use nalgebra::{Translation3, UnitQuaternion};
+
+/// Preallocated buffers of one step.
+#[derive(Debug, Clone)]
+struct Workspace {
+    q_s: JointVector,
+    qd_s: JointVector,
+    tau_s: JointVector,
+    e1: JointVector,
+    e2: JointVector,
+    j_n: Jacobian,
+    /// τ_c of the previous step, for the rate limit, Nm.
+    tau_prev: JointVector,
+}
+
+/// The joint- and task-space compliant controller for one robot.
+///
+/// Lifecycle: [`Controller::new`] validates and allocates; [`Controller::start`]
+/// initialises the nominal state from a reading and holds; [`Controller::step`]
+/// runs once per Δt and allocates nothing; [`Controller::set_setpoint`]
+/// changes the target (and the law); [`Controller::stop`].
+#[derive(Debug, Clone)]
+pub struct Controller {
+    model: Model,
+    params: Params,
+    /// Kinematics and gravity at q_s.
+    data_s: Data,
+    /// Kinematics at q_n (task space).
+    data_n: Data,
+    running: bool,
+    state: NominalState,
+    mode: Mode,
+    /// q_d and q̇_d as given, rad and rad/s.
+    q_d: JointVector,
+    qd_d: JointVector,
+    /// x_d as given.
+    x_d: Isometry3,
+    /// Filtered targets (setpoint filter), else equal to the targets.
+    q_f: JointVector,
+    x_f: Isometry3,
+    /// Null-space posture, rad.
+    posture: JointVector,
+    ws: Workspace,
+    out: StepOutput,
+}
+
+fn check_slice<E>(
+    v: &[Real],
+    n: usize,
+    field: &'static str,
+    len_err: fn(&'static str, usize, usize) -> E,
+    nan_err: fn(&'static str, usize, Real) -> E,
+) -> Result<(), E> {
+    if v.len() != n {
+        return Err(len_err(field, v.len(), n));
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(nan_err(field, i, v[i])),
+        None => Ok(()),
+    }
+}
+
+fn reading_len(field: &'static str, got: usize, expected: usize) -> StepError {
+    StepError::WrongLength {
+        field,
+        got,
+        expected,
+    }
+}
+fn reading_nan(field: &'static str, index: usize, value: Real) -> StepError {
+    StepError::NonFinite {
+        field,
+        index,
+        value,
+    }
+}
+fn setpoint_len(field: &'static str, got: usize, expected: usize) -> SetpointError {
+    SetpointError::WrongLength {
+        field,
+        got,
+        expected,
+    }
+}
+fn setpoint_nan(field: &'static str, index: usize, value: Real) -> SetpointError {
+    SetpointError::NonFinite {
+        field,
+        index,
+        value,
+    }
+}
+
+impl Controller {
+    /// Validate `config` against `model` and allocate every buffer.
+    pub fn new(config: &ControllerConfig, model: Model) -> Result<Self, ConfigError> {
+        let params = config.validate(&model)?;
+        let n = model.nq();
+        let z = || JointVector::zeros(n);
+        let out = StepOutput {
+            tau_c: z(),
+            tau_task: z(),
+            tau_ext: z(),
+            f: z(),
+            q_n: z(),
+            qd_n: z(),
+            qdd_n: z(),
+            tau_s_f: z(),
+            g: z(),
+            q_d: z(),
+            x_n: Isometry3::identity(),
+            x_d: Isometry3::identity(),
+            x_e: Vector6::zeros(),
+            mode: Mode::Joint,
+            torque_limited: 0,
+            rate_limited: 0,
+        };
+        Ok(Self {
+            data_s: Data::new(&model),
+            data_n: Data::new(&model),
+            running: false,
+            state: NominalState {
+                q_n: z(),
+                qd_n: z(),
+                tau_s_f: z(),
+            },
+            mode: Mode::Joint,
+            q_d: z(),
+            qd_d: z(),
+            x_d: Isometry3::identity(),
+            q_f: z(),
+            x_f: Isometry3::identity(),
+            posture: z(),
+            ws: Workspace {
+                q_s: z(),
+                qd_s: z(),
+                tau_s: z(),
+                e1: z(),
+                e2: z(),
+                j_n: Jacobian::zeros(n),
+                tau_prev: z(),
+            },
+            out,
+            params,
+            model,
+        })
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The validated parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The nominal state (q_n, q̇_n, τ_s^f) after the last step or start.
+    pub fn state(&self) -> &NominalState {
+        &self.state
+    }
+
+    /// The output of the last step.
+    pub fn output(&self) -> &StepOutput {
+        &self.out
+    }
+
+    /// Whether `start` has run (and no `stop` or failure since).
+    pub fn is_running(&self) -> bool {
+        self.running
+    }
+
+    /// The law the current setpoint selects.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Start or restart from `reading`: q_n = q_s, q̇_n = 0, τ_s^f = τ_s, and
+    /// hold where the robot is (q_d = q_s, q̇_d = 0, or x_d = FK(q_s), as the
+    /// `hold` setting says) until [`Controller::set_setpoint`]. Call it on the
+    /// first reading and whenever the sensor stream restarts. Allocates nothing.
+    pub fn start(&mut self, reading: &Reading<'_>) -> Result<(), StepError> {
+        self.load(reading)?;
+        let ws = &mut self.ws;
+        self.state.q_n.copy_from(&ws.q_s);
+        self.state.qd_n.fill(0.0);
+        self.state.tau_s_f.copy_from(&ws.tau_s);
+        self.q_d.copy_from(&ws.q_s);
+        self.qd_d.fill(0.0);
+        self.q_f.copy_from(&ws.q_s);
+        // The rate limit starts from the gravity-compensated hold.
+        ws.tau_prev
+            .copy_from(gravity(&self.model, &mut self.data_s, &ws.q_s));
+        let x_s = law::x_n(
+            &self.model,
+            &mut self.data_n,
+            self.params.frame,
+            &ws.q_s,
+            &mut ws.j_n,
+        );
+        self.x_d = x_s;
+        self.x_f = x_s;
+        self.mode = match self.params.hold {
+            HoldMode::Joint => Mode::Joint,
+            HoldMode::Task => Mode::Task,
+        };
+        match self
+            .params
+            .null_space
+            .as_ref()
+            .and_then(|ns| ns.posture.as_ref())
+        {
+            Some(p) => self.posture.copy_from(p),
+            None => self.posture.copy_from(&ws.q_s),
+        }
+        self.running = true;
+        Ok(())
+    }
+
+    /// Stop: `step` and `set_setpoint` refuse until the next `start`.
+    pub fn stop(&mut self) {
+        self.running = false;
+    }
+
+    /// Validate and take a new setpoint (it also selects the law). On error
+    /// the previous setpoint stays. Allocates nothing on success.
+    pub fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
+        if !self.running {
+            return Err(SetpointError::NotRunning);
+        }
+        let n = self.model.nq();
+        let p = &self.params;
+        match *setpoint {
+            Setpoint::Joint { q_d, qd_d } => {
+                check_slice(q_d, n, "q_d", setpoint_len, setpoint_nan)?;
+                for (i, &v) in q_d.iter().enumerate() {
+                    if v < p.lower[i] || v > p.upper[i] {
+                        return Err(self.outside("q_d", i, v, p.lower[i], p.upper[i]));
+                    }
+                }
+                if let Some(qd_d) = qd_d {
+                    check_slice(qd_d, n, "qd_d", setpoint_len, setpoint_nan)?;
+                    for (i, &v) in qd_d.iter().enumerate() {
+                        let vmax = p.velocity[i];
+                        // A URDF without a velocity limit gives 0: no bound.
+                        if vmax > 0.0 && v.abs() > vmax {
+                            return Err(self.outside("qd_d", i, v, -vmax, vmax));
+                        }
+                    }
+                }
+                if self.mode != Mode::Joint {
+                    // Filter restarts from where the nominal arm is.
+                    self.q_f.copy_from(&self.state.q_n);
+                }
+                self.q_d.copy_from_slice(q_d);
+                match qd_d {
+                    Some(v) => self.qd_d.copy_from_slice(v),
+                    None => self.qd_d.fill(0.0),
+                }
+                self.mode = Mode::Joint;
+            }
+            Setpoint::Task {
+                position,
+                orientation,
+            } => {
+                for (i, &v) in position.iter().enumerate() {
+                    if !v.is_finite() {
+                        return Err(SetpointError::NonFinite {
+                            field: "position",
+                            index: i,
+                            value: v,
+                        });
+                    }
+                }
+                let wijk = [orientation.w, orientation.i, orientation.j, orientation.k];
+                for (i, &v) in wijk.iter().enumerate() {
+                    if !v.is_finite() {
+                        return Err(SetpointError::NonFinite {
+                            field: "orientation",
+                            index: i,
+                            value: v,
+                        });
+                    }
+                }
+                let norm = orientation.norm();
+                if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                    return Err(SetpointError::NonUnitQuaternion {
+                        norm,
+                        tolerance: QUATERNION_NORM_TOLERANCE,
+                    });
+                }
+                if self.mode != Mode::Task {
+                    let ws = &mut self.ws;
+                    self.x_f = law::x_n(
+                        &self.model,
+                        &mut self.data_n,
+                        p.frame,
+                        &self.state.q_n,
+                        &mut ws.j_n,
+                    );
+                }
+                self.x_d = Isometry3::from_parts(
+                    Translation3::from(position),
+                    UnitQuaternion::new_normalize(orientation),
+                );
+                self.mode = Mode::Task;
+            }
+        }
+        Ok(())
+    }
+
+    fn outside(
+        &self,
+        field: &'static str,
+        index: usize,
+        value: Real,
+        lower: Real,
+        upper: Real,
+    ) -> SetpointError {
+        SetpointError::OutsideLimits {
+            field,
+            index,
+            joint: self.model.joints()[index].name.clone(),
+            value,
+            lower,
+            upper,
+        }
+    }
+
+    /// Copy a reading into the workspace after checking it.
+    fn load(&mut self, r: &Reading<'_>) -> Result<(), StepError> {
+        let n = self.model.nq();
+        check_slice(r.q_s, n, "q_s", reading_len, reading_nan)?;
+        check_slice(r.qd_s, n, "qd_s", reading_len, reading_nan)?;
+        check_slice(r.tau_s, n, "tau_s", reading_len, reading_nan)?;
+        self.ws.q_s.copy_from_slice(r.q_s);
+        self.ws.qd_s.copy_from_slice(r.qd_s);
+        self.ws.tau_s.copy_from_slice(r.tau_s);
+        Ok(())
+    }
+
+    /// One control period: read (q_s, q̇_s, τ_s)(t), run eqs. (1)–(7) (with
+    /// (2') and (2.1') in task mode) and the enabled extensions, and return
+    /// τ_c(t+1) with its parts. Allocates nothing.
+    pub fn step(&mut self, reading: &Reading<'_>) -> Result<&StepOutput, StepError> {
+        if !self.running {
+            return Err(StepError::NotRunning);
+        }
+        self.load(reading)?;
+        let p = &self.params;
+        let (st, ws, out) = (&mut self.state, &mut self.ws, &mut self.out);
+
+        // (1)
+        law::tau_s_f(p.alpha, &ws.tau_s, &mut st.tau_s_f);
+        out.g
+            .copy_from(gravity(&self.model, &mut self.data_s, &ws.q_s));
+
+        // (2) or (2') and (2.1'), from q_n(t), q̇_n(t).
+        out.tau_ext.fill(0.0);
+        match self.mode {
+            Mode::Joint => {
+                if let Some(beta) = p.setpoint_filter_beta {
+                    extensions::filter_q_d(beta, &p.shortest_path, &self.q_d, &mut self.q_f);
+                } else {
+                    self.q_f.copy_from(&self.q_d);
+                }
+                extensions::shortest_path(&p.shortest_path, &st.q_n, &self.q_f, &mut out.q_d);
+                law::tau_task_joint(
+                    &p.kp,
+                    &p.kd,
+                    &p.ks_inv,
+                    &st.q_n,
+                    &st.qd_n,
+                    &out.q_d,
+                    &self.qd_d,
+                    &out.g,
+                    &mut ws.e1,
+                    &mut out.tau_task,
+                );
+                out.x_n = Isometry3::identity();
+                out.x_e = Vector6::zeros();
+            }
+            Mode::Task => {
+                if let Some(beta) = p.setpoint_filter_beta {
+                    extensions::filter_x_d(beta, &self.x_d, &mut self.x_f);
+                } else {
+                    self.x_f = self.x_d;
+                }
+                out.x_d = self.x_f;
+                out.x_n = law::x_n(&self.model, &mut self.data_n, p.frame, &st.q_n, &mut ws.j_n);
+                out.x_e = law::x_e(&out.x_n, &out.x_d);
+                law::tau_task_task(
+                    &ws.j_n,
+                    &p.ktp,
+                    &p.ktd,
+                    &out.x_e,
+                    &st.qd_n,
+                    &out.g,
+                    &mut out.tau_task,
+                );
+                if let Some(ns) = &p.null_space {
+                    extensions::null_space_torque(
+                        &ws.j_n,
+                        ns.lambda,
+                        &ns.stiffness,
+                        &ns.damping,
+                        &p.shortest_path,
+                        &self.posture,
+                        &st.q_n,
+                        &st.qd_n,
+                        &mut ws.e1,
+                        &mut out.tau_ext,
+                    );
+                }
+            }
+        }
+        if let Some(lp) = &p.joint_limit_push {
+            extensions::joint_limit_push(
+                lp.margin,
+                lp.stiffness,
+                &p.lower,
+                &p.upper,
+                &st.q_n,
+                &mut out.tau_ext,
+            );
+        }
+        out.tau_task += &out.tau_ext;
+
+        // (3)–(5)
+        law::qdd_n(
+            &p.kr_inv,
+            &out.tau_task,
+            &st.tau_s_f,
+            &mut ws.e1,
+            &mut out.qdd_n,
+        );
+        law::qd_n(p.dt, &out.qdd_n, &mut st.qd_n);
+        law::q_n(p.dt, &st.qd_n, &mut st.q_n);
+        // (6), (7)
+        law::f(
+            &p.kr, &p.kl, &p.klp, &st.qd_n, &ws.qd_s, &st.q_n, &ws.q_s, &mut ws.e1, &mut ws.e2,
+            &mut out.f,
+        );
+        law::tau_c(&out.tau_task, &out.f, &mut out.tau_c);
+
+        out.rate_limited = match &p.torque_step_limit {
+            Some(max_step) => extensions::torque_rate_limit(max_step, &ws.tau_prev, &mut out.tau_c),
+            None => 0,
+        };
+        out.torque_limited = match &p.torque_limit {
+            Some(max) => extensions::torque_limit(max, &mut out.tau_c),
+            None => 0,
+        };
+        if let Some(index) = out.tau_c.iter().position(|x| !x.is_finite()) {
+            self.running = false;
+            return Err(StepError::NonFiniteCommand {
+                index,
+                value: out.tau_c[index],
+            });
+        }
+        ws.tau_prev.copy_from(&out.tau_c);
+        out.q_n.copy_from(&st.q_n);
+        out.qd_n.copy_from(&st.qd_n);
+        out.tau_s_f.copy_from(&st.tau_s_f);
+        out.mode = self.mode;
+        Ok(&self.out)
+    }
+}

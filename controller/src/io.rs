@@ -1,0 +1,192 @@
+//! What goes in and out of a step: reading, setpoint, nominal state, step
+//! output, and the errors of each operation.
+
+use model::math::{Isometry3, JointVector, Real, Vector3, Vector6};
+use nalgebra::Quaternion;
+use thiserror::Error;
+
+/// One sensor reading at step t, joint-vector order, length n.
+#[derive(Debug, Clone, Copy)]
+pub struct Reading<'a> {
+    /// q_s(t), joint positions, rad (m for prismatic joints).
+    pub q_s: &'a [Real],
+    /// q̇_s(t), joint velocities, rad/s.
+    pub qd_s: &'a [Real],
+    /// τ_s(t), joint torque sensors, Nm.
+    pub tau_s: &'a [Real],
+}
+
+/// A setpoint; it also selects the law (joint or task space).
+#[derive(Debug, Clone, Copy)]
+pub enum Setpoint<'a> {
+    /// Joint space, eq. (2).
+    Joint {
+        /// q_d, rad; within the joint limits.
+        q_d: &'a [Real],
+        /// q̇_d, rad/s; `None` = zero. Within the URDF velocity limits.
+        qd_d: Option<&'a [Real]>,
+    },
+    /// Task space, eq. (2.1'): the pose x_d of the task frame in the world.
+    Task {
+        /// p_d, frame origin in world, m.
+        position: Vector3,
+        /// R_d as a quaternion (nalgebra order: `Quaternion::new(w, i, j, k)`),
+        /// world from frame; its norm must be within 1e-6 of 1 (it is then
+        /// normalised).
+        orientation: Quaternion<Real>,
+    },
+}
+
+/// Which law the current setpoint selects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Joint space, eq. (2).
+    Joint,
+    /// Task space, eqs. (2') and (2.1').
+    Task,
+}
+
+/// The state the law carries from step to step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NominalState {
+    /// q_n, nominal joint (motor) positions, rad.
+    pub q_n: JointVector,
+    /// q̇_n, nominal joint velocities, rad/s.
+    pub qd_n: JointVector,
+    /// τ_s^f, the filtered joint torque of the last step, Nm.
+    pub tau_s_f: JointVector,
+}
+
+/// Everything one step computed, for the command and for diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// τ_c(t+1), the joint torque command after the limit extensions, Nm.
+    pub tau_c: JointVector,
+    /// τ_task(t+1) as used in eqs. (3) and (7): eq. (2) or (2.1') plus `tau_ext`, Nm.
+    pub tau_task: JointVector,
+    /// Extension torques included in `tau_task` (null space, limit push), Nm; zero when off.
+    pub tau_ext: JointVector,
+    /// f(t+1), eq. (6), Nm.
+    pub f: JointVector,
+    /// q_n(t+1), rad.
+    pub q_n: JointVector,
+    /// q̇_n(t+1), rad/s.
+    pub qd_n: JointVector,
+    /// q̈_n(t+1), rad/s².
+    pub qdd_n: JointVector,
+    /// τ_s^f(t), Nm.
+    pub tau_s_f: JointVector,
+    /// g(q_s(t)), Nm.
+    pub g: JointVector,
+    /// The joint target eq. (2) used (after filter and shortest path), rad; in
+    /// task mode the last joint target.
+    pub q_d: JointVector,
+    /// Task mode: x_n = FK(q_n(t)), world from task frame; identity in joint mode.
+    pub x_n: Isometry3,
+    /// Task mode: the target x_d eq. (2.1') used (after the filter).
+    pub x_d: Isometry3,
+    /// Task mode: x_e (m, rad), world axes; zero in joint mode.
+    pub x_e: Vector6,
+    /// The law of this step.
+    pub mode: Mode,
+    /// Joints the torque limit clamped this step.
+    pub torque_limited: usize,
+    /// Joints the torque-rate limit clamped this step.
+    pub rate_limited: usize,
+}
+
+/// Errors of [`crate::Controller::step`] and [`crate::Controller::start`].
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum StepError {
+    /// `step` before `start` (or after `stop` or a non-finite command).
+    #[error("controller not running: call start with a reading first")]
+    NotRunning,
+    /// A reading vector of the wrong length.
+    #[error("reading {field} has {got} values; accepted: {expected} (one per joint)")]
+    WrongLength {
+        /// `q_s`, `qd_s` or `tau_s`.
+        field: &'static str,
+        /// Its length.
+        got: usize,
+        /// The robot's joint count.
+        expected: usize,
+    },
+    /// A NaN or infinite reading.
+    #[error("reading {field}[{index}] = {value}; accepted: a finite number")]
+    NonFinite {
+        /// `q_s`, `qd_s` or `tau_s`.
+        field: &'static str,
+        /// Joint index.
+        index: usize,
+        /// The value.
+        value: Real,
+    },
+    /// The law produced a non-finite command; the controller stops (call
+    /// `start` again) and no command must be sent.
+    #[error("tau_c[{index}] = {value} is not finite; controller stopped")]
+    NonFiniteCommand {
+        /// Joint index.
+        index: usize,
+        /// The value.
+        value: Real,
+    },
+}
+
+/// Errors of [`crate::Controller::set_setpoint`]; the previous setpoint stays.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SetpointError {
+    /// Setpoints are accepted only while running: `start` resets to hold.
+    #[error("controller not running: a setpoint is accepted after start")]
+    NotRunning,
+    /// A vector of the wrong length.
+    #[error("setpoint {field} has {got} values; accepted: {expected} (one per joint)")]
+    WrongLength {
+        /// `q_d` or `qd_d`.
+        field: &'static str,
+        /// Its length.
+        got: usize,
+        /// The robot's joint count.
+        expected: usize,
+    },
+    /// A NaN or infinite value.
+    #[error("setpoint {field}[{index}] = {value}; accepted: a finite number")]
+    NonFinite {
+        /// `q_d`, `qd_d`, `position` or `orientation` (index w, i, j, k = 0..4).
+        field: &'static str,
+        /// Index.
+        index: usize,
+        /// The value.
+        value: Real,
+    },
+    /// A joint target outside the joint's limits.
+    #[error(
+        "setpoint {field}[{index}] = {value} for joint '{joint}'; accepted: {lower} ..= {upper}"
+    )]
+    OutsideLimits {
+        /// `q_d` (rad) or `qd_d` (rad/s).
+        field: &'static str,
+        /// Joint index.
+        index: usize,
+        /// Joint name.
+        joint: String,
+        /// The value.
+        value: Real,
+        /// Lower bound.
+        lower: Real,
+        /// Upper bound.
+        upper: Real,
+    },
+    /// A quaternion whose norm is not 1.
+    #[error(
+        "setpoint orientation has norm {norm}; accepted: a unit quaternion (|norm - 1| <= {tolerance})"
+    )]
+    NonUnitQuaternion {
+        /// Its norm.
+        norm: Real,
+        /// Accepted deviation from 1.
+        tolerance: Real,
+    },
+}
+
+/// Accepted deviation of a setpoint quaternion's norm from 1.
+pub const QUATERNION_NORM_TOLERANCE: Real = 1e-6;
