@@ -1,1 +1,3 @@
 //! Library side of the `pliant` command: the logic its subcommands call.
+
+pub mod supervise;

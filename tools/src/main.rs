@@ -19,12 +19,16 @@ enum Command {
     /// Inspect the robot model: joints, frames, kinematics and dynamics.
     #[command(subcommand)]
     Model(cmd::model::ModelCommand),
+    /// Run the simulated plant offline (no IPC) and write CSV.
+    #[command(subcommand)]
+    Sim(cmd::sim::SimCommand),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Model(c) => cmd::model::run(c),
+        Command::Sim(c) => cmd::sim::run(c),
     }
 }
 

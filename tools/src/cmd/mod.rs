@@ -1,6 +1,7 @@
 //! One module per subcommand, each with its argument struct and a `run`.
 
 pub mod model;
+pub mod sim;
 
 use anyhow::{Result, bail};
 

@@ -1,0 +1,84 @@
+//! Plant steps per second on the Gen3 (one step = one 1 ms control period).
+//!
+//! `cargo bench -p sim-plant`. Goals (issue 4): rigid + frictionless at one
+//! substep per period ≥ 285 000 steps/s (MuJoCo 4.0.1, Euler 1 ms, on this
+//! machine kind); the full elastic model with its 10 substeps ≥ 100× real
+//! time, i.e. ≥ 100 000 steps/s (each step simulates 1 ms).
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use model::Model;
+use sim_plant::{Command, Plant, PlantParams};
+use std::hint::black_box;
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// The Gen3 "home" pose, rad.
+const Q0: [f64; 7] = [
+    0.0,
+    0.261_799_39,
+    PI,
+    -2.268_928_03,
+    0.0,
+    0.959_931_09,
+    FRAC_PI_2,
+];
+
+fn plant(edit: impl FnOnce(&mut PlantParams)) -> Plant {
+    let mut p = PlantParams::gen3();
+    edit(&mut p);
+    let mut plant = Plant::new(Model::gen3(), p).unwrap();
+    plant.reset_at_rest(&Q0).unwrap();
+    plant
+}
+
+fn bench(c: &mut Criterion, name: &str, mut plant: Plant) {
+    let current = [0.1; 7];
+    let mut g = c.benchmark_group("plant_step");
+    g.throughput(Throughput::Elements(1));
+    let mut k = 0u64;
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            // Re-start now and then so the arm never runs away.
+            k += 1;
+            if k.is_multiple_of(2000) {
+                plant.reset_at_rest(&Q0).unwrap();
+            }
+            let r = plant
+                .step(Some(&Command {
+                    current: black_box(&current),
+                    brake: false,
+                }))
+                .unwrap();
+            black_box(r.tau_s[0]);
+        })
+    });
+    g.finish();
+}
+
+fn benches(c: &mut Criterion) {
+    let rigid = |p: &mut PlantParams| {
+        p.switches.rigid = true;
+        p.switches.frictionless = true;
+        p.substeps = 1;
+    };
+    bench(
+        c,
+        "rigid_frictionless_no_rotor_inertia_1khz_aba",
+        plant(|p| {
+            rigid(p);
+            p.switches.no_rotor_inertia = true;
+            p.switches.no_limits = true;
+        }),
+    );
+    bench(
+        c,
+        "rigid_frictionless_rotor_inertia_1khz_crba",
+        plant(rigid),
+    );
+    bench(c, "elastic_full_10khz_substeps", plant(|_| {}));
+    // The fewest substeps the stability check accepts for the Gen3 (8 kHz).
+    bench(c, "elastic_full_8khz_substeps", plant(|p| p.substeps = 8));
+}
+
+criterion_group!(plant_benches, benches);
+criterion_main!(plant_benches);

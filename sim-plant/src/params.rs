@@ -1,0 +1,519 @@
+//! Immutable plant parameters: TOML layout, embedded Kinova Gen3 defaults and
+//! validation.
+//!
+//! The TOML layout (every key required; see `src/gen3.toml` for the Gen3 file):
+//!
+//! ```toml
+//! control_period = 0.001   # s, one Plant::step
+//! substeps = 10            # integration steps per control period
+//! seed = 0                 # sensor-noise RNG seed
+//! [switches]               # validation switches, all false for the full model
+//! rigid = false
+//! frictionless = false
+//! no_rotor_inertia = false
+//! no_limits = false
+//! [brake]
+//! timeout = 0.010          # s without a current command -> brakes engage
+//! [sensor]
+//! torque_sign = 1.0        # +1 or -1
+//! [limits]
+//! margin = 0.01            # rad beyond the URDF limit where the stop begins
+//! stiffness = 20000.0      # Nm/rad
+//! damping = 20.0           # Nm*s/rad
+//! [[joint]]                # one table per model joint, in model order
+//! name = "joint_1"
+//! rotor_inertia = 0.3      # B, kg*m^2 (reflected to the output)
+//! stiffness = 4000.0       # Ks, Nm/rad
+//! damping = 3.0            # Ds, Nm*s/rad
+//! torque_constant = 11.0   # Nm/A at the output
+//! current_limit = 8.0      # A
+//! coulomb = 2.0            # Nm
+//! breakaway = 2.6          # Nm (static friction, >= coulomb)
+//! viscous = 2.0            # Nm*s/rad
+//! stribeck_velocity = 0.02 # rad/s
+//! stick_velocity = 0.001   # rad/s, Karnopp band
+//! position_resolution = 2.4e-5  # rad per encoder count
+//! velocity_resolution = 1.0e-4  # rad/s per count of the velocity estimate
+//! torque_noise = 0.05      # Nm, standard deviation
+//! torque_bias = 0.0        # Nm
+//! ```
+//!
+//! Gen3 defaults and where they come from:
+//! - `rotor_inertia` 0.3 / 0.18 kg·m² and `stiffness` 4000 / 3500 Nm/rad
+//!   (joints 1–4 / 5–7): the values the anchor compliant controller was tuned
+//!   with; Kinova does not publish the actuator model.
+//! - `torque_constant` 11 / 7.6 Nm/A at the output and `current_limit`
+//!   8 / 4 A: Kinova's public figures (torque-to-current ratio of the
+//!   Kortex hardware interface; the hardware saturation a Kinova maintainer
+//!   stated).
+//! - `damping` Ds 3 / 0.5 Nm·s/rad: harmonic drives and torque-sensor
+//!   flexures are lightly damped. With ζ = Ds / (2 √(Ks J)) and J the link
+//!   inertia the joint mode sees, Ds = 3 gives ζ ≈ 0.03 on a proximal joint
+//!   carrying the arm (J ≈ 0.5 kg·m²) and Ds = 0.5 gives ζ ≈ 0.04–0.16 on the
+//!   wrist (J = 0.0007–0.013 kg·m²). Without any Ds the ~400–570 Hz wrist
+//!   modes would ring for seconds, which real joints do not do. The explicit
+//!   damping term stays far inside the integrator's limit: h Ds / J ≤ 0.08.
+//! - friction (chosen, not identified): Coulomb 2 / 1 Nm is ≈ 5 % / 11 % of the
+//!   39 / 9 Nm continuous rating, typical of a harmonic drive at the output;
+//!   breakaway 1.3 × Coulomb (the usual Stribeck peak); viscous 2 / 0.8
+//!   Nm·s/rad, i.e. about the Coulomb level at the 1.4 rad/s speed limit;
+//!   Stribeck velocity 0.02 rad/s (≈ 1°/s) and the Karnopp band 1 mrad/s.
+//! - sensors (assumed): an 18-bit absolute encoder at the output
+//!   (2π / 2¹⁸ ≈ 2.4e-5 rad), a velocity estimate quantised to 1e-4 rad/s (the
+//!   drive differentiates the much finer motor encoder), torque noise 0.05 /
+//!   0.03 Nm standard deviation, no bias.
+
+use model::Model;
+use serde::Deserialize;
+use thiserror::Error;
+
+/// The embedded Gen3 parameter file.
+pub const GEN3_TOML: &str = include_str!("gen3.toml");
+
+/// Per-joint actuator, friction and sensor parameters. All at the joint
+/// output (link side of the gear), SI units.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointParams {
+    /// Joint name; must equal the model joint at the same index.
+    pub name: String,
+    /// Rotor inertia B reflected to the output, kg·m².
+    pub rotor_inertia: f64,
+    /// Joint stiffness Ks, Nm/rad.
+    pub stiffness: f64,
+    /// Joint damping Ds, Nm·s/rad.
+    pub damping: f64,
+    /// Torque constant at the output (gear ratio included), Nm/A.
+    pub torque_constant: f64,
+    /// Current saturation, A (the motor current is clamped to ±this).
+    pub current_limit: f64,
+    /// Coulomb friction τ_c, Nm.
+    pub coulomb: f64,
+    /// Breakaway (static) friction τ_s ≥ τ_c, Nm.
+    pub breakaway: f64,
+    /// Viscous friction coefficient, Nm·s/rad.
+    pub viscous: f64,
+    /// Stribeck velocity v_s, rad/s.
+    pub stribeck_velocity: f64,
+    /// Karnopp stick band: below this motor speed the motor can stick, rad/s.
+    pub stick_velocity: f64,
+    /// Motor-side position quantum, rad.
+    pub position_resolution: f64,
+    /// Motor-side velocity quantum, rad/s.
+    pub velocity_resolution: f64,
+    /// Torque-sensor noise standard deviation, Nm.
+    pub torque_noise: f64,
+    /// Torque-sensor bias, Nm.
+    pub torque_bias: f64,
+}
+
+/// Validation switches that simplify the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Switches {
+    /// Motor and link move as one body (θ = q); the rotor inertia is added to
+    /// the joint unless `no_rotor_inertia`.
+    pub rigid: bool,
+    /// No motor friction.
+    pub frictionless: bool,
+    /// Drop the rotor inertia; only allowed with `rigid` (an elastic joint
+    /// without rotor inertia has no motor dynamics).
+    pub no_rotor_inertia: bool,
+    /// No end stops.
+    pub no_limits: bool,
+}
+
+/// Brake settings.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BrakeParams {
+    /// Time without a current command after which the brakes engage, s.
+    pub timeout: f64,
+}
+
+/// Sensor settings common to all joints.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorParams {
+    /// Sign of the torque reading: τ_s = sign (τ_J + bias) + noise; +1 or −1.
+    pub torque_sign: f64,
+}
+
+/// End stops (link side), active only on joints with finite URDF limits.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitParams {
+    /// Distance of the stop beyond the URDF limit, rad.
+    pub margin: f64,
+    /// Stop stiffness, Nm/rad.
+    pub stiffness: f64,
+    /// Stop damping while in contact, Nm·s/rad.
+    pub damping: f64,
+}
+
+/// Every plant parameter. Build with [`PlantParams::gen3`] or
+/// [`PlantParams::from_toml_str`], then check with [`PlantParams::validate`]
+/// (the plant does this in `Plant::new`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantParams {
+    /// Control period: time one `Plant::step` advances, s.
+    pub control_period: f64,
+    /// Integration substeps per control period.
+    pub substeps: u32,
+    /// Seed of the sensor-noise RNG.
+    pub seed: u64,
+    /// Validation switches.
+    pub switches: Switches,
+    /// Brakes.
+    pub brake: BrakeParams,
+    /// Sensor settings.
+    pub sensor: SensorParams,
+    /// End stops.
+    pub limits: LimitParams,
+    /// One entry per model joint, in model order.
+    pub joint: Vec<JointParams>,
+}
+
+/// A parameter file that cannot be read or a value outside its range.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ParamsError {
+    /// The TOML does not parse or does not have the layout.
+    #[error("plant parameters: {0}")]
+    Parse(String),
+    /// A value outside its accepted range.
+    #[error("plant parameter {field} = {value}: accepted {range}")]
+    OutOfRange {
+        /// Field path, e.g. `joint[2].stiffness`.
+        field: String,
+        /// Value as given.
+        value: f64,
+        /// The accepted range, in words.
+        range: &'static str,
+    },
+    /// Number of joint tables differs from the model.
+    #[error("plant parameters have {given} [[joint]] tables, the model has {expected} joints")]
+    JointCount {
+        /// Tables given.
+        given: usize,
+        /// Model joints.
+        expected: usize,
+    },
+    /// A joint table names another joint than the model at that index.
+    #[error(
+        "plant parameter joint[{index}].name = '{given}', the model joint at that index is '{expected}'"
+    )]
+    JointName {
+        /// Index.
+        index: usize,
+        /// Name given.
+        given: String,
+        /// Model joint name.
+        expected: String,
+    },
+    /// Zero rotor inertia on an elastic joint leaves the motor without dynamics.
+    #[error(
+        "plant parameter {field} = {value} on an elastic joint: accepted > 0 kg*m^2 \
+         (zero rotor inertia is only allowed with switches.rigid)"
+    )]
+    RotorInertiaOnElasticJoint {
+        /// Field path.
+        field: String,
+        /// Value as given, kg·m².
+        value: f64,
+    },
+    /// `no_rotor_inertia` without `rigid`.
+    #[error(
+        "switches.no_rotor_inertia requires switches.rigid: an elastic joint needs rotor inertia"
+    )]
+    NoRotorInertiaNeedsRigid,
+}
+
+fn check(
+    field: impl FnOnce() -> String,
+    value: f64,
+    ok: bool,
+    range: &'static str,
+) -> Result<(), ParamsError> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(ParamsError::OutOfRange {
+            field: field(),
+            value,
+            range,
+        })
+    }
+}
+
+impl PlantParams {
+    /// The embedded Kinova Gen3 defaults.
+    pub fn gen3() -> Self {
+        Self::from_toml_str(GEN3_TOML).expect("embedded gen3.toml parses")
+    }
+
+    /// Parse a TOML parameter file (layout in the module docs). Does not
+    /// validate against a model; see [`PlantParams::validate`].
+    pub fn from_toml_str(s: &str) -> Result<Self, ParamsError> {
+        toml::from_str(s).map_err(|e| ParamsError::Parse(e.to_string()))
+    }
+
+    /// Integration step h = control_period / substeps, s.
+    pub fn substep(&self) -> f64 {
+        self.control_period / f64::from(self.substeps)
+    }
+
+    /// Check every value against its range and the joint list against `model`.
+    pub fn validate(&self, model: &Model) -> Result<(), ParamsError> {
+        let p = self;
+        check(
+            || "control_period".into(),
+            p.control_period,
+            p.control_period > 0.0,
+            "> 0 s",
+        )?;
+        if p.substeps == 0 {
+            return Err(ParamsError::OutOfRange {
+                field: "substeps".into(),
+                value: 0.0,
+                range: ">= 1",
+            });
+        }
+        check(
+            || "brake.timeout".into(),
+            p.brake.timeout,
+            p.brake.timeout > 0.0,
+            "> 0 s",
+        )?;
+        let sign = p.sensor.torque_sign;
+        check(
+            || "sensor.torque_sign".into(),
+            sign,
+            sign == 1.0 || sign == -1.0,
+            "+1 or -1",
+        )?;
+        let l = &p.limits;
+        check(
+            || "limits.margin".into(),
+            l.margin,
+            l.margin >= 0.0,
+            ">= 0 rad",
+        )?;
+        check(
+            || "limits.stiffness".into(),
+            l.stiffness,
+            l.stiffness > 0.0,
+            "> 0 Nm/rad",
+        )?;
+        check(
+            || "limits.damping".into(),
+            l.damping,
+            l.damping >= 0.0,
+            ">= 0 Nm*s/rad",
+        )?;
+        if p.switches.no_rotor_inertia && !p.switches.rigid {
+            return Err(ParamsError::NoRotorInertiaNeedsRigid);
+        }
+        if p.joint.len() != model.nq() {
+            return Err(ParamsError::JointCount {
+                given: p.joint.len(),
+                expected: model.nq(),
+            });
+        }
+        for (i, (j, mj)) in p.joint.iter().zip(model.joints()).enumerate() {
+            if j.name != mj.name {
+                return Err(ParamsError::JointName {
+                    index: i,
+                    given: j.name.clone(),
+                    expected: mj.name.clone(),
+                });
+            }
+            let f = |name: &str| format!("joint[{i}].{name}");
+            let b = j.rotor_inertia;
+            check(|| f("rotor_inertia"), b, b >= 0.0, ">= 0 kg*m^2")?;
+            if !p.switches.rigid && b <= 0.0 {
+                return Err(ParamsError::RotorInertiaOnElasticJoint {
+                    field: f("rotor_inertia"),
+                    value: b,
+                });
+            }
+            check(
+                || f("stiffness"),
+                j.stiffness,
+                j.stiffness > 0.0,
+                "> 0 Nm/rad",
+            )?;
+            check(
+                || f("damping"),
+                j.damping,
+                j.damping >= 0.0,
+                ">= 0 Nm*s/rad",
+            )?;
+            check(
+                || f("torque_constant"),
+                j.torque_constant,
+                j.torque_constant > 0.0,
+                "> 0 Nm/A",
+            )?;
+            check(
+                || f("current_limit"),
+                j.current_limit,
+                j.current_limit > 0.0,
+                "> 0 A",
+            )?;
+            check(|| f("coulomb"), j.coulomb, j.coulomb >= 0.0, ">= 0 Nm")?;
+            check(
+                || f("breakaway"),
+                j.breakaway,
+                j.breakaway >= j.coulomb,
+                ">= coulomb, Nm",
+            )?;
+            check(
+                || f("viscous"),
+                j.viscous,
+                j.viscous >= 0.0,
+                ">= 0 Nm*s/rad",
+            )?;
+            check(
+                || f("stribeck_velocity"),
+                j.stribeck_velocity,
+                j.stribeck_velocity > 0.0,
+                "> 0 rad/s",
+            )?;
+            check(
+                || f("stick_velocity"),
+                j.stick_velocity,
+                j.stick_velocity > 0.0,
+                "> 0 rad/s",
+            )?;
+            check(
+                || f("position_resolution"),
+                j.position_resolution,
+                j.position_resolution >= 0.0,
+                ">= 0 rad (0 = none)",
+            )?;
+            let vr = j.velocity_resolution;
+            check(
+                || f("velocity_resolution"),
+                vr,
+                vr >= 0.0,
+                ">= 0 rad/s (0 = none)",
+            )?;
+            check(
+                || f("torque_noise"),
+                j.torque_noise,
+                j.torque_noise >= 0.0,
+                ">= 0 Nm",
+            )?;
+            check(|| f("torque_bias"), j.torque_bias, true, "finite Nm")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gen3_defaults_validate_against_the_gen3_model() {
+        let p = PlantParams::gen3();
+        p.validate(&Model::gen3()).unwrap();
+        assert_eq!(p.joint.len(), 7);
+        assert_eq!(p.joint[0].torque_constant, 11.0);
+        assert_eq!(p.joint[6].current_limit, 4.0);
+        assert!((p.substep() - 1e-4).abs() < 1e-15);
+    }
+
+    #[test]
+    fn negative_stiffness_names_field_value_and_range() {
+        let mut p = PlantParams::gen3();
+        p.joint[2].stiffness = -5.0;
+        let e = p.validate(&Model::gen3()).unwrap_err();
+        assert_eq!(
+            e,
+            ParamsError::OutOfRange {
+                field: "joint[2].stiffness".into(),
+                value: -5.0,
+                range: "> 0 Nm/rad"
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "plant parameter joint[2].stiffness = -5: accepted > 0 Nm/rad"
+        );
+    }
+
+    #[test]
+    fn zero_rotor_inertia_on_an_elastic_joint_is_refused_but_allowed_rigid() {
+        let mut p = PlantParams::gen3();
+        p.joint[4].rotor_inertia = 0.0;
+        let e = p.validate(&Model::gen3()).unwrap_err();
+        assert!(
+            matches!(e, ParamsError::RotorInertiaOnElasticJoint { ref field, value } if field == "joint[4].rotor_inertia" && value == 0.0)
+        );
+        assert!(e.to_string().contains("joint[4].rotor_inertia = 0"), "{e}");
+        p.switches.rigid = true;
+        p.validate(&Model::gen3()).unwrap();
+    }
+
+    #[test]
+    fn no_rotor_inertia_switch_needs_rigid() {
+        let mut p = PlantParams::gen3();
+        p.switches.no_rotor_inertia = true;
+        assert_eq!(
+            p.validate(&Model::gen3()),
+            Err(ParamsError::NoRotorInertiaNeedsRigid)
+        );
+    }
+
+    #[test]
+    fn nan_and_bad_values_are_refused() {
+        let m = Model::gen3();
+        let mut p = PlantParams::gen3();
+        p.joint[0].current_limit = f64::NAN;
+        assert!(
+            p.validate(&m)
+                .unwrap_err()
+                .to_string()
+                .contains("joint[0].current_limit = NaN")
+        );
+        let mut p = PlantParams::gen3();
+        p.joint[1].breakaway = 1.0;
+        assert!(
+            p.validate(&m)
+                .unwrap_err()
+                .to_string()
+                .contains("joint[1].breakaway = 1: accepted >= coulomb")
+        );
+        let mut p = PlantParams::gen3();
+        p.sensor.torque_sign = 0.5;
+        assert!(p.validate(&m).is_err());
+        let mut p = PlantParams::gen3();
+        p.joint.pop();
+        assert_eq!(
+            p.validate(&m),
+            Err(ParamsError::JointCount {
+                given: 6,
+                expected: 7
+            })
+        );
+        let mut p = PlantParams::gen3();
+        p.joint[3].name = "elbow".into();
+        assert!(p.validate(&m).unwrap_err().to_string().contains("'elbow'"));
+    }
+
+    #[test]
+    fn unknown_keys_and_missing_keys_do_not_parse() {
+        let bad = GEN3_TOML.replace("substeps = 10", "substeps = 10\nsubstpes = 3");
+        assert!(matches!(
+            PlantParams::from_toml_str(&bad),
+            Err(ParamsError::Parse(_))
+        ));
+        let missing = GEN3_TOML.replace("seed = 0\n", "");
+        assert!(matches!(
+            PlantParams::from_toml_str(&missing),
+            Err(ParamsError::Parse(_))
+        ));
+    }
+}

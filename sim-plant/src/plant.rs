@@ -1,0 +1,529 @@
+//! The plant: construction, commands, brakes, wrenches, readings.
+//!
+//! The integration itself is in [`crate::integrate`].
+
+use crate::friction::FrictionParams;
+use crate::params::{ParamsError, PlantParams};
+use crate::stability::max_natural_frequency;
+use model::math::{Jacobian, JointMatrix, JointVector, Vector6};
+use model::{Data, FrameId, Model, ModelError, gravity};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use thiserror::Error;
+
+/// Largest accepted ω_max · h of the fastest mode for the semi-implicit Euler
+/// integrator (its undamped stability limit is 2; the margin covers the
+/// explicit joint damping and the configuration dependence of M(q)).
+pub const MAX_OMEGA_H: f64 = 0.5;
+
+/// One current command: what arrives from the HAL each control period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command<'a> {
+    /// Motor current per joint, A (saturated by the plant at `current_limit`).
+    pub current: &'a [f64],
+    /// Brake request: true engages the brakes, false releases them.
+    pub brake: bool,
+}
+
+/// The true physical state, for evaluation (not what a controller sees).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueState {
+    /// Simulated time since construction or the last reset, s.
+    pub t: f64,
+    /// Link position q, rad.
+    pub q: JointVector,
+    /// Link velocity q̇, rad/s.
+    pub qd: JointVector,
+    /// Motor position θ (reflected to the output), rad.
+    pub theta: JointVector,
+    /// Motor velocity θ̇ (reflected to the output), rad/s.
+    pub theta_dot: JointVector,
+    /// Joint (spring) torque τ_J, Nm; elastic: Ks (θ − q) + Ds (θ̇ − q̇).
+    pub tau_j: JointVector,
+}
+
+/// What the plant's devices report at the end of a control period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Readings {
+    /// Simulated time, s.
+    pub t: f64,
+    /// Motor-side position θ, quantised to `position_resolution`, rad.
+    pub theta: JointVector,
+    /// Motor-side velocity θ̇, quantised to `velocity_resolution`, rad/s.
+    pub theta_dot: JointVector,
+    /// Torque sensor τ_s = sign (τ_J + bias) + noise, Nm.
+    pub tau_s: JointVector,
+    /// Motor current actually flowing (saturated; 0 while braked), A.
+    pub current: JointVector,
+    /// Per joint: the last command exceeded `current_limit` and was saturated.
+    pub saturated: Vec<bool>,
+    /// Brakes engaged during this period.
+    pub brake_engaged: bool,
+}
+
+/// `Plant::new` failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum PlantError {
+    /// A parameter outside its range.
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    /// The substep is too long for the stiffest mode.
+    #[error(
+        "substep {substep} s is too long: the fastest mode has omega_max = {omega_max:.1} rad/s, \
+         accepted omega_max * h <= {MAX_OMEGA_H}, i.e. substeps >= {min_substeps}"
+    )]
+    SubstepTooLong {
+        /// h = control_period / substeps, s.
+        substep: f64,
+        /// Fastest natural frequency, rad/s.
+        omega_max: f64,
+        /// Fewest substeps per control period that pass.
+        min_substeps: u64,
+    },
+}
+
+/// `Plant::step` refused the command (the plant did not advance).
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum StepError {
+    /// The current vector has the wrong length.
+    #[error("current command has {given} entries, the plant has {expected} joints")]
+    WrongLength {
+        /// Entries given.
+        given: usize,
+        /// Joints.
+        expected: usize,
+    },
+    /// A current that is NaN or infinite.
+    #[error("current command joint {joint} = {value} A: accepted finite")]
+    NonFiniteCurrent {
+        /// Joint index (0-based).
+        joint: usize,
+        /// Value as given, A.
+        value: f64,
+    },
+}
+
+/// Setting the state failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum StateError {
+    /// A vector of the wrong length or with a non-finite entry.
+    #[error(transparent)]
+    Vector(#[from] ModelError),
+}
+
+/// Applying an external wrench failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum WrenchError {
+    /// No frame of that name.
+    #[error(transparent)]
+    UnknownFrame(#[from] ModelError),
+    /// A non-finite wrench component.
+    #[error("wrench component {index} = {value}: accepted finite (N for 0..3, Nm for 3..6)")]
+    NonFinite {
+        /// Component index.
+        index: usize,
+        /// Value as given.
+        value: f64,
+    },
+    /// A duration that is not positive and finite.
+    #[error("wrench duration = {0} s: accepted finite and > 0")]
+    BadDuration(f64),
+}
+
+/// An external wrench being applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ActiveWrench {
+    pub frame: FrameId,
+    /// Force (N) then torque (Nm), world axes, at the frame origin.
+    pub wrench: Vector6,
+    /// Substeps it still acts for.
+    pub substeps_left: u64,
+}
+
+/// Preallocated scratch of the integrator.
+#[derive(Debug, Clone)]
+pub(crate) struct Workspace {
+    /// Torque on the link side, Nm.
+    pub tau_link: JointVector,
+    /// Motor torque τ_m, Nm.
+    pub tau_m: JointVector,
+    /// Jᵀ F_ext, Nm.
+    pub jt_f: JointVector,
+    /// Frame Jacobian, 6×n.
+    pub jac: Jacobian,
+    /// (M + B), overwritten by its Cholesky factor (rigid mode).
+    pub mass: JointMatrix,
+    /// Right-hand side / accelerations (rigid mode), rad/s².
+    pub rhs: JointVector,
+    /// Friction torque of the last substep, Nm.
+    pub tau_f: JointVector,
+    /// Link acceleration of the last substep, rad/s².
+    pub qdd: JointVector,
+    /// Per joint: stuck in the last substep (rigid mode).
+    pub stuck: Vec<bool>,
+}
+
+/// The simulated elastic-joint arm. See the crate docs for the model.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    pub(crate) model: Model,
+    pub(crate) params: PlantParams,
+    pub(crate) data: Data,
+    pub(crate) friction: Vec<FrictionParams>,
+    /// End-stop positions (lower, upper), rad; ±inf where none.
+    pub(crate) stops: Vec<(f64, f64)>,
+    /// Rotor inertia in use (0 with `no_rotor_inertia`), kg·m².
+    pub(crate) b: JointVector,
+    pub(crate) h: f64,
+    pub(crate) timeout_periods: u64,
+    pub(crate) rng: ChaCha8Rng,
+    pub(crate) state: TrueState,
+    pub(crate) readings: Readings,
+    pub(crate) ws: Workspace,
+    /// Last current command (held until the next one), A.
+    pub(crate) current_cmd: JointVector,
+    pub(crate) brake_request: bool,
+    pub(crate) missed_periods: u64,
+    /// Control periods since construction or the last reset (t = periods · dt,
+    /// so that t does not accumulate rounding).
+    pub(crate) periods: u64,
+    pub(crate) wrench: Option<ActiveWrench>,
+}
+
+impl Plant {
+    /// Validate `params` against `model`, check the substep against the
+    /// stiffest mode at q = 0, and allocate everything. The plant starts at
+    /// rest at q = θ = 0, brakes released.
+    pub fn new(model: Model, params: PlantParams) -> Result<Self, PlantError> {
+        params.validate(&model)?;
+        let n = model.nq();
+        let h = params.substep();
+        let sw = params.switches;
+        let stops = model
+            .joints()
+            .iter()
+            .map(|j| {
+                if sw.no_limits || !j.lower.is_finite() || !j.upper.is_finite() {
+                    (f64::NEG_INFINITY, f64::INFINITY)
+                } else {
+                    (
+                        j.lower - params.limits.margin,
+                        j.upper + params.limits.margin,
+                    )
+                }
+            })
+            .collect::<Vec<_>>();
+        let b = JointVector::from_iterator(
+            n,
+            params.joint.iter().map(|j| {
+                if sw.no_rotor_inertia {
+                    0.0
+                } else {
+                    j.rotor_inertia
+                }
+            }),
+        );
+        let omega_max = max_natural_frequency(&model, &params, &stops, &b, &JointVector::zeros(n));
+        if omega_max * h > MAX_OMEGA_H {
+            let min_substeps = (omega_max * params.control_period / MAX_OMEGA_H).ceil() as u64;
+            return Err(PlantError::SubstepTooLong {
+                substep: h,
+                omega_max,
+                min_substeps,
+            });
+        }
+        let friction = params
+            .joint
+            .iter()
+            .map(|j| FrictionParams {
+                coulomb: j.coulomb,
+                breakaway: j.breakaway,
+                viscous: j.viscous,
+                stribeck_velocity: j.stribeck_velocity,
+                stick_velocity: j.stick_velocity,
+            })
+            .collect();
+        // Whole periods without a command before the brakes engage; the small
+        // tolerance keeps 0.010 / 0.001 at 10, not 11, after rounding.
+        let timeout_periods = ((params.brake.timeout / params.control_period) - 1e-9)
+            .ceil()
+            .max(1.0) as u64;
+        let z = || JointVector::zeros(n);
+        let state = TrueState {
+            t: 0.0,
+            q: z(),
+            qd: z(),
+            theta: z(),
+            theta_dot: z(),
+            tau_j: z(),
+        };
+        let readings = Readings {
+            t: 0.0,
+            theta: z(),
+            theta_dot: z(),
+            tau_s: z(),
+            current: z(),
+            saturated: vec![false; n],
+            brake_engaged: false,
+        };
+        let ws = Workspace {
+            tau_link: z(),
+            tau_m: z(),
+            jt_f: z(),
+            jac: Jacobian::zeros(n),
+            mass: JointMatrix::zeros(n, n),
+            rhs: z(),
+            tau_f: z(),
+            qdd: z(),
+            stuck: vec![false; n],
+        };
+        let rng = ChaCha8Rng::seed_from_u64(params.seed);
+        let data = Data::new(&model);
+        let mut plant = Self {
+            model,
+            params,
+            data,
+            friction,
+            stops,
+            b,
+            h,
+            timeout_periods,
+            rng,
+            state,
+            readings,
+            ws,
+            current_cmd: z(),
+            brake_request: false,
+            missed_periods: 0,
+            periods: 0,
+            wrench: None,
+        };
+        plant.update_readings();
+        Ok(plant)
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// Number of joints.
+    pub fn nq(&self) -> usize {
+        self.model.nq()
+    }
+
+    /// The true state (q, q̇, θ, θ̇, τ_J), for evaluation.
+    pub fn true_state(&self) -> &TrueState {
+        &self.state
+    }
+
+    /// The readings of the last period (what the HAL sees).
+    pub fn readings(&self) -> &Readings {
+        &self.readings
+    }
+
+    /// True while the brakes hold the motors.
+    pub fn brakes_engaged(&self) -> bool {
+        self.readings.brake_engaged
+    }
+
+    /// Set the full true state (rad, rad/s; elastic mode keeps θ, θ̇ as
+    /// given, rigid mode uses θ = q, θ̇ = q̇). Time, the held command and the
+    /// brake timer are reset; the RNG is not.
+    pub fn set_state(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+        theta: &[f64],
+        theta_dot: &[f64],
+    ) -> Result<(), StateError> {
+        for (name, v) in [
+            ("q", q),
+            ("qd", qd),
+            ("theta", theta),
+            ("theta_dot", theta_dot),
+        ] {
+            self.model.check_vector(name, v)?;
+        }
+        let s = &mut self.state;
+        s.q.copy_from_slice(q);
+        s.qd.copy_from_slice(qd);
+        if self.params.switches.rigid {
+            s.theta.copy_from_slice(q);
+            s.theta_dot.copy_from_slice(qd);
+        } else {
+            s.theta.copy_from_slice(theta);
+            s.theta_dot.copy_from_slice(theta_dot);
+        }
+        s.t = 0.0;
+        self.periods = 0;
+        self.current_cmd.fill(0.0);
+        self.missed_periods = 0;
+        self.brake_request = false;
+        self.wrench = None;
+        self.ws.tau_f.fill(0.0);
+        self.ws.qdd.fill(0.0);
+        self.update_tau_j();
+        self.update_readings();
+        Ok(())
+    }
+
+    /// Rest at link position `q0` (rad) with the springs already deflected to
+    /// carry gravity, θ = q0 + Ks⁻¹ g(q0), as if the arm had been holding
+    /// still. Rigid mode: θ = q0.
+    pub fn reset_at_rest(&mut self, q0: &[f64]) -> Result<(), StateError> {
+        self.model.check_vector("q0", q0)?;
+        let n = self.nq();
+        self.ws.rhs.copy_from_slice(q0);
+        let g = gravity(&self.model, &mut self.data, &self.ws.rhs);
+        let mut theta = vec![0.0; n];
+        for i in 0..n {
+            theta[i] = q0[i] + g[i] / self.params.joint[i].stiffness;
+        }
+        self.set_state(q0, &vec![0.0; n], &theta, &vec![0.0; n])
+    }
+
+    /// Apply `wrench` (force N then torque Nm, world axes, at the origin of
+    /// frame `frame`) for `duration` s, rounded to whole substeps (at least
+    /// one). Replaces any wrench still acting. Enters the link dynamics as
+    /// Jᵀ F_ext with the frame's world-aligned Jacobian.
+    pub fn apply_wrench(
+        &mut self,
+        frame: &str,
+        wrench: Vector6,
+        duration: f64,
+    ) -> Result<(), WrenchError> {
+        let id = self.model.frame_id(frame)?;
+        self.apply_wrench_id(id, wrench, duration)
+    }
+
+    /// [`Plant::apply_wrench`] with a frame id from `model().frame_id`.
+    pub fn apply_wrench_id(
+        &mut self,
+        frame: FrameId,
+        wrench: Vector6,
+        duration: f64,
+    ) -> Result<(), WrenchError> {
+        if let Some((index, value)) = wrench.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(WrenchError::NonFinite {
+                index,
+                value: *value,
+            });
+        }
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(WrenchError::BadDuration(duration));
+        }
+        let substeps_left = ((duration / self.h).round() as u64).max(1);
+        self.wrench = Some(ActiveWrench {
+            frame,
+            wrench,
+            substeps_left,
+        });
+        Ok(())
+    }
+
+    /// True while an external wrench acts.
+    pub fn wrench_active(&self) -> bool {
+        self.wrench.is_some()
+    }
+
+    /// Advance one control period.
+    ///
+    /// `command` is the current command that arrived this period, or `None`
+    /// when none did: the previous current is then held, and after
+    /// `brake.timeout` without a command the brakes engage. A command with
+    /// `brake: false` releases them. Allocates nothing.
+    pub fn step(&mut self, command: Option<&Command>) -> Result<&Readings, StepError> {
+        let n = self.nq();
+        if let Some(c) = command {
+            if c.current.len() != n {
+                return Err(StepError::WrongLength {
+                    given: c.current.len(),
+                    expected: n,
+                });
+            }
+            if let Some((joint, value)) = c.current.iter().enumerate().find(|(_, v)| !v.is_finite())
+            {
+                return Err(StepError::NonFiniteCurrent {
+                    joint,
+                    value: *value,
+                });
+            }
+            self.current_cmd.copy_from_slice(c.current);
+            self.brake_request = c.brake;
+            self.missed_periods = 0;
+        } else {
+            self.missed_periods = self.missed_periods.saturating_add(1);
+        }
+        let braked = self.brake_request || self.missed_periods >= self.timeout_periods;
+        self.readings.brake_engaged = braked;
+        for i in 0..n {
+            let j = &self.params.joint[i];
+            let c = self.current_cmd[i];
+            let sat = c.abs() > j.current_limit;
+            let flowing = if braked {
+                0.0
+            } else {
+                c.clamp(-j.current_limit, j.current_limit)
+            };
+            self.readings.saturated[i] = sat;
+            self.readings.current[i] = flowing;
+            self.ws.tau_m[i] = j.torque_constant * flowing;
+        }
+        for _ in 0..self.params.substeps {
+            self.substep(braked);
+        }
+        self.periods += 1;
+        self.state.t = self.periods as f64 * self.params.control_period;
+        self.update_tau_j();
+        self.update_readings();
+        Ok(&self.readings)
+    }
+
+    /// τ_J of the current state into `state.tau_j`.
+    pub(crate) fn update_tau_j(&mut self) {
+        let s = &mut self.state;
+        if self.params.switches.rigid {
+            // The torque the joint transmits: what the motor side gives the
+            // link, τ_m − τ_f − B q̈ (θ = q).
+            for i in 0..s.q.len() {
+                s.tau_j[i] = self.ws.tau_m[i] - self.ws.tau_f[i] - self.b[i] * self.ws.qdd[i];
+            }
+        } else {
+            for (i, j) in self.params.joint.iter().enumerate() {
+                s.tau_j[i] =
+                    j.stiffness * (s.theta[i] - s.q[i]) + j.damping * (s.theta_dot[i] - s.qd[i]);
+            }
+        }
+    }
+
+    fn update_readings(&mut self) {
+        let s = &self.state;
+        let r = &mut self.readings;
+        r.t = s.t;
+        let sign = self.params.sensor.torque_sign;
+        for (i, j) in self.params.joint.iter().enumerate() {
+            r.theta[i] = quantise(s.theta[i], j.position_resolution);
+            r.theta_dot[i] = quantise(s.theta_dot[i], j.velocity_resolution);
+            // Always draw, so the noise sequence does not depend on which
+            // joints have noise.
+            let z: f64 = rand::RngExt::sample(&mut self.rng, rand_distr::StandardNormal);
+            r.tau_s[i] = sign * (s.tau_j[i] + j.torque_bias) + j.torque_noise * z;
+        }
+    }
+}
+
+/// `x` rounded to the nearest multiple of `quantum` (`quantum` 0: unchanged).
+#[inline]
+pub fn quantise(x: f64, quantum: f64) -> f64 {
+    if quantum > 0.0 {
+        (x / quantum).round() * quantum
+    } else {
+        x
+    }
+}

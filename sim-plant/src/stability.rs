@@ -1,0 +1,64 @@
+//! The fastest natural frequency of the linearised plant, for the substep
+//! check: ω_max² is the largest eigenvalue of M_full⁻¹ K_full.
+//!
+//! Elastic: coordinates (q, θ), M_full = diag(M(q), B),
+//! K_full = [[Ks + K_stop, −Ks], [−Ks, Ks]] (K_stop on joints with end stops,
+//! since the link may sit in one). Rigid: M(q) + B against K_stop alone.
+//! Gravity and velocity terms are slow beside the springs and are left out.
+
+use crate::params::PlantParams;
+use model::math::{JointMatrix, JointVector};
+use model::{Data, Model, crba};
+
+/// ω_max (rad/s) at link position `q`, with stops `(lower, upper)` and rotor
+/// inertia `b` in use. Allocates (construction only).
+pub fn max_natural_frequency(
+    model: &Model,
+    params: &PlantParams,
+    stops: &[(f64, f64)],
+    b: &JointVector,
+    q: &JointVector,
+) -> f64 {
+    let n = model.nq();
+    let mut data = Data::new(model);
+    let m = crba(model, &mut data, q).clone();
+    let k_stop = |i: usize| {
+        if stops[i].0.is_finite() || stops[i].1.is_finite() {
+            params.limits.stiffness
+        } else {
+            0.0
+        }
+    };
+    let (mass, stiff) = if params.switches.rigid {
+        let mut mass = m;
+        let mut stiff = JointMatrix::zeros(n, n);
+        for i in 0..n {
+            mass[(i, i)] += b[i];
+            stiff[(i, i)] = k_stop(i);
+        }
+        (mass, stiff)
+    } else {
+        let mut mass = JointMatrix::zeros(2 * n, 2 * n);
+        let mut stiff = JointMatrix::zeros(2 * n, 2 * n);
+        mass.view_mut((0, 0), (n, n)).copy_from(&m);
+        for (i, j) in params.joint.iter().enumerate() {
+            mass[(n + i, n + i)] = b[i];
+            stiff[(i, i)] = j.stiffness + k_stop(i);
+            stiff[(i, n + i)] = -j.stiffness;
+            stiff[(n + i, i)] = -j.stiffness;
+            stiff[(n + i, n + i)] = j.stiffness;
+        }
+        (mass, stiff)
+    };
+    let Some(chol) = mass.cholesky() else {
+        return f64::INFINITY;
+    };
+    let l_inv = chol
+        .l()
+        .try_inverse()
+        .expect("a Cholesky factor is invertible");
+    let a = &l_inv * stiff * l_inv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let lambda = a.symmetric_eigenvalues().max();
+    lambda.max(0.0).sqrt()
+}

@@ -1,0 +1,248 @@
+//! `pliant sim`: the simulated plant without IPC.
+//!
+//! `pliant sim run --duration S` runs the Gen3 plant alone (lockstep, no HAL)
+//! and writes a CSV with one row per control period (1 ms), taken after each
+//! step, from the plant's true state: `t` (s), `q_i` (rad), `qd_i` (rad/s),
+//! `theta_i` (rad), `thetad_i` (rad/s), `tau_j_i` (Nm), i = 1..n.
+//!
+//! - Start: at rest at `--q0` (default all zeros) with the springs deflected
+//!   to carry gravity (θ = q0 + Ks⁻¹ g(q0)).
+//! - Current: `--current C` (A, one per joint, comma-separated) held for the
+//!   whole run, or `--zero-current`; with neither the default is zero current
+//!   (the arm falls under gravity against its friction).
+//! - Brakes: the runner feeds the current command every period, so the
+//!   plant's no-command timeout (10 ms) never engages the brakes, even with
+//!   zero current.
+
+use super::parse_vector;
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use model::Model;
+use sim_plant::{Command, Plant, PlantParams};
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Simulation subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Run the plant alone and write its true state as CSV, one row per period.
+    Run(RunArgs),
+}
+
+/// `pliant sim run` arguments.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Simulated time to run, s.
+    #[arg(long)]
+    pub duration: f64,
+    /// Initial link position per joint, rad, comma-separated (default: zeros).
+    #[arg(long, allow_hyphen_values = true)]
+    pub q0: Option<String>,
+    /// Motor current per joint, A, comma-separated, held for the whole run.
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "zero_current")]
+    pub current: Option<String>,
+    /// Zero motor current (the default when --current is not given).
+    #[arg(long)]
+    pub zero_current: bool,
+    /// Motor and link as one body (rotor inertia added to the joint).
+    #[arg(long)]
+    pub rigid: bool,
+    /// No motor friction.
+    #[arg(long)]
+    pub frictionless: bool,
+    /// No rotor inertia (requires --rigid).
+    #[arg(long)]
+    pub no_rotor_inertia: bool,
+    /// No end stops.
+    #[arg(long)]
+    pub no_limits: bool,
+    /// Sensor-noise seed (default: the parameter file's, 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// CSV file to write (default: standard output).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Run a sim subcommand.
+pub fn run(c: SimCommand) -> ExitCode {
+    let SimCommand::Run(args) = c;
+    let result = match &args.out {
+        Some(path) => std::fs::File::create(path)
+            .with_context(|| format!("cannot create --out {}", path.display()))
+            .and_then(|f| run_to(&args, BufWriter::new(f))),
+        None => run_to(&args, BufWriter::new(std::io::stdout().lock())),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pliant sim run: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Build the plant `args` describe and write the CSV to `out`.
+pub fn run_to(args: &RunArgs, mut out: impl Write) -> Result<()> {
+    let model = Model::gen3();
+    let n = model.nq();
+    let mut params = PlantParams::gen3();
+    params.switches.rigid = args.rigid;
+    params.switches.frictionless = args.frictionless;
+    params.switches.no_rotor_inertia = args.no_rotor_inertia;
+    params.switches.no_limits = args.no_limits;
+    if let Some(seed) = args.seed {
+        params.seed = seed;
+    }
+    let dt = params.control_period;
+    if !(args.duration.is_finite() && args.duration > 0.0) {
+        bail!("--duration {} s: accepted finite and > 0", args.duration);
+    }
+    let periods = (args.duration / dt).round() as u64;
+    if periods == 0 {
+        bail!(
+            "--duration {} s is shorter than one control period ({dt} s)",
+            args.duration
+        );
+    }
+    let vector = |name: &str, s: &Option<String>| -> Result<Vec<f64>> {
+        match s {
+            None => Ok(vec![0.0; n]),
+            Some(s) => {
+                let v = parse_vector(name, s)?;
+                if v.len() != n {
+                    bail!("--{name} has {} values, the robot has {n} joints", v.len());
+                }
+                Ok(v)
+            }
+        }
+    };
+    let q0 = vector("q0", &args.q0)?;
+    let current = if args.zero_current {
+        vec![0.0; n]
+    } else {
+        vector("current", &args.current)?
+    };
+    let mut plant = Plant::new(model, params)?;
+    plant.reset_at_rest(&q0)?;
+
+    let mut header = String::from("t");
+    for name in ["q", "qd", "theta", "thetad", "tau_j"] {
+        for i in 1..=n {
+            header.push_str(&format!(",{name}_{i}"));
+        }
+    }
+    writeln!(out, "{header}")?;
+    let cmd = Command {
+        current: &current,
+        brake: false,
+    };
+    for _ in 0..periods {
+        plant.step(Some(&cmd))?;
+        let s = plant.true_state();
+        write!(out, "{}", s.t)?;
+        for v in [&s.q, &s.qd, &s.theta, &s.theta_dot, &s.tau_j] {
+            for x in v.iter() {
+                write!(out, ",{x}")?;
+            }
+        }
+        writeln!(out)?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(duration: f64) -> RunArgs {
+        RunArgs {
+            duration,
+            q0: None,
+            current: None,
+            zero_current: false,
+            rigid: false,
+            frictionless: false,
+            no_rotor_inertia: false,
+            no_limits: false,
+            seed: None,
+            out: None,
+        }
+    }
+
+    fn csv(a: &RunArgs) -> String {
+        let mut buf = Vec::new();
+        run_to(a, &mut buf).unwrap();
+        String::from_utf8(buf).unwrap()
+    }
+
+    #[test]
+    fn writes_a_header_and_one_row_per_period() {
+        let mut a = args(0.05);
+        a.q0 = Some("0,0.5,0,-1,0,0.5,0".into());
+        let text = csv(&a);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 51);
+        let header: Vec<&str> = lines[0].split(',').collect();
+        assert_eq!(header.len(), 1 + 5 * 7);
+        assert_eq!(header[0], "t");
+        assert_eq!(header[1], "q_1");
+        assert_eq!(header[8], "qd_1");
+        assert_eq!(header[15], "theta_1");
+        assert_eq!(header[22], "thetad_1");
+        assert_eq!(header[35], "tau_j_7");
+        let last: Vec<f64> = lines[50].split(',').map(|x| x.parse().unwrap()).collect();
+        assert!((last[0] - 0.05).abs() < 1e-9);
+        assert_eq!(last.len(), 36);
+        // The arm moved under gravity from the given start.
+        assert!((last[2] - 0.5).abs() > 1e-5, "q_2 = {}", last[2]);
+    }
+
+    #[test]
+    fn current_and_switches_reach_the_plant() {
+        let mut a = args(0.02);
+        a.current = Some("0.5,0,0,0,0,0,0".into());
+        a.rigid = true;
+        a.frictionless = true;
+        let text = csv(&a);
+        let last: Vec<f64> = text
+            .lines()
+            .last()
+            .unwrap()
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
+        // Rigid: theta = q.
+        assert_eq!(last[1], last[15]);
+        // 5.5 Nm on joint 1 turns it.
+        assert!(last[8] > 0.0, "qd_1 = {}", last[8]);
+    }
+
+    #[test]
+    fn bad_arguments_are_refused_with_their_names() {
+        let mut a = args(0.01);
+        a.current = Some("1,2".into());
+        assert!(
+            run_to(&a, Vec::new())
+                .unwrap_err()
+                .to_string()
+                .contains("--current has 2 values")
+        );
+        let mut a = args(0.01);
+        a.no_rotor_inertia = true;
+        assert!(
+            run_to(&a, Vec::new())
+                .unwrap_err()
+                .to_string()
+                .contains("requires switches.rigid")
+        );
+        assert!(
+            run_to(&args(-1.0), Vec::new())
+                .unwrap_err()
+                .to_string()
+                .contains("--duration -1")
+        );
+    }
+}

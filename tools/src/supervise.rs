@@ -1,0 +1,153 @@
+//! Start Pliant's processes as separate OS processes, watch them, and stop
+//! them all: on request (Ctrl-C) or as soon as one of them dies.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// One process of the plan: a name for messages, a program and its arguments.
+#[derive(Debug, Clone)]
+pub struct ProcessSpec {
+    /// Short name used in messages (`sim-plant`, `hal`, `controller`).
+    pub name: String,
+    /// The program to run.
+    pub program: PathBuf,
+    /// Its arguments.
+    pub args: Vec<String>,
+}
+
+/// How a supervised run ended.
+#[derive(Debug)]
+pub enum Outcome {
+    /// Stopped on request (Ctrl-C / SIGTERM to `pliant`); all children stopped.
+    Requested,
+    /// A child exited on its own; the others were stopped.
+    Died {
+        /// Which process.
+        name: String,
+        /// Its exit status.
+        status: ExitStatus,
+    },
+}
+
+/// Running children, stopped (SIGTERM, then SIGKILL after a grace period) when
+/// dropped, so that a failing caller never leaves processes behind.
+pub struct Supervisor {
+    children: Vec<(String, Child)>,
+    grace: Duration,
+}
+
+/// The directory holding the `pliant` executable, where the sibling binaries
+/// (`sim-plant`, `hal`, `controller`) of the same build live.
+pub fn bin_dir() -> std::io::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+/// Path of a sibling binary, with a clear error when it was not built.
+pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
+    let p = bin_dir()?.join(name);
+    if !p.exists() {
+        anyhow::bail!(
+            "binary '{}' not found next to pliant ({}); build the workspace: cargo build --release --workspace",
+            name,
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
+/// Install handlers so that SIGINT and SIGTERM set the returned flag instead
+/// of killing `pliant` before it has stopped its children.
+pub fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))?;
+    }
+    Ok(flag)
+}
+
+impl Supervisor {
+    /// Start every process of `plan` in order, `settle` apart (so each can
+    /// create its services before the next opens them).
+    pub fn start(plan: &[ProcessSpec], settle: Duration, quiet: bool) -> anyhow::Result<Supervisor> {
+        let mut s = Supervisor { children: Vec::new(), grace: Duration::from_secs(3) };
+        for p in plan {
+            let mut cmd = Command::new(&p.program);
+            cmd.args(&p.args).stdin(Stdio::null());
+            if quiet {
+                cmd.stdout(Stdio::null());
+            }
+            let child = cmd.spawn().map_err(|e| anyhow::anyhow!("cannot start {} ({}): {e}", p.name, p.program.display()))?;
+            s.children.push((p.name.clone(), child));
+            std::thread::sleep(settle);
+            if let Some(Outcome::Died { name, status }) = s.poll()? {
+                anyhow::bail!("{name} exited right after start ({status})");
+            }
+        }
+        Ok(s)
+    }
+
+    /// PIDs of the children, by name.
+    pub fn pids(&self) -> Vec<(String, u32)> {
+        self.children.iter().map(|(n, c)| (n.clone(), c.id())).collect()
+    }
+
+    /// Whether a child has exited; `Some(Died)` for the first that has.
+    pub fn poll(&mut self) -> anyhow::Result<Option<Outcome>> {
+        for (name, child) in &mut self.children {
+            if let Some(status) = child.try_wait()? {
+                return Ok(Some(Outcome::Died { name: name.clone(), status }));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Wait until `stop` is set or a child dies, then stop all children.
+    pub fn run_until(&mut self, stop: &AtomicBool, mut tick: impl FnMut(&Supervisor)) -> anyhow::Result<Outcome> {
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                self.stop_all();
+                return Ok(Outcome::Requested);
+            }
+            if let Some(o) = self.poll()? {
+                self.stop_all();
+                return Ok(o);
+            }
+            tick(self);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGTERM every child, wait up to the grace period, then SIGKILL.
+    /// Children are always reaped, so iceoryx2 sees them as gone.
+    pub fn stop_all(&mut self) {
+        // Reverse start order: the controller first, so that it stops
+        // commanding before the HAL and the plant go away.
+        for (_, child) in self.children.iter_mut().rev() {
+            if child.try_wait().ok().flatten().is_none() {
+                // SAFETY: kill(2) with a PID we own and a valid signal number.
+                unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+            }
+        }
+        let deadline = Instant::now() + self.grace;
+        for (_, child) in self.children.iter_mut() {
+            while child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if child.try_wait().ok().flatten().is_none() {
+                let _ = child.kill();
+            }
+            let _ = child.wait();
+        }
+        self.children.clear();
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        self.stop_all();
+    }
+}
