@@ -144,7 +144,7 @@ pub fn run_to(args: &RunArgs, mut out: impl Write) -> Result<()> {
         write!(out, "{}", s.t)?;
         for v in [&s.q, &s.qd, &s.theta, &s.theta_dot, &s.tau_j] {
             for x in v.iter() {
-                write!(out, ",{x}")?;
+                write!(out, ",{x:e}")?;
             }
         }
         writeln!(out)?;

@@ -1,0 +1,153 @@
+//! The `Hal` trait: the two jobs the formulation gives the hardware (read
+//! the sensors; write the joint command through the current loop), plus the
+//! safe state. Backends: [`crate::sim::SimHal`] (the simulated plant); a real
+//! robot's protocol implements the same trait.
+
+use core::time::Duration;
+
+use crate::actuator::{Actuators, CommandRejected};
+use crate::wire::{BackendKind, Sensors, Torques};
+
+/// Who a HAL instance is: stamped on every sensor sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HalIdentity {
+    /// Unique per HAL process start ([`new_instance_id`]); never 0.
+    pub instance_id: u64,
+    /// The backend behind it.
+    pub backend: BackendKind,
+}
+
+/// Counters of one HAL instance since it started. Copied into each sensor
+/// sample (`commands_rejected`, `deadline_misses`) so the controller and the
+/// tools see them without another service.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HalStats {
+    /// Device measurements read.
+    pub readings: u64,
+    /// Valid commands turned into currents and sent.
+    pub commands: u64,
+    /// Commands rejected, all causes.
+    pub commands_rejected: u64,
+    /// … of which a non-finite torque.
+    pub rejected_non_finite: u64,
+    /// … of which a torque beyond the joint's limit.
+    pub rejected_out_of_limit: u64,
+    /// … of which a wrong joint count.
+    pub rejected_wrong_length: u64,
+    /// … of which an answer to another HAL instance's sample, or malformed.
+    pub rejected_other: u64,
+    /// Periods ended by re-sending the previous current ([`Hal::hold`]).
+    pub deadline_misses: u64,
+    /// Times the safe state was commanded ([`Hal::safe_state`]).
+    pub safe_states: u64,
+    /// [`Torques::sensor_seq`] of the last applied command (0 = none).
+    pub last_command_sensor_seq: u64,
+    /// CLOCK_MONOTONIC arrival time of that command, ns (0 = none).
+    pub last_command_arrival_ns: u64,
+}
+
+impl HalStats {
+    /// Counts a rejection by cause.
+    pub fn count_rejection(&mut self, why: &CommandRejected) {
+        self.commands_rejected += 1;
+        match why {
+            CommandRejected::NonFinite { .. } => self.rejected_non_finite += 1,
+            CommandRejected::OutOfLimit { .. } => self.rejected_out_of_limit += 1,
+            CommandRejected::WrongLength { .. } => self.rejected_wrong_length += 1,
+            CommandRejected::OtherInstance { .. } | CommandRejected::Malformed(_) => {
+                self.rejected_other += 1
+            }
+        }
+    }
+}
+
+/// The device (plant or robot) could not be reached.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    /// Receiving from the device failed.
+    #[error("device read failed: {0}")]
+    Receive(#[from] crate::ipc::RecvError),
+    /// Sending to the device failed.
+    #[error("device write failed: {0}")]
+    Send(#[from] crate::ipc::SendError),
+    /// The device sent a sample of another joint count.
+    #[error("device reports {got} joints, this HAL is configured for {expected}")]
+    JointCount {
+        /// Configured joints.
+        expected: usize,
+        /// Joints reported.
+        got: usize,
+    },
+}
+
+/// Why [`Hal::write_command`] did not drive the command.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    /// The command was invalid and was counted; the previous current stays.
+    #[error(transparent)]
+    Rejected(#[from] CommandRejected),
+    /// The command was valid but the device could not be reached.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+}
+
+/// A hardware abstraction: one arm, one current loop.
+///
+/// Lifecycle: a backend's constructor validates its configuration and
+/// allocates; after that no method allocates. The binary around it owns the
+/// clock (lockstep or real-time ticks), publishes the sensor samples (it
+/// sets `seq`, `stamp_ns` and `period_ns`) and receives the commands.
+pub trait Hal {
+    /// Id and backend kind stamped on every sensor sample.
+    fn identity(&self) -> HalIdentity;
+
+    /// The arm's actuator constants (its joint count is `n_joints()`).
+    fn actuators(&self) -> &Actuators;
+
+    /// Joint count of the arm.
+    fn n_joints(&self) -> usize {
+        self.actuators().n_joints()
+    }
+
+    /// Waits up to `timeout` for a new device measurement. On `Ok(true)`
+    /// `out` holds it: `n_joints`, `hal_instance_id`, `backend_kind`,
+    /// `device_time_ns`, `source_stamp_ns`, `flags`, `q_s`, `qd_s`, `tau_s`
+    /// and this HAL's counters. `Ok(false)`: nothing new in time (`out`
+    /// untouched).
+    fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError>;
+
+    /// Validates the command (joint count, finite, within the current
+    /// limits, answering this instance), converts tau_c to motor currents and
+    /// sends them. `arrival_ns` is when the command reached the HAL
+    /// (CLOCK_MONOTONIC). A rejected command is counted and changes nothing.
+    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError>;
+
+    /// Re-sends the previous current (zero before the first command) because
+    /// no valid command came this period; counted as a deadline miss.
+    fn hold(&mut self) -> Result<(), DeviceError>;
+
+    /// The safe state: brakes engaged, zero current.
+    fn safe_state(&mut self) -> Result<(), DeviceError>;
+
+    /// Counters since start.
+    fn stats(&self) -> HalStats;
+}
+
+/// A fresh HAL instance id: a hash of the process id and both clocks, so two
+/// starts (even of the same pid after a reboot) differ. Never 0.
+pub fn new_instance_id() -> u64 {
+    let mut rt = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid out-pointer; CLOCK_REALTIME always exists.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut rt) };
+    let realtime = (rt.tv_sec as u64).wrapping_mul(1_000_000_000) ^ rt.tv_nsec as u64;
+    let seed =
+        realtime ^ crate::wire::monotonic_ns().rotate_left(17) ^ (std::process::id() as u64) << 40;
+    // splitmix64 finaliser: spreads the bits so ids look unrelated.
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)).max(1)
+}

@@ -1,0 +1,392 @@
+//! Typed publisher/subscriber pairs, each with the event port that wakes
+//! the reader.
+
+use core::cell::Cell;
+use core::time::Duration;
+use std::time::Instant;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{EventId, ServiceName};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use super::{IpcNode, PortError, RecvError, SendError, Service};
+use crate::service::{Buffer, ServiceSpec, event_id};
+use crate::wire::WireSample;
+
+/// A pub/sub service factory and its paired event service factory.
+type Factories<T> = (
+    publish_subscribe::PortFactory<Service, T, ()>,
+    event::PortFactory<Service>,
+);
+
+/// The pub/sub service and its event service, both opened with the spec's
+/// settings. Retries briefly while another process is creating or removing
+/// the same service (`SystemInFlux`, `IsMarkedForDestruction`).
+fn open_services<T: WireSample>(
+    node: &IpcNode,
+    spec: &ServiceSpec<T>,
+) -> Result<Factories<T>, PortError> {
+    use iceoryx2::service::builder::publish_subscribe::{
+        PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError as E,
+    };
+    let name = ServiceName::new(&spec.name).map_err(|_| PortError::Name {
+        service: spec.name.clone(),
+    })?;
+    // Bounded: a service being removed is gone within a few ms; a longer wait
+    // means something is wrong and the caller should hear about it.
+    let mut attempts = 0;
+    let pubsub = loop {
+        let r = node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .history_size(spec.history)
+            .subscriber_max_buffer_size(spec.max_buffer)
+            .max_publishers(spec.max_publishers)
+            .max_subscribers(spec.max_subscribers)
+            .max_nodes(spec.max_nodes)
+            .enable_safe_overflow(true)
+            .open_or_create();
+        match r {
+            Ok(f) => break f,
+            Err(E::PublishSubscribeOpenError(PublishSubscribeOpenError::IncompatibleTypes)) => {
+                return Err(PortError::IncompatibleType {
+                    service: spec.name.clone(),
+                    type_name: T::TYPE_NAME,
+                    size: core::mem::size_of::<T>(),
+                });
+            }
+            Err(
+                E::SystemInFlux
+                | E::PublishSubscribeOpenError(PublishSubscribeOpenError::IsMarkedForDestruction),
+            ) if attempts < 50 => {
+                attempts += 1;
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Err(source) => {
+                return Err(PortError::PubSub {
+                    service: spec.name.clone(),
+                    source,
+                });
+            }
+        }
+    };
+    let mut attempts = 0;
+    let ev = loop {
+        let r = node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(spec.max_publishers)
+            .max_listeners(spec.max_subscribers)
+            .max_nodes(spec.max_nodes)
+            .notifier_created_event(EventId::new(event_id::PUBLISHER_JOINED))
+            .notifier_dropped_event(EventId::new(event_id::PUBLISHER_LEFT))
+            .notifier_dead_event(EventId::new(event_id::PUBLISHER_DEAD))
+            .open_or_create();
+        use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError as V};
+        match r {
+            Ok(f) => break f,
+            Err(V::SystemInFlux | V::EventOpenError(EventOpenError::IsMarkedForDestruction))
+                if attempts < 50 =>
+            {
+                attempts += 1;
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Err(source) => {
+                return Err(PortError::Event {
+                    service: spec.name.clone(),
+                    source,
+                });
+            }
+        }
+    };
+    Ok((pubsub, ev))
+}
+
+/// The writing side of one service: a publisher plus the notifier that wakes
+/// the readers.
+pub struct Sender<T: WireSample> {
+    name: String,
+    // Field order = drop order: ports before their service factories.
+    publisher: Publisher<Service, T, ()>,
+    notifier: Notifier<Service>,
+    _pubsub: publish_subscribe::PortFactory<Service, T, ()>,
+    _event: event::PortFactory<Service>,
+}
+
+impl<T: WireSample> core::fmt::Debug for Sender<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Sender")
+            .field("service", &self.name)
+            .finish()
+    }
+}
+
+impl<T: WireSample> Sender<T> {
+    /// Opens (or creates) the service of `spec` and its event service and
+    /// makes a publisher and a notifier on them. Fails with
+    /// [`PortError::PublisherTaken`] when all publisher slots are in use.
+    pub fn create(node: &IpcNode, spec: &ServiceSpec<T>) -> Result<Self, PortError> {
+        let (pubsub, ev) = open_services(node, spec)?;
+        let publisher = pubsub.publisher_builder().create().map_err(|source| {
+            use iceoryx2::port::publisher::PublisherCreateError as P;
+            match source {
+                P::ExceedsMaxSupportedPublishers => PortError::PublisherTaken {
+                    service: spec.name.clone(),
+                    max: spec.max_publishers,
+                    role: spec.publisher_role,
+                },
+                source => PortError::Publisher {
+                    service: spec.name.clone(),
+                    source,
+                },
+            }
+        })?;
+        let notifier = ev
+            .notifier_builder()
+            .default_event_id(EventId::new(event_id::DATA))
+            .create()
+            .map_err(|source| PortError::Notifier {
+                service: spec.name.clone(),
+                source,
+            })?;
+        Ok(Self {
+            name: spec.name.clone(),
+            publisher,
+            notifier,
+            _pubsub: pubsub,
+            _event: ev,
+        })
+    }
+
+    /// Publishes a copy of `sample` and wakes the readers. Returns how many
+    /// subscribers received it. No allocation: the sample is written into a
+    /// preallocated shared-memory slot.
+    pub fn send(&self, sample: &T) -> Result<usize, SendError> {
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| SendError::Loan {
+                service: self.name.clone(),
+                source,
+            })?;
+        let delivered = slot
+            .write_payload(*sample)
+            .send()
+            .map_err(|source| SendError::Send {
+                service: self.name.clone(),
+                source,
+            })?;
+        self.notifier.notify().map_err(|source| SendError::Notify {
+            service: self.name.clone(),
+            source,
+        })?;
+        Ok(delivered)
+    }
+
+    /// Connects subscribers that joined since the last send and delivers the
+    /// service history to them. iceoryx2 pushes history from the publisher
+    /// side, on a send or on this call: a subscriber that joins after the
+    /// last send gets nothing until the publisher calls one of them, and
+    /// nothing at all once the publisher is gone.
+    pub fn update_connections(&self) -> Result<(), SendError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|source| SendError::Connections {
+                service: self.name.clone(),
+                source,
+            })
+    }
+
+    /// The service name.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// What the event notifications drained by one wait said.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Wake {
+    /// Samples announced.
+    pub data: u64,
+    /// Publishers that joined.
+    pub joined: u64,
+    /// Publishers that left cleanly.
+    pub left: u64,
+    /// Publishers whose process died.
+    pub dead: u64,
+}
+
+impl Wake {
+    /// True when nothing was drained (the wait timed out).
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// The reading side of one service: a subscriber plus the listener that
+/// blocks until a writer signals.
+pub struct Receiver<T: WireSample> {
+    name: String,
+    subscriber: Subscriber<Service, T, ()>,
+    listener: Listener<Service>,
+    skipped: Cell<u64>,
+    _pubsub: publish_subscribe::PortFactory<Service, T, ()>,
+    _event: event::PortFactory<Service>,
+}
+
+impl<T: WireSample> core::fmt::Debug for Receiver<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Receiver")
+            .field("service", &self.name)
+            .finish()
+    }
+}
+
+impl<T: WireSample> Receiver<T> {
+    /// Opens (or creates) the service of `spec` and its event service and
+    /// makes a subscriber with the queue `buffer` and a listener. A
+    /// subscriber receives the service's history (setpoints) on connecting.
+    pub fn create(
+        node: &IpcNode,
+        spec: &ServiceSpec<T>,
+        buffer: Buffer,
+    ) -> Result<Self, PortError> {
+        let size = spec.buffer_size(buffer);
+        if size == 0 || size > spec.max_buffer {
+            return Err(PortError::BufferSize {
+                service: spec.name.clone(),
+                value: size,
+                max: spec.max_buffer,
+            });
+        }
+        let (pubsub, ev) = open_services(node, spec)?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(size)
+            .history_request(spec.history.min(size))
+            .create()
+            .map_err(|source| PortError::Subscriber {
+                service: spec.name.clone(),
+                source,
+            })?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|source| PortError::Listener {
+                service: spec.name.clone(),
+                source,
+            })?;
+        Ok(Self {
+            name: spec.name.clone(),
+            subscriber,
+            listener,
+            skipped: Cell::new(0),
+            _pubsub: pubsub,
+            _event: ev,
+        })
+    }
+
+    /// The oldest queued sample, if any (for readers that want every sample).
+    pub fn take_next(&self) -> Result<Option<T>, RecvError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => {
+                let value = *sample.payload();
+                value.check().map_err(|source| RecvError::Malformed {
+                    service: self.name.clone(),
+                    source,
+                })?;
+                Ok(Some(value))
+            }
+            Ok(None) => Ok(None),
+            Err(source) => Err(RecvError::Receive {
+                service: self.name.clone(),
+                source,
+            }),
+        }
+    }
+
+    /// The newest queued sample, if any; older queued samples are dropped and
+    /// counted in [`Receiver::skipped`] (for loop readers that act on the
+    /// latest measurement or command only).
+    pub fn take_latest(&self) -> Result<Option<T>, RecvError> {
+        let mut latest = None;
+        while let Some(s) = self.take_next()? {
+            if latest.is_some() {
+                self.skipped.set(self.skipped.get() + 1);
+            }
+            latest = Some(s);
+        }
+        Ok(latest)
+    }
+
+    /// Samples dropped by [`Receiver::take_latest`] because a newer one was queued.
+    pub fn skipped(&self) -> u64 {
+        self.skipped.get()
+    }
+
+    fn collect(&self, wait: Option<Duration>) -> Result<Wake, RecvError> {
+        let mut wake = Wake::default();
+        let on_event = |e: iceoryx2::prelude::EventActivation| match e.id.as_value() {
+            event_id::DATA => wake.data += e.count,
+            event_id::PUBLISHER_JOINED => wake.joined += e.count,
+            event_id::PUBLISHER_LEFT => wake.left += e.count,
+            event_id::PUBLISHER_DEAD => wake.dead += e.count,
+            _ => {}
+        };
+        let r = match wait {
+            None => self.listener.try_wait(on_event),
+            Some(t) => self.listener.timed_wait(on_event, t),
+        };
+        r.map_err(|source| RecvError::Wait {
+            service: self.name.clone(),
+            source,
+        })?;
+        Ok(wake)
+    }
+
+    /// Drains pending event notifications without blocking. Call it after a
+    /// WaitSet woke on [`Receiver::listener`]: the WaitSet does not consume
+    /// the notification, and a listener left undrained wakes it forever.
+    pub fn drain_events(&self) -> Result<Wake, RecvError> {
+        self.collect(None)
+    }
+
+    /// Blocks until an event arrives or `timeout` passes, draining what
+    /// arrived. Returns an empty [`Wake`] on timeout. Returns
+    /// [`RecvError::Wait`] with `InterruptSignal` on SIGINT/SIGTERM.
+    pub fn wait_event(&self, timeout: Duration) -> Result<Wake, RecvError> {
+        self.collect(Some(timeout))
+    }
+
+    /// The newest sample, waiting up to `timeout` for one to arrive. Drains
+    /// events first, then takes samples, so no wake-up is lost. Returns
+    /// `None` when the timeout passes without a sample.
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, RecvError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.drain_events()?;
+            if let Some(s) = self.take_latest()? {
+                return Ok(Some(s));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.wait_event(left)?;
+        }
+    }
+
+    /// The listener, to attach to a WaitSet (`waitset.attach_notification(rx.listener())`).
+    pub fn listener(&self) -> &Listener<Service> {
+        &self.listener
+    }
+
+    /// The service name.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+}

@@ -1,0 +1,203 @@
+//! The `sim` backend: a [`Hal`] whose device is `sim-plant`, reached over
+//! the readings and currents services. It needs only the wire types and the
+//! service specs, not the plant library.
+
+use core::time::Duration;
+
+use crate::actuator::{Actuators, CommandRejected, torque_to_current};
+use crate::backend::{CommandError, DeviceError, Hal, HalIdentity, HalStats, new_instance_id};
+use crate::ipc::{IpcNode, PortError, Receiver, Sender};
+use crate::service::{self, Buffer, RobotName};
+use crate::wire::{BackendKind, Currents, Readings, Sensors, Torques, monotonic_ns};
+
+/// The HAL backend that drives the simulated plant.
+///
+/// Each [`Hal::write_command`], [`Hal::hold`] or [`Hal::safe_state`] sends
+/// one [`Currents`] sample; in lockstep the plant advances one period per
+/// sample, so the binary must send exactly one of them per period (a
+/// rejected command is answered with `hold`).
+#[derive(Debug)]
+pub struct SimHal {
+    identity: HalIdentity,
+    actuators: Actuators,
+    readings: Receiver<Readings>,
+    currents_tx: Sender<Currents>,
+    /// Last currents sent (preallocated; `hold` re-sends its current).
+    currents: Currents,
+    last_readings: Readings,
+    have_readings: bool,
+    in_safe_state: bool,
+    stats: HalStats,
+}
+
+/// Why the sim backend could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimHalError {
+    /// A service could not be opened (e.g. another HAL holds the currents
+    /// service: [`PortError::PublisherTaken`]).
+    #[error(transparent)]
+    Port(#[from] PortError),
+}
+
+impl SimHal {
+    /// Opens the readings subscriber and the currents publisher of `robot`
+    /// on `node`, with a fresh instance id. Call on the loop's thread.
+    pub fn new(
+        node: &IpcNode,
+        robot: &RobotName,
+        actuators: Actuators,
+    ) -> Result<Self, SimHalError> {
+        Self::with_instance_id(node, robot, actuators, new_instance_id())
+    }
+
+    /// [`SimHal::new`] with a given instance id (tests, reproducible runs).
+    pub fn with_instance_id(
+        node: &IpcNode,
+        robot: &RobotName,
+        actuators: Actuators,
+        instance_id: u64,
+    ) -> Result<Self, SimHalError> {
+        let readings = Receiver::create(node, &service::readings(robot), Buffer::Latest)?;
+        let currents_tx = Sender::create(node, &service::currents(robot))?;
+        let n = actuators.n_joints();
+        let mut currents = Currents::new(n).expect("Actuators holds 1..=MAX_JOINTS joints");
+        currents.hal_instance_id = instance_id;
+        Ok(Self {
+            identity: HalIdentity {
+                instance_id,
+                backend: BackendKind::Sim,
+            },
+            actuators,
+            readings,
+            currents_tx,
+            currents,
+            last_readings: Readings::default(),
+            have_readings: false,
+            in_safe_state: false,
+            stats: HalStats::default(),
+        })
+    }
+
+    fn send_currents(&mut self, flags: u32, source_stamp_ns: u64) -> Result<(), DeviceError> {
+        self.currents.seq += 1;
+        self.currents.flags = flags;
+        self.currents.source_stamp_ns = source_stamp_ns;
+        self.currents.readings_seq = if self.have_readings {
+            self.last_readings.seq
+        } else {
+            0
+        };
+        self.currents.stamp_ns = monotonic_ns();
+        self.currents_tx.send(&self.currents)?;
+        Ok(())
+    }
+
+    /// The last currents sample sent (its `current` is what `hold` repeats).
+    pub fn last_currents(&self) -> &Currents {
+        &self.currents
+    }
+}
+
+impl Hal for SimHal {
+    fn identity(&self) -> HalIdentity {
+        self.identity
+    }
+
+    fn actuators(&self) -> &Actuators {
+        &self.actuators
+    }
+
+    fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError> {
+        let Some(r) = self.readings.recv_timeout(timeout)? else {
+            return Ok(false);
+        };
+        let n = self.actuators.n_joints();
+        if r.n_joints() != n {
+            return Err(DeviceError::JointCount {
+                expected: n,
+                got: r.n_joints(),
+            });
+        }
+        self.last_readings = r;
+        self.have_readings = true;
+        self.stats.readings += 1;
+
+        out.n_joints = n as u32;
+        out.hal_instance_id = self.identity.instance_id;
+        out.backend_kind = self.identity.backend.code();
+        out.device_time_ns = r.device_time_ns;
+        out.source_stamp_ns = r.stamp_ns;
+        let mut flags = 0;
+        if r.has(Readings::FAULT) {
+            flags |= Sensors::DEVICE_FAULT;
+        }
+        if r.has(Readings::BRAKES_ENGAGED) {
+            flags |= Sensors::BRAKES_ENGAGED;
+        }
+        if self.in_safe_state {
+            flags |= Sensors::SAFE_STATE;
+        }
+        out.flags = flags;
+        out.q_s_mut().copy_from_slice(r.position());
+        out.qd_s_mut().copy_from_slice(r.velocity());
+        out.tau_s_mut().copy_from_slice(r.torque());
+        out.commands_rejected = self.stats.commands_rejected;
+        out.deadline_misses = self.stats.deadline_misses;
+        out.last_command_sensor_seq = self.stats.last_command_sensor_seq;
+        out.last_command_arrival_ns = self.stats.last_command_arrival_ns;
+        Ok(true)
+    }
+
+    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
+        let checked = if command.hal_instance_id != self.identity.instance_id {
+            Err(CommandRejected::OtherInstance {
+                expected: self.identity.instance_id,
+                got: command.hal_instance_id,
+            })
+        } else {
+            command
+                .control_mode()
+                .map_err(CommandRejected::from)
+                // Converted into the preallocated sample; on error it is untouched.
+                .and_then(|_| {
+                    torque_to_current(
+                        &self.actuators,
+                        command.tau_c(),
+                        self.currents.current_mut(),
+                    )
+                })
+        };
+        if let Err(why) = checked {
+            self.stats.count_rejection(&why);
+            return Err(why.into());
+        }
+        self.in_safe_state = false;
+        self.stats.commands += 1;
+        self.stats.last_command_sensor_seq = command.sensor_seq;
+        self.stats.last_command_arrival_ns = arrival_ns;
+        self.send_currents(0, command.stamp_ns)?;
+        Ok(())
+    }
+
+    fn hold(&mut self) -> Result<(), DeviceError> {
+        self.stats.deadline_misses += 1;
+        // In the safe state "previous current" is zero with brakes on: keep it.
+        let flags = if self.in_safe_state {
+            Currents::BRAKE | Currents::HELD
+        } else {
+            Currents::HELD
+        };
+        self.send_currents(flags, 0)
+    }
+
+    fn safe_state(&mut self) -> Result<(), DeviceError> {
+        self.stats.safe_states += 1;
+        self.in_safe_state = true;
+        self.currents.current_mut().fill(0.0);
+        self.send_currents(Currents::BRAKE, 0)
+    }
+
+    fn stats(&self) -> HalStats {
+        self.stats
+    }
+}

@@ -1,0 +1,140 @@
+//! What the per-cycle path allocates, counted by a global allocator after
+//! set-up: receiving, waking, reading sensors and converting a command
+//! allocate nothing; sending allocates only what iceoryx2 0.10 itself does
+//! per loaned sample (one 48-byte `Rc` for the sample's shared state in
+//! `SampleMutUninit::new`, freed on send), nothing on top from Pliant.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use common::TestEnv;
+use hal::ipc::{self, Receiver, Sender};
+use hal::service::{self, Buffer};
+use hal::sim::SimHal;
+use hal::wire::{ControlMode, Currents, Readings, Sensors, Torques};
+use hal::{Actuators, Hal};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    // Only the measuring thread counts: the test harness allocates on its own.
+    static ACTIVE: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ACTIVE.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ACTIVE.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Runs `f` with counting on; the allocations add up in `ALLOCATIONS`.
+fn counted<R, F: FnOnce() -> R>(f: F) -> R {
+    ACTIVE.with(|a| a.set(true));
+    let r = f();
+    ACTIVE.with(|a| a.set(false));
+    r
+}
+
+/// Allocations counted so far, and reset.
+fn take_count() -> u64 {
+    ALLOCATIONS.swap(0, Ordering::Relaxed)
+}
+
+#[test]
+fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
+    let env = TestEnv::new("noalloc");
+    {
+        let node = ipc::open_node("loop", &env.config).unwrap();
+        let mut hal = SimHal::with_instance_id(&node, &env.robot, Actuators::gen3(), 9).unwrap();
+        let readings_tx = Sender::create(&node, &service::readings(&env.robot)).unwrap();
+        let currents_rx =
+            Receiver::<Currents>::create(&node, &service::currents(&env.robot), Buffer::Latest)
+                .unwrap();
+        let sensors_tx = Sender::create(&node, &service::sensors(&env.robot)).unwrap();
+        let sensors_rx =
+            Receiver::<Sensors>::create(&node, &service::sensors(&env.robot), Buffer::Latest)
+                .unwrap();
+        let mut readings = Readings::new(7).unwrap();
+        let mut sensors = Sensors::default();
+        let mut torques = Torques::new(7, ControlMode::Joint).unwrap();
+        torques.hal_instance_id = 9;
+
+        let mut send_allocs = 0;
+        let mut sends = 0;
+        let mut cycle = |k: u64, measure: bool| {
+            // plant → HAL → controller → HAL → plant, all on one thread; the
+            // sends are counted apart from everything else.
+            readings.seq = k;
+            readings.stamp_ns = hal::monotonic_ns();
+            readings_tx.send(&readings).unwrap();
+            let rest = take_count();
+            let got = counted(|| {
+                hal.read_sensors(Duration::from_secs(10), &mut sensors)
+                    .unwrap()
+            });
+            assert!(got);
+            sensors.seq = k;
+            sensors.stamp_ns = hal::monotonic_ns();
+            let mut rest = rest + take_count();
+            counted(|| sensors_tx.send(&sensors).unwrap());
+            let mut sent = take_count();
+            let s = counted(|| {
+                sensors_rx
+                    .recv_timeout(Duration::from_secs(10))
+                    .unwrap()
+                    .unwrap()
+            });
+            torques.sensor_seq = s.seq;
+            torques.tau_c[0] = (k % 10) as f64;
+            rest += take_count();
+            // write_command converts (no allocation) and sends one sample.
+            counted(|| hal.write_command(&torques, hal::monotonic_ns()).unwrap());
+            sent += take_count();
+            let c = counted(|| {
+                currents_rx
+                    .recv_timeout(Duration::from_secs(10))
+                    .unwrap()
+                    .unwrap()
+            });
+            rest += take_count();
+            assert_eq!(c.readings_seq, k);
+            if measure {
+                assert_eq!(rest, 0, "receive / wake / convert allocated in cycle {k}");
+                send_allocs += sent;
+                sends += 2;
+            }
+        };
+        // Warm-up: the first sends set up connections (allowed to allocate).
+        for k in 1..=20 {
+            cycle(k, false);
+        }
+        for k in 21..=2020 {
+            cycle(k, true);
+        }
+        assert!(
+            send_allocs <= sends,
+            "{send_allocs} allocations in {sends} sends: more than iceoryx2's one per loan"
+        );
+    }
+    env.assert_clean();
+}
