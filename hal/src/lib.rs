@@ -33,6 +33,7 @@
 pub mod actuator;
 mod backend;
 pub mod ipc;
+pub mod runtime;
 pub mod service;
 pub mod sim;
 pub mod wire;
