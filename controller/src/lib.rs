@@ -34,6 +34,8 @@
 //! - [`config`]: [`ControllerConfig`] in TOML (serde), with the embedded Gen3
 //!   defaults [`config::GEN3_TOML`]; [`ControllerConfig::validate`] checks it
 //!   against a model ([`ConfigError`] names field, value and accepted range).
+//! - [`node`]: the controller process's state machine and wire-sample
+//!   conversion, IPC-free (the `controller` binary adds the iceoryx2 ports).
 //! - [`extensions`]: torque limit (on by default), torque-rate limit,
 //!   null-space term, setpoint filter, shortest path for continuous joints
 //!   (on by default), joint-limit push; each documented with its default.
@@ -46,6 +48,7 @@ mod controller;
 pub mod extensions;
 mod io;
 pub mod law;
+pub mod node;
 mod params;
 
 pub use config::{ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, VectorSpec};

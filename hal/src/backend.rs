@@ -113,8 +113,16 @@ pub trait Hal {
     /// `out` holds it: `n_joints`, `hal_instance_id`, `backend_kind`,
     /// `device_time_ns`, `source_stamp_ns`, `flags`, `q_s`, `qd_s`, `tau_s`
     /// and this HAL's counters. `Ok(false)`: nothing new in time (`out`
-    /// untouched).
+    /// untouched). A device may repeat its latest measurement (sim-plant
+    /// re-publishes it while no command comes, so a late HAL gets it): a
+    /// repeat also returns `Ok(true)` (the device is alive) with the same
+    /// [`Hal::device_seq`], and the loop forwards only a new one.
     fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError>;
+
+    /// The device's sequence number of the measurement the last successful
+    /// [`Hal::read_sensors`] delivered (`None` before the first): equal
+    /// numbers are the same measurement.
+    fn device_seq(&self) -> Option<u64>;
 
     /// Validates the command (joint count, finite, within the current
     /// limits, answering this instance), converts tau_c to motor currents and

@@ -28,11 +28,15 @@
 //! - [`ipc`]: node with an explicit config, typed [`ipc::Sender`] /
 //!   [`ipc::Receiver`] pairs that wake on events, dead-node clean-up;
 //! - [`actuator`]: torque ↔ current conversion with per-joint constants;
-//! - [`Hal`] (in `backend`) and [`sim::SimHal`].
+//! - [`Hal`] (in `backend`) and [`sim::SimHal`];
+//! - [`runner`]: the `hal` binary's loop (lockstep and real time, watchdog);
+//! - [`config`]: the `hal` binary's TOML file (actuator constants).
 
 pub mod actuator;
 mod backend;
+pub mod config;
 pub mod ipc;
+pub mod runner;
 pub mod runtime;
 pub mod service;
 pub mod sim;

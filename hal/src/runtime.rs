@@ -106,11 +106,13 @@ impl CommonArgs {
         Ok(cfg)
     }
 
-    /// Create this process's node (named `<role>`), after removing what dead
-    /// processes of earlier runs left behind.
+    /// Create this process's node, named `<role>@<robot>` so that `pliant
+    /// status` can tell the processes of one namespace, after removing what
+    /// dead processes of earlier runs left behind.
     pub fn open_node(&self, role: &str) -> Result<IpcNode, StartupError> {
         let cfg = self.iceoryx2()?;
-        let node = ipc::open_node(role, &cfg)?;
+        let robot = self.robot_name()?;
+        let node = ipc::open_node(&node_name(role, &robot), &cfg)?;
         ipc::cleanup_dead_nodes(&node);
         Ok(node)
     }
@@ -130,15 +132,27 @@ impl CommonArgs {
     }
 }
 
+/// The node name of process `role` in namespace `robot`.
+pub fn node_name(role: &str, robot: &RobotName) -> String {
+    format!("{role}@{}", robot.as_str())
+}
+
 fn os_error(what: String, hint: &'static str) -> StartupError {
-    StartupError::Realtime { what, reason: std::io::Error::last_os_error().to_string(), hint }
+    StartupError::Realtime {
+        what,
+        reason: std::io::Error::last_os_error().to_string(),
+        hint,
+    }
 }
 
 /// mlockall(MCL_CURRENT | MCL_FUTURE).
 pub fn lock_memory() -> Result<(), StartupError> {
     // SAFETY: plain syscall without pointers.
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        return Err(os_error("--mlock (mlockall)".into(), " (raise `ulimit -l` or run with CAP_IPC_LOCK)"));
+        return Err(os_error(
+            "--mlock (mlockall)".into(),
+            " (raise `ulimit -l` or run with CAP_IPC_LOCK)",
+        ));
     }
     Ok(())
 }
@@ -149,11 +163,18 @@ pub fn pin_to_cpu(cpu: usize) -> Result<(), StartupError> {
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         if cpu >= libc::CPU_SETSIZE as usize {
-            return Err(StartupError::Realtime { what: format!("--pin {cpu}"), reason: "CPU index too large".into(), hint: "" });
+            return Err(StartupError::Realtime {
+                what: format!("--pin {cpu}"),
+                reason: "CPU index too large".into(),
+                hint: "",
+            });
         }
         libc::CPU_SET(cpu, &mut set);
         if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(os_error(format!("--pin {cpu} (sched_setaffinity)"), " (is that CPU online? see `nproc`)"));
+            return Err(os_error(
+                format!("--pin {cpu} (sched_setaffinity)"),
+                " (is that CPU online? see `nproc`)",
+            ));
         }
     }
     Ok(())
@@ -161,7 +182,9 @@ pub fn pin_to_cpu(cpu: usize) -> Result<(), StartupError> {
 
 /// SCHED_FIFO at `prio` for the calling thread.
 pub fn set_fifo(prio: u8) -> Result<(), StartupError> {
-    let param = libc::sched_param { sched_priority: prio as i32 };
+    let param = libc::sched_param {
+        sched_priority: prio as i32,
+    };
     // SAFETY: valid pointer to a local sched_param.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
         return Err(os_error(
@@ -175,7 +198,37 @@ pub fn set_fifo(prio: u8) -> Result<(), StartupError> {
 /// Sleep until the absolute CLOCK_MONOTONIC time `deadline_ns` (immune to
 /// the drift of relative sleeps). Returns early only on a signal.
 pub fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t, tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
     // SAFETY: valid timespec pointer; remaining-time pointer may be null with TIMER_ABSTIME.
-    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    };
+}
+
+/// True once SIGINT or SIGTERM reached the process (the iceoryx2 node's
+/// handlers record it). Costs one zero-length sleep; call it once per loop
+/// iteration. iceoryx2 resets the record when it reports it, so the caller
+/// must act on the first `true`.
+pub fn stop_requested(node: &IpcNode) -> bool {
+    node.wait(core::time::Duration::ZERO).is_err()
+}
+
+/// True when a receive failed only because a signal interrupted the wait:
+/// the caller checks [`stop_requested`] and, if no stop was asked, waits again.
+pub fn is_interrupt(error: &ipc::RecvError) -> bool {
+    matches!(
+        error,
+        ipc::RecvError::Wait {
+            source: iceoryx2::port::listener::ListenerWaitError::InterruptSignal,
+            ..
+        }
+    )
 }

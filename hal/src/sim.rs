@@ -148,6 +148,10 @@ impl Hal for SimHal {
         Ok(true)
     }
 
+    fn device_seq(&self) -> Option<u64> {
+        self.have_readings.then_some(self.last_readings.seq)
+    }
+
     fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
         let checked = if command.hal_instance_id != self.identity.instance_id {
             Err(CommandRejected::OtherInstance {

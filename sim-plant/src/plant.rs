@@ -432,6 +432,42 @@ impl Plant {
         self.wrench.is_some()
     }
 
+    /// End any external wrench now (a push released early).
+    pub fn release_wrench(&mut self) {
+        self.wrench = None;
+    }
+
+    /// Request the brakes as a command with `brake: true` would, without
+    /// stepping: a process starts its plant braked and holding still until
+    /// the first command releases them. The readings report it at once.
+    pub fn engage_brakes(&mut self) {
+        self.brake_request = true;
+        self.readings.brake_engaged = true;
+    }
+
+    /// True when the brakes are engaged only because no command arrived for
+    /// `brake.timeout` (the device watchdog), not because one asked for them.
+    pub fn command_timed_out(&self) -> bool {
+        !self.brake_request && self.missed_periods >= self.timeout_periods
+    }
+
+    /// Control periods stepped since construction or the last reset;
+    /// simulated time is `periods() * control_period` s.
+    pub fn periods(&self) -> u64 {
+        self.periods
+    }
+
+    /// Motor-side friction torque τ_f of the last substep, Nm (0 while braked).
+    pub fn friction_torque(&self) -> &JointVector {
+        &self.ws.tau_f
+    }
+
+    /// Joint torque of the external wrench, Jᵀ F_ext, of the last substep, Nm
+    /// (0 once the wrench has ended and another substep ran).
+    pub fn external_joint_torque(&self) -> &JointVector {
+        &self.ws.jt_f
+    }
+
     /// Advance one control period.
     ///
     /// `command` is the current command that arrived this period, or `None`

@@ -21,7 +21,11 @@ pub fn bin_dir() -> PathBuf {
 /// Path of binary `name`; panics with the command that builds it if absent.
 pub fn bin(name: &str) -> PathBuf {
     let p = bin_dir().join(name);
-    assert!(p.exists(), "binary {} not built; run `cargo test --workspace` (it builds every binary)", p.display());
+    assert!(
+        p.exists(),
+        "binary {} not built; run `cargo test --workspace` (it builds every binary)",
+        p.display()
+    );
     p
 }
 
@@ -42,7 +46,10 @@ impl Namespace {
     pub fn new(tag: &str) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let id = format!("{}_{}", std::process::id(), n);
-        Namespace { robot: format!("t{id}_{tag}"), prefix: format!("pt{id}_") }
+        Namespace {
+            robot: format!("t{id}_{tag}"),
+            prefix: format!("pt{id}_"),
+        }
     }
 
     /// Files in /dev/shm and /tmp/iceoryx2 (recursively) whose name starts with the prefix.
@@ -55,7 +62,9 @@ impl Namespace {
 }
 
 fn collect(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.flatten() {
         let p = e.path();
         if p.is_dir() {
@@ -97,8 +106,15 @@ impl ChildGuard {
                 Ok(())
             });
         }
-        let child = cmd.spawn().unwrap_or_else(|e| panic!("cannot start {}: {e}", program.display()));
-        ChildGuard { name: name.to_string(), child: Some(child), stdout, stderr }
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", program.display()));
+        ChildGuard {
+            name: name.to_string(),
+            child: Some(child),
+            stdout,
+            stderr,
+        }
     }
 
     /// PID of the child.
@@ -108,7 +124,9 @@ impl ChildGuard {
 
     /// Exit status if it has exited.
     pub fn try_wait(&mut self) -> Option<ExitStatus> {
-        self.child.as_mut().and_then(|c| c.try_wait().ok().flatten())
+        self.child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten())
     }
 
     /// Wait for exit up to `timeout`; `None` if it is still running.
@@ -178,10 +196,262 @@ pub fn run_with_timeout(program: &Path, args: &[String], timeout: Duration) -> O
         Some(s) => s,
         None => {
             let _ = g.stop();
-            panic!("{} {:?} did not finish within {:?}\nstderr:\n{}", program.display(), args, timeout, g.stderr_text());
+            panic!(
+                "{} {:?} did not finish within {:?}\nstderr:\n{}",
+                program.display(),
+                args,
+                timeout,
+                g.stderr_text()
+            );
         }
     };
-    let out = Output { status, stdout: std::fs::read(&g.stdout).unwrap_or_default(), stderr: std::fs::read(&g.stderr).unwrap_or_default() };
+    let out = Output {
+        status,
+        stdout: std::fs::read(&g.stdout).unwrap_or_default(),
+        stderr: std::fs::read(&g.stderr).unwrap_or_default(),
+    };
     g.child = None;
     out
+}
+
+/// A running three-process system in its own namespace, plus the test's own
+/// node to watch and command it. Everything is stopped on drop.
+pub struct System {
+    /// Namespace.
+    pub ns: Namespace,
+    /// Scratch directory (logs of the children, CSV logs).
+    pub dir: tempfile::TempDir,
+    /// The children, in start order.
+    pub children: Vec<ChildGuard>,
+    /// The test's client (node in the same namespace).
+    pub client: tools::client::Client,
+    /// Truth samples (every one).
+    pub truth: hal::ipc::Receiver<hal::wire::Truth>,
+    /// Status samples (every one).
+    pub status: hal::ipc::Receiver<hal::wire::Status>,
+    /// Latest truth seen.
+    pub last_truth: Option<hal::wire::Truth>,
+    /// Latest status seen.
+    pub last_status: Option<hal::wire::Status>,
+}
+
+/// Extra arguments per process for [`System::start`].
+#[derive(Debug, Default, Clone)]
+pub struct Extra {
+    /// For sim-plant.
+    pub plant: Vec<String>,
+    /// For hal.
+    pub hal: Vec<String>,
+    /// For controller.
+    pub controller: Vec<String>,
+}
+
+/// Turn `&str` arguments into owned ones.
+pub fn args(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+impl System {
+    /// The RobotArgs of this namespace.
+    pub fn robot_args(ns: &Namespace) -> tools::client::RobotArgs {
+        tools::client::RobotArgs {
+            robot: ns.robot.clone(),
+            iceoryx2_config: None,
+            iceoryx2_prefix: Some(ns.prefix.clone()),
+        }
+    }
+
+    /// Common arguments of the three processes in `ns`, lockstep.
+    pub fn common(ns: &Namespace, timing: &str) -> Vec<String> {
+        args(&[
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+            "--timing",
+            timing,
+        ])
+    }
+
+    /// Start plant, HAL, controller (lockstep) with `extra` arguments.
+    pub fn start(tag: &str, extra: &Extra) -> System {
+        Self::start_timed(tag, "lockstep", extra)
+    }
+
+    /// Start the three with timing `timing`.
+    pub fn start_timed(tag: &str, timing: &str, extra: &Extra) -> System {
+        let ns = Namespace::new(tag);
+        let dir = tempfile::tempdir().unwrap();
+        let client = Self::robot_args(&ns).connect("test").expect("test node");
+        let truth = hal::ipc::Receiver::create(
+            &client.node,
+            &hal::service::truth(&client.robot),
+            hal::service::Buffer::All,
+        )
+        .unwrap();
+        let status = hal::ipc::Receiver::create(
+            &client.node,
+            &hal::service::status(&client.robot),
+            hal::service::Buffer::All,
+        )
+        .unwrap();
+        let mut children = Vec::new();
+        for (name, more) in [
+            ("sim-plant", &extra.plant),
+            ("hal", &extra.hal),
+            ("controller", &extra.controller),
+        ] {
+            let mut a = Self::common(&ns, timing);
+            a.extend(more.iter().cloned());
+            children.push(ChildGuard::spawn(name, &bin(name), &a, dir.path()));
+        }
+        System {
+            ns,
+            dir,
+            children,
+            client,
+            truth,
+            status,
+            last_truth: None,
+            last_status: None,
+        }
+    }
+
+    /// The child called `name`.
+    pub fn child(&mut self, name: &str) -> &mut ChildGuard {
+        self.children
+            .iter_mut()
+            .find(|c| c.name == name)
+            .expect("child")
+    }
+
+    /// Take every pending sample; fail the test if a child died.
+    pub fn pump(&mut self) {
+        for c in &mut self.children {
+            if let Some(s) = c.try_wait() {
+                panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
+            }
+        }
+        while let Ok(Some(s)) = self.status.take_next() {
+            self.last_status = Some(s);
+        }
+        while let Ok(Some(s)) = self.truth.take_next() {
+            self.last_truth = Some(s);
+        }
+    }
+
+    /// Simulated time of the latest truth sample, s.
+    pub fn t(&self) -> f64 {
+        self.last_truth
+            .map_or(0.0, |s| s.device_time_ns as f64 * 1e-9)
+    }
+
+    /// Wait until the controller runs (status and truth seen); watchdog 60 s.
+    pub fn wait_running(&mut self) {
+        let end = Instant::now() + Duration::from_secs(60);
+        while self.last_status.is_none() || self.last_truth.is_none() || self.t() <= 0.0 {
+            self.pump();
+            assert!(
+                Instant::now() < end,
+                "system did not start; controller stderr:\n{}",
+                self.children[2].stderr_text()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Run until `dt` s of simulated time have passed, calling `each` on every
+    /// truth sample; watchdog 120 s of wall time.
+    pub fn advance_with(&mut self, dt: f64, mut each: impl FnMut(&hal::wire::Truth)) {
+        let start = self.t();
+        let end = Instant::now() + Duration::from_secs(120);
+        while self.t() < start + dt {
+            for c in &mut self.children {
+                if let Some(s) = c.try_wait() {
+                    panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
+                }
+            }
+            while let Ok(Some(s)) = self.status.take_next() {
+                self.last_status = Some(s);
+            }
+            while let Ok(Some(s)) = self.truth.take_next() {
+                each(&s);
+                self.last_truth = Some(s);
+            }
+            assert!(
+                Instant::now() < end,
+                "the loop stopped advancing at t = {}",
+                self.t()
+            );
+            std::thread::sleep(Duration::from_micros(300));
+        }
+    }
+
+    /// [`System::advance_with`] without a callback.
+    pub fn advance(&mut self, dt: f64) {
+        self.advance_with(dt, |_| {});
+    }
+
+    /// Latest truth.
+    pub fn truth_now(&self) -> hal::wire::Truth {
+        self.last_truth.expect("truth seen")
+    }
+
+    /// Latest status.
+    pub fn status_now(&self) -> hal::wire::Status {
+        self.last_status.expect("status seen")
+    }
+
+    /// Send a setpoint through the same path `pliant set` uses.
+    pub fn set(&self, sp: hal::wire::Setpoint) -> tools::client::SetpointAnswer {
+        self.client
+            .send_setpoint(sp, Duration::from_secs(20))
+            .expect("controller answers")
+    }
+
+    /// Stop all children (controller first), check they exited 0, and check
+    /// that no file with the namespace's prefix is left but iceoryx2's global
+    /// management segment (which outlives every node by design; then removed).
+    pub fn stop_and_check_clean(mut self) {
+        for c in self.children.iter_mut().rev() {
+            let s = c.stop().expect("status");
+            assert!(
+                s.success(),
+                "{} stopped with {s}:\n{}",
+                c.name,
+                c.stderr_text()
+            );
+        }
+        let System {
+            ns,
+            client,
+            truth,
+            status,
+            ..
+        } = self;
+        drop(truth);
+        drop(status);
+        drop(client);
+        assert_clean(&ns);
+    }
+}
+
+/// Only iceoryx2's global management segment may remain under `ns.prefix`;
+/// it is removed and the tree re-checked empty.
+pub fn assert_clean(ns: &Namespace) {
+    let left: Vec<PathBuf> = ns
+        .leftovers()
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+    let mut cfg = hal::ipc::config(None).unwrap();
+    hal::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
+    // SAFETY: every process of this prefix has stopped (checked above).
+    unsafe { hal::ipc::remove_global_segment(&cfg) };
+    assert!(
+        ns.leftovers().is_empty(),
+        "left after removing the global segment: {:?}",
+        ns.leftovers()
+    );
 }

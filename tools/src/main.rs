@@ -22,6 +22,17 @@ enum Command {
     /// Run the simulated plant offline (no IPC) and write CSV.
     #[command(subcommand)]
     Sim(cmd::sim::SimCommand),
+    /// Start plant, HAL and controller as separate processes and supervise them.
+    Up(cmd::up::UpArgs),
+    /// Send a validated setpoint (joint or pose) to the running controller.
+    Set(cmd::set::SetArgs),
+    /// Push the simulated robot with an external wrench.
+    Push(cmd::push::PushArgs),
+    /// Run the whole system through hold, joint step, task move, push and
+    /// friction observer off/on; print a summary and write a plot.
+    Demo(cmd::demo::DemoArgs),
+    /// Show the live processes and services of a robot namespace.
+    Status(cmd::status::StatusArgs),
 }
 
 fn main() -> ExitCode {
@@ -29,6 +40,11 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Model(c) => cmd::model::run(c),
         Command::Sim(c) => cmd::sim::run(c),
+        Command::Up(a) => cmd::up::run(a),
+        Command::Set(a) => cmd::set::run(a),
+        Command::Push(a) => cmd::push::run(a),
+        Command::Status(a) => cmd::status::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
     }
 }
 

@@ -36,7 +36,10 @@ pub enum Outcome {
 /// dropped, so that a failing caller never leaves processes behind.
 pub struct Supervisor {
     children: Vec<(String, Child)>,
+    specs: Vec<ProcessSpec>,
     grace: Duration,
+    /// Processes restarted so far (with `restart`).
+    pub restarts: u32,
 }
 
 /// The directory holding the `pliant` executable, where the sibling binaries
@@ -72,15 +75,19 @@ pub fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
 impl Supervisor {
     /// Start every process of `plan` in order, `settle` apart (so each can
     /// create its services before the next opens them).
-    pub fn start(plan: &[ProcessSpec], settle: Duration, quiet: bool) -> anyhow::Result<Supervisor> {
-        let mut s = Supervisor { children: Vec::new(), grace: Duration::from_secs(3) };
+    pub fn start(
+        plan: &[ProcessSpec],
+        settle: Duration,
+        quiet: bool,
+    ) -> anyhow::Result<Supervisor> {
+        let mut s = Supervisor {
+            children: Vec::new(),
+            specs: plan.to_vec(),
+            grace: Duration::from_secs(3),
+            restarts: 0,
+        };
         for p in plan {
-            let mut cmd = Command::new(&p.program);
-            cmd.args(&p.args).stdin(Stdio::null());
-            if quiet {
-                cmd.stdout(Stdio::null());
-            }
-            let child = cmd.spawn().map_err(|e| anyhow::anyhow!("cannot start {} ({}): {e}", p.name, p.program.display()))?;
+            let child = spawn(p, quiet)?;
             s.children.push((p.name.clone(), child));
             std::thread::sleep(settle);
             if let Some(Outcome::Died { name, status }) = s.poll()? {
@@ -92,33 +99,77 @@ impl Supervisor {
 
     /// PIDs of the children, by name.
     pub fn pids(&self) -> Vec<(String, u32)> {
-        self.children.iter().map(|(n, c)| (n.clone(), c.id())).collect()
+        self.children
+            .iter()
+            .map(|(n, c)| (n.clone(), c.id()))
+            .collect()
     }
 
     /// Whether a child has exited; `Some(Died)` for the first that has.
     pub fn poll(&mut self) -> anyhow::Result<Option<Outcome>> {
         for (name, child) in &mut self.children {
             if let Some(status) = child.try_wait()? {
-                return Ok(Some(Outcome::Died { name: name.clone(), status }));
+                return Ok(Some(Outcome::Died {
+                    name: name.clone(),
+                    status,
+                }));
             }
         }
         Ok(None)
     }
 
     /// Wait until `stop` is set or a child dies, then stop all children.
-    pub fn run_until(&mut self, stop: &AtomicBool, mut tick: impl FnMut(&Supervisor)) -> anyhow::Result<Outcome> {
+    /// With `restart`, a child that dies is started again (same arguments)
+    /// and the others keep running.
+    pub fn run_until(
+        &mut self,
+        stop: &AtomicBool,
+        restart: bool,
+        mut tick: impl FnMut(&Supervisor),
+    ) -> anyhow::Result<Outcome> {
         loop {
             if stop.load(Ordering::Relaxed) {
                 self.stop_all();
                 return Ok(Outcome::Requested);
             }
-            if let Some(o) = self.poll()? {
+            if let Some(Outcome::Died { name, status }) = self.poll()? {
+                if restart {
+                    let spec = self
+                        .specs
+                        .iter()
+                        .find(|p| p.name == name)
+                        .cloned()
+                        .expect("every child has a spec");
+                    eprintln!("pliant: {name} exited ({status}); restarting it");
+                    let child = spawn(&spec, false)?;
+                    if let Some(slot) = self.children.iter_mut().find(|(n, _)| *n == name) {
+                        slot.1 = child;
+                    }
+                    self.restarts += 1;
+                    continue;
+                }
                 self.stop_all();
-                return Ok(o);
+                return Ok(Outcome::Died { name, status });
             }
             tick(self);
             std::thread::sleep(Duration::from_millis(20));
         }
+    }
+
+    /// Stop the child called `name` and start `spec` in its place (the
+    /// others keep running); later restarts use `spec`.
+    pub fn replace(&mut self, name: &str, spec: &ProcessSpec) -> anyhow::Result<()> {
+        let Some(pos) = self.children.iter().position(|(n, _)| n == name) else {
+            anyhow::bail!("no process '{name}' to replace");
+        };
+        let (_, mut old) = self.children.remove(pos);
+        stop_child(&mut old, self.grace);
+        let child = spawn(spec, true)?;
+        self.children.insert(pos, (name.to_string(), child));
+        if let Some(s) = self.specs.iter_mut().find(|p| p.name == name) {
+            *s = spec.clone();
+        }
+        Ok(())
     }
 
     /// SIGTERM every child, wait up to the grace period, then SIGKILL.
@@ -144,6 +195,31 @@ impl Supervisor {
         }
         self.children.clear();
     }
+}
+
+fn stop_child(child: &mut Child, grace: Duration) {
+    if child.try_wait().ok().flatten().is_none() {
+        // SAFETY: kill(2) with a PID we own and a valid signal number.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    }
+    let deadline = Instant::now() + grace;
+    while child.try_wait().ok().flatten().is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if child.try_wait().ok().flatten().is_none() {
+        let _ = child.kill();
+    }
+    let _ = child.wait();
+}
+
+fn spawn(p: &ProcessSpec, quiet: bool) -> anyhow::Result<Child> {
+    let mut cmd = Command::new(&p.program);
+    cmd.args(&p.args).stdin(Stdio::null());
+    if quiet {
+        cmd.stdout(Stdio::null());
+    }
+    cmd.spawn()
+        .map_err(|e| anyhow::anyhow!("cannot start {} ({}): {e}", p.name, p.program.display()))
 }
 
 impl Drop for Supervisor {

@@ -1,7 +1,12 @@
 //! One module per subcommand, each with its argument struct and a `run`.
 
+pub mod demo;
 pub mod model;
+pub mod push;
+pub mod set;
 pub mod sim;
+pub mod status;
+pub mod up;
 
 use anyhow::{Result, bail};
 

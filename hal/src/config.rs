@@ -1,0 +1,126 @@
+//! The `hal` binary's configuration file (TOML): the arm's actuator
+//! constants. Both keys are optional; a missing one takes the Kinova Gen3
+//! value ([`Actuators::gen3`]); the command line overrides the file.
+//!
+//! ```toml
+//! torque_constant = [11.0, 11.0, 11.0, 11.0, 7.6, 7.6, 7.6]  # Nm/A, joint side
+//! current_limit = [8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0]        # A
+//! ```
+//!
+//! ```
+//! let cfg = hal::config::HalConfig::from_toml_str("current_limit = [1, 2]\ntorque_constant = [3.0, 4.0]")?;
+//! let act = cfg.actuators()?;
+//! assert_eq!(act.torque_limit(1), 8.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::path::Path;
+
+use crate::actuator::{ActuatorError, Actuators};
+
+/// The keys a HAL config file accepts.
+pub const KEYS: [&str; 2] = ["torque_constant", "current_limit"];
+
+/// The HAL configuration as written.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HalConfig {
+    /// Joint-side torque per motor current, Nm/A, one per joint.
+    pub torque_constant: Option<Vec<f64>>,
+    /// Motor current limit, A, one per joint.
+    pub current_limit: Option<Vec<f64>>,
+}
+
+/// Why a HAL configuration could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum HalConfigError {
+    /// The file could not be read.
+    #[error("hal config {path:?} could not be read: {source}")]
+    Read {
+        /// The path given.
+        path: String,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// The text is not TOML.
+    #[error("hal config is not valid TOML: {0}")]
+    Parse(String),
+    /// A key this HAL does not know.
+    #[error("hal config: unknown key {key:?}: accepted keys are torque_constant, current_limit")]
+    UnknownKey {
+        /// The key.
+        key: String,
+    },
+    /// A key whose value is not a list of numbers.
+    #[error("hal config: {field} must be a list of numbers (one per joint), got {value}")]
+    NotNumbers {
+        /// The key.
+        field: &'static str,
+        /// The value as written.
+        value: String,
+    },
+}
+
+impl HalConfig {
+    /// Reads and parses `path`.
+    pub fn from_file(path: &Path) -> Result<Self, HalConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| HalConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Parses TOML text; unknown keys are refused.
+    pub fn from_toml_str(text: &str) -> Result<Self, HalConfigError> {
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| HalConfigError::Parse(e.to_string()))?;
+        let mut cfg = Self::default();
+        for (key, value) in &table {
+            let field = match KEYS.iter().find(|k| **k == key) {
+                Some(k) => *k,
+                None => return Err(HalConfigError::UnknownKey { key: key.clone() }),
+            };
+            let list = numbers(value).ok_or_else(|| HalConfigError::NotNumbers {
+                field,
+                value: value.to_string(),
+            })?;
+            match field {
+                "torque_constant" => cfg.torque_constant = Some(list),
+                _ => cfg.current_limit = Some(list),
+            }
+        }
+        Ok(cfg)
+    }
+
+    /// Fields of `other` that are set replace these.
+    pub fn overridden_by(mut self, other: HalConfig) -> Self {
+        if other.torque_constant.is_some() {
+            self.torque_constant = other.torque_constant;
+        }
+        if other.current_limit.is_some() {
+            self.current_limit = other.current_limit;
+        }
+        self
+    }
+
+    /// The checked actuator constants; unset lists take the Gen3 values.
+    pub fn actuators(&self) -> Result<Actuators, ActuatorError> {
+        let gen3 = Actuators::gen3();
+        Actuators::new(
+            self.torque_constant
+                .as_deref()
+                .unwrap_or(gen3.torque_constant()),
+            self.current_limit
+                .as_deref()
+                .unwrap_or(gen3.current_limit()),
+        )
+    }
+}
+
+fn numbers(value: &toml::Value) -> Option<Vec<f64>> {
+    value
+        .as_array()?
+        .iter()
+        .map(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+        .collect()
+}

@@ -1,0 +1,200 @@
+//! `hal`: the hardware abstraction process. Reads the device (the simulated
+//! plant for `--backend sim`), publishes sensor samples to the controller,
+//! turns its torque commands into motor currents, and guards the arm with a
+//! watchdog. See `hal --help` and the `hal::runner` docs.
+//!
+//! Exit codes: 0 clean stop (SIGINT/SIGTERM or `--cycles` done), 1 start-up
+//! or configuration error, 3 runtime fault (device lost).
+
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+
+use hal::config::HalConfig;
+use hal::ipc::{Receiver, Sender};
+use hal::runner::{HalLoop, LoopEnd, LoopSettings, LoopStats};
+use hal::runtime::{CommonArgs, TimingMode};
+use hal::service::{self, Buffer};
+use hal::sim::SimHal;
+use hal::{Actuators, Hal};
+
+/// Which device the HAL drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Backend {
+    /// The simulated plant (`sim-plant`) over the readings/currents services.
+    Sim,
+}
+
+/// Pliant HAL: device ↔ controller bridge with current loop and watchdog.
+#[derive(Debug, Parser)]
+#[command(
+    name = "hal",
+    version,
+    about = "Pliant HAL: reads the device, publishes sensors, turns torque commands into motor currents, guards the arm with a watchdog"
+)]
+struct Cli {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Device backend.
+    #[arg(long, value_enum, default_value_t = Backend::Sim)]
+    backend: Backend,
+    /// Control period, µs: the real-time tick (1 kHz default); stamped on
+    /// every sensor sample in both modes.
+    #[arg(long, value_name = "US", default_value_t = 1000,
+          value_parser = clap::value_parser!(u64).range(50..=1_000_000))]
+    period_us: u64,
+    /// Real time: fraction of the period, after the tick, that the HAL waits
+    /// for the controller's answer (0 < F < 1).
+    #[arg(long, value_name = "F", default_value_t = 0.8)]
+    command_window: f64,
+    /// Lockstep: wall time to wait for the controller's answer once it has
+    /// answered once, ms (before that the HAL waits forever and the plant
+    /// does not move).
+    #[arg(long, value_name = "MS", default_value_t = 100,
+          value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
+    lockstep_timeout: u64,
+    /// Consecutive periods without a valid command before the safe state
+    /// (brakes, zero current).
+    #[arg(long, value_name = "PERIODS", default_value_t = 20,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    watchdog: u32,
+    /// Stop cleanly (exit 0) after this many periods.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    cycles: Option<u64>,
+    /// Wall time without device measurements (after the first) before the
+    /// device counts as lost (exit 3), ms.
+    #[arg(long, value_name = "MS", default_value_t = 100,
+          value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
+    device_timeout: u64,
+    /// Joint-side torque per motor current, Nm/A, one per joint
+    /// (comma-separated; overrides the config file; Gen3 by default).
+    #[arg(long, value_name = "KT,..", value_delimiter = ',')]
+    torque_constant: Option<Vec<f64>>,
+    /// Motor current limit, A, one per joint (comma-separated; overrides
+    /// the config file; Gen3 by default).
+    #[arg(long, value_name = "A,..", value_delimiter = ',')]
+    current_limit: Option<Vec<f64>>,
+}
+
+impl Cli {
+    fn settings(&self) -> Result<LoopSettings, String> {
+        let w = self.command_window;
+        if !(w.is_finite() && w > 0.0 && w < 1.0) {
+            return Err(format!(
+                "--command-window {w} is out of range: accepted 0 < F < 1 (fraction of the period)"
+            ));
+        }
+        let period_ns = self.period_us * 1_000;
+        Ok(LoopSettings {
+            timing: self.common.timing,
+            period_ns,
+            command_window_ns: ((period_ns as f64) * w) as u64,
+            lockstep_timeout_ns: self.lockstep_timeout * 1_000_000,
+            watchdog_periods: self.watchdog,
+            device_timeout_ns: self.device_timeout * 1_000_000,
+            cycles: self.cycles,
+            busy_poll: self.common.busy_poll,
+        })
+    }
+
+    fn actuators(&self) -> Result<Actuators, String> {
+        let file = match &self.common.config {
+            Some(path) => HalConfig::from_file(path).map_err(|e| e.to_string())?,
+            None => HalConfig::default(),
+        };
+        let cli = HalConfig {
+            torque_constant: self.torque_constant.clone(),
+            current_limit: self.current_limit.clone(),
+        };
+        file.overridden_by(cli)
+            .actuators()
+            .map_err(|e| e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Usage errors are start-up errors (exit 1); --help/--version exit 0.
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 1 } else { 0 });
+        }
+    };
+    match run(&cli) {
+        Ok(code) => code,
+        Err(message) => {
+            eprintln!("hal: {message}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Start-up errors come back as `Err` (exit 1); the loop's outcome as the code.
+fn run(cli: &Cli) -> Result<ExitCode, String> {
+    let settings = cli.settings()?;
+    let actuators = cli.actuators()?;
+    let robot = cli.common.robot_name().map_err(|e| e.to_string())?;
+    let node = cli.common.open_node("hal").map_err(|e| e.to_string())?;
+    cli.common.apply_realtime().map_err(|e| e.to_string())?;
+
+    let n = actuators.n_joints();
+    let hal = match cli.backend {
+        Backend::Sim => SimHal::new(&node, &robot, actuators).map_err(|e| e.to_string())?,
+    };
+    let id = hal.identity();
+    let sensors_tx = Sender::create(&node, &service::sensors(&robot)).map_err(|e| e.to_string())?;
+    let torques_rx = Receiver::create(&node, &service::torques(&robot), Buffer::Latest)
+        .map_err(|e| e.to_string())?;
+
+    let timing = match settings.timing {
+        TimingMode::Lockstep => format!("lockstep (answer timeout {} ms)", cli.lockstep_timeout),
+        TimingMode::Realtime => format!(
+            "realtime ({} us period, command window {})",
+            cli.period_us, cli.command_window
+        ),
+    };
+    eprintln!(
+        "hal: backend {} for robot {robot}, {n} joints, timing {timing}, watchdog {} periods, device timeout {} ms, instance {:#018x}",
+        id.backend.as_str(),
+        cli.watchdog,
+        cli.device_timeout,
+        id.instance_id,
+    );
+
+    let mut hal_loop = HalLoop::new(&node, hal, sensors_tx, torques_rx, settings);
+    let outcome = hal_loop.run();
+    let stats = hal_loop.stats();
+    drop(hal_loop); // ports go before the node
+    let code = match outcome {
+        Ok(end) => {
+            let why = match end {
+                LoopEnd::Signal => "stop requested",
+                LoopEnd::CyclesDone => "cycles done",
+            };
+            eprintln!("hal: stopped ({why}): {}", summary(&stats));
+            ExitCode::SUCCESS
+        }
+        Err(fault) => {
+            eprintln!("hal: {fault}");
+            eprintln!("hal: stopped (fault): {}", summary(&stats));
+            ExitCode::from(3)
+        }
+    };
+    Ok(code)
+}
+
+fn summary(s: &LoopStats) -> String {
+    format!(
+        "{} cycles, {} misses, {} rejections, {} safe-state entries ({} commands applied, {} stale ignored, {} malformed, {} overruns, {} readings)",
+        s.cycles,
+        s.misses,
+        s.rejections,
+        s.safe_state_entries,
+        s.hal.commands,
+        s.stale,
+        s.malformed,
+        s.overruns,
+        s.hal.readings,
+    )
+}

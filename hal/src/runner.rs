@@ -1,0 +1,440 @@
+//! The `hal` binary's control loop, generic over the [`Hal`] backend: it owns
+//! the clock (lockstep or real-time ticks), forwards each new device
+//! measurement as a [`Sensors`] sample, applies the command that answers it
+//! and guards the arm with the watchdog.
+//!
+//! Sequence rule (makes lockstep exact): only a *new* device measurement
+//! (a new [`Hal::device_seq`]) becomes a new sensor sample; only a
+//! [`Torques`] sample whose `sensor_seq` and `hal_instance_id` are this HAL's
+//! latest is applied (others are stale: ignored, not rejected); every
+//! period ends with exactly one current command to the device.
+//!
+//! Allocation: none per cycle beyond iceoryx2's own; error paths format.
+
+use core::time::Duration;
+
+use crate::backend::{CommandError, DeviceError, Hal, HalStats};
+use crate::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
+use crate::runtime::{TimingMode, is_interrupt, sleep_until, stop_requested};
+use crate::wire::{Sensors, Torques, monotonic_ns};
+
+/// Longest single blocking wait, so that a stop request is seen within it.
+const SLICE_NS: u64 = 10_000_000;
+
+/// How the loop runs (validated by the binary's CLI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopSettings {
+    /// Who sets the pace.
+    pub timing: TimingMode,
+    /// Control period, ns: the real-time tick, and stamped on every sensor
+    /// sample as `period_ns` in both modes.
+    pub period_ns: u64,
+    /// Real time: after tick k the HAL waits for the answering command until
+    /// tick k + `command_window_ns`, ns (default 0.8 × period).
+    pub command_window_ns: u64,
+    /// Lockstep: wall time the HAL waits for the answering command once the
+    /// controller has answered once, ns (before that it waits forever).
+    pub lockstep_timeout_ns: u64,
+    /// Consecutive periods without a valid command after which the HAL
+    /// commands the safe state (≥ 1).
+    pub watchdog_periods: u32,
+    /// Wall time without any device measurement (after the first, and after
+    /// the last current sent) after which the device counts as lost, ns.
+    pub device_timeout_ns: u64,
+    /// Stop cleanly after this many periods (None: run until a signal).
+    pub cycles: Option<u64>,
+    /// Spin instead of sleeping on events and on the tick.
+    pub busy_poll: bool,
+}
+
+/// Loop counters, printed at stop.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoopStats {
+    /// Periods ended with a current command to the device.
+    pub cycles: u64,
+    /// Periods without an answer in time, after the controller had answered
+    /// once (lockstep timeout or real-time deadline).
+    pub misses: u64,
+    /// Answers refused by the backend (non-finite, out of limit, wrong
+    /// length) plus malformed command samples.
+    pub rejections: u64,
+    /// … of which malformed samples (bad joint count or mode code).
+    pub malformed: u64,
+    /// Commands ignored because they answer another sample or HAL instance.
+    pub stale: u64,
+    /// Transitions into the safe state.
+    pub safe_state_entries: u64,
+    /// Real time: ticks skipped because a period overran the next tick.
+    pub overruns: u64,
+    /// Sensor samples published (repeats included).
+    pub sensors_published: u64,
+    /// The backend's own counters.
+    pub hal: HalStats,
+}
+
+/// Why the loop ended without a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopEnd {
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// `--cycles` periods done.
+    CyclesDone,
+}
+
+/// Why the loop stopped on a runtime fault (exit code 3).
+#[derive(Debug, thiserror::Error)]
+pub enum LoopFault {
+    /// The device stopped sending measurements.
+    #[error(
+        "device lost: no measurement for {silent_ms} ms (device timeout {timeout_ms} ms) after {readings} readings; commanding nothing"
+    )]
+    DeviceLost {
+        /// Silence when detected, ms.
+        silent_ms: u64,
+        /// The configured timeout, ms.
+        timeout_ms: u64,
+        /// Measurements read before.
+        readings: u64,
+    },
+    /// The backend failed to reach the device.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+    /// Publishing a sensor sample failed.
+    #[error(transparent)]
+    Send(#[from] SendError),
+    /// Receiving commands failed.
+    #[error(transparent)]
+    Receive(#[from] RecvError),
+}
+
+/// What a device poll found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Poll {
+    New,
+    Repeat,
+    Nothing,
+}
+
+/// What the wait for the answering command ended with.
+enum Answer {
+    Command(Torques, u64),
+    Timeout,
+    Stop,
+}
+
+/// The loop state; see the module docs.
+pub struct HalLoop<'a, H: Hal> {
+    node: &'a IpcNode,
+    hal: H,
+    sensors_tx: Sender<Sensors>,
+    torques_rx: Receiver<Torques>,
+    settings: LoopSettings,
+    /// The sensor sample of the current period (re-published unchanged but
+    /// for `stamp_ns` while waiting for the first answer in lockstep).
+    sample: Sensors,
+    scratch: Sensors,
+    seq: u64,
+    forwarded_device_seq: Option<u64>,
+    /// The controller answered at least once (valid or not).
+    answered: bool,
+    /// A valid command was applied at least once.
+    commanded: bool,
+    /// Consecutive periods without a valid command.
+    missing: u32,
+    in_safe_state: bool,
+    /// CLOCK_MONOTONIC since when a device measurement is due, ns (0: no
+    /// measurement ever, the device is not expected yet).
+    device_due_since_ns: u64,
+    stats: LoopStats,
+}
+
+impl<'a, H: Hal> HalLoop<'a, H> {
+    /// A loop around `hal`, publishing on `sensors_tx` and reading commands
+    /// from `torques_rx`; `node` reports stop requests.
+    pub fn new(
+        node: &'a IpcNode,
+        hal: H,
+        sensors_tx: Sender<Sensors>,
+        torques_rx: Receiver<Torques>,
+        settings: LoopSettings,
+    ) -> Self {
+        let id = hal.identity();
+        let sample =
+            Sensors::new(hal.n_joints(), id.backend).expect("a Hal holds 1..=MAX_JOINTS joints");
+        Self {
+            node,
+            hal,
+            sensors_tx,
+            torques_rx,
+            settings,
+            sample,
+            scratch: sample,
+            seq: 0,
+            forwarded_device_seq: None,
+            answered: false,
+            commanded: false,
+            missing: 0,
+            in_safe_state: false,
+            device_due_since_ns: 0,
+            stats: LoopStats::default(),
+        }
+    }
+
+    /// Counters so far (the backend's included).
+    pub fn stats(&self) -> LoopStats {
+        LoopStats {
+            hal: self.hal.stats(),
+            ..self.stats
+        }
+    }
+
+    /// Runs until a signal, `cycles` periods, or a fault.
+    pub fn run(&mut self) -> Result<LoopEnd, LoopFault> {
+        match self.settings.timing {
+            TimingMode::Lockstep => self.run_lockstep(),
+            TimingMode::Realtime => self.run_realtime(),
+        }
+    }
+
+    fn cycles_done(&self) -> bool {
+        self.settings.cycles.is_some_and(|n| self.stats.cycles >= n)
+    }
+
+    fn slice(&self, left_ns: u64) -> Duration {
+        if self.settings.busy_poll {
+            Duration::ZERO
+        } else {
+            Duration::from_nanos(left_ns.min(SLICE_NS))
+        }
+    }
+
+    /// Reads the device for up to `timeout`; a new measurement becomes the
+    /// period's sample. Keeps the device-lost clock.
+    fn poll_device(&mut self, timeout: Duration) -> Result<Poll, LoopFault> {
+        match self.hal.read_sensors(timeout, &mut self.scratch) {
+            Ok(true) => {}
+            Ok(false) => return Ok(Poll::Nothing),
+            Err(DeviceError::Receive(e)) if is_interrupt(&e) => return Ok(Poll::Nothing),
+            Err(e) => return Err(e.into()),
+        }
+        self.device_due_since_ns = monotonic_ns();
+        let seq = self.hal.device_seq();
+        if seq == self.forwarded_device_seq {
+            return Ok(Poll::Repeat);
+        }
+        self.forwarded_device_seq = seq;
+        self.sample = self.scratch;
+        Ok(Poll::New)
+    }
+
+    fn check_device(&self) -> Result<(), LoopFault> {
+        if self.device_due_since_ns == 0 {
+            return Ok(());
+        }
+        let silent = monotonic_ns().saturating_sub(self.device_due_since_ns);
+        if silent > self.settings.device_timeout_ns {
+            return Err(LoopFault::DeviceLost {
+                silent_ms: silent / 1_000_000,
+                timeout_ms: self.settings.device_timeout_ns / 1_000_000,
+                readings: self.hal.stats().readings,
+            });
+        }
+        Ok(())
+    }
+
+    /// Publishes the period's sample: a new sequence number for a new
+    /// measurement, the same one for a repeat.
+    fn publish_sensors(&mut self, new: bool) -> Result<(), LoopFault> {
+        if new {
+            self.seq += 1;
+        }
+        self.sample.seq = self.seq;
+        self.sample.period_ns = self.settings.period_ns;
+        self.sample.stamp_ns = monotonic_ns();
+        self.sensors_tx.send(&self.sample)?;
+        self.stats.sensors_published += 1;
+        Ok(())
+    }
+
+    /// Waits for the command answering the current sample until
+    /// `deadline_ns` (None: forever, re-publishing the sample every slice so
+    /// that a controller that starts later gets it, and forwarding a new
+    /// measurement should the device restart).
+    fn wait_answer(&mut self, deadline_ns: Option<u64>) -> Result<Answer, LoopFault> {
+        let me = self.hal.identity().instance_id;
+        loop {
+            if stop_requested(self.node) {
+                return Ok(Answer::Stop);
+            }
+            // Drain before taking (ipc ordering rule), then look at every
+            // queued command: a stale one may sit before the answer.
+            match self.torques_rx.drain_events() {
+                Ok(_) => {}
+                Err(e) if is_interrupt(&e) => {}
+                Err(e) => return Err(e.into()),
+            }
+            loop {
+                match self.torques_rx.take_next() {
+                    Ok(Some(t)) if t.hal_instance_id == me && t.sensor_seq == self.seq => {
+                        return Ok(Answer::Command(t, monotonic_ns()));
+                    }
+                    Ok(Some(_)) => self.stats.stale += 1,
+                    Ok(None) => break,
+                    Err(RecvError::Malformed { .. }) => {
+                        self.stats.malformed += 1;
+                        self.stats.rejections += 1;
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            let now = monotonic_ns();
+            let left = match deadline_ns {
+                Some(d) if now >= d => return Ok(Answer::Timeout),
+                Some(d) => d - now,
+                None => SLICE_NS,
+            };
+            let woke = match self.torques_rx.wait_event(self.slice(left)) {
+                Ok(w) => !w.is_empty(),
+                Err(e) if is_interrupt(&e) => true,
+                Err(e) => return Err(e.into()),
+            };
+            if deadline_ns.is_none() && !woke {
+                // Waiting for the first answer: keep the device and a late
+                // controller in the loop.
+                match self.poll_device(Duration::ZERO)? {
+                    Poll::New => self.publish_sensors(true)?,
+                    Poll::Repeat | Poll::Nothing => self.publish_sensors(false)?,
+                }
+                self.check_device()?;
+            }
+        }
+    }
+
+    /// Ends the period with exactly one current command: the answer if valid,
+    /// else the previous current, or the safe state before the first valid
+    /// command and once the watchdog has expired.
+    fn end_period(&mut self, answer: Option<(Torques, u64)>) -> Result<(), LoopFault> {
+        self.stats.cycles += 1;
+        if self.device_due_since_ns != 0 {
+            // The device answers this command: its silence counts from now.
+            self.device_due_since_ns = self.device_due_since_ns.max(monotonic_ns());
+        }
+        match answer {
+            Some((command, arrival_ns)) => {
+                self.answered = true;
+                match self.hal.write_command(&command, arrival_ns) {
+                    Ok(()) => {
+                        self.commanded = true;
+                        self.missing = 0;
+                        self.in_safe_state = false;
+                        return Ok(());
+                    }
+                    Err(CommandError::Rejected(_)) => self.stats.rejections += 1,
+                    Err(CommandError::Device(e)) => return Err(e.into()),
+                }
+            }
+            None if self.commanded => self.stats.misses += 1,
+            None => {}
+        }
+        self.missing = self.missing.saturating_add(1);
+        if !self.commanded || self.missing >= self.settings.watchdog_periods {
+            if !self.in_safe_state {
+                self.in_safe_state = true;
+                self.stats.safe_state_entries += 1;
+            }
+            self.hal.safe_state()?;
+        } else {
+            self.hal.hold()?;
+        }
+        Ok(())
+    }
+
+    fn run_lockstep(&mut self) -> Result<LoopEnd, LoopFault> {
+        loop {
+            if stop_requested(self.node) {
+                return Ok(LoopEnd::Signal);
+            }
+            if self.cycles_done() {
+                return Ok(LoopEnd::CyclesDone);
+            }
+            // Phase 1: the device's next measurement (the plant steps only
+            // on our current command, so it answers the last one).
+            let slice = self.slice(SLICE_NS);
+            if self.poll_device(slice)? != Poll::New {
+                self.check_device()?;
+                continue;
+            }
+            self.publish_sensors(true)?;
+            // Phase 2: the controller's answer. Before its first answer the
+            // plant must not move, so wait as long as it takes.
+            let deadline = self
+                .answered
+                .then(|| monotonic_ns() + self.settings.lockstep_timeout_ns);
+            match self.wait_answer(deadline)? {
+                Answer::Stop => return Ok(LoopEnd::Signal),
+                Answer::Command(t, at) => self.end_period(Some((t, at)))?,
+                Answer::Timeout => self.end_period(None)?,
+            }
+        }
+    }
+
+    fn run_realtime(&mut self) -> Result<LoopEnd, LoopFault> {
+        let period = self.settings.period_ns;
+        let mut tick = monotonic_ns() + period;
+        self.pause_until(tick);
+        loop {
+            if stop_requested(self.node) {
+                return Ok(LoopEnd::Signal);
+            }
+            if self.cycles_done() {
+                return Ok(LoopEnd::CyclesDone);
+            }
+            let window_end = tick + self.settings.command_window_ns;
+            // The latest measurement; normally already there (the plant
+            // stepped right after our last current command).
+            let fresh = loop {
+                let now = monotonic_ns();
+                let left = window_end.saturating_sub(now);
+                match self.poll_device(self.slice(left))? {
+                    Poll::New => break true,
+                    Poll::Repeat | Poll::Nothing => {
+                        self.check_device()?;
+                        if monotonic_ns() >= window_end {
+                            break false;
+                        }
+                    }
+                }
+            };
+            let answer = if fresh {
+                self.publish_sensors(true)?;
+                match self.wait_answer(Some(window_end))? {
+                    Answer::Stop => return Ok(LoopEnd::Signal),
+                    Answer::Command(t, at) => Some((t, at)),
+                    Answer::Timeout => None,
+                }
+            } else {
+                None
+            };
+            self.end_period(answer)?;
+            tick += period;
+            let now = monotonic_ns();
+            if now >= tick {
+                // Overran: skip to the next tick still ahead (absolute grid).
+                let behind = (now - tick) / period + 1;
+                self.stats.overruns += behind;
+                tick += behind * period;
+            }
+            self.pause_until(tick);
+        }
+    }
+
+    fn pause_until(&self, deadline_ns: u64) {
+        if self.settings.busy_poll {
+            while monotonic_ns() < deadline_ns {
+                core::hint::spin_loop();
+            }
+        } else {
+            sleep_until(deadline_ns);
+        }
+    }
+}

@@ -1,0 +1,309 @@
+//! Issue "Three processes, one loop": the real binaries over real iceoryx2
+//! shared memory, in lockstep, each test in its own namespace.
+
+use controller::ControllerConfig;
+use hal::wire::{Setpoint, Truth};
+use model::math::JointVector;
+use model::{Data, Model, forward_kinematics, frame_placement};
+use sim_plant::PlantParams;
+use tests::{Extra, System, args};
+use tools::client::SetpointAnswer;
+use tools::demo::observer_bound;
+
+const N: usize = 7;
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn holds_under_gravity() {
+    let mut s = System::start("hold", &Extra::default());
+    s.wait_running();
+    let q0 = s.truth_now().q;
+    let mut drift: f64 = 0.0;
+    s.advance_with(5.0, |t: &Truth| {
+        drift = drift.max(max_abs_diff(&t.q[..N], &q0[..N]))
+    });
+    println!("link drift over 5 s simulated: {drift:.3e} rad");
+    assert!(drift <= 1e-3, "drift {drift} rad");
+    s.stop_and_check_clean();
+}
+
+#[test]
+fn frictionless_joint_step_reaches_its_setpoint() {
+    let mut s = System::start(
+        "jstep",
+        &Extra {
+            plant: args(&["--frictionless"]),
+            ..Default::default()
+        },
+    );
+    s.wait_running();
+    let q0 = s.truth_now().q;
+    let q_d: Vec<f64> = (0..N)
+        .map(|i| q0[i] + if i % 2 == 0 { 0.2 } else { -0.2 })
+        .collect();
+    assert_eq!(
+        s.set(Setpoint::joint(&q_d, None).unwrap()),
+        SetpointAnswer::Accepted
+    );
+    s.advance(5.0);
+    let err = max_abs_diff(&s.truth_now().q[..N], &q_d);
+    println!("frictionless joint step: max |q - q_d| = {err:.3e} rad");
+    assert!(err <= 1e-3, "joint step error {err}");
+    s.stop_and_check_clean();
+}
+
+#[test]
+fn frictionless_task_move_reaches_x_d() {
+    let model = Model::gen3();
+    let mut data = Data::new(&model);
+    let frame = model.end_frame();
+    let mut s = System::start(
+        "tmove",
+        &Extra {
+            plant: args(&["--frictionless"]),
+            ..Default::default()
+        },
+    );
+    s.wait_running();
+    let pose = |q: &[f64], d: &mut Data| {
+        forward_kinematics(&model, d, &JointVector::from_column_slice(q));
+        frame_placement(&model, d, frame)
+    };
+    let x0 = pose(&s.truth_now().theta[..N], &mut data);
+    let p_d = x0.translation.vector + nalgebra::Vector3::new(0.04, 0.03, -0.05);
+    let r = x0.rotation.quaternion();
+    assert_eq!(
+        s.set(Setpoint::pose([p_d.x, p_d.y, p_d.z], [r.w, r.i, r.j, r.k]).unwrap()),
+        SetpointAnswer::Accepted
+    );
+    s.advance(6.0);
+    let t = s.truth_now();
+    // The controller closes the loop on the motor-side position q_s = θ
+    // (what it measures); the link sags from it by Ks⁻¹ τ_J, which the
+    // task law (2.1') does not compensate. Both are printed.
+    let x_theta = pose(&t.theta[..N], &mut data);
+    let x_link = pose(&t.q[..N], &mut data);
+    let e_p = (x_theta.translation.vector - p_d).norm();
+    let e_r = (x_theta.rotation * x0.rotation.inverse()).angle();
+    let e_link = (x_link.translation.vector - p_d).norm();
+    println!(
+        "task move: |FK(θ) - x_d| = {e_p:.3e} m, {e_r:.3e} rad; link-side |FK(q) - x_d| = {e_link:.3e} m"
+    );
+    assert!(e_p <= 1e-3, "position error {e_p} m");
+    assert!(e_r <= 0.01, "orientation error {e_r} rad");
+    s.stop_and_check_clean();
+}
+
+#[test]
+fn push_deflects_and_the_arm_returns() {
+    let model = Model::gen3();
+    let mut data = Data::new(&model);
+    let frame = model.end_frame();
+    let mut s = System::start(
+        "push",
+        &Extra {
+            plant: args(&["--frictionless"]),
+            ..Default::default()
+        },
+    );
+    s.wait_running();
+    let tip = |q: &[f64], d: &mut Data| {
+        forward_kinematics(&model, d, &JointVector::from_column_slice(q));
+        frame_placement(&model, d, frame).translation.vector
+    };
+    // Hold the current pose in task space, then push 10 N along y for 1.5 s.
+    let x0 = {
+        forward_kinematics(
+            &model,
+            &mut data,
+            &JointVector::from_column_slice(&s.truth_now().theta[..N]),
+        );
+        frame_placement(&model, &data, frame)
+    };
+    let r = x0.rotation.quaternion();
+    let p = x0.translation.vector;
+    assert_eq!(
+        s.set(Setpoint::pose([p.x, p.y, p.z], [r.w, r.i, r.j, r.k]).unwrap()),
+        SetpointAnswer::Accepted
+    );
+    s.advance(1.0);
+    let before = tip(&s.truth_now().q[..N], &mut data);
+    let out = tests::run_with_timeout(
+        &tests::bin("pliant"),
+        &args(&[
+            "push",
+            "--robot",
+            &s.ns.robot,
+            "--iceoryx2-prefix",
+            &s.ns.prefix,
+            "--frame",
+            "end_effector_link",
+            "--force",
+            "0,10,0",
+            "--duration",
+            "1.5",
+        ]),
+        std::time::Duration::from_secs(60),
+    );
+    assert!(
+        out.status.success(),
+        "pliant push: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    s.advance(1.4);
+    let pushed = tip(&s.truth_now().q[..N], &mut data);
+    let dy = pushed.y - before.y;
+    let k = 10.0 / dy;
+    println!("push: deflection {dy:.4} m, apparent stiffness {k:.1} N/m (configured 200 N/m)");
+    assert!(dy > 0.01, "the push did not deflect the arm: {dy} m");
+    assert!(
+        (k - 200.0).abs() < 40.0,
+        "apparent stiffness {k} N/m vs 200"
+    );
+    s.advance(3.0);
+    let back = (tip(&s.truth_now().q[..N], &mut data) - before).norm();
+    println!("push: {back:.2e} m from the start 3 s after release");
+    assert!(back < 1e-3, "the arm did not return: {back} m");
+    s.stop_and_check_clean();
+}
+
+/// Static motor-side error |θ_n − θ| after a joint step with friction: with
+/// the observer within F_s/(K_r K_l K_lp) + sensor noise, and below the
+/// error without it.
+#[test]
+fn friction_observer_bounds_the_static_error() {
+    let model = Model::gen3();
+    let plant = PlantParams::gen3();
+    let bound = observer_bound(&ControllerConfig::gen3_default(), &model, &plant).unwrap();
+    let noise: Vec<f64> = plant
+        .joint
+        .iter()
+        .map(|j| 5.0 * j.position_resolution)
+        .collect();
+    let mut errors = Vec::new();
+    for obs in ["off", "on"] {
+        let mut s = System::start(
+            &format!("obs{obs}"),
+            &Extra {
+                controller: args(&["--friction-observer", obs]),
+                ..Default::default()
+            },
+        );
+        s.wait_running();
+        let q0 = s.truth_now().q;
+        let q_d: Vec<f64> = (0..N)
+            .map(|i| q0[i] + if i % 2 == 0 { 0.15 } else { -0.15 })
+            .collect();
+        assert_eq!(
+            s.set(Setpoint::joint(&q_d, None).unwrap()),
+            SetpointAnswer::Accepted
+        );
+        s.advance(5.0);
+        let (t, st) = (s.truth_now(), s.status_now());
+        let e: Vec<f64> = (0..N).map(|i| (st.q_n[i] - t.theta[i]).abs()).collect();
+        println!("observer {obs}: |θ_n - θ| per joint = {e:?}");
+        errors.push(e);
+        s.stop_and_check_clean();
+    }
+    println!("bound F_s/(Kr Kl Klp) per joint = {bound:?}");
+    for i in 0..N {
+        assert!(
+            errors[1][i] <= bound[i] + noise[i],
+            "joint {i}: {} > bound {}",
+            errors[1][i],
+            bound[i] + noise[i]
+        );
+    }
+    let (off, on) = (
+        errors[0].iter().cloned().fold(0.0, f64::max),
+        errors[1].iter().cloned().fold(0.0, f64::max),
+    );
+    assert!(
+        on < off,
+        "observer on ({on}) not below observer off ({off})"
+    );
+}
+
+#[test]
+fn two_lockstep_runs_are_bit_identical() {
+    let mut logs = Vec::new();
+    for run in 0..2 {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("truth.csv");
+        let mut s = System::start(
+            &format!("det{run}"),
+            &Extra {
+                plant: args(&["--seed", "7", "--log", log.to_str().unwrap()]),
+                hal: args(&["--cycles", "3000"]),
+                ..Default::default()
+            },
+        );
+        // The HAL stops by itself after 3000 cycles; then stop the others.
+        let status = s
+            .child("hal")
+            .wait_timeout(std::time::Duration::from_secs(120))
+            .expect("hal finishes its cycles");
+        assert!(status.success(), "hal: {}", s.child("hal").stderr_text());
+        s.stop_and_check_clean();
+        logs.push(std::fs::read(&log).unwrap());
+    }
+    let rows = logs[0].iter().filter(|&&b| b == b'\n').count();
+    println!("two runs, {rows} log lines each");
+    assert!(rows > 3000, "log too short: {rows}");
+    assert!(logs[0] == logs[1], "the two lockstep runs differ");
+}
+
+#[test]
+fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
+    let mut s = System::start("badsp", &Extra::default());
+    s.wait_running();
+    let q0 = s.truth_now().q;
+    // Past joint 2's limit (±2.24 rad): the wire sample is valid, the
+    // controller must refuse it.
+    let mut q_bad: Vec<f64> = q0[..N].to_vec();
+    q_bad[1] = 2.5;
+    let before = s.status_now().setpoints_rejected;
+    assert_eq!(
+        s.set(Setpoint::joint(&q_bad, None).unwrap()),
+        SetpointAnswer::Refused
+    );
+    let mut drift: f64 = 0.0;
+    s.advance_with(2.0, |t| {
+        drift = drift.max(max_abs_diff(&t.q[..N], &q0[..N]))
+    });
+    assert_eq!(s.status_now().setpoints_rejected, before + 1);
+    println!("after the refused setpoint: drift {drift:.2e} rad");
+    assert!(drift <= 1e-3, "the arm moved: {drift}");
+    // The CLI refuses it before sending.
+    let q_arg = q_bad
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
+    let out = tests::run_with_timeout(
+        &tests::bin("pliant"),
+        &args(&[
+            "set",
+            "--robot",
+            &s.ns.robot,
+            "--iceoryx2-prefix",
+            &s.ns.prefix,
+            "joint",
+            &q_arg,
+        ]),
+        std::time::Duration::from_secs(60),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("outside its limits"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    s.stop_and_check_clean();
+}

@@ -1,0 +1,128 @@
+//! A tool's connection to a running robot namespace: its node, and the
+//! setpoint, wrench, status and truth ports the commands use.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use hal::ipc::{self, IpcNode, Receiver, Sender};
+use hal::service::{self, Buffer, RobotName};
+use hal::wire::{Setpoint, Status};
+
+/// Which running system a tool talks to.
+#[derive(Debug, Clone, Args)]
+pub struct RobotArgs {
+    /// Robot namespace: services are `pliant/<ROBOT>/...`.
+    #[arg(long, default_value = "gen3", value_name = "NAME")]
+    pub robot: String,
+    /// iceoryx2 config file; iceoryx2's built-in defaults when omitted.
+    #[arg(long, value_name = "FILE")]
+    pub iceoryx2_config: Option<PathBuf>,
+    /// iceoryx2 file prefix of the system (as given to `pliant up`).
+    #[arg(long, value_name = "PREFIX", env = "PLIANT_IOX2_PREFIX")]
+    pub iceoryx2_prefix: Option<String>,
+}
+
+impl RobotArgs {
+    /// The validated robot name.
+    pub fn robot_name(&self) -> Result<RobotName> {
+        Ok(RobotName::new(&self.robot)?)
+    }
+
+    /// The iceoryx2 config these options name.
+    pub fn iceoryx2(&self) -> Result<hal::iceoryx2::config::Config> {
+        let mut cfg = ipc::config(self.iceoryx2_config.as_deref())?;
+        if let Some(p) = &self.iceoryx2_prefix {
+            ipc::set_prefix(&mut cfg, p)?;
+        }
+        Ok(cfg)
+    }
+
+    /// A node for tool `role` in this namespace.
+    pub fn connect(&self, role: &str) -> Result<Client> {
+        let robot = self.robot_name()?;
+        let node = ipc::open_node(role, &self.iceoryx2()?)?;
+        Ok(Client { node, robot })
+    }
+
+    /// Arguments that hand the same namespace to a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec!["--robot".to_string(), self.robot.clone()];
+        if let Some(c) = &self.iceoryx2_config {
+            v.push("--iceoryx2-config".into());
+            v.push(c.display().to_string());
+        }
+        if let Some(p) = &self.iceoryx2_prefix {
+            v.push("--iceoryx2-prefix".into());
+            v.push(p.clone());
+        }
+        v
+    }
+}
+
+/// A tool's node in one robot namespace.
+pub struct Client {
+    /// The node.
+    pub node: IpcNode,
+    /// The namespace.
+    pub robot: RobotName,
+}
+
+/// How a controller answered a setpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetpointAnswer {
+    /// The controller took it (its status reports this setpoint's seq).
+    Accepted,
+    /// The controller refused it (its rejected counter went up).
+    Refused,
+}
+
+impl Client {
+    /// A status reader that keeps every sample (for recording).
+    pub fn status(&self) -> Result<Receiver<Status>> {
+        Ok(Receiver::create(
+            &self.node,
+            &service::status(&self.robot),
+            Buffer::All,
+        )?)
+    }
+
+    /// Publish `sp` and keep the publisher until the controller answers (its
+    /// status shows the setpoint's sequence number, or one more rejection),
+    /// or `timeout` passes. iceoryx2 delivers history only from a live
+    /// publisher, so a fire-and-forget publish could be lost.
+    pub fn send_setpoint(&self, mut sp: Setpoint, timeout: Duration) -> Result<SetpointAnswer> {
+        let status =
+            Receiver::<Status>::create(&self.node, &service::status(&self.robot), Buffer::Latest)?;
+        let tx = Sender::<Setpoint>::create(&self.node, &service::setpoint(&self.robot))?;
+        // The first status tells the rejection count before our setpoint.
+        let first = status.recv_timeout(timeout)?.with_context(|| {
+            format!(
+                "no controller is running for robot '{}' (no status within {timeout:?})",
+                self.robot.as_str()
+            )
+        })?;
+        let rejected_before = first.setpoints_rejected;
+        // Unique across tools and runs: the monotonic clock.
+        sp.seq = hal::monotonic_ns();
+        sp.stamp_ns = sp.seq;
+        tx.send(&sp)?;
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            tx.update_connections()?;
+            if let Some(s) = status.recv_timeout(Duration::from_millis(20))? {
+                if s.setpoint_seq == sp.seq {
+                    return Ok(SetpointAnswer::Accepted);
+                }
+                if s.setpoints_rejected > rejected_before {
+                    return Ok(SetpointAnswer::Refused);
+                }
+            }
+        }
+        bail!(
+            "the controller of robot '{}' did not answer the setpoint within {timeout:?}",
+            self.robot.as_str()
+        )
+    }
+}

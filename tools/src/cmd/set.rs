@@ -1,0 +1,136 @@
+//! `pliant set joint|pose`: send a validated setpoint to the running
+//! controller and report whether it took it.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use clap::{Args, Subcommand};
+use hal::wire::Setpoint;
+use model::Model;
+
+use crate::cmd::parse_vector;
+use tools::client::{RobotArgs, SetpointAnswer};
+
+/// `pliant set`.
+#[derive(Debug, Args)]
+pub struct SetArgs {
+    #[command(subcommand)]
+    target: Target,
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// URDF the targets are checked against (the embedded Gen3 by default).
+    #[arg(long, value_name = "PATH", global = true)]
+    urdf: Option<PathBuf>,
+    /// How long to wait for the controller's answer, s.
+    #[arg(long, default_value_t = 3.0, global = true)]
+    timeout: f64,
+}
+
+#[derive(Debug, Subcommand)]
+enum Target {
+    /// Joint-space goal: positions Q (rad or m, comma-separated), optional velocities.
+    Joint {
+        /// Joint positions, comma-separated.
+        #[arg(allow_hyphen_values = true)]
+        q: String,
+        /// Joint velocities, comma-separated (default zero).
+        #[arg(long, allow_hyphen_values = true)]
+        qd: Option<String>,
+    },
+    /// Task-space goal of the end frame: position (m, base frame) and unit quaternion (w, x, y, z).
+    #[command(allow_negative_numbers = true)]
+    Pose {
+        /// x, m.
+        x: f64,
+        /// y, m.
+        y: f64,
+        /// z, m.
+        z: f64,
+        /// Quaternion w.
+        qw: f64,
+        /// Quaternion x.
+        qx: f64,
+        /// Quaternion y.
+        qy: f64,
+        /// Quaternion z.
+        qz: f64,
+    },
+}
+
+/// Build and check the setpoint locally (same rules as the controller), so a
+/// bad one is refused before anything is sent.
+fn build(target: &Target, model: &Model) -> Result<Setpoint> {
+    match target {
+        Target::Joint { q, qd } => {
+            let q = parse_vector("q", q)?;
+            model.check_vector("q", &q)?;
+            for (i, (v, j)) in q.iter().zip(model.joints()).enumerate() {
+                if *v < j.lower || *v > j.upper {
+                    bail!(
+                        "q[{i}] ({}) = {v} rad is outside its limits [{}, {}]",
+                        j.name,
+                        j.lower,
+                        j.upper
+                    );
+                }
+            }
+            let qd = match qd {
+                Some(s) => {
+                    let v = parse_vector("qd", s)?;
+                    model.check_vector("qd", &v)?;
+                    Some(v)
+                }
+                None => None,
+            };
+            Ok(Setpoint::joint(&q, qd.as_deref())?)
+        }
+        Target::Pose {
+            x,
+            y,
+            z,
+            qw,
+            qx,
+            qy,
+            qz,
+        } => {
+            let n = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
+            if !((n - 1.0).abs() <= 1e-6) {
+                bail!(
+                    "quaternion (w, x, y, z) = ({qw}, {qx}, {qy}, {qz}) has norm {n}; accepted: unit length within 1e-6"
+                );
+            }
+            Ok(Setpoint::pose([*x, *y, *z], [*qw, *qx, *qy, *qz])?)
+        }
+    }
+}
+
+/// Run `pliant set`.
+pub fn run(a: SetArgs) -> ExitCode {
+    let r = (|| -> Result<SetpointAnswer> {
+        let model = Model::from_urdf_or_gen3(a.urdf.as_deref())?;
+        let sp = build(&a.target, &model)?;
+        if !(a.timeout.is_finite() && a.timeout > 0.0) {
+            bail!("--timeout {} s: accepted > 0", a.timeout);
+        }
+        let client = a.robot.connect("pliant-set")?;
+        client.send_setpoint(sp, Duration::from_secs_f64(a.timeout))
+    })();
+    match r {
+        Ok(SetpointAnswer::Accepted) => {
+            println!("setpoint accepted");
+            ExitCode::SUCCESS
+        }
+        Ok(SetpointAnswer::Refused) => {
+            eprintln!(
+                "error: the controller refused the setpoint; the robot keeps its previous goal"
+            );
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

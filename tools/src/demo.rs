@@ -1,0 +1,485 @@
+//! `pliant demo`: the whole system as separate processes, in lockstep,
+//! through five phases, each checked against a bound it prints.
+//!
+//! Phases: hold under gravity → joint-space step → task-space move → push
+//! and release → friction observer off vs on. Time in the phases is the
+//! plant's simulated time (from the truth samples), so the bounds do not
+//! depend on how fast the machine runs the loop.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use controller::ControllerConfig;
+use hal::ipc::{Receiver, Sender};
+use hal::runtime::TimingMode;
+use hal::service::{self, Buffer};
+use hal::wire::{Setpoint, Status, Truth, Wrench};
+use model::math::{Jacobian, JointVector, Vector3};
+use model::{Data, Model, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement};
+use sim_plant::PlantParams;
+
+use crate::client::{Client, RobotArgs, SetpointAnswer};
+use crate::supervise::{ProcessSpec, Supervisor};
+use crate::system::{SystemOptions, plan};
+
+/// One sample of the recorded run, for the summary and the plot.
+#[derive(Debug, Clone)]
+pub struct Trace {
+    /// Simulated time, s.
+    pub t: f64,
+    /// True link positions, rad.
+    pub q: Vec<f64>,
+    /// Goal in joint space at that time (NaN in task mode), rad.
+    pub q_d: Vec<f64>,
+    /// Commanded torque, Nm.
+    pub tau_c: Vec<f64>,
+}
+
+/// One line of the summary table.
+#[derive(Debug, Clone)]
+pub struct Check {
+    /// Phase name.
+    pub phase: String,
+    /// What was measured.
+    pub what: String,
+    /// Measured value.
+    pub value: f64,
+    /// Bound it must meet.
+    pub bound: f64,
+    /// `true`: value <= bound; `false`: value >= bound.
+    pub at_most: bool,
+    /// Unit.
+    pub unit: &'static str,
+}
+
+impl Check {
+    /// Whether the bound is met.
+    pub fn ok(&self) -> bool {
+        if self.at_most {
+            self.value <= self.bound
+        } else {
+            self.value >= self.bound
+        }
+    }
+}
+
+/// The running demo: processes, ports and the last samples seen.
+struct Run {
+    sup: Supervisor,
+    specs: Vec<ProcessSpec>,
+    client: Client,
+    truth: Receiver<Truth>,
+    status: Receiver<Status>,
+    wrench: Sender<Wrench>,
+    last_truth: Option<Truth>,
+    last_status: Option<Status>,
+    compute_ns: Vec<u64>,
+    trace: Vec<Trace>,
+    goal: Vec<f64>,
+    n: usize,
+}
+
+impl Run {
+    fn t(&self) -> f64 {
+        self.last_truth
+            .map_or(0.0, |s| s.device_time_ns as f64 * 1e-9)
+    }
+
+    /// Take every sample that arrived; record one trace point per 5 ms.
+    fn pump(&mut self) -> Result<()> {
+        if let Some(o) = self.sup.poll()? {
+            bail!("a process died during the demo: {o:?}");
+        }
+        while let Some(s) = self.status.take_next()? {
+            self.compute_ns.push(s.compute_ns);
+            self.last_status = Some(s);
+        }
+        while let Some(s) = self.truth.take_next()? {
+            let t = s.device_time_ns as f64 * 1e-9;
+            if self.trace.last().is_none_or(|p| t - p.t >= 0.005) {
+                let tau_c = self
+                    .last_status
+                    .map_or(vec![0.0; self.n], |st| st.tau_c[..self.n].to_vec());
+                self.trace.push(Trace {
+                    t,
+                    q: s.q[..self.n].to_vec(),
+                    q_d: self.goal.clone(),
+                    tau_c,
+                });
+            }
+            self.last_truth = Some(s);
+        }
+        Ok(())
+    }
+
+    /// Run until simulated time has advanced by `dt` s (wall-clock watchdog 120 s).
+    fn advance(&mut self, dt: f64) -> Result<()> {
+        let start = self.t();
+        let wall = Instant::now();
+        while self.t() < start + dt {
+            self.pump()?;
+            if wall.elapsed() > Duration::from_secs(120) {
+                bail!(
+                    "the loop stopped advancing (simulated t = {:.3} s)",
+                    self.t()
+                );
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        Ok(())
+    }
+
+    fn set(&mut self, sp: Setpoint, goal: Vec<f64>) -> Result<()> {
+        match self.client.send_setpoint(sp, Duration::from_secs(10))? {
+            SetpointAnswer::Accepted => {
+                self.goal = goal;
+                Ok(())
+            }
+            SetpointAnswer::Refused => bail!("the controller refused the demo's setpoint"),
+        }
+    }
+
+    fn truth(&self) -> Truth {
+        self.last_truth.expect("truth seen")
+    }
+
+    /// Replace the controller process with one started with `extra` arguments.
+    fn restart_controller(&mut self, extra: &[&str]) -> Result<()> {
+        let mut spec = self
+            .specs
+            .iter()
+            .find(|p| p.name == "controller")
+            .cloned()
+            .expect("controller in plan");
+        spec.args.extend(extra.iter().map(|s| s.to_string()));
+        self.sup.replace("controller", &spec)?;
+        Ok(())
+    }
+}
+
+/// What the demo printed and decided.
+pub struct DemoResult {
+    /// Every check.
+    pub checks: Vec<Check>,
+    /// Recorded trace.
+    pub trace: Vec<Trace>,
+    /// Controller compute time per cycle, ns.
+    pub compute_ns: Vec<u64>,
+    /// Simulated seconds run.
+    pub sim_time: f64,
+    /// Wall-clock seconds.
+    pub wall_time: f64,
+}
+
+/// Static friction bound of the observer per joint: F_s / (K_r K_l K_lp), rad.
+pub fn observer_bound(
+    cfg: &ControllerConfig,
+    model: &Model,
+    plant: &PlantParams,
+) -> Result<Vec<f64>> {
+    let p = cfg.validate(model)?;
+    Ok((0..model.nq())
+        .map(|i| plant.joint[i].breakaway / (p.kr[(i, i)] * p.kl[(i, i)] * p.klp[(i, i)]))
+        .collect())
+}
+
+/// Run the demo in namespace `robot`.
+pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
+    let model = Model::gen3();
+    let n = model.nq();
+    let cfg = ControllerConfig::gen3_default();
+    let plant_params = PlantParams::gen3();
+    let bound = observer_bound(&cfg, &model, &plant_params)?;
+    // Sensor noise on θ: encoder quantum; add a margin of a few quanta.
+    let noise: Vec<f64> = plant_params
+        .joint
+        .iter()
+        .map(|j| 5.0 * j.position_resolution)
+        .collect();
+
+    let opts = SystemOptions {
+        robot: robot.clone(),
+        timing: TimingMode::Lockstep,
+        config: None,
+        pin: None,
+        fifo: None,
+        mlock: false,
+        extra: Vec::new(),
+    };
+    let scratch = tempfile::tempdir()?;
+    let specs = plan(&opts, scratch.path())?;
+    let wall = Instant::now();
+    let sup = Supervisor::start(&specs, Duration::from_millis(150), true)?;
+    let client = robot.connect("pliant-demo")?;
+    let truth = Receiver::create(&client.node, &service::truth(&client.robot), Buffer::All)?;
+    let status = Receiver::create(&client.node, &service::status(&client.robot), Buffer::All)?;
+    let wrench = Sender::create(&client.node, &service::wrench(&client.robot))?;
+    let mut r = Run {
+        sup,
+        specs,
+        client,
+        truth,
+        status,
+        wrench,
+        last_truth: None,
+        last_status: None,
+        compute_ns: Vec::new(),
+        trace: Vec::new(),
+        goal: vec![f64::NAN; n],
+        n,
+    };
+    let mut checks = Vec::new();
+    let mut check =
+        |phase: &str, what: &str, value: f64, bound: f64, at_most: bool, unit: &'static str| {
+            checks.push(Check {
+                phase: phase.into(),
+                what: what.into(),
+                value,
+                bound,
+                at_most,
+                unit,
+            });
+        };
+
+    // Wait for the loop to run (first truth sample after the controller started).
+    let wall0 = Instant::now();
+    while r.last_status.is_none() || r.last_truth.is_none() {
+        r.pump()?;
+        if wall0.elapsed() > Duration::from_secs(30) {
+            bail!("the system did not start within 30 s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    // 1. Hold under gravity.
+    r.advance(0.2)?;
+    let q0: Vec<f64> = r.truth().q[..n].to_vec();
+    r.goal = q0.clone();
+    let t_hold = r.t();
+    let mut drift: f64 = 0.0;
+    while r.t() < t_hold + 2.0 {
+        r.advance(0.01)?;
+        let q = r.truth().q;
+        drift = drift.max((0..n).map(|i| (q[i] - q0[i]).abs()).fold(0.0, f64::max));
+    }
+    check("hold", "max link drift over 2 s", drift, 1e-3, true, "rad");
+
+    // 2. Joint-space step.
+    let step = [0.3, 0.2, 0.0, 0.3, 0.0, 0.2, 0.3];
+    let q_d: Vec<f64> = (0..n).map(|i| q0[i] + step[i % step.len()]).collect();
+    r.set(Setpoint::joint(&q_d, None)?, q_d.clone())?;
+    r.advance(4.0)?;
+    let q = r.truth().q;
+    let (worst, ratio) = (0..n)
+        .map(|i| {
+            (
+                (q[i] - q_d[i]).abs(),
+                (q[i] - q_d[i]).abs() / (bound[i] + noise[i]),
+            )
+        })
+        .fold((0.0, 0.0), |a: (f64, f64), b| (a.0.max(b.0), a.1.max(b.1)));
+    check(
+        "joint step",
+        "max |q - q_d| / (F_s/(Kr Kl Klp) + noise)",
+        ratio,
+        1.0,
+        true,
+        "",
+    );
+    check(
+        "joint step",
+        "max |q - q_d|",
+        worst,
+        bound
+            .iter()
+            .zip(&noise)
+            .map(|(a, b)| a + b)
+            .fold(0.0, f64::max),
+        true,
+        "rad",
+    );
+
+    // 3. Task-space move: 5 cm in each axis from where the tool is, same orientation.
+    let frame = model.end_frame();
+    let mut data = Data::new(&model);
+    let tool_pose = |q: &[f64], data: &mut Data| {
+        forward_kinematics(&model, data, &JointVector::from_column_slice(q));
+        frame_placement(&model, data, frame)
+    };
+    let x0 = tool_pose(&r.truth().q[..n], &mut data);
+    let p_d = x0.translation.vector + Vector3::new(0.05, -0.05, -0.05);
+    let rq = x0.rotation.quaternion();
+    r.set(
+        Setpoint::pose([p_d.x, p_d.y, p_d.z], [rq.w, rq.i, rq.j, rq.k])?,
+        vec![f64::NAN; n],
+    )?;
+    r.advance(4.0)?;
+    let q_now = r.truth().q[..n].to_vec();
+    let x = tool_pose(&q_now, &mut data);
+    let mut jac = Jacobian::zeros(n);
+    frame_jacobian(
+        &model,
+        &data,
+        frame,
+        ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    // Friction bound carried to the tool: Σ_j |J_j| (bound_j + noise_j).
+    let (mut b_lin, mut b_ang) = (0.0, 0.0);
+    for j in 0..n {
+        let c = jac.column(j);
+        b_lin += Vector3::new(c[0], c[1], c[2]).norm() * (bound[j] + noise[j]);
+        b_ang += Vector3::new(c[3], c[4], c[5]).norm() * (bound[j] + noise[j]);
+    }
+    let e_pos = (x.translation.vector - p_d).norm();
+    let e_rot = (x.rotation * x0.rotation.inverse()).angle();
+    check("task move", "|p - p_d|", e_pos, b_lin, true, "m");
+    check("task move", "orientation error", e_rot, b_ang, true, "rad");
+
+    // 4. Push 10 N along world x for 2 s, then release.
+    let before = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
+    let force = 10.0;
+    let mut w = Wrench::new(
+        "end_effector_link",
+        [force, 0.0, 0.0],
+        [0.0; 3],
+        2_000_000_000,
+    )?;
+    w.seq = hal::monotonic_ns();
+    w.stamp_ns = w.seq;
+    let mut delivered = 0;
+    for _ in 0..100 {
+        r.wrench.update_connections()?;
+        delivered = r.wrench.send(&w)?;
+        if delivered > 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if delivered == 0 {
+        bail!("the plant did not receive the push");
+    }
+    r.advance(1.8)?;
+    let pushed = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
+    let dx = pushed.x - before.x;
+    let k_app = force / dx;
+    let k_cfg = cfg.validate(&model)?.ktp[(0, 0)];
+    check(
+        "push",
+        "apparent stiffness / configured Ktp_x",
+        k_app / k_cfg,
+        0.7,
+        false,
+        "",
+    );
+    check(
+        "push",
+        "apparent stiffness / configured Ktp_x",
+        k_app / k_cfg,
+        1.3,
+        true,
+        "",
+    );
+    r.advance(2.2 + 3.0)?;
+    let back = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
+    check(
+        "release",
+        "|p - p_before| after release",
+        (back - before).norm(),
+        b_lin,
+        true,
+        "m",
+    );
+
+    // 5. Friction observer off vs on: the same joint step, static motor-side error |θ_n - θ|.
+    let mut static_err = Vec::new();
+    for (label, extra) in [
+        ("off", ["--friction-observer", "off"]),
+        ("on", ["--friction-observer", "on"]),
+    ] {
+        r.restart_controller(&extra)?;
+        r.last_status = None;
+        let wall1 = Instant::now();
+        while r.last_status.is_none() {
+            r.pump()?;
+            if wall1.elapsed() > Duration::from_secs(30) {
+                bail!("the restarted controller (observer {label}) did not come up");
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        r.advance(0.5)?;
+        let here = r.truth().q[..n].to_vec();
+        let target: Vec<f64> = (0..n)
+            .map(|i| here[i] + if i % 2 == 0 { 0.15 } else { -0.15 })
+            .collect();
+        r.set(Setpoint::joint(&target, None)?, target.clone())?;
+        r.advance(4.0)?;
+        let (th, st) = (r.truth(), r.last_status.expect("status"));
+        let ratio = (0..n)
+            .map(|i| (st.q_n[i] - th.theta[i]).abs() / (bound[i] + noise[i]))
+            .fold(0.0, f64::max);
+        let abs = (0..n)
+            .map(|i| (st.q_n[i] - th.theta[i]).abs())
+            .fold(0.0, f64::max);
+        static_err.push((label, ratio, abs));
+    }
+    let (_, on_ratio, on_abs) = static_err[1];
+    let (_, _, off_abs) = static_err[0];
+    check(
+        "observer",
+        "observer off: max |θ_n - θ|",
+        off_abs,
+        on_abs,
+        false,
+        "rad",
+    );
+    check(
+        "observer",
+        "observer on: max |θ_n - θ|",
+        on_abs,
+        off_abs,
+        true,
+        "rad",
+    );
+    check(
+        "observer",
+        "observer on: max |θ_n - θ| / (F_s/(Kr Kl Klp) + noise)",
+        on_ratio,
+        1.0,
+        true,
+        "",
+    );
+
+    let sim_time = r.t();
+    r.sup.stop_all();
+    Ok(DemoResult {
+        checks,
+        trace: std::mem::take(&mut r.trace),
+        compute_ns: std::mem::take(&mut r.compute_ns),
+        sim_time,
+        wall_time: wall.elapsed().as_secs_f64(),
+    })
+}
+
+/// Percentile (0..=100) of `v` (sorted in place).
+pub fn percentile(v: &mut [u64], p: f64) -> u64 {
+    if v.is_empty() {
+        return 0;
+    }
+    v.sort_unstable();
+    let idx = ((p / 100.0) * (v.len() - 1) as f64).round() as usize;
+    v[idx]
+}
+
+/// Context for errors of the demo's own checks.
+pub fn describe(c: &Check) -> String {
+    format!(
+        "{} {} {:.4e} {} {:.4e} {}",
+        c.phase,
+        c.what,
+        c.value,
+        if c.at_most { "<=" } else { ">=" },
+        c.bound,
+        c.unit
+    )
+}
