@@ -51,7 +51,8 @@ pub struct RunArgs {
     /// No motor friction.
     #[arg(long)]
     pub frictionless: bool,
-    /// No rotor inertia (requires --rigid).
+    /// No rotor inertia. Implies --rigid: a massless motor on an elastic
+    /// joint has no dynamics of its own, so motor and link move as one body.
     #[arg(long)]
     pub no_rotor_inertia: bool,
     /// No end stops.
@@ -88,7 +89,7 @@ pub fn run_to(args: &RunArgs, mut out: impl Write) -> Result<()> {
     let model = Model::gen3();
     let n = model.nq();
     let mut params = PlantParams::gen3();
-    params.switches.rigid = args.rigid;
+    params.switches.rigid = args.rigid || args.no_rotor_inertia;
     params.switches.frictionless = args.frictionless;
     params.switches.no_rotor_inertia = args.no_rotor_inertia;
     params.switches.no_limits = args.no_limits;
@@ -230,14 +231,12 @@ mod tests {
                 .to_string()
                 .contains("--current has 2 values")
         );
+        // --no-rotor-inertia implies --rigid, so it runs on its own.
         let mut a = args(0.01);
         a.no_rotor_inertia = true;
-        assert!(
-            run_to(&a, Vec::new())
-                .unwrap_err()
-                .to_string()
-                .contains("requires switches.rigid")
-        );
+        let mut out = Vec::new();
+        run_to(&a, &mut out).unwrap();
+        assert_eq!(String::from_utf8(out).unwrap().lines().count(), 11);
         assert!(
             run_to(&args(-1.0), Vec::new())
                 .unwrap_err()
