@@ -262,18 +262,20 @@ fn summary(stats: &NodeStats, ls: &LoopStats, cn: &ControlNode) -> String {
         0.0
     };
     let mut s = format!(
-        "{} commands, {} starts, {} HAL switches, {} sensor losses; setpoints {} accepted, {} rejected; \
-         step time mean {:.1} us, max {:.1} us; sensor samples ignored: {} stale, {} from retired HALs, {} invalid, {} malformed",
+        "{} commands, {} starts, {} HAL switches, {} sensor losses; setpoints {} accepted, {} rejected ({} malformed); \
+         step time mean {:.1} us, max {:.1} us; sensor samples ignored: {} stale, {} from retired HALs, {} device lost, {} invalid, {} malformed",
         stats.commands,
         stats.starts,
         stats.hal_switches,
         stats.sensor_losses,
         stats.setpoints_accepted,
         stats.setpoints_rejected,
+        ls.malformed_setpoints,
         mean_us,
         stats.compute_ns_max as f64 / 1e3,
         stats.stale_sensors,
         stats.retired_sensors,
+        stats.device_lost_sensors,
         stats.invalid_sensors,
         ls.malformed_sensors,
     );

@@ -41,6 +41,8 @@
 //!   flip back and forth.
 //! - `Running` → `SensorsLost` when no accepted sample arrived for
 //!   `sensor_timeout_periods × dt`: the law stops and nothing is commanded.
+//!   Samples flagged [`Sensors::DEVICE_LOST`] (the HAL has no fresh device
+//!   readings) are not accepted: a stale measurement is no measurement.
 //! - `SensorsLost` → `Running` on a sample from any instance (retired ones
 //!   included): start again from the measurement.
 //! - `Fault` when the law produced a non-finite command from a finite
@@ -86,6 +88,9 @@ pub enum Ignored {
     Retired,
     /// Wrong joint count or a non-finite value.
     Invalid,
+    /// The HAL flagged it [`Sensors::DEVICE_LOST`]: the measurement is
+    /// stale, so it neither gets a command nor keeps the stream alive.
+    DeviceLost,
     /// The node is in [`ControllerState::Fault`].
     Fault,
 }
@@ -161,6 +166,8 @@ pub struct NodeStats {
     pub retired_sensors: u64,
     /// Sensor samples refused (wrong joint count, non-finite).
     pub invalid_sensors: u64,
+    /// Sensor samples the HAL flagged as stale (device lost).
+    pub device_lost_sensors: u64,
     /// Longest step, ns.
     pub compute_ns_max: u64,
     /// Sum of step times, ns (mean = sum / commands).
@@ -411,6 +418,10 @@ impl ControlNode {
         if s.n_joints() != self.n || s.n_joints as usize > MAX_JOINTS {
             self.stats.invalid_sensors += 1;
             return Ok(Cycle::Ignored(Ignored::Invalid));
+        }
+        if s.has(Sensors::DEVICE_LOST) {
+            self.stats.device_lost_sensors += 1;
+            return Ok(Cycle::Ignored(Ignored::DeviceLost));
         }
         let id = s.hal_instance_id;
         let running = self.state == ControllerState::Running;

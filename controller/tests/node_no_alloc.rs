@@ -62,7 +62,7 @@ fn count<R>(f: impl FnOnce() -> R) -> (usize, R) {
     (ALLOCATIONS.with(|n| n.get()), r)
 }
 
-const Q0: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
+const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 const MS: u64 = 1_000_000;
 
 fn sensors(id: u64) -> Sensors {
@@ -80,7 +80,10 @@ fn node() -> ControlNode {
 #[test]
 fn counter_sees_allocations() {
     let (n, v) = count(|| std::hint::black_box(Vec::<u8>::with_capacity(64)));
-    assert!(n >= 1 && v.capacity() >= 64, "the counter must see allocations");
+    assert!(
+        n >= 1 && v.capacity() >= 64,
+        "the counter must see allocations"
+    );
 }
 
 #[test]
@@ -228,6 +231,19 @@ fn cycles_with_real_ports_allocate_at_most_once_per_send() {
         }
         (total, sends)
     };
+    // SAFETY: this test's prefix; all its nodes are dropped.
+    let removed = unsafe { ipc::remove_global_segment(&config) };
+    assert!(
+        removed,
+        "the global segment of {prefix} exists while nodes live"
+    );
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .map(|e| e.path())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
     println!(
         "controller cycle with iceoryx2 ports: {allocations} allocations in {} steady cycles ({sends} sends)",
         CYCLES as u64 - WARM_UP
@@ -236,6 +252,4 @@ fn cycles_with_real_ports_allocate_at_most_once_per_send() {
         allocations <= sends,
         "{allocations} allocations for {sends} sends: more than iceoryx2's one per send"
     );
-    // SAFETY: this test's prefix; all its nodes are dropped.
-    unsafe { ipc::remove_global_segment(&config) };
 }

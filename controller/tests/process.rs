@@ -21,7 +21,7 @@ use hal::wire::{BackendKind, ControlMode, ControllerState, Sensors, Setpoint, St
 use model::{Data, Model, gravity};
 
 /// A pose of the Gen3 inside every joint's limits.
-const Q0: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
+const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 
 /// Longest wait for anything the controller should do promptly.
 const WATCHDOG: Duration = Duration::from_secs(10);

@@ -105,6 +105,9 @@ fn open_services<T: WireSample>(
     Ok((pubsub, ev))
 }
 
+/// The shortest wait handed to iceoryx2 (see [`Receiver::wait_event`]).
+const MIN_WAIT: Duration = Duration::from_micros(1);
+
 /// The writing side of one service: a publisher plus the notifier that wakes
 /// the readers.
 pub struct Sender<T: WireSample> {
@@ -162,8 +165,9 @@ impl<T: WireSample> Sender<T> {
     }
 
     /// Publishes a copy of `sample` and wakes the readers. Returns how many
-    /// subscribers received it. No allocation: the sample is written into a
-    /// preallocated shared-memory slot.
+    /// subscribers received it. The sample is written into a preallocated
+    /// shared-memory slot; iceoryx2 0.10 itself makes one small heap
+    /// allocation per loan (measured in the no-allocation tests).
     pub fn send(&self, sample: &T) -> Result<usize, SendError> {
         let slot = self
             .publisher
@@ -338,8 +342,10 @@ impl<T: WireSample> Receiver<T> {
             _ => {}
         };
         let r = match wait {
-            None => self.listener.try_wait(on_event),
-            Some(t) => self.listener.timed_wait(on_event, t),
+            // iceoryx2 0.10 turns a wait below 1 µs into a socket timeout of
+            // zero, which blocks forever: below that, only look.
+            Some(t) if t >= MIN_WAIT => self.listener.timed_wait(on_event, t),
+            _ => self.listener.try_wait(on_event),
         };
         r.map_err(|source| RecvError::Wait {
             service: self.name.clone(),
@@ -373,7 +379,7 @@ impl<T: WireSample> Receiver<T> {
                 return Ok(Some(s));
             }
             let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            if left < MIN_WAIT {
                 return Ok(None);
             }
             self.wait_event(left)?;
