@@ -36,6 +36,7 @@ pub mod actuator;
 mod backend;
 pub mod config;
 pub mod ipc;
+pub mod kortex;
 pub mod runner;
 pub mod runtime;
 pub mod service;
