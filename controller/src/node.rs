@@ -35,8 +35,10 @@
 //! - `Running`: one [`Controller::step`] and one [`Torques`] per new sensor
 //!   sample (`seq` greater than the last one of the followed HAL instance;
 //!   older ones are stale and ignored). A sample from another HAL instance
-//!   re-enters start from its measurement and the node follows the new
-//!   instance; the instance it left is *retired* and its samples are ignored
+//!   while the stream never broke is a hot swap of the same arm: the node
+//!   follows the new instance and the law keeps its nominal state (no
+//!   re-initialisation, so no torque step); the instance it left is
+//!   *retired* and its samples are ignored
 //!   while running, so two HALs overlapping during a hot swap cannot make it
 //!   flip back and forth.
 //! - `Running` → `SensorsLost` when no accepted sample arrived for
@@ -440,20 +442,24 @@ impl ControlNode {
         if gap_lost {
             self.lose_sensors();
         }
-        if !running || !same || gap_lost {
+        // A new instance while the stream never broke is a hot swap of the
+        // same arm: the law keeps its nominal state and filter, so the
+        // command stays continuous. Only a start or a lost stream
+        // re-initialises from the measurement.
+        if !running || gap_lost {
             // Start first: a refused reading changes nothing.
             if !self.start(s) {
                 return Ok(Cycle::Ignored(Ignored::Invalid));
             }
-            if !same {
-                if running && !gap_lost {
-                    self.stats.hal_switches += 1;
-                }
-                self.retire(self.hal_instance_id);
-                self.hal_instance_id = id;
-            }
-            self.state = ControllerState::Running;
         }
+        if !same {
+            if running && !gap_lost {
+                self.stats.hal_switches += 1;
+            }
+            self.retire(self.hal_instance_id);
+            self.hal_instance_id = id;
+        }
+        self.state = ControllerState::Running;
         self.last_sensor_seq = s.seq;
         self.last_sensor_ns = now_ns;
         self.step(s)

@@ -271,7 +271,7 @@ fn a_setpoint_that_arrives_while_lost_replaces_the_goal_at_restart() {
 }
 
 #[test]
-fn a_new_hal_instance_reinitialises_and_the_old_one_is_ignored_until_loss() {
+fn a_new_hal_instance_is_followed_without_restart_and_the_old_one_is_ignored_until_loss() {
     let mut n = node(20);
     for k in 1..=10 {
         n.on_sensors(&sample(1, k), k * MS).unwrap();
@@ -283,7 +283,8 @@ fn a_new_hal_instance_reinitialises_and_the_old_one_is_ignored_until_loss() {
     assert_eq!(n.hal_instance_id(), 2);
     assert_eq!(n.torques().hal_instance_id, 2);
     assert_eq!(n.stats().hal_switches, 1);
-    assert_eq!(n.stats().starts, 2);
+    // A swap without a gap keeps the nominal state: no second start.
+    assert_eq!(n.stats().starts, 1);
     // Overlap during a hot swap: the old HAL's samples are not followed.
     assert_eq!(
         n.on_sensors(&sample(1, 11), 12 * MS).unwrap(),
@@ -308,6 +309,7 @@ fn a_new_hal_instance_reinitialises_and_the_old_one_is_ignored_until_loss() {
         "a restart after a loss is not a switch"
     );
     assert_eq!(n.stats().sensor_losses, 1);
+    assert_eq!(n.stats().starts, 2, "after a loss the law starts again");
 }
 
 #[test]

@@ -162,7 +162,8 @@ fn ten_thousand_node_cycles_allocate_nothing() {
     // The scenario really ran.
     assert_eq!(st.hal_switches, 1);
     assert_eq!(st.sensor_losses, 1);
-    assert_eq!(st.starts, 3);
+    // First start and the restart after the loss; the HAL switch keeps the state.
+    assert_eq!(st.starts, 2);
     assert_eq!(st.setpoints_rejected, 1);
     assert_eq!(st.retired_sensors, 1);
     assert_eq!(node.status().setpoint_seq, 10, "the last joint setpoint");

@@ -78,6 +78,20 @@ pub enum DeviceError {
         /// Joints reported.
         got: usize,
     },
+    /// The device stopped answering: no valid reply for the backend's device
+    /// timeout. The backend has stopped (a real robot's backend has put the
+    /// arm back in its own position control first, where it could).
+    #[error("device lost: no valid reply for {silent_ms} ms (device timeout {timeout_ms} ms)")]
+    Lost {
+        /// Silence when detected, ms.
+        silent_ms: u64,
+        /// The configured timeout, ms.
+        timeout_ms: u64,
+    },
+    /// A network backend's link failed (socket, protocol, or the device
+    /// refused a call); the source says which.
+    #[error("device link failed: {0}")]
+    Link(Box<dyn std::error::Error + Send + Sync>),
 }
 
 /// Why [`Hal::write_command`] did not drive the command.

@@ -3,8 +3,13 @@
 //! turns its torque commands into motor currents, and guards the arm with a
 //! watchdog. See `hal --help` and the `hal::runner` docs.
 //!
-//! Exit codes: 0 clean stop (SIGINT/SIGTERM or `--cycles` done), 1 start-up
+//! Exit codes: 0 clean stop (SIGINT/SIGTERM, `--cycles` done, or released
+//! to a successor by a `pliant/HalControl/v1` release request), 1 start-up
 //! or configuration error, 3 runtime fault (device lost).
+//!
+//! Hot swap (`pliant swap-hal`): the new HAL starts with `--wait-for-port MS`
+//! and opens everything but the one-publisher currents service, which it
+//! retries until the old HAL, asked to release, has dropped its ports.
 
 use std::process::ExitCode;
 
@@ -12,17 +17,30 @@ use clap::{Parser, ValueEnum};
 
 use hal::config::HalConfig;
 use hal::ipc::{Receiver, Sender};
+use hal::kortex::{AnyHal, EffortMode, KortexConfig, KortexHal};
 use hal::runner::{HalLoop, LoopEnd, LoopSettings, LoopStats};
 use hal::runtime::{CommonArgs, TimingMode};
 use hal::service::{self, Buffer};
 use hal::sim::SimHal;
-use hal::{Actuators, Hal};
+use hal::{Actuators, Hal, new_instance_id};
 
 /// Which device the HAL drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Backend {
     /// The simulated plant (`sim-plant`) over the readings/currents services.
     Sim,
+    /// A Kinova Gen3 (or `pliant kortex-emulator`) over the Kortex protocol:
+    /// TCP --kortex-tcp-port and UDP --kortex-udp-port at --address.
+    Kortex,
+}
+
+/// The actuator loop of the kortex backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum KortexMode {
+    /// Motor current (A) = tau / k_t.
+    Current,
+    /// The actuator's own joint-torque loop (Nm).
+    Torque,
 }
 
 /// Pliant HAL: device ↔ controller bridge with current loop and watchdog.
@@ -38,6 +56,18 @@ struct Cli {
     /// Device backend.
     #[arg(long, value_enum, default_value_t = Backend::Sim)]
     backend: Backend,
+    /// kortex: the robot's address (Gen3 factory default 192.168.1.10).
+    #[arg(long, value_name = "IP", default_value_t = hal::kortex::DEFAULT_ADDRESS)]
+    address: std::net::IpAddr,
+    /// kortex: TCP port (sessions, configuration).
+    #[arg(long, value_name = "PORT", default_value_t = hal::kortex::DEFAULT_TCP_PORT)]
+    kortex_tcp_port: u16,
+    /// kortex: UDP port (the cyclic refresh).
+    #[arg(long, value_name = "PORT", default_value_t = hal::kortex::DEFAULT_UDP_PORT)]
+    kortex_udp_port: u16,
+    /// kortex: actuator control mode in low-level servoing.
+    #[arg(long, value_enum, default_value_t = KortexMode::Current)]
+    kortex_mode: KortexMode,
     /// Control period, µs: the real-time tick (1 kHz default); stamped on
     /// every sensor sample in both modes.
     #[arg(long, value_name = "US", default_value_t = 1000,
@@ -74,6 +104,11 @@ struct Cli {
     /// the config file; Gen3 by default).
     #[arg(long, value_name = "A,..", value_delimiter = ',')]
     current_limit: Option<Vec<f64>>,
+    /// Hot swap: while another HAL holds the currents service, retry for up
+    /// to this long, ms (0: fail at once, exit 1).
+    #[arg(long, value_name = "MS", default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=600_000))]
+    wait_for_port: u64,
 }
 
 impl Cli {
@@ -135,17 +170,33 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
     let settings = cli.settings()?;
     let actuators = cli.actuators()?;
     let robot = cli.common.robot_name().map_err(|e| e.to_string())?;
+    // The robot first: a refused connection is a start-up error before any
+    // IPC resource exists.
+    let mut kortex = match cli.backend {
+        Backend::Kortex => Some(connect_kortex(cli, actuators.clone())?),
+        Backend::Sim => None,
+    };
     let node = cli.common.open_node("hal").map_err(|e| e.to_string())?;
     cli.common.apply_realtime().map_err(|e| e.to_string())?;
 
     let n = actuators.n_joints();
-    let hal = match cli.backend {
-        Backend::Sim => SimHal::new(&node, &robot, actuators).map_err(|e| e.to_string())?,
-    };
-    let id = hal.identity();
+    // Everything that admits two HALs first; the one-publisher currents
+    // service last, so that during a hot swap the wait for the old HAL to
+    // release it is the only gap.
     let sensors_tx = Sender::create(&node, &service::sensors(&robot)).map_err(|e| e.to_string())?;
     let torques_rx = Receiver::create(&node, &service::torques(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
+    let control_rx = Receiver::create(&node, &service::hal_control(&robot), Buffer::Latest)
+        .map_err(|e| e.to_string())?;
+    let wait = std::time::Duration::from_millis(cli.wait_for_port);
+    let hal = match cli.backend {
+        Backend::Sim => AnyHal::Sim(
+            SimHal::waiting_for_port(&node, &robot, actuators, new_instance_id(), wait)
+                .map_err(|e| e.to_string())?,
+        ),
+        Backend::Kortex => AnyHal::Kortex(kortex.take().expect("connected above")),
+    };
+    let id = hal.identity();
 
     let timing = match settings.timing {
         TimingMode::Lockstep => format!("lockstep (answer timeout {} ms)", cli.lockstep_timeout),
@@ -162,7 +213,8 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
         id.instance_id,
     );
 
-    let mut hal_loop = HalLoop::new(&node, hal, sensors_tx, torques_rx, settings);
+    let mut hal_loop =
+        HalLoop::new(&node, hal, sensors_tx, torques_rx, settings).with_control(control_rx);
     let outcome = hal_loop.run();
     let stats = hal_loop.stats();
     drop(hal_loop); // ports go before the node
@@ -171,6 +223,7 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
             let why = match end {
                 LoopEnd::Signal => "stop requested",
                 LoopEnd::CyclesDone => "cycles done",
+                LoopEnd::Released => "released to a successor",
             };
             eprintln!("hal: stopped ({why}): {}", summary(&stats));
             ExitCode::SUCCESS
@@ -182,6 +235,25 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
         }
     };
     Ok(code)
+}
+
+/// The kortex backend from the command line (connects and configures).
+fn connect_kortex(cli: &Cli, actuators: Actuators) -> Result<KortexHal, String> {
+    let device_timeout = std::time::Duration::from_millis(cli.device_timeout);
+    let mut config = KortexConfig {
+        tcp_port: cli.kortex_tcp_port,
+        udp_port: cli.kortex_udp_port,
+        effort_mode: match cli.kortex_mode {
+            KortexMode::Current => EffortMode::Current,
+            KortexMode::Torque => EffortMode::Torque,
+        },
+        device_timeout,
+        ..KortexConfig::new(cli.address)
+    };
+    // The re-send of an unanswered refresh must come before the device
+    // counts as lost.
+    config.reply_timeout = config.reply_timeout.min(device_timeout / 2);
+    KortexHal::connect(config, actuators).map_err(|e| e.to_string())
 }
 
 fn summary(s: &LoopStats) -> String {

@@ -9,6 +9,13 @@
 //! latest is applied (others are stale: ignored, not rejected); every
 //! period ends with exactly one current command to the device.
 //!
+//! Hot swap: with [`HalLoop::with_control`] the loop looks (without
+//! blocking) once per period, and on every wait slice, for a
+//! [`HalControl::RELEASE`] naming its instance; it then returns
+//! [`LoopEnd::Released`] without commanding anything more, and the binary
+//! drops its ports so that the successor can take the one-publisher currents
+//! service.
+//!
 //! Allocation: none per cycle beyond iceoryx2's own; error paths format.
 
 use core::time::Duration;
@@ -16,7 +23,7 @@ use core::time::Duration;
 use crate::backend::{CommandError, DeviceError, Hal, HalStats};
 use crate::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
 use crate::runtime::{TimingMode, is_interrupt, sleep_until, stop_requested};
-use crate::wire::{Sensors, Torques, monotonic_ns};
+use crate::wire::{HalControl, Sensors, Torques, monotonic_ns};
 
 /// Longest single blocking wait, so that a stop request is seen within it.
 const SLICE_NS: u64 = 10_000_000;
@@ -79,6 +86,8 @@ pub enum LoopEnd {
     Signal,
     /// `--cycles` periods done.
     CyclesDone,
+    /// A [`HalControl::RELEASE`] for this instance arrived (hot swap).
+    Released,
 }
 
 /// Why the loop stopped on a runtime fault (exit code 3).
@@ -120,6 +129,7 @@ enum Answer {
     Command(Torques, u64),
     Timeout,
     Stop,
+    Released,
 }
 
 /// The loop state; see the module docs.
@@ -128,6 +138,7 @@ pub struct HalLoop<'a, H: Hal> {
     hal: H,
     sensors_tx: Sender<Sensors>,
     torques_rx: Receiver<Torques>,
+    control_rx: Option<Receiver<HalControl>>,
     settings: LoopSettings,
     /// The sensor sample of the current period (re-published unchanged but
     /// for `stamp_ns` while waiting for the first answer in lockstep).
@@ -166,6 +177,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             hal,
             sensors_tx,
             torques_rx,
+            control_rx: None,
             settings,
             sample,
             scratch: sample,
@@ -177,6 +189,35 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             in_safe_state: false,
             device_due_since_ns: 0,
             stats: LoopStats::default(),
+        }
+    }
+
+    /// Also obey release requests from `control_rx` (see the module docs).
+    pub fn with_control(mut self, control_rx: Receiver<HalControl>) -> Self {
+        self.control_rx = Some(control_rx);
+        self
+    }
+
+    /// True when a release request for this instance is queued. Looks
+    /// without blocking; requests for other instances and malformed samples
+    /// are dropped.
+    fn release_requested(&self) -> bool {
+        let Some(rx) = &self.control_rx else {
+            return false;
+        };
+        let me = self.hal.identity().instance_id;
+        // Events only wake; drain them so the listener does not fill up.
+        let _ = rx.drain_events();
+        let mut release = false;
+        loop {
+            match rx.take_next() {
+                Ok(Some(c)) => {
+                    release |= c.request == HalControl::RELEASE && c.instance_id == me;
+                }
+                Ok(None) => return release,
+                Err(RecvError::Malformed { .. }) => {}
+                Err(_) => return release,
+            }
         }
     }
 
@@ -266,6 +307,9 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             if stop_requested(self.node) {
                 return Ok(Answer::Stop);
             }
+            if self.release_requested() {
+                return Ok(Answer::Released);
+            }
             // Drain before taking (ipc ordering rule), then look at every
             // queued command: a stale one may sit before the answer.
             match self.torques_rx.drain_events() {
@@ -354,6 +398,9 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             if stop_requested(self.node) {
                 return Ok(LoopEnd::Signal);
             }
+            if self.release_requested() {
+                return Ok(LoopEnd::Released);
+            }
             if self.cycles_done() {
                 return Ok(LoopEnd::CyclesDone);
             }
@@ -372,6 +419,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
                 .then(|| monotonic_ns() + self.settings.lockstep_timeout_ns);
             match self.wait_answer(deadline)? {
                 Answer::Stop => return Ok(LoopEnd::Signal),
+                Answer::Released => return Ok(LoopEnd::Released),
                 Answer::Command(t, at) => self.end_period(Some((t, at)))?,
                 Answer::Timeout => self.end_period(None)?,
             }
@@ -385,6 +433,9 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         loop {
             if stop_requested(self.node) {
                 return Ok(LoopEnd::Signal);
+            }
+            if self.release_requested() {
+                return Ok(LoopEnd::Released);
             }
             if self.cycles_done() {
                 return Ok(LoopEnd::CyclesDone);
@@ -409,6 +460,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
                 self.publish_sensors(true)?;
                 match self.wait_answer(Some(window_end))? {
                     Answer::Stop => return Ok(LoopEnd::Signal),
+                    Answer::Released => return Ok(LoopEnd::Released),
                     Answer::Command(t, at) => Some((t, at)),
                     Answer::Timeout => None,
                 }

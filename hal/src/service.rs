@@ -11,6 +11,8 @@
 //! | `pliant/<robot>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
 //! | `pliant/<robot>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
 //! | `pliant/<robot>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
+//! | `pliant/<robot>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
+//! | `pliant/<robot>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
 //!
 //! Why these settings:
 //! - Commands (`currents`, `torques`) and measurements keep **no history**: a
@@ -36,7 +38,10 @@
 
 use core::marker::PhantomData;
 
-use crate::wire::{Currents, Readings, Sensors, Setpoint, Status, Torques, Truth, Wrench};
+use crate::wire::{
+    Currents, HalControl, Readings, Sensors, Setpoint, Status, SupervisorRequest, Torques, Truth,
+    Wrench,
+};
 
 /// Event ids used on every event service.
 pub mod event_id {
@@ -303,7 +308,23 @@ pub fn wrench(robot: &RobotName) -> ServiceSpec<Wrench> {
     spec(robot, "tools/wrench", 0, 4, "tools")
 }
 
-/// Every service of a robot, in loop order, for listings.
+/// `pliant/<robot>/hal/control`: requests to a HAL instance (release its
+/// ports for a hot swap), tools → HAL. No history: a HAL that starts later
+/// must never act on an old release. The requester re-publishes until the
+/// HAL has gone.
+pub fn hal_control(robot: &RobotName) -> ServiceSpec<HalControl> {
+    spec(robot, "hal/control", 0, 4, "tools")
+}
+
+/// `pliant/<robot>/tools/supervisor`: requests to the supervising `pliant
+/// up` (replace the HAL), tools → supervisor. No history, for the same reason.
+pub fn supervisor(robot: &RobotName) -> ServiceSpec<SupervisorRequest> {
+    spec(robot, "tools/supervisor", 0, 4, "tools")
+}
+
+/// Every service of the control loop of a robot, in loop order, for
+/// listings (the request services [`hal_control`] and [`supervisor`] exist
+/// only while a requester or a HAL/supervisor has them open).
 pub fn all(robot: &RobotName) -> Vec<ServiceInfo> {
     vec![
         readings(robot).info(),

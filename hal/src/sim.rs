@@ -57,8 +57,33 @@ impl SimHal {
         actuators: Actuators,
         instance_id: u64,
     ) -> Result<Self, SimHalError> {
+        Self::waiting_for_port(node, robot, actuators, instance_id, Duration::ZERO)
+    }
+
+    /// [`SimHal::with_instance_id`] that, while another HAL still holds the
+    /// one-publisher currents service ([`PortError::PublisherTaken`]),
+    /// retries every millisecond for up to `wait` (hot swap: the old HAL
+    /// releases its ports on request). Dead nodes are cleaned up between
+    /// tries, so a killed predecessor's port is freed too.
+    pub fn waiting_for_port(
+        node: &IpcNode,
+        robot: &RobotName,
+        actuators: Actuators,
+        instance_id: u64,
+        wait: Duration,
+    ) -> Result<Self, SimHalError> {
         let readings = Receiver::create(node, &service::readings(robot), Buffer::Latest)?;
-        let currents_tx = Sender::create(node, &service::currents(robot))?;
+        let give_up = std::time::Instant::now() + wait;
+        let currents_tx = loop {
+            match Sender::create(node, &service::currents(robot)) {
+                Ok(tx) => break tx,
+                Err(PortError::PublisherTaken { .. }) if std::time::Instant::now() < give_up => {
+                    crate::ipc::cleanup_dead_nodes(node);
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
         let n = actuators.n_joints();
         let mut currents = Currents::new(n).expect("Actuators holds 1..=MAX_JOINTS joints");
         currents.hal_instance_id = instance_id;

@@ -6,12 +6,29 @@ use tests::{ChildGuard, Namespace, args, assert_clean, bin, run_with_timeout};
 
 fn start_up(ns: &Namespace, dir: &std::path::Path) -> ChildGuard {
     // The prefix reaches pliant up and, through the environment, its children.
-    let a = args(&["up", "--lockstep", "--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix]);
+    let a = args(&[
+        "up",
+        "--lockstep",
+        "--robot",
+        &ns.robot,
+        "--iceoryx2-prefix",
+        &ns.prefix,
+    ]);
     ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir)
 }
 
 fn status(ns: &Namespace) -> std::process::Output {
-    run_with_timeout(&bin("pliant"), &args(&["status", "--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix]), Duration::from_secs(60))
+    run_with_timeout(
+        &bin("pliant"),
+        &args(&[
+            "status",
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+        ]),
+        Duration::from_secs(60),
+    )
 }
 
 /// Wait until `pliant status` lists the three processes alive and a status sample.
@@ -23,11 +40,18 @@ fn wait_all_alive(ns: &Namespace, up: &mut ChildGuard) -> String {
         }
         let out = status(ns);
         let text = String::from_utf8_lossy(&out.stdout).to_string();
-        let alive = text.lines().filter(|l| l.trim_end().ends_with("alive")).count();
+        let alive = text
+            .lines()
+            .filter(|l| l.trim_end().ends_with("alive"))
+            .count();
         if out.status.success() && alive == 3 && text.contains("controller: Running") {
             return text;
         }
-        assert!(Instant::now() < end, "not all alive:\n{text}\n{}", up.stderr_text());
+        assert!(
+            Instant::now() < end,
+            "not all alive:\n{text}\n{}",
+            up.stderr_text()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
 }
@@ -37,7 +61,8 @@ fn pid_of(stderr: &str, name: &str) -> i32 {
         .lines()
         .find_map(|l| {
             let mut w = l.split_whitespace();
-            (w.next() == Some(name) && w.next() == Some("pid")).then(|| w.next().unwrap().parse().unwrap())
+            (w.next() == Some(name) && w.next() == Some("pid"))
+                .then(|| w.next().unwrap().parse().unwrap())
         })
         .unwrap_or_else(|| panic!("no pid line for {name} in:\n{stderr}"))
 }
@@ -51,13 +76,34 @@ fn up_status_set_and_a_clean_stop() {
     for role in ["sim-plant", "hal", "controller"] {
         assert!(text.contains(role), "{text}");
     }
-    assert!(text.contains(&format!("pliant/{}/hal/sensors", ns.robot)) && text.contains(" up"), "{text}");
+    assert!(
+        text.contains(&format!("pliant/{}/hal/sensors", ns.robot)) && text.contains(" up"),
+        "{text}"
+    );
     let q = "0.1,0.3,3.14,-2.2,0.1,0.9,1.5";
-    let out = run_with_timeout(&bin("pliant"), &args(&["set", "--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix, "joint", q]), Duration::from_secs(60));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run_with_timeout(
+        &bin("pliant"),
+        &args(&[
+            "set",
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+            "joint",
+            q,
+        ]),
+        Duration::from_secs(60),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("setpoint accepted"));
     up.signal(libc::SIGINT);
-    let s = up.wait_timeout(Duration::from_secs(30)).expect("pliant up stops on SIGINT");
+    let s = up
+        .wait_timeout(Duration::from_secs(30))
+        .expect("pliant up stops on SIGINT");
     assert!(s.success(), "{s}: {}", up.stderr_text());
     assert!(up.stderr_text().contains("all processes stopped"));
     // Nothing of the namespace runs any more.
@@ -74,13 +120,21 @@ fn up_stops_everything_when_one_process_dies_and_says_which() {
     let hal = pid_of(&up.stderr_text(), "hal");
     // SAFETY: kill(2) on a process our child started.
     unsafe { libc::kill(hal, libc::SIGKILL) };
-    let s = up.wait_timeout(Duration::from_secs(30)).expect("pliant up stops when a child dies");
+    let s = up
+        .wait_timeout(Duration::from_secs(30))
+        .expect("pliant up stops when a child dies");
     assert_eq!(s.code(), Some(1), "{}", up.stderr_text());
     let err = up.stderr_text();
-    assert!(err.contains("hal exited") && err.contains("stopped the others"), "{err}");
+    assert!(
+        err.contains("hal exited") && err.contains("stopped the others"),
+        "{err}"
+    );
     let end = Instant::now() + Duration::from_secs(30);
     while status(&ns).status.code() != Some(1) {
-        assert!(Instant::now() < end, "processes still alive after pliant up stopped");
+        assert!(
+            Instant::now() < end,
+            "processes still alive after pliant up stopped"
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     // The killed HAL left stale resources; the next start removes them, and

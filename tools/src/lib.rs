@@ -2,6 +2,9 @@
 
 pub mod client;
 pub mod demo;
+pub mod kortex_emulator;
+pub mod latency;
 pub mod plot;
 pub mod supervise;
+pub mod swap;
 pub mod system;

@@ -33,6 +33,15 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Show the live processes and services of a robot namespace.
     Status(cmd::status::StatusArgs),
+    /// Measure a running system's latency per hop and end to end; `bench`:
+    /// the transport benchmark against raw iceoryx2.
+    Latency(cmd::latency::LatencyArgs),
+    /// Replace the running HAL under the running controller (hot swap) and
+    /// report the periods without a command and the torque step.
+    SwapHal(cmd::swap_hal::SwapHalArgs),
+    /// Serve an emulated Kinova Gen3 (Kortex protocol over TCP and UDP on
+    /// loopback) backed by the sim-plant physics.
+    KortexEmulator(cmd::kortex_emulator::KortexEmulatorArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +54,9 @@ fn main() -> ExitCode {
         Command::Push(a) => cmd::push::run(a),
         Command::Status(a) => cmd::status::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Latency(a) => cmd::latency::run(a),
+        Command::SwapHal(a) => cmd::swap_hal::run(a),
+        Command::KortexEmulator(a) => cmd::kortex_emulator::run(a),
     }
 }
 

@@ -36,6 +36,9 @@ pub enum Outcome {
 /// dropped, so that a failing caller never leaves processes behind.
 pub struct Supervisor {
     children: Vec<(String, Child)>,
+    /// Children replaced by a hot swap and asked to exit: their exit is
+    /// expected, never a crash; reaped by [`Supervisor::poll`].
+    retiring: Vec<(String, Child)>,
     specs: Vec<ProcessSpec>,
     grace: Duration,
     /// Processes restarted so far (with `restart`).
@@ -82,6 +85,7 @@ impl Supervisor {
     ) -> anyhow::Result<Supervisor> {
         let mut s = Supervisor {
             children: Vec::new(),
+            retiring: Vec::new(),
             specs: plan.to_vec(),
             grace: Duration::from_secs(3),
             restarts: 0,
@@ -106,7 +110,21 @@ impl Supervisor {
     }
 
     /// Whether a child has exited; `Some(Died)` for the first that has.
+    /// Retiring children (replaced by [`Supervisor::hand_over`]) that exited
+    /// are reaped and reported on stderr, never as `Died`.
     pub fn poll(&mut self) -> anyhow::Result<Option<Outcome>> {
+        let mut i = 0;
+        while i < self.retiring.len() {
+            if let Some(status) = self.retiring[i].1.try_wait()? {
+                let (name, child) = self.retiring.remove(i);
+                eprintln!(
+                    "pliant: old {name} (pid {}) exited after the handover ({status})",
+                    child.id()
+                );
+            } else {
+                i += 1;
+            }
+        }
         for (name, child) in &mut self.children {
             if let Some(status) = child.try_wait()? {
                 return Ok(Some(Outcome::Died {
@@ -125,7 +143,7 @@ impl Supervisor {
         &mut self,
         stop: &AtomicBool,
         restart: bool,
-        mut tick: impl FnMut(&Supervisor),
+        mut tick: impl FnMut(&mut Supervisor),
     ) -> anyhow::Result<Outcome> {
         loop {
             if stop.load(Ordering::Relaxed) {
@@ -172,11 +190,48 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Hot swap: start `spec` as the new child `name` while the old one keeps
+    /// running; the old child is moved to the retiring list (its exit is
+    /// expected, the caller asks it to release), and later restarts of
+    /// `name` use `spec`. Returns the new child's PID.
+    pub fn hand_over(&mut self, name: &str, spec: &ProcessSpec) -> anyhow::Result<u32> {
+        let Some(pos) = self.children.iter().position(|(n, _)| n == name) else {
+            anyhow::bail!("no process '{name}' to hand over from");
+        };
+        let child = spawn(spec, false)?;
+        let pid = child.id();
+        let old = std::mem::replace(&mut self.children[pos].1, child);
+        self.retiring.push((name.to_string(), old));
+        if let Some(s) = self.specs.iter_mut().find(|p| p.name == name) {
+            *s = spec.clone();
+        }
+        Ok(pid)
+    }
+
+    /// The spec `name` was last started with.
+    pub fn spec(&self, name: &str) -> Option<&ProcessSpec> {
+        self.specs.iter().find(|p| p.name == name)
+    }
+
+    /// Retiring children still running (replaced, not yet exited).
+    pub fn retiring(&self) -> usize {
+        self.retiring.len()
+    }
+
+    /// Stop every retiring child (SIGTERM, then SIGKILL after the grace
+    /// period): for a handover whose old process ignored the release.
+    pub fn stop_retiring(&mut self) {
+        for (_, mut child) in self.retiring.drain(..) {
+            stop_child(&mut child, self.grace);
+        }
+    }
+
     /// SIGTERM every child, wait up to the grace period, then SIGKILL.
     /// Children are always reaped, so iceoryx2 sees them as gone.
     pub fn stop_all(&mut self) {
         // Reverse start order: the controller first, so that it stops
         // commanding before the HAL and the plant go away.
+        self.stop_retiring();
         for (_, child) in self.children.iter_mut().rev() {
             if child.try_wait().ok().flatten().is_none() {
                 // SAFETY: kill(2) with a PID we own and a valid signal number.

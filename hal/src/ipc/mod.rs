@@ -21,10 +21,10 @@
 //! # }
 //! ```
 //!
-//! Ordering rule, kept by every call here: a reader drains the event
-//! notifications *before* it takes samples, and a writer sends the sample
-//! *before* it notifies. Then every sample is either taken or still has an
-//! event pending, so a wake-up is never lost (at worst one is spurious).
+//! Ordering rule, kept by every call here: a writer sends the sample
+//! *before* it notifies, and a reader sleeps only after it found the queue
+//! empty. Then every sample is either taken or still has an event pending,
+//! so a wake-up is never lost (at worst one is spurious).
 //!
 //! iceoryx2 `ipc::Service` ports must stay on the thread that created them:
 //! create senders and receivers on the loop's thread.
@@ -148,7 +148,7 @@ pub fn open_node_with(
     let node_name = NodeName::new(name).map_err(|_| NodeOpenError::Name {
         name: name.to_owned(),
     })?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(signals)
@@ -156,7 +156,52 @@ pub fn open_node_with(
         .map_err(|source| NodeOpenError::Create {
             name: name.to_owned(),
             source,
-        })
+        })?;
+    restrict_global_segment(config);
+    Ok(node)
+}
+
+/// Makes this user's iceoryx2 global management segment of `config`'s
+/// prefix owner-only (0600); returns how many files were changed.
+///
+/// Why: every other file iceoryx2 0.10 creates (service static/dynamic
+/// storage, data segments, zero-copy connections, event sockets, node
+/// monitors) is owner-only already, but the global management segment (a
+/// 16-byte node-id counter, `/dev/shm/<prefix>…​.global_mgmt`) is created
+/// with `enable_global_access(true)`, i.e. 0666, hard-coded and not set by
+/// the config. iceoryx2 never changes the mode of an existing segment, and
+/// the owner keeps read/write, so narrowing it after creation is safe for
+/// every process of this user; another user then cannot open the prefix at
+/// all. Files of other users are left alone (chmod would fail anyway).
+pub fn restrict_global_segment(config: &Config) -> usize {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    let suffix =
+        String::from_utf8_lossy(config.global.node.global_mgmt_suffix.as_bytes()).into_owned();
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    let mut changed = 0;
+    for entry in dir.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(&prefix) && name.ends_with(&suffix)) {
+            continue;
+        }
+        let path = entry.path();
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        if meta.is_file() && meta.uid() == me && meta.mode() & 0o077 != 0 {
+            let perms = std::fs::Permissions::from_mode(0o600);
+            if std::fs::set_permissions(&path, perms).is_ok() {
+                changed += 1;
+            }
+        }
+    }
+    changed
 }
 
 /// Removes the shared memory and service registrations of every dead node

@@ -209,6 +209,14 @@ impl<T: WireSample> Sender<T> {
     pub fn service_name(&self) -> &str {
         &self.name
     }
+
+    /// Subscribers the service has now (any process), from its dynamic
+    /// config: tells whether anybody listens, even before a connection to
+    /// them exists (a send delivers only to connected subscribers).
+    pub fn subscriber_count(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self._pubsub.dynamic_config().number_of_subscribers()
+    }
 }
 
 /// What the event notifications drained by one wait said.
@@ -368,13 +376,16 @@ impl<T: WireSample> Receiver<T> {
         self.collect(Some(timeout))
     }
 
-    /// The newest sample, waiting up to `timeout` for one to arrive. Drains
-    /// events first, then takes samples, so no wake-up is lost. Returns
+    /// The newest sample, waiting up to `timeout` for one to arrive. Returns
     /// `None` when the timeout passes without a sample.
+    ///
+    /// Takes first and sleeps only on an empty queue: a sample is always
+    /// taken before the reader sleeps, so no wake-up is lost, and in the
+    /// steady state one listener call per sample is made (a notification
+    /// left from a sample taken earlier costs at most one spurious wake).
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, RecvError> {
         let deadline = Instant::now() + timeout;
         loop {
-            self.drain_events()?;
             if let Some(s) = self.take_latest()? {
                 return Ok(Some(s));
             }

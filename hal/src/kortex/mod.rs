@@ -1,7 +1,8 @@
 //! The Kinova Kortex protocol, written in Rust from public facts: the
 //! protobuf messages of the low-level servoing flow, the frame header's bit
 //! fields, the frame codec and the TCP stream framing, unit conversions and
-//! the `Refresh` command builder. No sockets here (see the Kortex backend).
+//! the `Refresh` command builder; the socket clients ([`client`]) and the
+//! `kortex` [`crate::Hal`] backend ([`backend::KortexHal`]).
 //!
 //! ```
 //! use hal::Actuators;
@@ -98,12 +99,25 @@
 //!   (-π, π] ([`units::position_deg_to_rad_wrapped`]).
 //! - `velocity` is left at 0 in torque/current mode, as the examples do.
 
+pub mod any;
+pub mod backend;
+pub mod client;
 pub mod codec;
 pub mod command;
 pub mod header;
 pub mod messages;
 pub mod units;
 
+/// The protobuf crate the messages derive from, so that users of these
+/// messages (the emulator, tests) encode with exactly the same version.
+pub use prost;
+
+pub use any::AnyHal;
+pub use backend::{
+    DEFAULT_ADDRESS, DEFAULT_TCP_PORT, DEFAULT_UDP_PORT, EffortMode, KortexConfig, KortexHal,
+    KortexStartError, LinkStats,
+};
+pub use client::{ClientError, SessionSettings, TcpClient, UdpLink};
 pub use codec::{
     DEFAULT_MAX_FRAME_LEN, DecodeError, EncodeError, TCP_MAGIC, TCP_PREFIX_LEN, TcpFramer,
     decode_frame, decode_payload, encode_frame, encode_tcp_frame, parse_tcp_prefix,

@@ -12,6 +12,8 @@
 //! | [`Status`] | controller → tools | `pliant/Status/v1` |
 //! | [`Wrench`] | tools → plant | `pliant/Wrench/v1` |
 //! | [`Truth`] | plant → tools | `pliant/Truth/v1` |
+//! | [`HalControl`] | tools → HAL | `pliant/HalControl/v1` |
+//! | [`SupervisorRequest`] | tools → `pliant up` | `pliant/SupervisorRequest/v1` |
 //!
 //! Rules every sample follows:
 //! - `#[repr(C)]`, `Copy`, no pointers, fixed size: joint arrays hold
@@ -32,19 +34,23 @@
 //!   that agree on the type name agree on every byte.
 
 mod currents;
+mod hal_control;
 mod readings;
 mod sensors;
 mod setpoint;
 mod status;
+mod supervisor;
 mod torques;
 mod truth;
 mod wrench;
 
 pub use currents::Currents;
+pub use hal_control::HalControl;
 pub use readings::Readings;
 pub use sensors::Sensors;
 pub use setpoint::{Setpoint, SetpointError};
 pub use status::Status;
+pub use supervisor::{SUPERVISOR_ARGS_CAPACITY, SupervisorRequest, SupervisorRequestError};
 pub use torques::Torques;
 pub use truth::Truth;
 pub use wrench::{LINK_NAME_CAPACITY, Wrench, WrenchError};
@@ -342,4 +348,6 @@ fixed_layout! {
     Status => 10 * 8 + 4 * 4 + 5 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
     Wrench => 3 * 8 + LINK_NAME_CAPACITY + 6 * 8,
     Truth => 3 * 8 + 2 * 4 + 7 * MAX_JOINTS * 8,
+    HalControl => 3 * 8 + 2 * 4,
+    SupervisorRequest => 3 * 8 + 2 * 4 + 16 + SUPERVISOR_ARGS_CAPACITY,
 }

@@ -59,8 +59,8 @@ pub fn run(a: DemoArgs) -> ExitCode {
 
 fn report(r: &DemoResult) -> bool {
     println!(
-        "{:<11} {:<58} {:>12} {:>3} {:>12} {:<4} {}",
-        "phase", "measured", "value", "", "bound", "unit", "ok"
+        "{:<11} {:<58} {:>12}     {:>12} {:<4} ok",
+        "phase", "measured", "value", "bound", "unit"
     );
     let mut ok = true;
     for c in &r.checks {

@@ -1,11 +1,14 @@
 //! One module per subcommand, each with its argument struct and a `run`.
 
 pub mod demo;
+pub mod kortex_emulator;
+pub mod latency;
 pub mod model;
 pub mod push;
 pub mod set;
 pub mod sim;
 pub mod status;
+pub mod swap_hal;
 pub mod up;
 
 use anyhow::{Result, bail};

@@ -96,7 +96,7 @@ fn build(target: &Target, model: &Model) -> Result<Setpoint> {
             qz,
         } => {
             let n = (qw * qw + qx * qx + qy * qy + qz * qz).sqrt();
-            if !((n - 1.0).abs() <= 1e-6) {
+            if (n - 1.0).abs() > 1e-6 || n.is_nan() {
                 bail!(
                     "quaternion (w, x, y, z) = ({qw}, {qx}, {qy}, {qz}) has norm {n}; accepted: unit length within 1e-6"
                 );

@@ -1,0 +1,95 @@
+//! The `kortex` backend's per-period path allocates nothing: read the
+//! feedback datagram, convert it, build and send the next refresh (a
+//! command, a hold, a dropped reply's re-send), against the emulator over
+//! loopback. Counted by a global allocator on the test thread only (the
+//! emulator's threads allocate freely), after a warm-up.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::net::{IpAddr, Ipv4Addr};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use hal::kortex::{KortexConfig, KortexHal};
+use hal::wire::{ControlMode, Sensors, Torques};
+use hal::{Actuators, Hal};
+use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static ACTIVE: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ACTIVE.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ACTIVE.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn kortex_cycle_allocates_nothing() {
+    let emu = Emulator::start(EmulatorConfig {
+        faults: Faults {
+            drop_every: Some(9),
+            corrupt_every: Some(13),
+            late_every: Some(17),
+            ..Faults::default()
+        },
+        ..EmulatorConfig::gen3_loopback()
+    })
+    .unwrap();
+    let cfg = KortexConfig {
+        tcp_port: emu.tcp_addr().port(),
+        udp_port: emu.udp_addr().port(),
+        reply_timeout: Duration::from_millis(10),
+        device_timeout: Duration::from_secs(2),
+        ..KortexConfig::new(IpAddr::V4(Ipv4Addr::LOCALHOST))
+    };
+    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut s = Sensors::new(7, hal.identity().backend).unwrap();
+    let mut cmd = Torques::new(7, ControlMode::Joint).unwrap();
+    cmd.hal_instance_id = hal.identity().instance_id;
+    let mut cycle = |hal: &mut KortexHal, k: u64| {
+        assert!(hal.read_sensors(Duration::from_secs(2), &mut s).unwrap());
+        if k % 10 == 3 {
+            hal.hold().unwrap();
+        } else {
+            // Small torques: the arm sags slowly under gravity; no matter here.
+            cmd.tau_c_mut()[6] = 0.001 * (k % 7) as f64;
+            cmd.sensor_seq = k;
+            hal.write_command(&cmd, 0).unwrap();
+        }
+    };
+    for k in 0..100 {
+        cycle(&mut hal, k);
+    }
+    ACTIVE.with(|a| a.set(true));
+    for k in 100..400 {
+        cycle(&mut hal, k);
+    }
+    ACTIVE.with(|a| a.set(false));
+    let n = ALLOCATIONS.load(Ordering::Relaxed);
+    let link = hal.link_stats();
+    assert!(
+        link.replies_dropped > 20 && link.malformed > 10 && link.replies_late > 5,
+        "the faulty paths ran: {link:?}"
+    );
+    assert_eq!(n, 0, "allocations in 300 periods");
+}

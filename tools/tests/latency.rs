@@ -1,0 +1,407 @@
+//! `pliant latency` and `pliant latency bench` as real processes: against a
+//! lockstep system started with `pliant up`, against an empty namespace,
+//! and the self-contained bench. Each test has its own robot name and
+//! iceoryx2 prefix and checks that nothing is left in shared memory.
+//!
+//! Needs the workspace's binaries (`cargo test --workspace` builds them).
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// The bench spins on both cores in busy-poll mode: the tests of this file
+/// run one at a time so that it does not starve the measured system.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A robot name and iceoryx2 prefix no other test shares.
+fn namespace(tag: &str) -> (String, String) {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let id = format!("{}_{n}", std::process::id());
+    (format!("lat{id}_{tag}"), format!("plat{id}_"))
+}
+
+fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, prefix, out);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(Path::new("/dev/shm"), prefix, &mut out);
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut out);
+    out
+}
+
+/// Only iceoryx2's global management segment (which outlives the last
+/// node by design) may be left; it is removed and the tree checked empty.
+fn assert_clean(prefix: &str) {
+    let left: Vec<_> = files_with_prefix(prefix)
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+    let mut cfg = hal::ipc::config(None).unwrap();
+    hal::ipc::set_prefix(&mut cfg, prefix).unwrap();
+    // SAFETY: every process of this prefix has exited (checked by the caller).
+    unsafe { hal::ipc::remove_global_segment(&cfg) };
+    assert!(files_with_prefix(prefix).is_empty());
+}
+
+/// A child that the kernel kills if the test dies, stopped on drop.
+struct Guard(Option<Child>);
+
+impl Guard {
+    fn spawn(cmd: &mut Command) -> Guard {
+        // SAFETY: prctl is async-signal-safe; runs between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+        Guard(Some(cmd.spawn().expect("spawn")))
+    }
+
+    /// SIGINT, then wait up to 20 s (SIGKILL after); the exit status.
+    fn stop(&mut self) -> Option<std::process::ExitStatus> {
+        let mut c = self.0.take()?;
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGINT) };
+        let end = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < end {
+            if let Ok(Some(s)) = c.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = c.kill();
+        c.wait().ok()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Runs `pliant args` with `prefix`, killed after 300 s.
+fn pliant(args: &[&str], prefix: &str) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, err) = (dir.path().join("out"), dir.path().join("err"));
+    let mut g = Guard::spawn(
+        Command::new(PLIANT)
+            .args(args)
+            .env("PLIANT_IOX2_PREFIX", prefix)
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&out).unwrap())
+            .stderr(std::fs::File::create(&err).unwrap()),
+    );
+    let c = g.0.as_mut().unwrap();
+    let end = Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Ok(Some(s)) = c.try_wait() {
+            break s;
+        }
+        assert!(Instant::now() < end, "pliant {args:?} hung");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    g.0 = None;
+    Output {
+        status,
+        stdout: std::fs::read(&out).unwrap(),
+        stderr: std::fs::read(&err).unwrap(),
+    }
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn u(v: &Value, key: &str) -> u64 {
+    v[key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("key {key} missing or not an integer in {v}"))
+}
+
+const SUMMARY_KEYS: [&str; 9] = [
+    "count",
+    "min_ns",
+    "p50_ns",
+    "p90_ns",
+    "p99_ns",
+    "p99_9_ns",
+    "p99_99_ns",
+    "max_ns",
+    "mean_ns",
+];
+
+/// Checks a summary's keys and order; returns its count.
+fn check_summary(name: &str, s: &Value, positive: bool) -> u64 {
+    let obj = s
+        .as_object()
+        .unwrap_or_else(|| panic!("{name}: expected a summary, got {s}"));
+    let mut keys: Vec<_> = obj.keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    let mut want = SUMMARY_KEYS.to_vec();
+    want.sort_unstable();
+    assert_eq!(keys, want, "{name}");
+    let ordered: Vec<u64> = SUMMARY_KEYS[1..8].iter().map(|k| u(s, k)).collect();
+    assert!(
+        ordered.windows(2).all(|w| w[0] <= w[1]),
+        "{name}: {ordered:?}"
+    );
+    if positive {
+        assert!(ordered[0] > 0, "{name}: min must be positive: {ordered:?}");
+    }
+    assert!(u(s, "count") > 0, "{name}");
+    u(s, "count")
+}
+
+fn binaries_built() {
+    let dir = Path::new(PLIANT).parent().unwrap();
+    for b in ["sim-plant", "hal", "controller"] {
+        assert!(
+            dir.join(b).exists(),
+            "{} not built: run `cargo test --workspace` or `cargo build --workspace` first",
+            dir.join(b).display()
+        );
+    }
+}
+
+#[test]
+fn measures_a_running_lockstep_system() {
+    let _serial = serial();
+    binaries_built();
+    let (robot, prefix) = namespace("up");
+    let dir = tempfile::tempdir().unwrap();
+    let up_err = dir.path().join("up.err");
+    let mut up = Guard::spawn(
+        Command::new(PLIANT)
+            .args(["up", "--lockstep", "--quiet", "--robot", &robot])
+            .env("PLIANT_IOX2_PREFIX", &prefix)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&up_err).unwrap()),
+    );
+    let json = dir.path().join("lat.json");
+    let plot = dir.path().join("lat.svg");
+    let args = [
+        "latency",
+        "--robot",
+        &robot,
+        "--duration",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ];
+    // The processes need a moment to create their services: retry while
+    // the tool says nothing runs (watchdog 60 s of tries).
+    let mut tries = 0;
+    let out = loop {
+        let out = pliant(&args, &prefix);
+        if out.status.success() || tries >= 60 {
+            break out;
+        }
+        assert!(
+            text(&out.stderr).contains("no Pliant system is running"),
+            "{}",
+            text(&out.stderr)
+        );
+        tries += 1;
+        std::thread::sleep(Duration::from_millis(500));
+    };
+    assert!(
+        out.status.success(),
+        "pliant latency failed: {}\npliant up: {}",
+        text(&out.stderr),
+        std::fs::read_to_string(&up_err).unwrap_or_default()
+    );
+    let stdout = text(&out.stdout);
+    for row in [
+        "plant → HAL",
+        "HAL → controller",
+        "controller → HAL",
+        "end to end",
+        "cycle jitter",
+    ] {
+        assert!(stdout.contains(row), "table lacks {row}:\n{stdout}");
+    }
+
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["schema"], "pliant-latency/v1");
+    assert_eq!(r["robot"], robot.as_str());
+    assert_eq!(r["iceoryx2_prefix"], prefix.as_str());
+    let w = &r["window"];
+    let m = &r["metrics"];
+    let first = u(w, "sensor_seq_first");
+    let last = u(w, "sensor_seq_last");
+    let cycles = u(w, "cycles");
+    let seen = u(w, "sensors_seen");
+    let lost = u(w, "sensors_lost");
+    assert_eq!(cycles, last - first + 1);
+    assert!(cycles > 50, "a lockstep second has many cycles: {cycles}");
+    assert_eq!(seen + lost, cycles, "every seq is seen or counted lost");
+    assert!(
+        lost * 20 <= cycles,
+        "the tool kept up: {lost} of {cycles} lost"
+    );
+    assert_eq!(u(w, "hal_switches"), 0);
+    assert_eq!(u(w, "inverted_stamps"), 0);
+    assert_eq!(u(w, "period_nominal_ns"), 1_000_000);
+
+    let mut counts = std::collections::HashMap::new();
+    for key in [
+        "plant_to_hal",
+        "hal_to_controller",
+        "controller_to_hal",
+        "hal_to_plant",
+        "end_to_end",
+        "controller_compute",
+        "cycle_period",
+    ] {
+        counts.insert(key, check_summary(key, &m[key], true));
+    }
+    check_summary("cycle_jitter", &m["cycle_jitter"], false);
+    assert!(m["jitter_reference"] == "median" || m["jitter_reference"] == "nominal");
+    // One sample per cycle; joins may miss the cycles cut by the window's
+    // edges and those lost, and the plant's readings may run one cycle
+    // past the last sensor sample seen.
+    assert_eq!(counts["plant_to_hal"], seen);
+    // seen - 1 pairs of consecutive samples, minus one per gap.
+    let periods = counts["cycle_period"];
+    assert!(
+        periods < seen && periods + 1 + lost >= seen,
+        "{periods} periods, {seen} seen"
+    );
+    // A period that timed out (lockstep timeout on a starved machine) has
+    // no command: a miss, not a lost sample.
+    let misses =
+        u(&r["deadline_misses"], "count").max(u(&r["deadline_misses"], "held_commands_seen"));
+    let dropped =
+        u(w, "torques_lost") + u(w, "status_lost") + u(w, "currents_lost") + u(w, "readings_lost");
+    let slack = 3 + 2 * (lost + dropped) + misses;
+    for key in [
+        "end_to_end",
+        "controller_to_hal",
+        "hal_to_controller",
+        "controller_compute",
+        "hal_to_plant",
+    ] {
+        let n = counts[key];
+        assert!(
+            n <= cycles + 1 && n + slack >= cycles,
+            "{key}: {n} samples for {cycles} cycles"
+        );
+    }
+    let commands = u(w, "commands_last") - u(w, "commands_first") + 1;
+    assert!(
+        counts["controller_compute"].abs_diff(commands) <= slack,
+        "compute {} vs {commands} commands",
+        counts["controller_compute"]
+    );
+    // Nothing is the sum of more than its parts: e2e is at least each leg.
+    let p = |k: &str| u(&m[k], "min_ns");
+    assert!(p("end_to_end") >= p("controller_compute"));
+    let d = &r["deadline_misses"];
+    for k in ["count", "held_commands_seen", "longest_run"] {
+        u(d, k);
+    }
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.starts_with("<svg") && svg.matches("<path").count() >= 6);
+
+    let status = up.stop().expect("pliant up status");
+    assert!(status.success(), "pliant up: {status}");
+    assert_clean(&prefix);
+}
+
+#[test]
+fn says_so_when_nothing_runs() {
+    let _serial = serial();
+    let (robot, prefix) = namespace("none");
+    let out = pliant(&["latency", "--robot", &robot, "--duration", "1"], &prefix);
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(err.contains("no Pliant system is running"), "{err}");
+    assert!(err.contains(&robot), "{err}");
+    let bad = pliant(&["latency", "--robot", &robot, "--duration", "0"], &prefix);
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad.stderr).contains("--duration"),
+        "{}",
+        text(&bad.stderr)
+    );
+    assert_clean(&prefix);
+}
+
+#[test]
+fn bench_prints_the_ratio_and_cleans_up() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("bench.json");
+    let out = pliant(
+        &[
+            "latency",
+            "bench",
+            "--iterations",
+            "2000",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        "unused_",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("ratio pliant/raw"), "{stdout}");
+    assert!(stdout.contains("timer 1 kHz wake-up lateness"), "{stdout}");
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["schema"], "pliant-latency-bench/v1");
+    assert_eq!(u(&r, "iterations"), 2000);
+    let cases = r["cases"].as_array().unwrap();
+    let modes: Vec<_> = cases.iter().map(|c| c["mode"].as_str().unwrap()).collect();
+    for m in ["event", "busy_poll", "paced_1khz"] {
+        assert_eq!(
+            modes.iter().filter(|x| **x == m).count(),
+            2,
+            "{m}: hop and round trip"
+        );
+    }
+    for c in cases {
+        let name = format!("{} {}", c["mode"], c["measure"]);
+        assert_eq!(check_summary(&name, &c["pliant"], true), 2000);
+        assert_eq!(check_summary(&name, &c["raw"], true), 2000);
+        let p50 = c["ratio"]["p50"].as_f64().unwrap();
+        assert!(p50 > 0.0 && p50.is_finite(), "{name}: {p50}");
+    }
+    assert_eq!(check_summary("timer", &r["timer_lateness"], false), 2000);
+    assert_eq!(r["leftover_files"].as_array().unwrap().len(), 0);
+    let prefix = r["iceoryx2_prefix"].as_str().unwrap();
+    assert!(prefix.starts_with("plbench"));
+    assert!(
+        files_with_prefix(prefix).is_empty(),
+        "{:?}",
+        files_with_prefix(prefix)
+    );
+}
