@@ -56,15 +56,24 @@ fn wait_all_alive(ns: &Namespace, up: &mut ChildGuard) -> String {
     }
 }
 
-fn pid_of(stderr: &str, name: &str) -> i32 {
-    stderr
-        .lines()
-        .find_map(|l| {
+/// The PID `pliant up` printed for `name`; waits for the line (the children
+/// can be up before the supervisor has printed its table).
+fn pid_of(up: &ChildGuard, name: &str) -> i32 {
+    let end = Instant::now() + Duration::from_secs(30);
+    loop {
+        let stderr = up.stderr_text();
+        let found = stderr.lines().find_map(|l| {
             let mut w = l.split_whitespace();
             (w.next() == Some(name) && w.next() == Some("pid"))
-                .then(|| w.next().unwrap().parse().unwrap())
-        })
-        .unwrap_or_else(|| panic!("no pid line for {name} in:\n{stderr}"))
+                .then(|| w.next().and_then(|p| p.parse().ok()))
+                .flatten()
+        });
+        if let Some(pid) = found {
+            return pid;
+        }
+        assert!(Instant::now() < end, "no pid line for {name} in:\n{stderr}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 #[test]
@@ -117,7 +126,7 @@ fn up_stops_everything_when_one_process_dies_and_says_which() {
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
     wait_all_alive(&ns, &mut up);
-    let hal = pid_of(&up.stderr_text(), "hal");
+    let hal = pid_of(&up, "hal");
     // SAFETY: kill(2) on a process our child started.
     unsafe { libc::kill(hal, libc::SIGKILL) };
     let s = up
