@@ -86,19 +86,28 @@ impl Supervisor {
         let mut s = Supervisor {
             children: Vec::new(),
             retiring: Vec::new(),
-            specs: plan.to_vec(),
+            specs: Vec::new(),
             grace: Duration::from_secs(3),
             restarts: 0,
         };
         for p in plan {
-            let child = spawn(p, quiet)?;
-            s.children.push((p.name.clone(), child));
-            std::thread::sleep(settle);
-            if let Some(Outcome::Died { name, status }) = s.poll()? {
-                anyhow::bail!("{name} exited right after start ({status})");
-            }
+            s.add(p, settle, quiet)?;
         }
         Ok(s)
+    }
+
+    /// Start one more process (after those already running), wait `settle`,
+    /// and fail if it exited meanwhile: for plans whose later arguments
+    /// depend on an earlier process (the emulator's ports).
+    pub fn add(&mut self, p: &ProcessSpec, settle: Duration, quiet: bool) -> anyhow::Result<()> {
+        let child = spawn(p, quiet)?;
+        self.children.push((p.name.clone(), child));
+        self.specs.push(p.clone());
+        std::thread::sleep(settle);
+        if let Some(Outcome::Died { name, status }) = self.poll()? {
+            anyhow::bail!("{name} exited right after start ({status})");
+        }
+        Ok(())
     }
 
     /// PIDs of the children, by name.

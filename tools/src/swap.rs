@@ -40,6 +40,10 @@ pub const WAIT_FOR_PORT_MS: u64 = 10_000;
 pub enum HalBackend {
     /// The simulated plant (`sim-plant`).
     Sim,
+    /// A Kinova Gen3 or `pliant kortex-emulator` over the Kortex protocol
+    /// (`--address`/`--kortex-tcp-port`/`--kortex-udp-port` after `--`;
+    /// a `pliant up --hal kortex-emulated` supplies its emulator's).
+    Kortex,
 }
 
 impl HalBackend {
@@ -47,6 +51,7 @@ impl HalBackend {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Sim => "sim",
+            Self::Kortex => "kortex",
         }
     }
 
@@ -54,7 +59,8 @@ impl HalBackend {
     pub fn from_name(name: &str) -> Result<Self> {
         match name {
             "sim" => Ok(Self::Sim),
-            other => bail!("unknown HAL backend '{other}' (accepted: sim)"),
+            "kortex" => Ok(Self::Kortex),
+            other => bail!("unknown HAL backend '{other}' (accepted: sim, kortex)"),
         }
     }
 }

@@ -12,7 +12,10 @@
 
 use std::path::{Path, PathBuf};
 
+use std::time::{Duration, Instant};
+
 use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
 use hal::runtime::TimingMode;
 
 use crate::client::RobotArgs;
@@ -20,6 +23,21 @@ use crate::supervise::{ProcessSpec, sibling};
 
 /// The three processes in start order.
 pub const PROCESSES: [&str; 3] = ["sim-plant", "hal", "controller"];
+
+/// Name of the emulator process in a `--hal kortex-emulated` plan.
+pub const KORTEX_EMULATOR: &str = "kortex-emulator";
+
+/// Which device the system's HAL drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum HalChoice {
+    /// `sim-plant` over iceoryx2, `hal --backend sim`.
+    #[default]
+    Sim,
+    /// `pliant kortex-emulator` on loopback (ephemeral ports, same
+    /// sim-plant physics), `hal --backend kortex`: the whole system runs
+    /// through the real Kortex protocol code over real sockets.
+    KortexEmulated,
+}
 
 /// Everything that shapes a system run.
 #[derive(Debug, Clone)]
@@ -38,6 +56,64 @@ pub struct SystemOptions {
     pub mlock: bool,
     /// Extra arguments per process (name, args).
     pub extra: Vec<(String, Vec<String>)>,
+}
+
+/// The `--ports-file` a `kortex-emulated` plan's emulator writes.
+pub fn ports_file(scratch: &Path) -> PathBuf {
+    scratch.join("kortex-ports")
+}
+
+/// Parses an emulator `--ports-file` (`tcp=P udp=Q`): `(tcp, udp)` ports.
+pub fn parse_ports(text: &str) -> Result<(u16, u16)> {
+    let mut tcp = None;
+    let mut udp = None;
+    for word in text.split_whitespace() {
+        match word.split_once('=') {
+            Some(("tcp", v)) => tcp = Some(v.parse::<u16>().context("ports file: tcp")?),
+            Some(("udp", v)) => udp = Some(v.parse::<u16>().context("ports file: udp")?),
+            _ => bail!("ports file: unexpected word '{word}' (accepted: tcp=P udp=Q)"),
+        }
+    }
+    match (tcp, udp) {
+        (Some(t), Some(u)) => Ok((t, u)),
+        _ => bail!("ports file: '{}' lacks tcp=P or udp=Q", text.trim()),
+    }
+}
+
+/// Waits up to `timeout` for the emulator's ports file; `alive` is asked
+/// between reads so that an emulator that died is an error at once.
+pub fn wait_for_ports(
+    path: &Path,
+    timeout: Duration,
+    mut alive: impl FnMut() -> Result<()>,
+) -> Result<(u16, u16)> {
+    let end = Instant::now() + timeout;
+    loop {
+        // The emulator renames a complete file into place: present = whole.
+        if let Ok(text) = std::fs::read_to_string(path) {
+            return parse_ports(&text);
+        }
+        alive()?;
+        if Instant::now() > end {
+            bail!(
+                "the kortex emulator wrote no ports file ({}) within {timeout:?}",
+                path.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// `hal` options that select the kortex backend at the emulator's ports.
+pub fn kortex_hal_args(tcp: u16, udp: u16) -> Vec<String> {
+    vec![
+        "--address".into(),
+        "127.0.0.1".into(),
+        "--kortex-tcp-port".into(),
+        tcp.to_string(),
+        "--kortex-udp-port".into(),
+        udp.to_string(),
+    ]
 }
 
 /// Split a system file into one file per process in `dir`; returns the
@@ -70,12 +146,43 @@ pub fn split_config(path: &Path, dir: &Path) -> Result<Vec<(String, PathBuf)>> {
 
 /// The processes to start, in order (plant, HAL, controller).
 pub fn plan(opts: &SystemOptions, scratch: &Path) -> Result<Vec<ProcessSpec>> {
+    plan_for(opts, HalChoice::Sim, scratch)
+}
+
+/// The processes to start for `hal`, in order (plant or emulator, HAL,
+/// controller). For [`HalChoice::KortexEmulated`] the HAL's args lack the
+/// backend options: the emulator's ports are known only once it runs
+/// (append `--backend kortex` and [`kortex_hal_args`] then).
+pub fn plan_for(opts: &SystemOptions, hal: HalChoice, scratch: &Path) -> Result<Vec<ProcessSpec>> {
     let configs = match &opts.config {
         Some(p) => split_config(p, scratch)?,
         None => Vec::new(),
     };
     let mut out = Vec::new();
     for name in PROCESSES {
+        if name == "sim-plant" && hal == HalChoice::KortexEmulated {
+            let mut args: Vec<String> = [
+                KORTEX_EMULATOR,
+                "--tcp-port",
+                "0",
+                "--udp-port",
+                "0",
+                "--ports-file",
+            ]
+            .map(String::from)
+            .to_vec();
+            args.push(ports_file(scratch).display().to_string());
+            if let Some((_, file)) = configs.iter().find(|(n, _)| n == name) {
+                args.push("--plant-config".into());
+                args.push(file.display().to_string());
+            }
+            out.push(ProcessSpec {
+                name: KORTEX_EMULATOR.to_string(),
+                program: std::env::current_exe()?,
+                args,
+            });
+            continue;
+        }
         let mut args = opts.robot.to_args();
         args.push("--timing".into());
         args.push(opts.timing.as_str().into());
@@ -106,4 +213,21 @@ pub fn plan(opts: &SystemOptions, scratch: &Path) -> Result<Vec<ProcessSpec>> {
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ports_file_parses_and_names_what_is_wrong() {
+        assert_eq!(parse_ports("tcp=4100 udp=4101\n").unwrap(), (4100, 4101));
+        assert_eq!(parse_ports("udp=2 tcp=1").unwrap(), (1, 2));
+        let e = parse_ports("tcp=1").unwrap_err().to_string();
+        assert!(e.contains("lacks"), "{e}");
+        let e = format!("{:#}", parse_ports("tcp=70000 udp=1").unwrap_err());
+        assert!(e.contains("tcp"), "{e}");
+        let e = parse_ports("port=1").unwrap_err().to_string();
+        assert!(e.contains("'port=1'"), "{e}");
+    }
 }

@@ -52,6 +52,11 @@ pub struct KortexEmulatorArgs {
     /// Stop answering refreshes after N (TCP keeps answering).
     #[arg(long, value_name = "N")]
     pub stop_after: Option<u64>,
+    /// Once bound, write the ports as `tcp=P udp=Q` to FILE (written to a
+    /// temporary name and renamed, so a reader never sees half a file):
+    /// how `pliant up --hal kortex-emulated` learns ephemeral ports.
+    #[arg(long, value_name = "FILE")]
+    pub ports_file: Option<std::path::PathBuf>,
 }
 
 /// Runs the emulator until a signal.
@@ -118,6 +123,17 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         emu.tcp_addr(),
         emu.udp_addr()
     );
+    if let Some(path) = &args.ports_file {
+        let tmp = path.with_extension("tmp");
+        let text = format!(
+            "tcp={} udp={}\n",
+            emu.tcp_addr().port(),
+            emu.udp_addr().port()
+        );
+        std::fs::write(&tmp, text)
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .with_context(|| format!("--ports-file {}", path.display()))?;
+    }
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
     }

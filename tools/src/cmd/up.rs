@@ -8,6 +8,12 @@
 //! its exit is not a crash, and asks it to release its ports
 //! ([`tools::swap::Handover`]). The new HAL is then the supervised `hal`
 //! (restarted with the same arguments by `--restart`).
+//!
+//! `--hal kortex-emulated`: `pliant kortex-emulator` (ephemeral loopback
+//! ports, written to a `--ports-file`) replaces `sim-plant`, and the HAL
+//! runs `--backend kortex` at those ports, in real time. A swap `--to kortex`
+//! gets the emulator's address and ports; `--to sim` is refused (the
+//! emulator does not serve the sim-plant's iceoryx2 services).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,20 +29,31 @@ use hal::wire::SupervisorRequest;
 use tools::client::{Client, RobotArgs};
 use tools::supervise::{Outcome, ProcessSpec, Supervisor, sibling, stop_flag};
 use tools::swap::{HalBackend, Handover, HandoverState, new_hal_args};
-use tools::system::{SystemOptions, plan};
+use tools::system::{
+    HalChoice, KORTEX_EMULATOR, SystemOptions, kortex_hal_args, plan_for, ports_file,
+    wait_for_ports,
+};
 
 /// A handover that takes longer than this is abandoned (old HAL stopped).
 const HANDOVER_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// How long the emulator may take to bind and write its ports.
+const PORTS_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Gap between starting one process and the next.
+const SETTLE: Duration = Duration::from_millis(150);
 
 /// `pliant up`.
 #[derive(Debug, Args)]
 pub struct UpArgs {
     #[command(flatten)]
     robot: RobotArgs,
-    /// Lockstep: the plant advances one period per command (deterministic; the default).
+    /// Lockstep: the plant advances one period per command (deterministic;
+    /// the default with `--hal sim`).
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
-    /// Real time: the HAL ticks on absolute 1 kHz deadlines.
+    /// Real time: the HAL ticks on absolute 1 kHz deadlines (always so with
+    /// `--hal kortex-emulated`).
     #[arg(long)]
     realtime: bool,
     /// System configuration file (TOML tables `controller`, `plant`, `hal`).
@@ -57,6 +74,11 @@ pub struct UpArgs {
     /// Print no state lines.
     #[arg(long, short)]
     quiet: bool,
+    /// The device behind the HAL: `sim` (sim-plant over iceoryx2) or
+    /// `kortex-emulated` (`pliant kortex-emulator` on loopback, driven by
+    /// `hal --backend kortex` over real TCP/UDP sockets).
+    #[arg(long, value_enum, default_value_t = HalChoice::Sim)]
+    hal: HalChoice,
 }
 
 /// Run `pliant up`.
@@ -71,7 +93,16 @@ pub fn run(a: UpArgs) -> ExitCode {
 }
 
 fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
-    let timing = if a.realtime {
+    // A Kortex device is refreshed at 1 kHz whether or not a command is
+    // ready (its session and the backend's device timeout expect that), so
+    // the kortex backend runs in real time; the emulator still steps exactly
+    // one period per refresh.
+    if a.hal == HalChoice::KortexEmulated && a.lockstep {
+        anyhow::bail!(
+            "--lockstep with --hal kortex-emulated: the kortex backend runs only in real time (accepted: --realtime or no timing flag)"
+        );
+    }
+    let timing = if a.realtime || a.hal == HalChoice::KortexEmulated {
         TimingMode::Realtime
     } else {
         TimingMode::Lockstep
@@ -86,7 +117,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         extra: Vec::new(),
     };
     let scratch = tempfile::tempdir()?;
-    let specs = plan(&opts, scratch.path())?;
+    let mut specs = plan_for(&opts, a.hal, scratch.path())?;
     let stop = stop_flag()?;
     // The swap-request port exists before any child: a `swap-hal` that sees
     // the system running always finds its supervisor.
@@ -97,20 +128,55 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         &service::supervisor(&client.robot),
         Buffer::Exactly(8),
     )?;
-    let mut sup = Supervisor::start(&specs, Duration::from_millis(150), false)?;
-    eprintln!(
-        "pliant up: robot '{}', {} mode",
-        a.robot.robot,
-        timing.as_str()
-    );
-    for (name, pid) in sup.pids() {
-        eprintln!("  {name:<11} pid {pid}");
-    }
+    // The HAL's arguments without backend options: a swap adds its own.
     let hal_base_args = specs
         .iter()
         .find(|p| p.name == "hal")
         .map(|p| p.args.clone())
         .unwrap_or_default();
+    let (mut sup, kortex_args) = match a.hal {
+        HalChoice::Sim => (Supervisor::start(&specs, SETTLE, false)?, None),
+        HalChoice::KortexEmulated => {
+            // The emulator binds ephemeral ports; the HAL needs them, so it
+            // starts only once the emulator has written them.
+            let mut sup = Supervisor::start(&specs[..1], SETTLE, false)?;
+            let (tcp, udp) =
+                wait_for_ports(&ports_file(scratch.path()), PORTS_TIMEOUT, || {
+                    match sup.poll()? {
+                        Some(Outcome::Died { name, status }) => {
+                            anyhow::bail!("{name} exited before it served ({status})")
+                        }
+                        _ => Ok(()),
+                    }
+                })?;
+            let kortex = kortex_hal_args(tcp, udp);
+            for p in &mut specs[1..] {
+                if p.name == "hal" {
+                    p.args
+                        .extend(["--backend".to_string(), "kortex".to_string()]);
+                    p.args.extend(kortex.iter().cloned());
+                }
+                sup.add(p, SETTLE, false)?;
+            }
+            (sup, Some(kortex))
+        }
+    };
+    let hal_args = HalArgs {
+        base: hal_base_args,
+        kortex: kortex_args,
+    };
+    eprintln!(
+        "pliant up: robot '{}', {} mode, HAL {}",
+        a.robot.robot,
+        timing.as_str(),
+        match a.hal {
+            HalChoice::Sim => "sim",
+            HalChoice::KortexEmulated => "kortex (emulated Gen3 on loopback)",
+        }
+    );
+    for (name, pid) in sup.pids() {
+        eprintln!("  {name:<15} pid {pid}");
+    }
     let mut hal_id = 0u64;
     let mut handover: Option<(Handover, Instant)> = None;
     let mut served_seq = 0u64;
@@ -127,7 +193,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
             sup,
             &client,
             &requests,
-            &hal_base_args,
+            &hal_args,
             hal_id,
             &mut handover,
             &mut served_seq,
@@ -152,12 +218,20 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// What a swapped-in HAL is started with.
+struct HalArgs {
+    /// The HAL's arguments without backend options.
+    base: Vec<String>,
+    /// `--address`/ports of the emulator (`--hal kortex-emulated` only).
+    kortex: Option<Vec<String>>,
+}
+
 /// Takes swap requests and advances a running handover (see the module docs).
 fn serve_swaps(
     sup: &mut Supervisor,
     client: &Client,
     requests: &Receiver<SupervisorRequest>,
-    hal_base_args: &[String],
+    hal_args: &HalArgs,
     hal_id: u64,
     handover: &mut Option<(Handover, Instant)>,
     served_seq: &mut u64,
@@ -180,7 +254,7 @@ fn serve_swaps(
             eprintln!("pliant up: swap request ignored: a handover is already running");
             continue;
         }
-        match start_swap(sup, client, &req, hal_base_args, hal_id) {
+        match start_swap(sup, client, &req, hal_args, hal_id) {
             Ok(h) => *handover = Some((h, Instant::now())),
             Err(e) => eprintln!("pliant up: swap refused: {e:#}"),
         }
@@ -217,11 +291,23 @@ fn start_swap(
     sup: &mut Supervisor,
     client: &Client,
     req: &SupervisorRequest,
-    hal_base_args: &[String],
+    hal_args: &HalArgs,
     hal_id: u64,
 ) -> anyhow::Result<Handover> {
     let backend = HalBackend::from_name(req.backend_name()?)?;
-    let extra = req.arg_list()?;
+    let mut extra = req.arg_list()?;
+    match (backend, hal_args.kortex.as_deref()) {
+        (HalBackend::Sim, Some(_)) => anyhow::bail!(
+            "--to sim: this system runs the emulated Gen3 ({KORTEX_EMULATOR}), which does not serve the sim-plant services; only --to kortex can reach it"
+        ),
+        (HalBackend::Kortex, Some(k)) if !extra.iter().any(|a| a == "--kortex-tcp-port") => {
+            extra.extend(k.iter().cloned());
+        }
+        (HalBackend::Kortex, None) if !extra.iter().any(|a| a == "--address") => anyhow::bail!(
+            "--to kortex: this system runs the sim-plant; give the arm's --address (and ports) after `--`"
+        ),
+        _ => {}
+    }
     let old = if req.old_instance_id != 0 {
         req.old_instance_id
     } else {
@@ -230,7 +316,7 @@ fn start_swap(
     if old == 0 {
         anyhow::bail!("no HAL instance is known yet (the controller has not reported one)");
     }
-    let mut args = hal_base_args.to_vec();
+    let mut args = hal_args.base.clone();
     args.extend(new_hal_args(backend, &extra));
     let spec = ProcessSpec {
         name: "hal".into(),
