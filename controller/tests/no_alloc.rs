@@ -5,29 +5,9 @@
 use controller::{Controller, ControllerConfig, Reading, Setpoint};
 use model::Model;
 use nalgebra::{UnitQuaternion, Vector3};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 const ALL_EXTENSIONS: &str = "[torque_rate_limit]\nenabled = true\n[null_space]\nenabled = true\nstiffness = 5.0\n\
     [setpoint_filter]\nenabled = true\n[joint_limit_push]\nenabled = true\n";
@@ -46,41 +26,42 @@ fn allocations(config: &ControllerConfig, task: bool) -> usize {
         tau_s: &tau_s,
     })
     .unwrap();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    for k in 0..10_000 {
-        if k % 1000 == 0 {
-            let s = 0.01 * (k / 1000) as f64;
-            if task {
-                let orientation = *UnitQuaternion::from_euler_angles(3.0, s, 0.0).quaternion();
-                ctl.set_setpoint(&Setpoint::Task {
-                    position: Vector3::new(0.5, s, 0.4),
-                    orientation,
+    let (allocations, ()) = alloc_count::count(|| {
+        for k in 0..10_000 {
+            if k % 1000 == 0 {
+                let s = 0.01 * (k / 1000) as f64;
+                if task {
+                    let orientation = *UnitQuaternion::from_euler_angles(3.0, s, 0.0).quaternion();
+                    ctl.set_setpoint(&Setpoint::Task {
+                        position: Vector3::new(0.5, s, 0.4),
+                        orientation,
+                    })
+                    .unwrap();
+                } else {
+                    q_d[1] = s;
+                    ctl.set_setpoint(&Setpoint::Joint {
+                        q_d: &q_d,
+                        qd_d: None,
+                    })
+                    .unwrap();
+                }
+            }
+            let out = ctl
+                .step(&Reading {
+                    q_s: &q_s,
+                    qd_s: &qd_s,
+                    tau_s: &tau_s,
                 })
                 .unwrap();
-            } else {
-                q_d[1] = s;
-                ctl.set_setpoint(&Setpoint::Joint {
-                    q_d: &q_d,
-                    qd_d: None,
-                })
-                .unwrap();
+            // Feed a little of the command back so the numbers change each step.
+            for i in 0..n {
+                tau_s[i] = out.tau_c[i] * 0.9;
+                qd_s[i] = out.qd_n[i];
+                q_s[i] = out.q_n[i];
             }
         }
-        let out = ctl
-            .step(&Reading {
-                q_s: &q_s,
-                qd_s: &qd_s,
-                tau_s: &tau_s,
-            })
-            .unwrap();
-        // Feed a little of the command back so the numbers change each step.
-        for i in 0..n {
-            tau_s[i] = out.tau_c[i] * 0.9;
-            qd_s[i] = out.qd_n[i];
-            q_s[i] = out.q_n[i];
-        }
-    }
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    });
+    allocations
 }
 
 #[test]
@@ -88,9 +69,8 @@ fn ten_thousand_steps_allocate_nothing() {
     let pure = ControllerConfig::gen3_default();
     let all = pure.merged_with_toml(ALL_EXTENSIONS).unwrap();
     // The counter must see allocations at all, or the test proves nothing.
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    let v: Vec<u8> = std::hint::black_box(Vec::with_capacity(64));
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > before && v.capacity() >= 64);
+    let (seen, v) = alloc_count::count(|| std::hint::black_box(Vec::<u8>::with_capacity(64)));
+    assert!(seen > 0 && v.capacity() >= 64);
     assert_eq!(allocations(&pure, false), 0, "joint space, defaults");
     assert_eq!(allocations(&pure, true), 0, "task space, defaults");
     assert_eq!(allocations(&all, false), 0, "joint space, all extensions");

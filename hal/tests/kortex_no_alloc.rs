@@ -3,10 +3,6 @@
 //! request datagram (and the emulator's mirror of it), counted by a global
 //! allocator after one warm-up cycle.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use hal::Actuators;
 use hal::kortex::messages::{ActuatorFeedback, BaseFeedback, Command, Empty, Feedback};
 use hal::kortex::{
@@ -14,34 +10,8 @@ use hal::kortex::{
     encode_tcp_frame, rpc,
 };
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    // Only the measuring thread counts: the test harness allocates on its own.
-    static ACTIVE: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Everything one side of the link keeps between cycles.
 struct Link {
@@ -126,12 +96,12 @@ fn refresh_cycle_allocates_nothing() {
     let tau = [1.0, -2.0, 0.5, 0.0, 0.3, -0.1, 0.05];
     cycle(&mut l, &tau, 0); // warm-up: Frame payload and message Vecs grow here
 
-    ACTIVE.with(|a| a.set(true));
-    for k in 1..1000u16 {
-        cycle(&mut l, &tau, k);
-    }
-    ACTIVE.with(|a| a.set(false));
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+    let (allocations, ()) = alloc_count::count(|| {
+        for k in 1..1000u16 {
+            cycle(&mut l, &tau, k);
+        }
+    });
+    assert_eq!(allocations, 0);
     // The loop really ran: 999 more commands were built.
     assert_eq!(l.builder.frame_id(), 1000);
 }

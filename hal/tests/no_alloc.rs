@@ -6,9 +6,7 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use common::TestEnv;
@@ -18,46 +16,24 @@ use hal::sim::SimHal;
 use hal::wire::{ControlMode, Currents, Readings, Sensors, Torques};
 use hal::{Actuators, Hal};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    // Only the measuring thread counts: the test harness allocates on its own.
-    static ACTIVE: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
-/// Runs `f` with counting on; the allocations add up in `ALLOCATIONS`.
+thread_local! {
+    /// Allocations counted since the last `take_count`.
+    static PENDING: Cell<u64> = const { Cell::new(0) };
+}
+
+/// Runs `f` with counting on; its allocations add up until `take_count`.
 fn counted<R, F: FnOnce() -> R>(f: F) -> R {
-    ACTIVE.with(|a| a.set(true));
-    let r = f();
-    ACTIVE.with(|a| a.set(false));
+    let (n, r) = alloc_count::count(f);
+    PENDING.with(|p| p.set(p.get() + n as u64));
     r
 }
 
 /// Allocations counted so far, and reset.
 fn take_count() -> u64 {
-    ALLOCATIONS.swap(0, Ordering::Relaxed)
+    PENDING.with(|p| p.replace(0))
 }
 
 #[test]

@@ -4,28 +4,9 @@
 use model::Model;
 use model::math::Vector6;
 use sim_plant::{Command, Plant, PlantParams};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn step_allocates_nothing_in_any_mode() {
@@ -39,9 +20,7 @@ fn step_allocates_nothing_in_any_mode() {
         |p| p.switches.frictionless = true,
     ];
     // The counter counts (so a zero below means something).
-    let c0 = ALLOCS.load(Ordering::SeqCst);
-    std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > c0);
+    assert!(alloc_count::count(|| std::hint::black_box(vec![1u8; 16])).0 > 0);
     let q0 = [0.3, 0.6, -0.4, -1.2, 0.5, 0.8, -0.2];
     for edit in modes {
         let mut p = PlantParams::gen3();
@@ -50,23 +29,23 @@ fn step_allocates_nothing_in_any_mode() {
         plant.reset_at_rest(&q0).unwrap();
         let frame = plant.model().frame_id("end_effector_link").unwrap();
         let current = [0.5, -0.5, 0.3, 0.2, -0.1, 0.1, 9.0];
-        let before = ALLOCS.load(Ordering::SeqCst);
-        plant
-            .apply_wrench_id(frame, Vector6::new(1.0, 2.0, 3.0, 0.0, 0.1, 0.0), 0.01)
-            .unwrap();
-        for k in 0..300 {
-            let cmd = Command {
-                current: &current,
-                brake: k > 250,
-            };
-            let r = plant
-                .step(if k % 7 == 0 { None } else { Some(&cmd) })
+        let (allocations, ()) = alloc_count::count(|| {
+            plant
+                .apply_wrench_id(frame, Vector6::new(1.0, 2.0, 3.0, 0.0, 0.1, 0.0), 0.01)
                 .unwrap();
-            assert!(r.tau_s[0].is_finite());
-            let _ = plant.energy();
-        }
-        let after = ALLOCS.load(Ordering::SeqCst);
-        assert_eq!(after - before, 0, "step allocated {} times", after - before);
+            for k in 0..300 {
+                let cmd = Command {
+                    current: &current,
+                    brake: k > 250,
+                };
+                let r = plant
+                    .step(if k % 7 == 0 { None } else { Some(&cmd) })
+                    .unwrap();
+                assert!(r.tau_s[0].is_finite());
+                let _ = plant.energy();
+            }
+        });
+        assert_eq!(allocations, 0, "step allocated {allocations} times");
         assert!(plant.true_state().t > 0.29);
     }
 }

@@ -4,10 +4,7 @@
 //! loopback. Counted by a global allocator on the test thread only (the
 //! emulator's threads allocate freely), after a warm-up.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::net::{IpAddr, Ipv4Addr};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use hal::kortex::{KortexConfig, KortexHal};
@@ -15,33 +12,8 @@ use hal::wire::{ControlMode, Sensors, Torques};
 use hal::{Actuators, Hal};
 use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static ACTIVE: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ACTIVE.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn kortex_cycle_allocates_nothing() {
@@ -80,12 +52,11 @@ fn kortex_cycle_allocates_nothing() {
     for k in 0..100 {
         cycle(&mut hal, k);
     }
-    ACTIVE.with(|a| a.set(true));
-    for k in 100..400 {
-        cycle(&mut hal, k);
-    }
-    ACTIVE.with(|a| a.set(false));
-    let n = ALLOCATIONS.load(Ordering::Relaxed);
+    let (n, ()) = alloc_count::count(|| {
+        for k in 100..400 {
+            cycle(&mut hal, k);
+        }
+    });
     let link = hal.link_stats();
     assert!(
         link.replies_dropped > 20 && link.malformed > 10 && link.replies_late > 5,
