@@ -29,6 +29,7 @@
 //!   [`ipc::Receiver`] pairs that wake on events, dead-node clean-up;
 //! - [`actuator`]: torque ↔ current conversion with per-joint constants;
 //! - [`Hal`] (in `backend`) and [`sim::SimHal`];
+//! - [`owner`]: the arm-ownership token every driving HAL holds;
 //! - [`runner`]: the `hal` binary's loop (lockstep and real time, watchdog);
 //! - [`config`]: the `hal` binary's TOML file (actuator constants).
 
@@ -37,6 +38,7 @@ mod backend;
 pub mod config;
 pub mod ipc;
 pub mod kortex;
+pub mod owner;
 pub mod runner;
 pub mod runtime;
 pub mod service;

@@ -8,8 +8,11 @@
 //! or configuration error, 3 runtime fault (device lost).
 //!
 //! Hot swap (`pliant swap-hal`): the new HAL starts with `--wait-for-port MS`
-//! and opens everything but the one-publisher currents service, which it
-//! retries until the old HAL, asked to release, has dropped its ports.
+//! and opens everything but the arm's ownership token (`hal/owner`, every
+//! backend) and the one-publisher currents service (sim), which it retries
+//! until the old HAL, asked to release, has stopped driving and dropped its
+//! ports. A kortex HAL opens its sessions first and starts servoing only once
+//! it owns the arm; the old one has put the arm back in position mode by then.
 
 use std::process::ExitCode;
 
@@ -18,11 +21,13 @@ use clap::{Parser, ValueEnum};
 use hal::config::HalConfig;
 use hal::ipc::{Receiver, Sender};
 use hal::kortex::{AnyHal, EffortMode, KortexConfig, KortexHal};
+use hal::owner::ArmOwnership;
 use hal::runner::{HalLoop, LoopEnd, LoopSettings, LoopStats};
 use hal::runtime::{CommonArgs, TimingMode};
 use hal::service::{self, Buffer};
 use hal::sim::SimHal;
-use hal::{Actuators, Hal, new_instance_id};
+use hal::wire::BackendKind;
+use hal::{Actuators, Hal, HalIdentity, new_instance_id};
 
 /// Which device the HAL drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -104,8 +109,9 @@ struct Cli {
     /// the config file; Gen3 by default).
     #[arg(long, value_name = "A,..", value_delimiter = ',')]
     current_limit: Option<Vec<f64>>,
-    /// Hot swap: while another HAL holds the currents service, retry for up
-    /// to this long, ms (0: fail at once, exit 1).
+    /// Hot swap: while another HAL owns the arm (`hal/owner`) or holds the
+    /// currents service, retry for up to this long, ms (0: fail at once,
+    /// exit 1).
     #[arg(long, value_name = "MS", default_value_t = 0,
           value_parser = clap::value_parser!(u64).range(0..=600_000))]
     wait_for_port: u64,
@@ -170,31 +176,49 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
     let settings = cli.settings()?;
     let actuators = cli.actuators()?;
     let robot = cli.common.robot_name().map_err(|e| e.to_string())?;
+    let instance_id = new_instance_id();
     // The robot first: a refused connection is a start-up error before any
-    // IPC resource exists.
+    // IPC resource exists. Only sessions: the arm is driven once it is ours.
     let mut kortex = match cli.backend {
-        Backend::Kortex => Some(connect_kortex(cli, actuators.clone())?),
+        Backend::Kortex => Some(open_kortex(cli, actuators.clone(), instance_id)?),
         Backend::Sim => None,
     };
     let node = cli.common.open_node("hal").map_err(|e| e.to_string())?;
     cli.common.apply_realtime().map_err(|e| e.to_string())?;
 
     let n = actuators.n_joints();
-    // Everything that admits two HALs first; the one-publisher currents
-    // service last, so that during a hot swap the wait for the old HAL to
-    // release it is the only gap.
+    // Everything that admits two HALs first; the arm's ownership token and
+    // the one-publisher currents service last, so that during a hot swap the
+    // wait for the old HAL to release them is the only gap.
     let sensors_tx = Sender::create(&node, &service::sensors(&robot)).map_err(|e| e.to_string())?;
     let torques_rx = Receiver::create(&node, &service::torques(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
     let control_rx = Receiver::create(&node, &service::hal_control(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
     let wait = std::time::Duration::from_millis(cli.wait_for_port);
+    let identity = HalIdentity {
+        instance_id,
+        backend: match cli.backend {
+            Backend::Sim => BackendKind::Sim,
+            Backend::Kortex => BackendKind::Real,
+        },
+    };
+    // Declared before the backend so that it is dropped after it: the arm is
+    // handed on only once this HAL has stopped driving it.
+    let ownership = ArmOwnership::acquire(&node, &robot, identity, wait).map_err(|e| {
+        format!("{e} (another HAL drives robot {robot}; a swapped-in HAL needs --wait-for-port)")
+    })?;
+    let wait = wait.saturating_sub(ownership.waited());
     let hal = match cli.backend {
         Backend::Sim => AnyHal::Sim(
-            SimHal::waiting_for_port(&node, &robot, actuators, new_instance_id(), wait)
+            SimHal::waiting_for_port(&node, &robot, actuators, instance_id, wait)
                 .map_err(|e| e.to_string())?,
         ),
-        Backend::Kortex => AnyHal::Kortex(kortex.take().expect("connected above")),
+        Backend::Kortex => {
+            let mut k = kortex.take().expect("opened above");
+            k.start_servoing().map_err(|e| e.to_string())?;
+            AnyHal::Kortex(k)
+        }
     };
     let id = hal.identity();
 
@@ -206,18 +230,20 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
         ),
     };
     eprintln!(
-        "hal: backend {} for robot {robot}, {n} joints, timing {timing}, watchdog {} periods, device timeout {} ms, instance {:#018x}",
+        "hal: backend {} for robot {robot}, {n} joints, timing {timing}, watchdog {} periods, device timeout {} ms, instance {:#018x}, arm owned after {:.1} ms",
         id.backend.as_str(),
         cli.watchdog,
         cli.device_timeout,
         id.instance_id,
+        ownership.waited().as_secs_f64() * 1e3,
     );
 
     let mut hal_loop =
         HalLoop::new(&node, hal, sensors_tx, torques_rx, settings).with_control(control_rx);
     let outcome = hal_loop.run();
     let stats = hal_loop.stats();
-    drop(hal_loop); // ports go before the node
+    drop(hal_loop); // the device is let go (a Kortex arm back in position mode) …
+    drop(ownership); // … before the arm is handed on; ports go before the node
     let code = match outcome {
         Ok(end) => {
             let why = match end {
@@ -237,8 +263,8 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
     Ok(code)
 }
 
-/// The kortex backend from the command line (connects and configures).
-fn connect_kortex(cli: &Cli, actuators: Actuators) -> Result<KortexHal, String> {
+/// The kortex backend from the command line, sessions open, not yet servoing.
+fn open_kortex(cli: &Cli, actuators: Actuators, instance_id: u64) -> Result<KortexHal, String> {
     let device_timeout = std::time::Duration::from_millis(cli.device_timeout);
     let mut config = KortexConfig {
         tcp_port: cli.kortex_tcp_port,
@@ -253,7 +279,7 @@ fn connect_kortex(cli: &Cli, actuators: Actuators) -> Result<KortexHal, String> 
     // The re-send of an unanswered refresh must come before the device
     // counts as lost.
     config.reply_timeout = config.reply_timeout.min(device_timeout / 2);
-    KortexHal::connect(config, actuators).map_err(|e| e.to_string())
+    KortexHal::open_with_id(config, actuators, instance_id).map_err(|e| e.to_string())
 }
 
 fn summary(s: &LoopStats) -> String {

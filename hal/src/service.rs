@@ -12,6 +12,7 @@
 //! | `pliant/<robot>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
 //! | `pliant/<robot>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
 //! | `pliant/<robot>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
+//! | `pliant/<robot>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
 //! | `pliant/<robot>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
 //!
 //! Why these settings:
@@ -27,6 +28,9 @@
 //! - **One publisher** on `currents` and `torques`: a second controller (or
 //!   HAL) is refused by iceoryx2 itself, and the first keeps control.
 //!   `sensors` allows two so an old and a new HAL overlap during a hot swap.
+//!   `hal/owner` (one publisher) is the arm's ownership token, held by
+//!   whichever HAL drives it, sim or real: the currents service guards only
+//!   the simulated plant, the token guards every device.
 //! - Safe overflow everywhere: a slow subscriber loses its oldest samples; a
 //!   publisher on the loop never blocks. The service buffer maximum (256) is
 //!   large so a recorder can ask for every sample
@@ -39,8 +43,8 @@
 use core::marker::PhantomData;
 
 use crate::wire::{
-    Currents, HalControl, Readings, Sensors, Setpoint, Status, SupervisorRequest, Torques, Truth,
-    Wrench,
+    Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, Status, SupervisorRequest,
+    Torques, Truth, Wrench,
 };
 
 /// Event ids used on every event service.
@@ -314,6 +318,16 @@ pub fn wrench(robot: &RobotName) -> ServiceSpec<Wrench> {
 /// HAL has gone.
 pub fn hal_control(robot: &RobotName) -> ServiceSpec<HalControl> {
     spec(robot, "hal/control", 0, 4, "tools")
+}
+
+/// `pliant/<robot>/hal/owner`: the HAL that drives the arm, hal → tools.
+/// One publisher, whatever the backend: a HAL holds it from before it first
+/// drives the device until after it stopped driving, so two HALs (sim and
+/// sim, sim and kortex, kortex and kortex) never drive one arm at once. A
+/// swapped-in HAL waits for it (`hal --wait-for-port`). History 1: the
+/// one sample names the owner.
+pub fn hal_owner(robot: &RobotName) -> ServiceSpec<HalOwner> {
+    spec(robot, "hal/owner", 1, 1, "hal")
 }
 
 /// `pliant/<robot>/tools/supervisor`: requests to the supervising `pliant

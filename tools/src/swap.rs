@@ -6,15 +6,19 @@
 //!    *before* the new HAL starts, so that the new HAL's sensors publisher
 //!    joining is seen (its `PUBLISHER_JOINED` event).
 //! 2. The caller starts the new HAL with `--wait-for-port MS`: it opens
-//!    everything but the one-publisher currents service and retries that.
+//!    everything but the arm's ownership token (`hal/owner`) and, for a sim
+//!    HAL, the one-publisher currents service, and retries those.
 //! 3. [`Handover::poll`], called every few ms: once the new HAL has joined
 //!    (or after [`JOIN_FALLBACK`]), it publishes
 //!    [`HalControl::release`] for the old instance on every call; the old HAL
-//!    sees it within one period, stops, drops its ports and exits 0.
-//! 4. The new HAL gets the currents port, reads the plant and publishes
-//!    sensors under its own instance id; the controller re-initialises from
-//!    that measurement (no torque jump) and answers it. The handover is done
-//!    when a sensors sample with a new instance id arrives.
+//!    sees it within one period, stops driving (a Kortex arm goes back to
+//!    position mode), drops its ports, then the token, and exits 0.
+//! 4. The new HAL takes the token (and the currents port), starts driving
+//!    (a Kortex HAL starts servoing only now), reads the device and
+//!    publishes sensors under its own instance id; the controller, whose
+//!    stream was not lost, follows it with its state kept (after a loss it
+//!    re-initialises from the measurement) and answers it. The handover is
+//!    done when a sensors sample with a new instance id arrives.
 //!
 //! In lockstep the plant does not move while no HAL commands it, so no
 //! period passes without a command; in real time the plant runs on with the
@@ -42,7 +46,8 @@ pub enum HalBackend {
     Sim,
     /// A Kinova Gen3 or `pliant kortex-emulator` over the Kortex protocol
     /// (`--address`/`--kortex-tcp-port`/`--kortex-udp-port` after `--`;
-    /// a `pliant up --hal kortex-emulated` supplies its emulator's).
+    /// without them a supervising real-time `pliant up` supplies its
+    /// emulator's, starting one in front of the plant the first time).
     Kortex,
 }
 
@@ -155,9 +160,11 @@ pub struct SwapReport {
     pub old_instance_id: u64,
     /// The HAL instance that took over.
     pub new_instance_id: u64,
-    /// Plant periods that passed without a command from either HAL:
-    /// (device time of the first status answering the new HAL − that of the
-    /// last answering the old one) / period − 1, floored at 0.
+    /// Plant periods that passed without a command from either HAL: the
+    /// plant's truth samples flagged [`Readings::UNCOMMANDED`] stamped after
+    /// the controller's last command for the old HAL and up to its first for
+    /// the new one. Counted at the plant because the HALs' device clocks
+    /// differ (a sim HAL stamps plant time, a Kortex HAL its own clock).
     pub lost_periods: u64,
     /// Largest |Δtau_c| over the joints between the last command for the old
     /// HAL and the first for the new one, Nm.
@@ -215,6 +222,8 @@ pub struct SwapMonitor {
     period_ns: u64,
     deviation: f64,
     brakes: bool,
+    /// Stamps (CLOCK_MONOTONIC, ns) of uncommanded plant periods.
+    uncommanded: Vec<u64>,
 }
 
 impl SwapMonitor {
@@ -253,6 +262,7 @@ impl SwapMonitor {
             period_ns: 0,
             deviation: 0.0,
             brakes: false,
+            uncommanded: Vec::new(),
         };
         Ok((m, old))
     }
@@ -290,6 +300,9 @@ impl SwapMonitor {
                 .fold(0.0, f64::max);
             self.deviation = self.deviation.max(dev);
             self.brakes |= t.flags & Readings::BRAKES_ENGAGED != 0;
+            if t.flags & Readings::UNCOMMANDED != 0 {
+                self.uncommanded.push(t.stamp_ns);
+            }
         }
         Ok(())
     }
@@ -308,11 +321,15 @@ impl SwapMonitor {
         } else {
             1_000_000
         };
-        let gap = new.device_time_ns.saturating_sub(old.device_time_ns);
+        let lost = self
+            .uncommanded
+            .iter()
+            .filter(|&&t| t > old.stamp_ns && t <= new.stamp_ns)
+            .count() as u64;
         Some(SwapReport {
             old_instance_id: self.old,
             new_instance_id: new.hal_instance_id,
-            lost_periods: (gap / period).saturating_sub(1),
+            lost_periods: lost,
             torque_step_nm: max_step(&old, &new),
             steady_step_nm: self.steady,
             max_link_deviation_rad: self.deviation,

@@ -423,3 +423,68 @@ fn emulator_refuses_non_loopback_by_default() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("not a loopback address"), "{err}");
 }
+
+#[test]
+fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
+    // Hot swap kortex → kortex: the new HAL opens its sessions while the old
+    // one still servos; closing them (or failing) must not touch the modes.
+    let emu = emulator(Faults::default());
+    let mut old = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
+    let mut ctl = GravityComp::new(old.identity().instance_id);
+    run(&mut old, &mut ctl, 50, false);
+    let new = KortexHal::open(config(&emu), Actuators::gen3()).unwrap();
+    assert_eq!(
+        emu.stats().sessions_open,
+        4,
+        "two clients, two sessions each"
+    );
+    drop(new);
+    let st = emu.stats();
+    assert_eq!(st.sessions_open, 2, "the opened-only client closed its own");
+    assert_eq!(st.servoing_mode, Some(ServoingMode::LowLevel));
+    assert!(st.control_modes.iter().all(|m| *m == ControlMode::Current));
+    // The old client keeps driving the arm.
+    let before = emu.stats().active_periods;
+    run(&mut old, &mut ctl, 50, false);
+    assert!(emu.stats().active_periods >= before + 50);
+    // Handover: the old one lets go, then the new one takes the arm.
+    let mut new = KortexHal::open(config(&emu), Actuators::gen3()).unwrap();
+    old.shutdown().unwrap();
+    assert_eq!(emu.stats().servoing_mode, Some(ServoingMode::SingleLevel));
+    new.start_servoing().unwrap();
+    let st = emu.stats();
+    assert_eq!(st.servoing_mode, Some(ServoingMode::LowLevel));
+    assert!(st.control_modes.iter().all(|m| *m == ControlMode::Current));
+    let mut ctl = GravityComp::new(new.identity().instance_id);
+    let before = emu.stats().active_periods;
+    run(&mut new, &mut ctl, 50, false);
+    assert!(emu.stats().active_periods >= before + 50);
+    drop(old);
+    new.shutdown().unwrap();
+    assert_released(&emu);
+}
+
+#[test]
+fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
+    let emu = emulator(Faults::default());
+    let mut cfg = config(&emu);
+    // A 20 ms connection timeout: a keep-alive every 5 ms.
+    cfg.session.connection_inactivity_timeout_ms = 20;
+    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    assert_eq!(hal.keep_alive_interval(), Duration::from_millis(5));
+    let mut ctl = GravityComp::new(hal.identity().instance_id);
+    let mut s = Sensors::new(7, hal.identity().backend).unwrap();
+    // At least 200 ms of servoing (each period sleeps 1 ms).
+    for k in 0..200 {
+        assert!(hal.read_sensors(READ_TIMEOUT, &mut s).unwrap());
+        let cmd = *ctl.answer(&s, k + 1, 0.0);
+        hal.write_command(&cmd, 0).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let link = hal.link_stats();
+    assert!(link.keep_alives_sent >= 2, "{link:?}");
+    assert!(link.keep_alive_replies >= 1, "{link:?}");
+    assert!(link.keep_alive_replies <= link.keep_alives_sent, "{link:?}");
+    hal.shutdown().unwrap();
+    assert_released(&emu);
+}

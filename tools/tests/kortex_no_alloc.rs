@@ -1,6 +1,6 @@
 //! The `kortex` backend's per-period path allocates nothing: read the
 //! feedback datagram, convert it, build and send the next refresh (a
-//! command, a hold, a dropped reply's re-send), against the emulator over
+//! command, a hold, a dropped reply's re-send, a TCP keep-alive), against the emulator over
 //! loopback. Counted by a global allocator on the test thread only (the
 //! emulator's threads allocate freely), after a warm-up.
 
@@ -34,6 +34,10 @@ fn kortex_cycle_allocates_nothing() {
         device_timeout: Duration::from_secs(2),
         ..KortexConfig::new(IpAddr::V4(Ipv4Addr::LOCALHOST))
     };
+    // A keep-alive on TCP at every refresh (interval 1 ms, each period takes
+    // longer), so its path is counted too.
+    let mut cfg = cfg;
+    cfg.session.connection_inactivity_timeout_ms = 4;
     let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     let mut cmd = Torques::new(7, ControlMode::Joint).unwrap();
@@ -62,5 +66,6 @@ fn kortex_cycle_allocates_nothing() {
         link.replies_dropped > 20 && link.malformed > 10 && link.replies_late > 5,
         "the faulty paths ran: {link:?}"
     );
+    assert!(link.keep_alives_sent > 10, "keep-alives ran: {link:?}");
     assert_eq!(n, 0, "allocations in 300 periods");
 }

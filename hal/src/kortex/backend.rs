@@ -1,8 +1,10 @@
 //! The `kortex` backend: a [`Hal`] driving a Kinova Gen3 (or its emulator)
 //! in low-level servoing over real sockets.
 //!
-//! Start-up ([`KortexHal::connect`]): TCP session, UDP session,
-//! `GetActuatorCount` (must equal the configured joints),
+//! Start-up ([`KortexHal::connect`]), in two steps so that a hot-swapped
+//! HAL can connect while another still drives the arm:
+//! [`KortexHal::open`]: TCP session, UDP session, `GetActuatorCount` (must
+//! equal the configured joints); [`KortexHal::start_servoing`]:
 //! `SetServoingMode(LOW_LEVEL_SERVOING)`, `RefreshFeedback`, one `Refresh`
 //! whose positions are the measured ones, then `SetControlMode(CURRENT)` (or
 //! `TORQUE`) on each actuator by device id 1..=n.
@@ -17,6 +19,12 @@
 //! an older frame is counted late and ignored; an undecodable datagram is
 //! counted and ignored. No valid reply for `device_timeout` →
 //! [`DeviceError::Lost`] and the backend stops.
+//!
+//! Keep-alive: while servoing, the TCP session carries nothing else, so
+//! every [`KortexHal::keep_alive_interval`] the refresh path also sends a
+//! `Session.KeepAlive` on TCP without waiting (its responses are taken,
+//! again without blocking, on the next one): the robot must not stop what
+//! this session started for want of traffic on it.
 //!
 //! Safe state: the actuators go back to POSITION mode (the robot has no
 //! brake command in low-level servoing) holding the position measured when
@@ -166,6 +174,10 @@ pub struct LinkStats {
     pub unexpected: u64,
     /// Feedback with a fault bank set or the arm in fault.
     pub faulted_replies: u64,
+    /// `Session.KeepAlive` requests sent on TCP while servoing.
+    pub keep_alives_sent: u64,
+    /// Their responses taken.
+    pub keep_alive_replies: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -197,10 +209,14 @@ pub struct KortexHal {
     pending: Option<(u32, Instant)>,
     /// Last valid reply (or start), for the device timeout.
     last_reply_at: Instant,
+    /// When the next TCP keep-alive is due while servoing.
+    next_keep_alive: Instant,
     /// Unwrapped positions of the last delivered measurement, rad.
     q_prev: [f64; MAX_JOINTS],
     device_seq: u64,
     effort_mode_on: bool,
+    /// This instance set low-level servoing (so stopping must undo it).
+    servoing: bool,
     in_safe_state: bool,
     stopped: bool,
     stats: HalStats,
@@ -217,13 +233,34 @@ fn link(e: ClientError) -> DeviceError {
 
 impl KortexHal {
     /// Connects and configures low-level servoing (see the module docs),
-    /// with a fresh instance id.
+    /// with a fresh instance id: [`KortexHal::open`] then
+    /// [`KortexHal::start_servoing`].
     pub fn connect(config: KortexConfig, actuators: Actuators) -> Result<Self, KortexStartError> {
         Self::connect_with_id(config, actuators, new_instance_id())
     }
 
     /// [`KortexHal::connect`] with a given instance id.
     pub fn connect_with_id(
+        config: KortexConfig,
+        actuators: Actuators,
+        instance_id: u64,
+    ) -> Result<Self, KortexStartError> {
+        let mut hal = Self::open_with_id(config, actuators, instance_id)?;
+        hal.start_servoing()?;
+        Ok(hal)
+    }
+
+    /// Connects without driving: TCP and UDP sessions, `GetActuatorCount`
+    /// (must equal the configured joints). The arm's modes are untouched, so
+    /// this is safe while another client still servos it (a hot swap opens
+    /// first, waits for the arm's ownership, then starts servoing). Dropping
+    /// an opened-only backend closes its sessions and nothing else.
+    pub fn open(config: KortexConfig, actuators: Actuators) -> Result<Self, KortexStartError> {
+        Self::open_with_id(config, actuators, new_instance_id())
+    }
+
+    /// [`KortexHal::open`] with a given instance id.
+    pub fn open_with_id(
         config: KortexConfig,
         actuators: Actuators,
         instance_id: u64,
@@ -268,9 +305,11 @@ impl KortexHal {
             last: Last::Hold,
             pending: None,
             last_reply_at: Instant::now(),
+            next_keep_alive: Instant::now(),
             q_prev: [0.0; MAX_JOINTS],
             device_seq: 0,
             effort_mode_on: false,
+            servoing: false,
             in_safe_state: false,
             stopped: false,
             stats: HalStats::default(),
@@ -278,18 +317,12 @@ impl KortexHal {
             config,
         };
         // From here on, a failure undoes the set-up (Drop runs shutdown).
-        hal.start_up()?;
-        Ok(hal)
-    }
-
-    fn start_up(&mut self) -> Result<(), KortexStartError> {
-        let n = self.actuators.n_joints();
-        let t = self.config.call_timeout;
-        self.udp
-            .create_session(&self.config.session, t)
+        let t = hal.config.call_timeout;
+        hal.udp
+            .create_session(&hal.config.session, t)
             .map_err(step("UDP CreateSession"))?;
         let mut count = ActuatorInformation::default();
-        self.tcp
+        hal.tcp
             .call(rpc::GET_ACTUATOR_COUNT, 0, &Empty {}, &mut count)
             .map_err(step("GetActuatorCount"))?;
         if count.count as usize != n {
@@ -298,6 +331,18 @@ impl KortexHal {
                 got: count.count as usize,
             });
         }
+        Ok(hal)
+    }
+
+    /// Takes the arm: `SetServoingMode(LOW_LEVEL_SERVOING)`,
+    /// `RefreshFeedback`, one `Refresh` holding the measured positions, then
+    /// the effort mode on every actuator. From the first of these calls on,
+    /// [`KortexHal::shutdown`] (and drop) puts the arm back in position mode
+    /// and single-level servoing. Call once, before the loop.
+    pub fn start_servoing(&mut self) -> Result<(), KortexStartError> {
+        let n = self.actuators.n_joints();
+        let t = self.config.call_timeout;
+        self.servoing = true;
         self.set_servoing(ServoingMode::LowLevel)
             .map_err(step("SetServoingMode(LOW_LEVEL_SERVOING)"))?;
         let mut fb = Feedback::default();
@@ -334,6 +379,7 @@ impl KortexHal {
         self.set_effort_mode(true)
             .map_err(step("SetControlMode(effort)"))?;
         self.last_reply_at = Instant::now();
+        self.next_keep_alive = self.last_reply_at + self.keep_alive_interval();
         Ok(())
     }
 
@@ -394,19 +440,43 @@ impl KortexHal {
     }
 
     /// Back to the robot's own control: POSITION on each actuator,
-    /// single-level servoing, both sessions closed. Idempotent; every step
-    /// is tried; the first failure is returned.
+    /// single-level servoing, both sessions closed. A backend that was only
+    /// [opened](KortexHal::open) never touched the modes and only closes its
+    /// sessions (another client may be servoing). Idempotent; every step is
+    /// tried; the first failure is returned.
     pub fn shutdown(&mut self) -> Result<(), ClientError> {
         if self.stopped {
             return Ok(());
         }
         self.stopped = true;
         let t = self.config.call_timeout;
-        let r1 = self.set_effort_mode(false);
-        let r2 = self.set_servoing(ServoingMode::SingleLevel);
+        let (r1, r2) = if self.servoing {
+            (
+                self.set_effort_mode(false),
+                self.set_servoing(ServoingMode::SingleLevel),
+            )
+        } else {
+            (Ok(()), Ok(()))
+        };
         let r3 = self.udp.close_session(t);
         let r4 = self.tcp.close_session();
         r1.and(r2).and(r3).and(r4)
+    }
+
+    /// Interval of the TCP keep-alive while servoing: a quarter of the
+    /// shorter of the session's two inactivity timeouts (500 ms with the
+    /// defaults), so that three may be lost before the robot gives up.
+    pub fn keep_alive_interval(&self) -> Duration {
+        let s = &self.config.session;
+        let ms = match (
+            s.connection_inactivity_timeout_ms,
+            s.session_inactivity_timeout_ms,
+        ) {
+            (0, 0) => 60_000,
+            (0, t) | (t, 0) => t,
+            (a, b) => a.min(b),
+        };
+        Duration::from_millis(u64::from(ms / 4).max(1))
     }
 
     /// Cyclic link counters.
@@ -465,7 +535,18 @@ impl KortexHal {
             return Err(self.fail(link(e)));
         }
         self.link.refreshes_sent += 1;
-        self.pending = Some((frame_id, Instant::now()));
+        let now = Instant::now();
+        self.pending = Some((frame_id, now));
+        if now >= self.next_keep_alive {
+            self.next_keep_alive = now + self.keep_alive_interval();
+            match self.tcp.keep_alive_nonblocking() {
+                Ok(answered) => {
+                    self.link.keep_alives_sent += 1;
+                    self.link.keep_alive_replies += u64::from(answered);
+                }
+                Err(e) => return Err(self.fail(link(e))),
+            }
+        }
         Ok(())
     }
 

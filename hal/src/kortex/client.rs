@@ -202,6 +202,81 @@ impl TcpClient {
         Ok(())
     }
 
+    /// Sends `Session.KeepAlive` without waiting for its response, and takes
+    /// whatever responses have arrived without blocking; returns how many
+    /// keep-alive responses were taken. For the loop thread while servoing:
+    /// the TCP session is otherwise silent for as long as the arm is servoed
+    /// over UDP, and the robot stops what a session started once its
+    /// connection inactivity timeout passes. No allocation (the buffers are
+    /// the client's), two non-blocking syscalls. A send that would block or
+    /// go out in part (the robot stopped reading) is an error: a partial
+    /// frame would put the stream out of step.
+    pub fn keep_alive_nonblocking(&mut self) -> Result<u32, ClientError> {
+        use std::os::fd::AsRawFd;
+        self.message_id = self.message_id.wrapping_add(1);
+        let header = HeaderInfo::request(rpc::KEEP_ALIVE, self.session_id, self.message_id, 0);
+        self.out.clear();
+        encode_tcp_frame(&header, &Empty {}, &mut self.out)?;
+        let fd = self.stream.as_raw_fd();
+        // SAFETY: valid socket fd owned by `self.stream`; the buffer is
+        // `self.out`, valid for its length.
+        let sent = unsafe {
+            libc::send(
+                fd,
+                self.out.as_ptr().cast(),
+                self.out.len(),
+                libc::MSG_DONTWAIT | libc::MSG_NOSIGNAL,
+            )
+        };
+        if sent != self.out.len() as isize {
+            let source = if sent < 0 {
+                std::io::Error::last_os_error()
+            } else {
+                std::io::Error::other(format!("{sent} of {} bytes sent", self.out.len()))
+            };
+            return Err(ClientError::Io {
+                what: "TCP KeepAlive send (non-blocking)",
+                source,
+            });
+        }
+        let mut answered = 0;
+        loop {
+            // SAFETY: as above, into `self.read_buf`.
+            let n = unsafe {
+                libc::recv(
+                    fd,
+                    self.read_buf.as_mut_ptr().cast(),
+                    self.read_buf.len(),
+                    libc::MSG_DONTWAIT,
+                )
+            };
+            match n {
+                0 => {
+                    return Err(ClientError::Closed {
+                        rpc: rpc::KEEP_ALIVE,
+                    });
+                }
+                n if n > 0 => self.framer.push(&self.read_buf[..n as usize]),
+                _ => {
+                    let e = std::io::Error::last_os_error();
+                    if is_timeout(&e) || e.kind() == ErrorKind::Interrupted {
+                        break;
+                    }
+                    return Err(io("TCP KeepAlive receive (non-blocking)")(e));
+                }
+            }
+        }
+        while let Some(frame) = self.framer.next_frame()? {
+            let (info, _) = decode_frame(frame)?;
+            answered += u32::from(
+                info.frame_type == FrameType::Response
+                    && info.rpc == rpc::KEEP_ALIVE
+                    && info.error().is_none(),
+            );
+        }
+        Ok(answered)
+    }
+
     /// Calls `rpc` on device `device_id` (0: the base) with `request` and
     /// decodes the response into `response`.
     pub fn call<Q: Message, R: Message>(

@@ -13,6 +13,7 @@
 //! | [`Wrench`] | tools → plant | `pliant/Wrench/v1` |
 //! | [`Truth`] | plant → tools | `pliant/Truth/v1` |
 //! | [`HalControl`] | tools → HAL | `pliant/HalControl/v1` |
+//! | [`HalOwner`] | HAL → tools | `pliant/HalOwner/v1` |
 //! | [`SupervisorRequest`] | tools → `pliant up` | `pliant/SupervisorRequest/v1` |
 //!
 //! Rules every sample follows:
@@ -35,6 +36,7 @@
 
 mod currents;
 mod hal_control;
+mod hal_owner;
 mod readings;
 mod sensors;
 mod setpoint;
@@ -46,6 +48,7 @@ mod wrench;
 
 pub use currents::Currents;
 pub use hal_control::HalControl;
+pub use hal_owner::HalOwner;
 pub use readings::Readings;
 pub use sensors::Sensors;
 pub use setpoint::{Setpoint, SetpointError};
@@ -349,5 +352,6 @@ fixed_layout! {
     Wrench => 3 * 8 + LINK_NAME_CAPACITY + 6 * 8,
     Truth => 3 * 8 + 2 * 4 + 7 * MAX_JOINTS * 8,
     HalControl => 3 * 8 + 2 * 4,
+    HalOwner => 3 * 8 + 2 * 4,
     SupervisorRequest => 3 * 8 + 2 * 4 + 16 + SUPERVISOR_ARGS_CAPACITY,
 }

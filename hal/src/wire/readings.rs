@@ -57,6 +57,10 @@ impl Readings {
     /// The device's own watchdog tripped: no current command arrived within
     /// its timeout, so it braked.
     pub const COMMAND_TIMEOUT: u32 = 1 << 2;
+    /// This period was stepped without a current command (real time: none
+    /// arrived within one period of the last step, so the previous current
+    /// was held). Counts the periods a hot swap loses, as the plant saw them.
+    pub const UNCOMMANDED: u32 = 1 << 3;
 
     /// A zeroed sample with `n_joints` active joints.
     pub fn new(n_joints: usize) -> Result<Self, JointCountError> {

@@ -181,6 +181,8 @@ struct Loop {
     last_step: Instant,
     last_publish: Instant,
     stats: Stats,
+    /// The last step had no command ([`Readings::UNCOMMANDED`]).
+    uncommanded: bool,
     reported_bad_wrench: bool,
     reported_bad_command: bool,
 }
@@ -209,6 +211,7 @@ impl Loop {
             last_step: now,
             last_publish: now,
             stats: Stats::default(),
+            uncommanded: false,
             reported_bad_wrench: false,
             reported_bad_command: false,
         }
@@ -241,6 +244,7 @@ impl Loop {
                     self.answered = c.readings_seq;
                     self.currents_seq = c.seq;
                     self.stats.steps_commanded += 1;
+                    self.uncommanded = false;
                     self.after_step(ports)?;
                 }
                 Wait::Deadline => match self.timing {
@@ -255,6 +259,7 @@ impl Loop {
                             .step(None)
                             .map_err(|e| anyhow!("step without command: {e}"))?;
                         self.stats.steps_idle += 1;
+                        self.uncommanded = true;
                         self.after_step(ports)?;
                     }
                 },
@@ -281,8 +286,15 @@ impl Loop {
             self.period_ns,
             &mut self.readings,
         );
+        let uncommanded = if self.uncommanded {
+            Readings::UNCOMMANDED
+        } else {
+            0
+        };
+        self.readings.flags |= uncommanded;
         ports.readings.send(&self.readings)?;
         fill_truth(&self.plant, self.latest, self.period_ns, &mut self.truth);
+        self.truth.flags |= uncommanded;
         ports.truth.send(&self.truth)?;
         self.last_publish = Instant::now();
         Ok(())
