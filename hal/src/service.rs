@@ -349,5 +349,6 @@ pub fn all(robot: &RobotName) -> Vec<ServiceInfo> {
         status(robot).info(),
         wrench(robot).info(),
         truth(robot).info(),
+        hal_owner(robot).info(),
     ]
 }

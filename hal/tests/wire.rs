@@ -272,6 +272,7 @@ fn the_service_graph_is_in_one_place() {
             "pliant/gen3/controller/status",
             "pliant/gen3/tools/wrench",
             "pliant/gen3/plant/truth",
+            "pliant/gen3/hal/owner",
         ]
     );
     assert!(all.iter().all(|s| s.name.starts_with(&r.prefix())));
@@ -280,6 +281,9 @@ fn the_service_graph_is_in_one_place() {
         assert_eq!((s.max_publishers, s.history), (1, 0), "{}", s.name);
     }
     assert_eq!(service::sensors(&r).max_publishers, 2, "hot-swap overlap");
+    // Arm ownership: one HAL at a time, whatever its backend.
+    let owner = service::hal_owner(&r).info();
+    assert_eq!((owner.max_publishers, owner.type_name), (1, "pliant/HalOwner/v1"));
     assert_eq!(service::setpoint(&r).history, 1);
     assert_eq!(service::sensors(&r).info().type_name, "pliant/Sensors/v1");
     let s = service::status(&r);

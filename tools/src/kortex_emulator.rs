@@ -1,20 +1,41 @@
 //! An emulated Kinova Gen3 serving the Kortex protocol on real sockets
-//! (TCP for sessions and configuration, UDP for the `BaseCyclic` refresh),
-//! backed by the `sim-plant` physics: one control period per `Refresh`.
+//! (TCP for sessions and configuration, UDP for the `BaseCyclic` refresh).
+//!
+//! Two physics sources ([`PhysicsSource`]):
+//! - **embedded** (default): a [`sim_plant::Plant`] inside the emulator,
+//!   one control period per `Refresh`;
+//! - **plant bridge**: the running `sim-plant` process of a robot
+//!   namespace, reached over iceoryx2 exactly as the `sim` HAL reaches it
+//!   (readings in, currents out), so that the emulated Gen3 and a sim HAL
+//!   drive *the same* arm and `pliant swap-hal` can switch between them.
 //!
 //! Behaviour emulated (from Kinova's documentation of low-level servoing):
 //! - sessions on both transports; calls outside a session are refused;
 //! - `SetServoingMode`; `SetControlMode` per actuator (device id 1..=n),
 //!   current or torque mode refused unless in low-level servoing;
-//! - the brakes stay engaged (the plant holds still, as the robot's own
-//!   position loop would) until low-level servoing and current or torque
-//!   mode on every actuator are set, and engage again when either is left;
+//! - the arm is *active* (brakes released, currents applied) only in
+//!   low-level servoing with current or torque mode on every actuator, no
+//!   fault and a session open; otherwise the brakes hold it still, as the
+//!   robot's own position loop would;
 //! - feedback in degrees (positions in [0, 360)), deg/s, and the measured
 //!   torque with its sign reversed relative to the command;
 //! - in effort mode a commanded position more than
 //!   [`EmulatorConfig::following_error_limit_deg`] from the measured one
 //!   trips a fault: brakes, fault bank A set, until the servoing mode is set
 //!   again.
+//!
+//! Plant bridge protocol (`sim-plant`'s loop protocol): while active, each
+//! refresh sends one [`Currents`] sample answering the latest readings seq
+//! and waits up to [`PLANT_REPLY_WAIT`] for readings with a higher seq; the
+//! reply carries the newest readings (late ones are counted in
+//! [`EmulatorStats::plant_late`]). The one-publisher currents service is
+//! held only while active: on leaving the active state (a TCP call, a
+//! fault, the session closed) the emulator sends one braking sample (zero
+//! current, `BRAKE`) and drops the publisher within about a millisecond,
+//! even without a refresh, so that a sim HAL can take it. While another
+//! process holds it, refreshes are answered from the latest readings and
+//! counted ([`EmulatorStats::plant_port_busy`]); the port is tried again on
+//! each refresh.
 //!
 //! Fault injection (by refresh count k = 1, 2, …): drop the reply of every
 //! k-th refresh, send it late (after the next reply), send it truncated, or
@@ -24,12 +45,17 @@
 //! refusal is `ERROR_PROTOCOL_SERVER` with sub-code 0 and a text), the
 //! interconnect, IMU and Cartesian feedback.
 
+use std::collections::VecDeque;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use hal::iceoryx2::config::Config as Iceoryx2Config;
+use hal::iceoryx2::prelude::SignalHandlingMode;
+use hal::ipc::{self, IpcNode, PortError, Receiver, Sender};
 use hal::kortex::messages::{
     ActuatorFeedback, ActuatorInformation, ApiError, ArmState, BaseFeedback, Command, ControlMode,
     ControlModeInformation, Empty, Feedback, ServoingMode, ServoingModeInformation,
@@ -38,6 +64,8 @@ use hal::kortex::{
     FrameType, HeaderInfo, TcpFramer, decode_frame, decode_payload, encode_frame, encode_tcp_frame,
     rpc,
 };
+use hal::service::{self, Buffer, RobotName, ServiceSpec};
+use hal::wire::{Currents, Readings as PlantReadings, monotonic_ns};
 use model::Model;
 use sim_plant::{Plant, PlantParams};
 
@@ -45,6 +73,10 @@ use sim_plant::{Plant, PlantParams};
 // 3.14 is the pose's joint-3 angle, not an approximation of π.
 #[allow(clippy::approx_constant)]
 pub const GEN3_Q0: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
+
+/// Longest wait of a bridged refresh for the plant's answer (readings with
+/// a higher seq than the ones the currents answer), s: three 1 kHz periods.
+pub const PLANT_REPLY_WAIT: Duration = Duration::from_millis(3);
 
 /// Which replies to spoil, by refresh count (1-based); `None`: never.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -60,6 +92,54 @@ pub struct Faults {
     pub stop_after: Option<u64>,
 }
 
+/// The running `sim-plant` a bridged emulator fronts.
+#[derive(Debug, Clone)]
+pub struct PlantBridge {
+    /// Robot namespace of the plant (`pliant/<robot>/plant/readings`).
+    pub robot: RobotName,
+    /// iceoryx2 config of that system (its prefix must match the plant's);
+    /// build it with [`crate::client::RobotArgs::iceoryx2`].
+    pub iceoryx2: Iceoryx2Config,
+    /// How long [`Emulator::start`] waits for the plant's first readings, s.
+    pub startup_timeout: Duration,
+}
+
+impl PlantBridge {
+    /// The plant of `robot` in the system of `iceoryx2`, waiting up to 5 s
+    /// for its first readings.
+    pub fn new(robot: RobotName, iceoryx2: Iceoryx2Config) -> Self {
+        Self {
+            robot,
+            iceoryx2,
+            startup_timeout: Duration::from_secs(5),
+        }
+    }
+}
+
+/// Where the emulated arm's physics come from.
+#[derive(Debug, Clone, Default)]
+pub enum PhysicsSource {
+    /// A [`Plant`] inside the emulator, built from
+    /// [`EmulatorConfig::model`], [`EmulatorConfig::params`] and
+    /// [`EmulatorConfig::q0`]; one period per refresh.
+    #[default]
+    Embedded,
+    /// The running `sim-plant` process of a robot namespace. The joint
+    /// count comes from its readings; [`EmulatorConfig::params`] gives the
+    /// torque constants only (torque mode: current = `torque_joint` / k_t);
+    /// `model` and `q0` are not used (the plant has its own). Boxed: the
+    /// iceoryx2 config is large.
+    PlantBridge(Box<PlantBridge>),
+}
+
+impl PhysicsSource {
+    /// [`PhysicsSource::PlantBridge`] to the plant of `robot` in the system
+    /// of `iceoryx2` ([`PlantBridge::new`]).
+    pub fn bridge(robot: RobotName, iceoryx2: Iceoryx2Config) -> Self {
+        Self::PlantBridge(Box::new(PlantBridge::new(robot, iceoryx2)))
+    }
+}
+
 /// How to build and expose the emulated arm.
 #[derive(Debug, Clone)]
 pub struct EmulatorConfig {
@@ -69,31 +149,42 @@ pub struct EmulatorConfig {
     pub tcp_port: u16,
     /// UDP port (0: any free port).
     pub udp_port: u16,
-    /// The arm's model.
+    /// Where the physics come from (default: embedded).
+    pub physics: PhysicsSource,
+    /// The arm's model (embedded physics).
     pub model: Model,
-    /// The plant's parameters.
+    /// The plant's parameters (embedded physics; for the bridge only the
+    /// per-joint torque constants, which must match the plant's joint count).
     pub params: PlantParams,
-    /// Start pose, rad (at rest, springs carrying gravity).
+    /// Start pose, rad (at rest, springs carrying gravity; embedded physics).
     pub q0: Vec<f64>,
     /// Injected faults.
     pub faults: Faults,
     /// Following-error safety threshold, degrees.
     pub following_error_limit_deg: f32,
+    /// Most refreshes kept for [`Emulator::log`] (oldest dropped beyond;
+    /// 0: no log). The log's entries are reused once it is full.
+    pub log_capacity: usize,
 }
 
+/// Default of [`EmulatorConfig::log_capacity`].
+pub const LOG_CAPACITY: usize = 200_000;
+
 impl EmulatorConfig {
-    /// The Gen3 at [`GEN3_Q0`] on 127.0.0.1 with ephemeral ports, no faults,
-    /// 10° following-error limit.
+    /// The Gen3 at [`GEN3_Q0`] on 127.0.0.1 with ephemeral ports, embedded
+    /// physics, no faults, 10° following-error limit.
     pub fn gen3_loopback() -> Self {
         Self {
             address: IpAddr::V4(Ipv4Addr::LOCALHOST),
             tcp_port: 0,
             udp_port: 0,
+            physics: PhysicsSource::Embedded,
             model: Model::gen3(),
             params: PlantParams::gen3(),
             q0: GEN3_Q0.to_vec(),
             faults: Faults::default(),
             following_error_limit_deg: 10.0,
+            log_capacity: LOG_CAPACITY,
         }
     }
 }
@@ -114,6 +205,33 @@ pub enum EmulatorError {
     /// The plant refused its model, parameters or start pose.
     #[error("kortex-emulator: plant: {0}")]
     Plant(String),
+    /// Bridge: no readings arrived from the plant in time.
+    #[error(
+        "kortex-emulator: no sim-plant publishes readings for robot '{robot}' (service {service:?}, none within {waited:?}); start `sim-plant --robot {robot}` with the same iceoryx2 prefix first"
+    )]
+    NoPlant {
+        /// The robot namespace.
+        robot: String,
+        /// The readings service name.
+        service: String,
+        /// How long it waited.
+        waited: Duration,
+    },
+    /// Bridge: the iceoryx2 node or a port could not be opened.
+    #[error("kortex-emulator: iceoryx2: {0}")]
+    Ipc(String),
+    /// Bridge: the torque constants do not cover the plant's joints.
+    #[error(
+        "kortex-emulator: plant parameters have {params} joints (torque constants), the plant of robot '{robot}' has {readings}: accepted only equal counts"
+    )]
+    JointCount {
+        /// The robot namespace.
+        robot: String,
+        /// Joints in the parameters.
+        params: usize,
+        /// Joints in the plant's readings.
+        readings: usize,
+    },
 }
 
 /// Counters and protocol state, for tests and the summary.
@@ -133,7 +251,7 @@ pub struct EmulatorStats {
     pub malformed_requests: u64,
     /// Requests refused with an error frame.
     pub refused: u64,
-    /// Periods stepped with the brakes released.
+    /// Periods the physics were commanded with the brakes released.
     pub active_periods: u64,
     /// The following-error safety tripped.
     pub faulted: bool,
@@ -143,6 +261,21 @@ pub struct EmulatorStats {
     pub servoing_mode: Option<ServoingMode>,
     /// Control mode per actuator.
     pub control_modes: Vec<ControlMode>,
+    /// Bridge: active refreshes answered from the latest readings because
+    /// another process held the currents publisher.
+    pub plant_port_busy: u64,
+    /// Bridge: active refreshes whose plant answer did not come within
+    /// [`PLANT_REPLY_WAIT`] (answered from the latest readings).
+    pub plant_late: u64,
+    /// Bridge: currents samples sent to the plant (braking ones included).
+    pub plant_currents_sent: u64,
+    /// Bridge: seq of the latest plant readings seen (0: embedded).
+    pub plant_readings_seq: u64,
+    /// Bridge: the emulator holds the currents publisher now.
+    pub plant_port_held: bool,
+    /// Bridge: iceoryx2 failures while running (refused refreshes, failed
+    /// polls).
+    pub plant_errors: u64,
 }
 
 /// One refresh as received, for tests: its frame id, per-actuator
@@ -159,12 +292,9 @@ pub struct LoggedRefresh {
     pub spoiled: bool,
 }
 
-/// Most refreshes kept in the log (the oldest are dropped beyond).
-const LOG_CAPACITY: usize = 200_000;
-
+/// Protocol state shared by the UDP and TCP threads. The arm itself lives
+/// on the UDP thread (iceoryx2 ports may not leave their thread).
 struct Inner {
-    plant: Plant,
-    current: Vec<f64>,
     k_t: Vec<f64>,
     sessions: Vec<u16>,
     next_session: u16,
@@ -172,7 +302,10 @@ struct Inner {
     follow_limit_deg: f32,
     late: Option<Vec<u8>>,
     feedback: Feedback,
-    log: Vec<LoggedRefresh>,
+    /// The arm's position for [`Emulator::true_q`], rad.
+    true_q: Vec<f64>,
+    log: VecDeque<LoggedRefresh>,
+    log_capacity: usize,
     stats: EmulatorStats,
 }
 
@@ -188,42 +321,96 @@ pub struct Emulator {
 /// Poll interval of the server threads' stop check.
 const POLL: Duration = Duration::from_millis(20);
 
+/// UDP read timeout with the plant bridge: the publisher must be released
+/// within ~2 ms of leaving the active state, refresh or not.
+const BRIDGE_POLL: Duration = Duration::from_millis(1);
+
 fn lock(inner: &Mutex<Inner>) -> MutexGuard<'_, Inner> {
     // A panicking handler thread must not take the emulator down with it.
     inner.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// What the UDP thread reports once its arm is built: joint count and
+/// position (rad), or why not.
+type Ready = Result<(usize, Vec<f64>), EmulatorError>;
+
 impl Emulator {
-    /// Binds both sockets and starts the server threads.
+    /// Builds the arm (bridge: connects to the plant and waits for its
+    /// first readings), then binds both sockets and starts the server
+    /// threads. Nothing is bound when the arm cannot be built.
     pub fn start(config: EmulatorConfig) -> Result<Self, EmulatorError> {
-        let n = config.model.nq();
-        let k_t = config
+        let k_t: Vec<f64> = config
             .params
             .joint
             .iter()
             .map(|j| j.torque_constant)
             .collect();
-        let mut plant = Plant::new(config.model, config.params)
-            .map_err(|e| EmulatorError::Plant(e.to_string()))?;
-        plant
-            .reset_at_rest(&config.q0)
-            .map_err(|e| EmulatorError::Plant(format!("q0: {e}")))?;
-        plant.engage_brakes();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = mpsc::channel::<Ready>();
+        let (go_tx, go_rx) = mpsc::channel::<(UdpSocket, Arc<Mutex<Inner>>)>();
+        let robot = match &config.physics {
+            PhysicsSource::PlantBridge(b) => Some(b.robot.to_string()),
+            PhysicsSource::Embedded => None,
+        };
+        let udp_thread = {
+            let stop = Arc::clone(&stop);
+            let EmulatorConfig {
+                physics,
+                model,
+                params,
+                q0,
+                ..
+            } = config.clone();
+            std::thread::spawn(move || {
+                // The arm (and its iceoryx2 ports) is made on this thread
+                // and never leaves it.
+                let arm = match Arm::build(physics, model, params, &q0) {
+                    Ok(a) => a,
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                        return;
+                    }
+                };
+                let _ = ready_tx.send(Ok((arm.n(), arm.true_q().to_vec())));
+                if let Ok((udp, inner)) = go_rx.recv() {
+                    serve_udp(udp, &inner, &stop, arm);
+                }
+            })
+        };
+        let fail = |e: EmulatorError, t: JoinHandle<()>| {
+            let _ = t.join();
+            Err(e)
+        };
+        let (n, true_q) = match ready_rx.recv() {
+            Ok(Ok(x)) => x,
+            Ok(Err(e)) => return fail(e, udp_thread),
+            Err(_) => {
+                let e = EmulatorError::Plant("the arm thread panicked".into());
+                return fail(e, udp_thread);
+            }
+        };
+        if let Some(robot) = robot
+            && k_t.len() != n
+        {
+            drop(go_tx);
+            let e = EmulatorError::JointCount {
+                robot,
+                params: k_t.len(),
+                readings: n,
+            };
+            return fail(e, udp_thread);
+        }
         let tcp_addr = SocketAddr::new(config.address, config.tcp_port);
         let udp_addr = SocketAddr::new(config.address, config.udp_port);
-        let bind_err = |what, addr| move |source| EmulatorError::Bind { what, addr, source };
-        let listener = TcpListener::bind(tcp_addr).map_err(bind_err("TCP", tcp_addr))?;
-        let udp = UdpSocket::bind(udp_addr).map_err(bind_err("UDP", udp_addr))?;
-        let tcp_addr = listener.local_addr().map_err(bind_err("TCP", tcp_addr))?;
-        let udp_addr = udp.local_addr().map_err(bind_err("UDP", udp_addr))?;
-        listener
-            .set_nonblocking(true)
-            .map_err(bind_err("TCP", tcp_addr))?;
-        udp.set_read_timeout(Some(POLL))
-            .map_err(bind_err("UDP", udp_addr))?;
-        let mut inner = Inner {
-            plant,
-            current: vec![0.0; n],
+        let bound = bind(tcp_addr, udp_addr);
+        let (listener, udp, tcp_addr, udp_addr) = match bound {
+            Ok(x) => x,
+            Err(e) => {
+                drop(go_tx);
+                return fail(e, udp_thread);
+            }
+        };
+        let inner = Arc::new(Mutex::new(Inner {
             k_t,
             sessions: Vec::new(),
             next_session: 1,
@@ -235,32 +422,27 @@ impl Emulator {
                 base: Some(BaseFeedback::default()),
                 actuators: vec![ActuatorFeedback::default(); n],
             },
-            log: Vec::new(),
+            true_q,
+            log: VecDeque::new(),
+            log_capacity: config.log_capacity,
             stats: EmulatorStats {
                 servoing_mode: Some(ServoingMode::SingleLevel),
                 control_modes: vec![ControlMode::Position; n],
                 ..Default::default()
             },
+        }));
+        // The UDP thread fills the first feedback before it serves.
+        let _ = go_tx.send((udp, Arc::clone(&inner)));
+        let tcp_thread = {
+            let (inner, stop) = (Arc::clone(&inner), Arc::clone(&stop));
+            std::thread::spawn(move || serve_tcp(listener, &inner, &stop))
         };
-        inner.update_feedback(0);
-        let inner = Arc::new(Mutex::new(inner));
-        let stop = Arc::new(AtomicBool::new(false));
-        let threads = vec![
-            {
-                let (inner, stop) = (Arc::clone(&inner), Arc::clone(&stop));
-                std::thread::spawn(move || serve_udp(udp, &inner, &stop))
-            },
-            {
-                let (inner, stop) = (Arc::clone(&inner), Arc::clone(&stop));
-                std::thread::spawn(move || serve_tcp(listener, &inner, &stop))
-            },
-        ];
         Ok(Self {
             tcp_addr,
             udp_addr,
             inner,
             stop,
-            threads,
+            threads: vec![udp_thread, tcp_thread],
         })
     }
 
@@ -274,6 +456,11 @@ impl Emulator {
         self.udp_addr
     }
 
+    /// Actuators of the emulated arm.
+    pub fn n_joints(&self) -> usize {
+        lock(&self.inner).k_t.len()
+    }
+
     /// Counters and protocol state now.
     pub fn stats(&self) -> EmulatorStats {
         let g = lock(&self.inner);
@@ -283,20 +470,18 @@ impl Emulator {
         }
     }
 
-    /// The refreshes received so far (up to the last 200 000).
+    /// The refreshes received so far (up to the last
+    /// [`EmulatorConfig::log_capacity`]).
     pub fn log(&self) -> Vec<LoggedRefresh> {
-        lock(&self.inner).log.clone()
+        lock(&self.inner).log.iter().cloned().collect()
     }
 
-    /// The plant's true link position q, rad.
+    /// The arm's position, rad. Embedded: the plant's true link position q
+    /// after the last period. Plant bridge: the position of the latest
+    /// readings (motor side θ, as measured: the link state is on the
+    /// plant's truth service).
     pub fn true_q(&self) -> Vec<f64> {
-        lock(&self.inner)
-            .plant
-            .true_state()
-            .q
-            .iter()
-            .copied()
-            .collect()
+        lock(&self.inner).true_q.clone()
     }
 
     /// Changes the injected faults from now on.
@@ -304,7 +489,8 @@ impl Emulator {
         lock(&self.inner).faults = faults;
     }
 
-    /// Stops the threads and waits for them.
+    /// Stops the threads and waits for them (bridge: brakes the plant and
+    /// releases the currents publisher if held).
     pub fn stop(mut self) {
         self.shut();
     }
@@ -320,6 +506,298 @@ impl Emulator {
 impl Drop for Emulator {
     fn drop(&mut self) {
         self.shut();
+    }
+}
+
+/// Binds the listener and the UDP socket, with the servers' timeouts set.
+fn bind(
+    tcp_addr: SocketAddr,
+    udp_addr: SocketAddr,
+) -> Result<(TcpListener, UdpSocket, SocketAddr, SocketAddr), EmulatorError> {
+    let bind_err = |what, addr| move |source| EmulatorError::Bind { what, addr, source };
+    let listener = TcpListener::bind(tcp_addr).map_err(bind_err("TCP", tcp_addr))?;
+    let udp = UdpSocket::bind(udp_addr).map_err(bind_err("UDP", udp_addr))?;
+    let tcp_addr = listener.local_addr().map_err(bind_err("TCP", tcp_addr))?;
+    let udp_addr = udp.local_addr().map_err(bind_err("UDP", udp_addr))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(bind_err("TCP", tcp_addr))?;
+    Ok((listener, udp, tcp_addr, udp_addr))
+}
+
+/// The emulated arm's physics, as the refresh sees them: step with
+/// currents or brake; read θ, θ̇, τ_s and the motor current.
+enum Arm {
+    Embedded(Box<Plant>),
+    Bridge(Box<Bridge>),
+}
+
+impl Arm {
+    fn build(
+        physics: PhysicsSource,
+        model: Model,
+        params: PlantParams,
+        q0: &[f64],
+    ) -> Result<Self, EmulatorError> {
+        match physics {
+            PhysicsSource::Embedded => {
+                let mut plant =
+                    Plant::new(model, params).map_err(|e| EmulatorError::Plant(e.to_string()))?;
+                plant
+                    .reset_at_rest(q0)
+                    .map_err(|e| EmulatorError::Plant(format!("q0: {e}")))?;
+                plant.engage_brakes();
+                Ok(Self::Embedded(Box::new(plant)))
+            }
+            PhysicsSource::PlantBridge(b) => Ok(Self::Bridge(Box::new(Bridge::connect(&b)?))),
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.theta().len()
+    }
+
+    /// UDP read timeout: how often the thread wakes without a request.
+    fn poll_interval(&self) -> Duration {
+        match self {
+            Self::Embedded(_) => POLL,
+            Self::Bridge(_) => BRIDGE_POLL,
+        }
+    }
+
+    /// One refresh's period: `current` (A) with the brakes released, or
+    /// braked. Returns whether the physics were commanded (bridge: false
+    /// while another process holds the currents port).
+    fn step(&mut self, current: &[f64], brake: bool) -> Result<bool, String> {
+        match self {
+            Self::Embedded(p) => {
+                let command = sim_plant::Command { current, brake };
+                p.step(Some(&command)).map_err(|e| e.to_string())?;
+                Ok(!brake)
+            }
+            Self::Bridge(b) if brake => {
+                b.release();
+                b.take_latest()?;
+                Ok(false)
+            }
+            Self::Bridge(b) => b.exchange(current),
+        }
+    }
+
+    /// On every wake of the UDP thread: the bridge releases the currents
+    /// port when the arm is no longer `active`, and takes queued readings.
+    fn poll(&mut self, active: bool) -> Result<(), String> {
+        match self {
+            Self::Embedded(_) => Ok(()),
+            Self::Bridge(b) => {
+                if !active {
+                    b.release();
+                }
+                b.take_latest()
+            }
+        }
+    }
+
+    /// Motor position θ, rad.
+    fn theta(&self) -> &[f64] {
+        match self {
+            Self::Embedded(p) => p.readings().theta.as_slice(),
+            Self::Bridge(b) => b.last.position(),
+        }
+    }
+
+    /// Motor velocity θ̇, rad/s.
+    fn theta_dot(&self) -> &[f64] {
+        match self {
+            Self::Embedded(p) => p.readings().theta_dot.as_slice(),
+            Self::Bridge(b) => b.last.velocity(),
+        }
+    }
+
+    /// Joint torque sensor τ_s, Nm (command sign).
+    fn tau_s(&self) -> &[f64] {
+        match self {
+            Self::Embedded(p) => p.readings().tau_s.as_slice(),
+            Self::Bridge(b) => b.last.torque(),
+        }
+    }
+
+    /// Measured motor current, A.
+    fn current(&self) -> &[f64] {
+        match self {
+            Self::Embedded(p) => p.readings().current.as_slice(),
+            Self::Bridge(b) => b.last.current(),
+        }
+    }
+
+    /// See [`Emulator::true_q`], rad.
+    fn true_q(&self) -> &[f64] {
+        match self {
+            Self::Embedded(p) => p.true_state().q.as_slice(),
+            Self::Bridge(b) => b.last.position(),
+        }
+    }
+
+    /// Copies the bridge counters and the position into `stats`/`true_q`.
+    fn sync(&self, inner: &mut Inner) {
+        inner.true_q.copy_from_slice(self.true_q());
+        if let Self::Bridge(b) = self {
+            let s = &mut inner.stats;
+            s.plant_port_busy = b.port_busy;
+            s.plant_late = b.late;
+            s.plant_currents_sent = b.sent;
+            s.plant_readings_seq = b.last.seq;
+            s.plant_port_held = b.tx.is_some();
+        }
+    }
+
+    /// Bridge: brake and let go of the currents port.
+    fn shutdown(&mut self) {
+        if let Self::Bridge(b) = self {
+            b.release();
+        }
+    }
+}
+
+/// The emulator as a HAL-like client of a running `sim-plant`.
+struct Bridge {
+    // Field order = drop order: ports before their node.
+    readings: Receiver<PlantReadings>,
+    tx: Option<Sender<Currents>>,
+    node: IpcNode,
+    currents_spec: ServiceSpec<Currents>,
+    /// Preallocated sample (seq, id, joint count fixed at start).
+    currents: Currents,
+    /// The newest readings seen.
+    last: PlantReadings,
+    port_busy: u64,
+    late: u64,
+    sent: u64,
+}
+
+impl Bridge {
+    /// Opens the node and the readings port and waits for the first
+    /// readings; the currents port is opened only when the arm is active.
+    fn connect(cfg: &PlantBridge) -> Result<Self, EmulatorError> {
+        let ipc_err = |e: &dyn std::fmt::Display| EmulatorError::Ipc(e.to_string());
+        // The CLI installs its own SIGINT/SIGTERM handlers.
+        let node = ipc::open_node_with(
+            "kortex-emulator",
+            &cfg.iceoryx2,
+            SignalHandlingMode::Disabled,
+        )
+        .map_err(|e| ipc_err(&e))?;
+        let spec = service::readings(&cfg.robot);
+        let readings = Receiver::create(&node, &spec, Buffer::Latest).map_err(|e| ipc_err(&e))?;
+        let first = readings
+            .recv_timeout(cfg.startup_timeout)
+            .map_err(|e| ipc_err(&e))?
+            .ok_or_else(|| EmulatorError::NoPlant {
+                robot: cfg.robot.to_string(),
+                service: spec.name.clone(),
+                waited: cfg.startup_timeout,
+            })?;
+        let mut currents =
+            Currents::new(first.n_joints()).expect("readings passed the wire joint-count check");
+        currents.hal_instance_id = hal::new_instance_id();
+        Ok(Self {
+            readings,
+            tx: None,
+            node,
+            currents_spec: service::currents(&cfg.robot),
+            currents,
+            last: first,
+            port_busy: 0,
+            late: 0,
+            sent: 0,
+        })
+    }
+
+    fn accept(&mut self, r: PlantReadings) -> Result<(), String> {
+        if r.n_joints() != self.last.n_joints() {
+            return Err(format!(
+                "plant readings have {} joints, the emulated arm {}",
+                r.n_joints(),
+                self.last.n_joints()
+            ));
+        }
+        self.last = r;
+        Ok(())
+    }
+
+    /// Takes the newest queued readings, without blocking.
+    fn take_latest(&mut self) -> Result<(), String> {
+        match self.readings.take_latest() {
+            Ok(Some(r)) => self.accept(r),
+            Ok(None) => Ok(()),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    /// Sends one currents sample answering the latest readings.
+    fn send(&mut self, current: &[f64], flags: u32) -> Result<(), String> {
+        let Some(tx) = &self.tx else {
+            return Ok(());
+        };
+        let c = &mut self.currents;
+        c.seq += 1;
+        c.flags = flags;
+        c.readings_seq = self.last.seq;
+        c.stamp_ns = monotonic_ns();
+        match current {
+            [] => c.current_mut().fill(0.0),
+            _ => c.current_mut().copy_from_slice(current),
+        }
+        tx.send(c).map_err(|e| e.to_string())?;
+        self.sent += 1;
+        Ok(())
+    }
+
+    /// An active period: take the port if free, send `current` (A), wait
+    /// for the plant's next readings.
+    fn exchange(&mut self, current: &[f64]) -> Result<bool, String> {
+        if self.tx.is_none() {
+            match Sender::create(&self.node, &self.currents_spec) {
+                Ok(tx) => self.tx = Some(tx),
+                Err(PortError::PublisherTaken { .. }) => {
+                    // A killed holder's port is freed by the clean-up.
+                    ipc::cleanup_dead_nodes(&self.node);
+                    self.port_busy += 1;
+                    self.take_latest()?;
+                    return Ok(false);
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        let answered = self.last.seq;
+        self.send(current, 0)?;
+        let deadline = Instant::now() + PLANT_REPLY_WAIT;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.readings.recv_timeout(left) {
+                Ok(Some(r)) => {
+                    self.accept(r)?;
+                    if r.seq > answered {
+                        return Ok(true);
+                    }
+                }
+                Ok(None) => {
+                    self.late += 1;
+                    return Ok(true);
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+    }
+
+    /// Brakes the plant (zero current, `BRAKE`) and drops the publisher, so
+    /// another HAL can take the currents service. No-op when not held.
+    fn release(&mut self) {
+        if self.tx.is_some() {
+            // Best effort: the plant brakes on its own timeout anyway.
+            let _ = self.send(&[], Currents::BRAKE);
+            self.tx = None;
+        }
     }
 }
 
@@ -372,10 +850,11 @@ impl Inner {
     }
 
     /// Brakes off only in low-level servoing with every actuator in an
-    /// effort mode, and no fault.
+    /// effort mode, no fault, and a session open.
     fn active(&self) -> bool {
         self.stats.servoing_mode == Some(ServoingMode::LowLevel)
             && !self.stats.faulted
+            && !self.sessions.is_empty()
             && self
                 .stats
                 .control_modes
@@ -383,9 +862,8 @@ impl Inner {
                 .all(|m| matches!(m, ControlMode::Current | ControlMode::Torque))
     }
 
-    /// Rebuilds the feedback from the plant's readings.
-    fn update_feedback(&mut self, frame_id: u32) {
-        let r = self.plant.readings();
+    /// Rebuilds the feedback from the arm's readings.
+    fn update_feedback(&mut self, frame_id: u32, arm: &Arm) {
         let low = self.stats.servoing_mode == Some(ServoingMode::LowLevel);
         let fault = u32::from(self.stats.faulted);
         self.feedback.frame_id = frame_id;
@@ -401,14 +879,16 @@ impl Inner {
             fault_bank_a: fault,
             ..Default::default()
         });
+        let (theta, theta_dot, tau_s, current) =
+            (arm.theta(), arm.theta_dot(), arm.tau_s(), arm.current());
         for (j, a) in self.feedback.actuators.iter_mut().enumerate() {
             *a = ActuatorFeedback {
                 command_id: frame_id,
-                position: deg_0_360(r.theta[j]),
-                velocity: r.theta_dot[j].to_degrees() as f32,
+                position: deg_0_360(theta[j]),
+                velocity: theta_dot[j].to_degrees() as f32,
                 // The robot reports the joint torque with the opposite sign.
-                torque: -(r.tau_s[j] as f32),
-                current_motor: r.current[j] as f32,
+                torque: -(tau_s[j] as f32),
+                current_motor: current[j] as f32,
                 voltage: 24.0,
                 temperature_motor: 30.0,
                 temperature_core: 35.0,
@@ -418,8 +898,9 @@ impl Inner {
         }
     }
 
-    /// One refresh: checks, steps the plant one period, builds the reply.
-    fn refresh(&mut self, cmd: &Command) -> Result<(), String> {
+    /// The checks of one refresh: fills `current` (A; zero when braked) and
+    /// returns whether the brakes are released for this period.
+    fn prepare(&mut self, cmd: &Command, current: &mut [f64]) -> Result<bool, String> {
         let n = self.n();
         if cmd.actuators.len() != n {
             return Err(format!(
@@ -435,42 +916,85 @@ impl Inner {
                 .zip(&self.feedback.actuators)
                 .enumerate()
             {
-                let current = match self.stats.control_modes[j] {
+                let i = match self.stats.control_modes[j] {
                     ControlMode::Torque => f64::from(c.torque_joint) / self.k_t[j],
                     _ => f64::from(c.current_motor),
                 };
                 let err = (c.position - fb.position + 540.0).rem_euclid(360.0) - 180.0;
                 let following = err.abs() <= self.follow_limit_deg; // false for NaN
-                if !current.is_finite() || !following {
+                if !i.is_finite() || !following {
                     // Following error or garbage: the actuator faults.
                     self.stats.faulted = true;
                     active = false;
                 }
-                self.current[j] = current;
+                current[j] = i;
             }
         }
         if !active {
-            self.current.fill(0.0);
+            current.fill(0.0);
         }
-        let command = sim_plant::Command {
-            current: &self.current,
-            brake: !active,
-        };
-        self.plant.step(Some(&command)).map_err(|e| e.to_string())?;
-        if active {
+        Ok(active)
+    }
+
+    /// After the period: counters, position, feedback.
+    fn finish(&mut self, frame_id: u32, arm: &Arm, commanded: bool) {
+        if commanded {
             self.stats.active_periods += 1;
         }
-        self.update_feedback(cmd.frame_id);
-        Ok(())
+        arm.sync(self);
+        self.update_feedback(frame_id, arm);
+    }
+
+    /// Appends `cmd` to the log, reusing the oldest entry once it is full.
+    fn log_refresh(&mut self, cmd: &Command, spoiled: bool) {
+        if self.log_capacity == 0 {
+            return;
+        }
+        let mut e = if self.log.len() >= self.log_capacity {
+            self.log.pop_front().expect("a full log has entries")
+        } else {
+            LoggedRefresh {
+                frame_id: 0,
+                torque_joint: Vec::with_capacity(cmd.actuators.len()),
+                current_motor: Vec::with_capacity(cmd.actuators.len()),
+                spoiled,
+            }
+        };
+        e.frame_id = cmd.frame_id;
+        e.spoiled = spoiled;
+        e.torque_joint.clear();
+        e.torque_joint
+            .extend(cmd.actuators.iter().map(|a| a.torque_joint));
+        e.current_motor.clear();
+        e.current_motor
+            .extend(cmd.actuators.iter().map(|a| a.current_motor));
+        self.log.push_back(e);
     }
 }
 
-fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBool) {
+fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBool, mut arm: Arm) {
     let mut buf = vec![0u8; 65_536];
     let mut out = Vec::with_capacity(2048);
     let mut cmd = Command::default();
+    let mut current = vec![0.0; arm.n()];
+    let _ = socket.set_read_timeout(Some(arm.poll_interval()));
+    {
+        let mut g = lock(inner);
+        arm.sync(&mut g);
+        g.update_feedback(0, &arm);
+    }
     while !stop.load(Ordering::Relaxed) {
-        let (len, peer) = match socket.recv_from(&mut buf) {
+        let received = socket.recv_from(&mut buf);
+        if let Arm::Bridge(_) = arm {
+            // On every wake: a publisher no longer entitled goes now.
+            let mut g = lock(inner);
+            let active = g.active();
+            if arm.poll(active).is_err() {
+                g.stats.plant_errors += 1;
+            }
+            arm.sync(&mut g);
+        }
+        let (len, peer) = match received {
             Ok(x) => x,
             Err(_) => continue, // timeout: check the stop flag
         };
@@ -496,7 +1020,27 @@ fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBool) {
                 g.stats.malformed_requests += 1;
                 continue;
             }
-            if let Err(why) = g.refresh(&cmd) {
+            let stepped = match g.prepare(&cmd, &mut current) {
+                Ok(active) => {
+                    // Unlocked while the physics run (the bridge waits for
+                    // the plant): the TCP side keeps answering.
+                    drop(g);
+                    let r = arm.step(&current, !active);
+                    g = lock(inner);
+                    match r {
+                        Ok(commanded) => {
+                            g.finish(cmd.frame_id, &arm, commanded);
+                            Ok(())
+                        }
+                        Err(why) => {
+                            g.stats.plant_errors += u64::from(matches!(arm, Arm::Bridge(_)));
+                            Err(why)
+                        }
+                    }
+                }
+                Err(why) => Err(why),
+            };
+            if let Err(why) = stepped {
                 g.stats.refused += 1;
                 refuse(&req, &why, false, &mut out);
             } else {
@@ -523,15 +1067,7 @@ fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBool) {
                     }
                     false
                 };
-                if g.log.len() >= LOG_CAPACITY {
-                    g.log.remove(0);
-                }
-                g.log.push(LoggedRefresh {
-                    frame_id: cmd.frame_id,
-                    torque_joint: cmd.actuators.iter().map(|a| a.torque_joint).collect(),
-                    current_motor: cmd.actuators.iter().map(|a| a.current_motor).collect(),
-                    spoiled,
-                });
+                g.log_refresh(&cmd, spoiled);
             }
         } else {
             g.stats.refused += 1;
@@ -542,6 +1078,8 @@ fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBool) {
             let _ = socket.send_to(&out, peer);
         }
     }
+    arm.shutdown();
+    arm.sync(&mut lock(inner));
 }
 
 fn serve_tcp(listener: TcpListener, inner: &Arc<Mutex<Inner>>, stop: &Arc<AtomicBool>) {

@@ -110,6 +110,31 @@ impl Supervisor {
         Ok(())
     }
 
+    /// [`Supervisor::add`], but placed before the child `before` (so that
+    /// [`Supervisor::stop_all`], which signals in reverse order, stops it
+    /// after that one); at the end if there is no such child.
+    pub fn add_before(
+        &mut self,
+        before: &str,
+        p: &ProcessSpec,
+        settle: Duration,
+        quiet: bool,
+    ) -> anyhow::Result<()> {
+        let child = spawn(p, quiet)?;
+        let at = self
+            .children
+            .iter()
+            .position(|(n, _)| n == before)
+            .unwrap_or(self.children.len());
+        self.children.insert(at, (p.name.clone(), child));
+        self.specs.push(p.clone());
+        std::thread::sleep(settle);
+        if let Some(Outcome::Died { name, status }) = self.poll()? {
+            anyhow::bail!("{name} exited right after start ({status})");
+        }
+        Ok(())
+    }
+
     /// PIDs of the children, by name.
     pub fn pids(&self) -> Vec<(String, u32)> {
         self.children

@@ -33,9 +33,10 @@ pub enum HalChoice {
     /// `sim-plant` over iceoryx2, `hal --backend sim`.
     #[default]
     Sim,
-    /// `pliant kortex-emulator` on loopback (ephemeral ports, same
-    /// sim-plant physics), `hal --backend kortex`: the whole system runs
-    /// through the real Kortex protocol code over real sockets.
+    /// `sim-plant` behind `pliant kortex-emulator --plant iceoryx2` on
+    /// loopback (ephemeral ports), `hal --backend kortex`: the whole system
+    /// runs through the real Kortex protocol code over real sockets, and the
+    /// arm is the same sim-plant a `sim` HAL drives (so the two swap).
     KortexEmulated,
 }
 
@@ -144,15 +145,56 @@ pub fn split_config(path: &Path, dir: &Path) -> Result<Vec<(String, PathBuf)>> {
     Ok(out)
 }
 
+/// The emulator process in front of the plant of `opts` (ephemeral ports
+/// written to [`ports_file`] in `scratch`; `plant_config`: the sim-plant
+/// TOML, for the torque constants of torque mode).
+pub fn emulator_spec(
+    opts: &SystemOptions,
+    scratch: &Path,
+    plant_config: Option<&Path>,
+) -> Result<ProcessSpec> {
+    let mut args: Vec<String> = [
+        KORTEX_EMULATOR,
+        "--plant",
+        "iceoryx2",
+        "--tcp-port",
+        "0",
+        "--udp-port",
+        "0",
+        "--ports-file",
+    ]
+    .map(String::from)
+    .to_vec();
+    args.push(ports_file(scratch).display().to_string());
+    args.extend(opts.robot.to_args());
+    if let Some(file) = plant_config {
+        args.push("--plant-config".into());
+        args.push(file.display().to_string());
+    }
+    Ok(ProcessSpec {
+        name: KORTEX_EMULATOR.to_string(),
+        program: std::env::current_exe()?,
+        args,
+    })
+}
+
+/// The sim-plant TOML that [`split_config`] wrote into `scratch` for
+/// `opts.config`, if any.
+pub fn plant_config(opts: &SystemOptions, scratch: &Path) -> Option<PathBuf> {
+    let file = scratch.join("sim-plant.toml");
+    (opts.config.is_some() && file.exists()).then_some(file)
+}
+
 /// The processes to start, in order (plant, HAL, controller).
 pub fn plan(opts: &SystemOptions, scratch: &Path) -> Result<Vec<ProcessSpec>> {
     plan_for(opts, HalChoice::Sim, scratch)
 }
 
-/// The processes to start for `hal`, in order (plant or emulator, HAL,
-/// controller). For [`HalChoice::KortexEmulated`] the HAL's args lack the
-/// backend options: the emulator's ports are known only once it runs
-/// (append `--backend kortex` and [`kortex_hal_args`] then).
+/// The processes to start for `hal`, in order (plant, for
+/// [`HalChoice::KortexEmulated`] the emulator, HAL, controller). For
+/// `KortexEmulated` the HAL's args lack the backend options: the emulator's
+/// ports are known only once it runs (append `--backend kortex` and
+/// [`kortex_hal_args`] then).
 pub fn plan_for(opts: &SystemOptions, hal: HalChoice, scratch: &Path) -> Result<Vec<ProcessSpec>> {
     let configs = match &opts.config {
         Some(p) => split_config(p, scratch)?,
@@ -160,28 +202,13 @@ pub fn plan_for(opts: &SystemOptions, hal: HalChoice, scratch: &Path) -> Result<
     };
     let mut out = Vec::new();
     for name in PROCESSES {
-        if name == "sim-plant" && hal == HalChoice::KortexEmulated {
-            let mut args: Vec<String> = [
-                KORTEX_EMULATOR,
-                "--tcp-port",
-                "0",
-                "--udp-port",
-                "0",
-                "--ports-file",
-            ]
-            .map(String::from)
-            .to_vec();
-            args.push(ports_file(scratch).display().to_string());
-            if let Some((_, file)) = configs.iter().find(|(n, _)| n == name) {
-                args.push("--plant-config".into());
-                args.push(file.display().to_string());
-            }
-            out.push(ProcessSpec {
-                name: KORTEX_EMULATOR.to_string(),
-                program: std::env::current_exe()?,
-                args,
-            });
-            continue;
+        if name == "hal" && hal == HalChoice::KortexEmulated {
+            let plant = configs.iter().find(|(n, _)| n == "sim-plant");
+            out.push(emulator_spec(
+                opts,
+                scratch,
+                plant.map(|(_, f)| f.as_path()),
+            )?);
         }
         let mut args = opts.robot.to_args();
         args.push("--timing".into());

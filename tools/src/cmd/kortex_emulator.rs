@@ -1,10 +1,14 @@
 //! `pliant kortex-emulator`: an emulated Kinova Gen3 serving the Kortex
 //! protocol (TCP sessions/configuration, UDP `BaseCyclic` refresh) on
-//! loopback, backed by the `sim-plant` physics (one period per refresh).
+//! loopback, backed by the `sim-plant` physics: an embedded plant (one
+//! period per refresh, the default) or, with `--plant iceoryx2`, the
+//! running `sim-plant` process of `--robot` (the same arm a sim HAL drives,
+//! so `pliant swap-hal` can switch between the two).
 //!
-//! Prints one line to stderr with the bound addresses (`kortex-emulator:
-//! tcp 127.0.0.1:P udp 127.0.0.1:Q …`), runs until SIGINT/SIGTERM, then
-//! prints a summary. Exit 0 on a signal, 1 on a start-up error.
+//! Prints one line to stderr with the bound addresses and the physics served
+//! (`kortex-emulator: tcp 127.0.0.1:P udp 127.0.0.1:Q …`), runs until
+//! SIGINT/SIGTERM, then prints a summary. Exit 0 on a signal, 1 on a
+//! start-up error (bridge: also when no sim-plant answers).
 
 use std::net::IpAddr;
 use std::process::ExitCode;
@@ -13,10 +17,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use model::Model;
 use sim_plant::PlantParams;
-use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0};
+use tools::client::RobotArgs;
+use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0, PhysicsSource};
+
+/// Where the emulated arm's physics come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum PlantKind {
+    /// A plant inside the emulator (one period per refresh).
+    #[default]
+    Embedded,
+    /// The running `sim-plant` process of --robot, over iceoryx2.
+    Iceoryx2,
+}
 
 /// Serve an emulated Gen3 over the Kortex protocol (loopback only by default).
 #[derive(Debug, Args)]
@@ -34,10 +49,20 @@ pub struct KortexEmulatorArgs {
     /// authentication worth the name).
     #[arg(long)]
     pub allow_remote: bool,
-    /// Start pose, rad, comma-separated (default: the Gen3 home pose).
+    /// Physics: `embedded` (default) or `iceoryx2` (bridge to the running
+    /// `sim-plant` of --robot; it must be running in the same iceoryx2
+    /// prefix).
+    #[arg(long, value_enum, default_value_t = PlantKind::Embedded)]
+    pub plant: PlantKind,
+    /// The robot namespace of `--plant iceoryx2`.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Start pose, rad, comma-separated (default: the Gen3 home pose);
+    /// embedded physics only.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub q0: Option<Vec<f64>>,
-    /// Plant parameters (sim-plant TOML); default: the Gen3's.
+    /// Plant parameters (sim-plant TOML); default: the Gen3's. With
+    /// `--plant iceoryx2` only the torque constants are used.
     #[arg(long)]
     pub plant_config: Option<std::path::PathBuf>,
     /// Drop the reply to every K-th refresh.
@@ -64,7 +89,12 @@ pub fn run(args: KortexEmulatorArgs) -> ExitCode {
     match serve(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("kortex-emulator: {e:#}");
+            // Start-up errors of the library already name the command.
+            let msg = format!("{e:#}");
+            match msg.strip_prefix("kortex-emulator: ") {
+                Some(m) => eprintln!("kortex-emulator: {m}"),
+                None => eprintln!("kortex-emulator: {msg}"),
+            }
             ExitCode::from(1)
         }
     }
@@ -95,8 +125,30 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         }
         None => PlantParams::gen3(),
     };
+    let physics = match args.plant {
+        PlantKind::Embedded => PhysicsSource::Embedded,
+        PlantKind::Iceoryx2 => {
+            if args.q0.is_some() {
+                bail!(
+                    "--q0 with --plant iceoryx2: the running sim-plant has its own pose (give --q0 to sim-plant, or use --plant embedded)"
+                );
+            }
+            PhysicsSource::bridge(
+                args.robot.robot_name().context("--robot")?,
+                args.robot
+                    .iceoryx2()
+                    .context("--iceoryx2-config/--iceoryx2-prefix")?,
+            )
+        }
+    };
+    let serving = match &physics {
+        PhysicsSource::Embedded => "embedded sim-plant physics, one period per refresh".to_string(),
+        PhysicsSource::PlantBridge(b) => format!(
+            "bridge to the running sim-plant of robot '{}' over iceoryx2",
+            b.robot
+        ),
+    };
     let q0 = args.q0.clone().unwrap_or_else(|| GEN3_Q0.to_vec());
-    let q_start = q0.clone();
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
@@ -105,6 +157,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         address: args.address,
         tcp_port: args.tcp_port,
         udp_port: args.udp_port,
+        physics,
         params,
         q0,
         faults: Faults {
@@ -113,16 +166,21 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
             corrupt_every: args.corrupt_every,
             stop_after: args.stop_after,
         },
+        // Nobody reads the log of the command: keep none (no allocation).
+        log_capacity: 0,
         ..EmulatorConfig {
             model: Model::gen3(),
             ..EmulatorConfig::gen3_loopback()
         }
     })?;
     eprintln!(
-        "kortex-emulator: tcp {} udp {} (emulated Gen3, sim-plant physics, one period per refresh)",
+        "kortex-emulator: tcp {} udp {} (emulated Gen3, {} joints, {serving})",
         emu.tcp_addr(),
-        emu.udp_addr()
+        emu.udp_addr(),
+        emu.n_joints()
     );
+    // Embedded: the link start pose; bridge: the plant's motor position now.
+    let q_start = emu.true_q();
     if let Some(path) = &args.ports_file {
         let tmp = path.with_extension("tmp");
         let text = format!(
@@ -146,7 +204,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         .fold(0.0, f64::max);
     emu.stop();
     eprintln!(
-        "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, max |q - q0| = {:.4} rad{}",
+        "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, max |q - q0| = {:.4} rad{}",
         s.refreshes,
         s.replies,
         s.dropped,
@@ -155,6 +213,11 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         s.malformed_requests,
         s.refused,
         s.active_periods,
+        s.plant_port_busy,
+        s.plant_late,
+        s.plant_currents_sent,
+        s.plant_errors,
+        s.plant_readings_seq,
         drift,
         if s.faulted {
             ", FAULTED (following error)"

@@ -9,11 +9,13 @@
 //! ([`tools::swap::Handover`]). The new HAL is then the supervised `hal`
 //! (restarted with the same arguments by `--restart`).
 //!
-//! `--hal kortex-emulated`: `pliant kortex-emulator` (ephemeral loopback
-//! ports, written to a `--ports-file`) replaces `sim-plant`, and the HAL
-//! runs `--backend kortex` at those ports, in real time. A swap `--to kortex`
-//! gets the emulator's address and ports; `--to sim` is refused (the
-//! emulator does not serve the sim-plant's iceoryx2 services).
+//! `--hal kortex-emulated`: `pliant kortex-emulator --plant iceoryx2`
+//! (ephemeral loopback ports, written to a `--ports-file`) runs in front of
+//! `sim-plant`, and the HAL runs `--backend kortex` at those ports, in real
+//! time. The emulator drives the same plant a sim HAL drives, so a swap goes
+//! either way: `--to sim` talks to the plant directly, `--to kortex` through
+//! the emulator. In a `--hal sim` system in real time, the first swap `--to
+//! kortex` (without an `--address` of its own) starts the emulator.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -30,8 +32,8 @@ use tools::client::{Client, RobotArgs};
 use tools::supervise::{Outcome, ProcessSpec, Supervisor, sibling, stop_flag};
 use tools::swap::{HalBackend, Handover, HandoverState, new_hal_args};
 use tools::system::{
-    HalChoice, KORTEX_EMULATOR, SystemOptions, kortex_hal_args, plan_for, ports_file,
-    wait_for_ports,
+    HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec, kortex_hal_args, plan_for,
+    plant_config, ports_file, wait_for_ports,
 };
 
 /// A handover that takes longer than this is abandoned (old HAL stopped).
@@ -138,19 +140,14 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         HalChoice::Sim => (Supervisor::start(&specs, SETTLE, false)?, None),
         HalChoice::KortexEmulated => {
             // The emulator binds ephemeral ports; the HAL needs them, so it
-            // starts only once the emulator has written them.
-            let mut sup = Supervisor::start(&specs[..1], SETTLE, false)?;
-            let (tcp, udp) =
-                wait_for_ports(&ports_file(scratch.path()), PORTS_TIMEOUT, || {
-                    match sup.poll()? {
-                        Some(Outcome::Died { name, status }) => {
-                            anyhow::bail!("{name} exited before it served ({status})")
-                        }
-                        _ => Ok(()),
-                    }
-                })?;
-            let kortex = kortex_hal_args(tcp, udp);
-            for p in &mut specs[1..] {
+            // starts only once the emulator (after the plant) has written them.
+            let at = specs
+                .iter()
+                .position(|p| p.name == KORTEX_EMULATOR)
+                .expect("a kortex-emulated plan has the emulator");
+            let mut sup = Supervisor::start(&specs[..=at], SETTLE, false)?;
+            let kortex = emulator_ports(&mut sup, scratch.path())?;
+            for p in &mut specs[at + 1..] {
                 if p.name == "hal" {
                     p.args
                         .extend(["--backend".to_string(), "kortex".to_string()]);
@@ -161,9 +158,16 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
             (sup, Some(kortex))
         }
     };
-    let hal_args = HalArgs {
+    let mut hal_args = HalArgs {
         base: hal_base_args,
         kortex: kortex_args,
+        emulator: emulator_spec(
+            &opts,
+            scratch.path(),
+            plant_config(&opts, scratch.path()).as_deref(),
+        )?,
+        scratch: scratch.path().to_path_buf(),
+        timing,
     };
     eprintln!(
         "pliant up: robot '{}', {} mode, HAL {}",
@@ -193,7 +197,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
             sup,
             &client,
             &requests,
-            &hal_args,
+            &mut hal_args,
             hal_id,
             &mut handover,
             &mut served_seq,
@@ -222,8 +226,27 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
 struct HalArgs {
     /// The HAL's arguments without backend options.
     base: Vec<String>,
-    /// `--address`/ports of the emulator (`--hal kortex-emulated` only).
+    /// `--address`/ports of the running emulator (none yet: not started).
     kortex: Option<Vec<String>>,
+    /// How to start the emulator in front of the plant when a swap needs it.
+    emulator: ProcessSpec,
+    /// Where the emulator writes its ports.
+    scratch: PathBuf,
+    /// The system's timing mode.
+    timing: TimingMode,
+}
+
+/// Waits for the just-started emulator's ports: the kortex HAL options.
+fn emulator_ports(sup: &mut Supervisor, scratch: &std::path::Path) -> anyhow::Result<Vec<String>> {
+    let (tcp, udp) = wait_for_ports(&ports_file(scratch), PORTS_TIMEOUT, || {
+        match sup.poll()? {
+            Some(Outcome::Died { name, status }) => {
+                anyhow::bail!("{name} exited before it served ({status})")
+            }
+            _ => Ok(()),
+        }
+    })?;
+    Ok(kortex_hal_args(tcp, udp))
 }
 
 /// Takes swap requests and advances a running handover (see the module docs).
@@ -231,7 +254,7 @@ fn serve_swaps(
     sup: &mut Supervisor,
     client: &Client,
     requests: &Receiver<SupervisorRequest>,
-    hal_args: &HalArgs,
+    hal_args: &mut HalArgs,
     hal_id: u64,
     handover: &mut Option<(Handover, Instant)>,
     served_seq: &mut u64,
@@ -291,22 +314,38 @@ fn start_swap(
     sup: &mut Supervisor,
     client: &Client,
     req: &SupervisorRequest,
-    hal_args: &HalArgs,
+    hal_args: &mut HalArgs,
     hal_id: u64,
 ) -> anyhow::Result<Handover> {
     let backend = HalBackend::from_name(req.backend_name()?)?;
     let mut extra = req.arg_list()?;
-    match (backend, hal_args.kortex.as_deref()) {
-        (HalBackend::Sim, Some(_)) => anyhow::bail!(
-            "--to sim: this system runs the emulated Gen3 ({KORTEX_EMULATOR}), which does not serve the sim-plant services; only --to kortex can reach it"
-        ),
-        (HalBackend::Kortex, Some(k)) if !extra.iter().any(|a| a == "--kortex-tcp-port") => {
-            extra.extend(k.iter().cloned());
+    let own_device = extra
+        .iter()
+        .any(|a| a == "--address" || a == "--kortex-tcp-port");
+    if backend == HalBackend::Kortex {
+        if hal_args.timing == TimingMode::Lockstep {
+            anyhow::bail!(
+                "--to kortex: this system runs in lockstep; the kortex backend runs only in real time (start it with `pliant up --realtime`)"
+            );
         }
-        (HalBackend::Kortex, None) if !extra.iter().any(|a| a == "--address") => anyhow::bail!(
-            "--to kortex: this system runs the sim-plant; give the arm's --address (and ports) after `--`"
-        ),
-        _ => {}
+        if !own_device {
+            let k = match &hal_args.kortex {
+                Some(k) => k.clone(),
+                None => {
+                    // The emulator goes in before the HAL, so that a stop
+                    // signals it after the HAL (which needs it to let go).
+                    sup.add_before("hal", &hal_args.emulator, SETTLE, false)?;
+                    let k = emulator_ports(sup, &hal_args.scratch)?;
+                    eprintln!(
+                        "pliant up: started {KORTEX_EMULATOR} in front of the plant ({})",
+                        k.join(" ")
+                    );
+                    hal_args.kortex = Some(k.clone());
+                    k
+                }
+            };
+            extra.extend(k);
+        }
     }
     let old = if req.old_instance_id != 0 {
         req.old_instance_id

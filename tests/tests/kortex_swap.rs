@@ -1,0 +1,206 @@
+//! Hot swap between the `sim` and the `kortex` backends on one arm, under a
+//! running controller, as a user runs it: `pliant up --realtime`, then
+//! `pliant swap-hal --to kortex` (the supervisor starts `pliant
+//! kortex-emulator --plant iceoryx2` in front of the plant), `--to kortex`
+//! again (kortex → kortex on the same emulated arm), and `--to sim`.
+
+use std::time::{Duration, Instant};
+
+use hal::ipc::Receiver;
+use hal::service::{self, Buffer};
+use hal::wire::{BackendKind, Readings, Sensors, Status, Truth};
+use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+
+/// Upper bound on any one wait; only a hang reaches it.
+const HANG: Duration = Duration::from_secs(120);
+/// Plant periods watched after each swap.
+const AFTER_SWAP_PERIODS: usize = 500;
+/// Largest link deviation accepted during a swap, rad.
+const SWAP_DEVIATION_RAD: f64 = 1e-3;
+
+/// Parses `key=value` from swap-hal's stdout line.
+fn field<'a>(line: &'a str, key: &str) -> &'a str {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
+        .unwrap_or_else(|| panic!("no {key}= in {line:?}"))
+}
+
+fn hex(v: &str) -> u64 {
+    u64::from_str_radix(v.trim_start_matches("0x"), 16).unwrap()
+}
+
+struct Watch {
+    truth: Receiver<Truth>,
+    sensors: Receiver<Sensors>,
+    status: Receiver<Status>,
+}
+
+impl Watch {
+    /// Waits until the controller answers HAL `id` and a sensors sample of
+    /// `id` says `backend`; then watches AFTER_SWAP_PERIODS plant periods and
+    /// returns the fraction of them that a command drove.
+    fn follow(&self, up: &mut ChildGuard, id: u64, backend: BackendKind) -> f64 {
+        let end = Instant::now() + HANG;
+        let (mut answered, mut seen_backend) = (false, false);
+        while !(answered && seen_backend) {
+            while let Ok(Some(s)) = self.status.take_next() {
+                answered |= s.hal_instance_id == id;
+            }
+            while let Ok(Some(s)) = self.sensors.take_next() {
+                if s.hal_instance_id == id {
+                    assert_eq!(s.backend_kind, backend.code(), "HAL {id:#x}");
+                    seen_backend = true;
+                }
+            }
+            assert!(
+                up.try_wait().is_none(),
+                "pliant up exited:\n{}",
+                up.stderr_text()
+            );
+            assert!(
+                Instant::now() < end,
+                "HAL {id:#x} not followed:\n{}",
+                up.stderr_text()
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        while let Ok(Some(_)) = self.truth.take_next() {}
+        let (mut periods, mut commanded) = (0usize, 0usize);
+        while periods < AFTER_SWAP_PERIODS {
+            while let Ok(Some(t)) = self.truth.take_next() {
+                periods += 1;
+                commanded += usize::from(t.flags & Readings::UNCOMMANDED == 0);
+            }
+            while let Ok(Some(_)) = self.status.take_next() {}
+            while let Ok(Some(_)) = self.sensors.take_next() {}
+            assert!(
+                up.try_wait().is_none(),
+                "pliant up exited:\n{}",
+                up.stderr_text()
+            );
+            assert!(Instant::now() < end, "plant stalled:\n{}", up.stderr_text());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        commanded as f64 / periods as f64
+    }
+}
+
+#[test]
+fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
+    let ns = Namespace::new("kswap");
+    let dir = tempfile::tempdir().unwrap();
+    let robot = ["--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix];
+    let mut up_args = args(&["up", "--realtime", "--quiet"]);
+    up_args.extend(args(&robot));
+    let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &up_args, dir.path());
+    let client = System::robot_args(&ns).connect("test").expect("test node");
+    let w = Watch {
+        truth: Receiver::create(&client.node, &service::truth(&client.robot), Buffer::All).unwrap(),
+        sensors: Receiver::create(&client.node, &service::sensors(&client.robot), Buffer::All)
+            .unwrap(),
+        status: client.status().unwrap(),
+    };
+    // Running on the sim HAL first.
+    let end = Instant::now() + HANG;
+    let first = loop {
+        if let Ok(Some(s)) = w.status.take_next()
+            && s.hal_instance_id != 0
+            && s.commands > 100
+        {
+            break s.hal_instance_id;
+        }
+        assert!(
+            up.try_wait().is_none(),
+            "pliant up exited:\n{}",
+            up.stderr_text()
+        );
+        assert!(Instant::now() < end, "not running:\n{}", up.stderr_text());
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let share = w.follow(&mut up, first, BackendKind::Sim);
+    println!(
+        "sim HAL at start: {:.1} % of plant periods commanded",
+        share * 100.0
+    );
+
+    let mut old = first;
+    for (to, backend) in [
+        ("kortex", BackendKind::Real),
+        ("kortex", BackendKind::Real),
+        ("sim", BackendKind::Sim),
+    ] {
+        let mut sw = args(&["swap-hal", "--to", to]);
+        sw.extend(args(&robot));
+        let out = run_with_timeout(&bin("pliant"), &sw, Duration::from_secs(90));
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(
+            out.status.success(),
+            "swap to {to} failed: {}\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            up.stderr_text()
+        );
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("old_hal="))
+            .expect("report line");
+        let new = hex(field(line, "new_hal"));
+        assert_eq!(hex(field(line, "old_hal")), old);
+        assert_ne!(new, old);
+        let dev: f64 = field(line, "max_link_deviation_rad").parse().unwrap();
+        assert!(
+            dev <= SWAP_DEVIATION_RAD,
+            "swap to {to}: link deviation {dev} rad"
+        );
+        // The new HAL drives the arm: the plant's periods are commanded again
+        // (a kortex HAL whose arm were put back in position mode by its
+        // predecessor would leave every period uncommanded).
+        let share = w.follow(&mut up, new, backend);
+        println!(
+            "swap to {to}: lost periods {}, torque step {} Nm (steady {} Nm), link deviation {dev:.2e} rad, brakes {}; then {:.1} % of {AFTER_SWAP_PERIODS} periods commanded",
+            field(line, "lost_periods"),
+            field(line, "torque_step_nm"),
+            field(line, "steady_step_nm"),
+            field(line, "brakes_engaged"),
+            share * 100.0
+        );
+        assert!(
+            share > 0.5,
+            "swap to {to}: only {:.1} % commanded",
+            share * 100.0
+        );
+        old = new;
+    }
+    // pliant up reaps each old HAL on a later supervision tick.
+    let end = Instant::now() + HANG;
+    let done = |e: &str| {
+        e.matches("HAL handed over").count() == 3
+            && e.matches("exited after the handover (exit status: 0)")
+                .count()
+                == 3
+    };
+    while !done(&up.stderr_text()) {
+        assert!(
+            Instant::now() < end,
+            "not 3 clean handovers:\n{}",
+            up.stderr_text()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let err = up.stderr_text();
+    assert_eq!(
+        err.matches("started kortex-emulator in front of the plant")
+            .count(),
+        1,
+        "{err}"
+    );
+    drop(w);
+    drop(client);
+    up.signal(libc::SIGINT);
+    let s = up
+        .wait_timeout(Duration::from_secs(30))
+        .expect("pliant up stops");
+    let err = up.stderr_text();
+    assert!(s.success(), "{s}: {err}");
+    assert!(err.contains("all processes stopped"), "{err}");
+    assert_clean(&ns);
+}

@@ -1,0 +1,468 @@
+//! The Kortex emulator as a bridge to a running `sim-plant` process (the
+//! real binary, realtime timing, its own robot namespace and iceoryx2
+//! prefix): the `kortex` backend holds the plant's arm under gravity
+//! compensation and zero current makes it sag (the physics are the
+//! plant's); after the backend's shutdown a sim HAL takes the currents
+//! port; while a sim HAL holds it, the emulator answers from the latest
+//! readings and counts it, and takes the port once the sim HAL is gone.
+//! Start-up refusals: no plant, a joint-count mismatch, `--q0` with
+//! `--plant iceoryx2`.
+
+use std::net::{IpAddr, Ipv4Addr};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use hal::iceoryx2::config::Config;
+use hal::iceoryx2::prelude::SignalHandlingMode;
+use hal::ipc::{self, IpcNode, Receiver};
+use hal::kortex::{KortexConfig, KortexHal};
+use hal::service::{self, Buffer, RobotName};
+use hal::sim::SimHal;
+use hal::wire::{ControlMode as LawMode, Readings, Sensors, Torques, Truth};
+use hal::{Actuators, Hal};
+use model::math::JointVector;
+use model::{Data, Model, gravity};
+use tools::kortex_emulator::{
+    Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource,
+};
+
+const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
+/// Generous: these tests must not depend on the machine's load.
+const READ_TIMEOUT: Duration = Duration::from_secs(2);
+const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+/// One realtime plant at a time: the machine may have two cores only.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `target/<profile>/sim-plant`, found from this test executable
+/// (`target/<profile>/deps/<test>`): `CARGO_BIN_EXE_*` covers only the
+/// package's own binaries.
+fn sim_plant_bin() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let p = exe.parent().unwrap().parent().unwrap().join("sim-plant");
+    assert!(
+        p.exists(),
+        "{} not built: run `cargo test --workspace` or `cargo build -p sim-plant` first",
+        p.display()
+    );
+    p
+}
+
+/// A robot namespace and iceoryx2 prefix of this test only; its files in
+/// /dev/shm and /tmp/iceoryx2 are removed on drop (declare it first, so
+/// that it drops after every node of the test).
+struct Namespace {
+    robot: String,
+    prefix: String,
+    config: Config,
+}
+
+impl Namespace {
+    fn new(tag: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}_{n}", std::process::id());
+        let prefix = format!("kb{id}_");
+        let mut config = ipc::config(None).unwrap();
+        ipc::set_prefix(&mut config, &prefix).unwrap();
+        Self {
+            robot: format!("kb{id}_{tag}"),
+            prefix,
+            config,
+        }
+    }
+
+    fn robot_name(&self) -> RobotName {
+        RobotName::new(&self.robot).unwrap()
+    }
+
+    fn node(&self) -> IpcNode {
+        ipc::open_node_with(
+            "kortex-bridge-test",
+            &self.config,
+            SignalHandlingMode::Disabled,
+        )
+        .unwrap()
+    }
+
+    /// Files whose name starts with the prefix.
+    fn leftovers(&self) -> Vec<PathBuf> {
+        fn collect(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
+            let Ok(rd) = std::fs::read_dir(dir) else {
+                return;
+            };
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    collect(&p, prefix, out);
+                } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(p);
+                }
+            }
+        }
+        let mut out = Vec::new();
+        collect(Path::new("/dev/shm"), &self.prefix, &mut out);
+        collect(Path::new("/tmp/iceoryx2"), &self.prefix, &mut out);
+        out
+    }
+}
+
+impl Drop for Namespace {
+    fn drop(&mut self) {
+        // SAFETY: the prefix is this test's own and every node of it (the
+        // test's, the emulator's, the plant's) is gone by now.
+        unsafe { ipc::remove_global_segment(&self.config) };
+        for p in self.leftovers() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// The real `sim-plant` in realtime in `ns`; SIGTERM then SIGKILL on drop,
+/// and killed by the kernel if the test process dies (PR_SET_PDEATHSIG).
+struct PlantGuard {
+    child: Option<Child>,
+    stderr: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl PlantGuard {
+    fn spawn(ns: &Namespace) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let stderr = dir.path().join("sim-plant.err");
+        let mut cmd = Command::new(sim_plant_bin());
+        cmd.args(["--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix])
+            .args(["--timing", "realtime"])
+            .env_remove("PLIANT_IOX2_PREFIX")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&stderr).unwrap());
+        // SAFETY: prctl is async-signal-safe; called between fork and exec.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().expect("sim-plant starts");
+        Self {
+            child: Some(child),
+            stderr,
+            _dir: dir,
+        }
+    }
+
+    /// SIGTERM, up to 3 s grace, SIGKILL; reaped. Returns its stderr.
+    fn stop(&mut self) -> String {
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+            let end = Instant::now() + Duration::from_secs(3);
+            while c.try_wait().ok().flatten().is_none() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+}
+
+impl Drop for PlantGuard {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn bridge(ns: &Namespace) -> EmulatorConfig {
+    EmulatorConfig {
+        physics: PhysicsSource::bridge(ns.robot_name(), ns.config.clone()),
+        ..EmulatorConfig::gen3_loopback()
+    }
+}
+
+fn kortex(emu: &Emulator) -> KortexHal {
+    let cfg = KortexConfig {
+        tcp_port: emu.tcp_addr().port(),
+        udp_port: emu.udp_addr().port(),
+        reply_timeout: Duration::from_millis(20),
+        device_timeout: Duration::from_secs(2),
+        ..KortexConfig::new(LOOPBACK)
+    };
+    KortexHal::connect(cfg, Actuators::gen3()).expect("the backend connects to the bridge")
+}
+
+/// The newest sample of `rx`, waiting up to 2 s.
+fn newest<T: hal::wire::WireSample>(rx: &Receiver<T>) -> T {
+    rx.recv_timeout(READ_TIMEOUT)
+        .unwrap()
+        .expect("a sample within 2 s")
+}
+
+/// `cycles` periods of read → command, then the last reply; `tau(q_s)`
+/// gives the joint torque.
+fn run(hal: &mut KortexHal, cycles: u64, mut tau: impl FnMut(&[f64], &mut [f64])) {
+    let mut s = Sensors::new(7, hal.identity().backend).unwrap();
+    let mut cmd = Torques::new(7, LawMode::Joint).unwrap();
+    cmd.hal_instance_id = hal.identity().instance_id;
+    for k in 0..cycles {
+        assert!(
+            hal.read_sensors(READ_TIMEOUT, &mut s).unwrap(),
+            "no measurement at cycle {k}"
+        );
+        tau(s.q_s(), cmd.tau_c_mut());
+        cmd.sensor_seq = k + 1;
+        hal.write_command(&cmd, 0).unwrap();
+    }
+    // The reply to the last command (the emulator has counted it then).
+    assert!(hal.read_sensors(READ_TIMEOUT, &mut s).unwrap());
+}
+
+fn max_dev(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Polls the emulator's stats until `ok` holds, for up to 2 s.
+fn stats_until(emu: &Emulator, ok: impl Fn(&EmulatorStats) -> bool) -> EmulatorStats {
+    let end = Instant::now() + READ_TIMEOUT;
+    loop {
+        let s = emu.stats();
+        if ok(&s) || Instant::now() > end {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn backend_holds_and_sags_the_running_plants_arm() {
+    let _serial = serial();
+    let ns = Namespace::new("hold");
+    let mut plant = PlantGuard::spawn(&ns);
+    let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
+    assert_eq!(emu.n_joints(), 7, "joint count from the plant's readings");
+    let node = ns.node();
+    let truth = Receiver::<Truth>::create(&node, &service::truth(&ns.robot_name()), Buffer::Latest)
+        .unwrap();
+    let readings =
+        Receiver::<Readings>::create(&node, &service::readings(&ns.robot_name()), Buffer::Latest)
+            .unwrap();
+
+    let mut hal = kortex(&emu);
+    let t0 = newest(&truth);
+    let q0 = t0.q().to_vec();
+    let before = emu.stats();
+    assert!(before.plant_readings_seq > 0, "{before:?}");
+
+    // Gravity compensation at the measured (motor-side) position.
+    let model = Model::gen3();
+    let mut data = Data::new(&model);
+    let mut q = JointVector::zeros(7);
+    let mut worst = 0.0_f64;
+    let mut held = |q_s: &[f64], tau: &mut [f64]| {
+        q.as_mut_slice().copy_from_slice(q_s);
+        tau.copy_from_slice(gravity(&model, &mut data, &q).as_slice());
+        if let Ok(Some(t)) = truth.take_latest() {
+            worst = worst.max(max_dev(t.q(), &q0));
+        }
+    };
+    run(&mut hal, 1000, &mut held);
+    let after = emu.stats();
+    let t1 = newest(&truth);
+    let r1 = newest(&readings);
+    worst = worst.max(max_dev(t1.q(), &q0));
+    assert!(worst < 1e-3, "held within 1e-3 rad of the start: {worst}");
+    assert!(
+        !r1.has(Readings::BRAKES_ENGAGED),
+        "the plant's brakes are released: held by the currents"
+    );
+    let refreshes = after.refreshes - before.refreshes;
+    let late = after.plant_late - before.plant_late;
+    assert!(refreshes >= 1000, "{after:?}");
+    assert!(after.plant_currents_sent >= 1000, "{after:?}");
+    assert_eq!(after.plant_port_busy, 0, "{after:?}");
+    // Every refresh answered on time saw a newer plant readings seq.
+    let seen = after.plant_readings_seq - before.plant_readings_seq;
+    assert!(
+        seen + late >= refreshes,
+        "seq +{seen}, {refreshes} refreshes, {late} late"
+    );
+    // Truth and readings of a period share the seq (slack: the samples
+    // were taken a few periods apart).
+    assert!(
+        t1.seq + 5 >= t0.seq + seen,
+        "truth seq {} → {}",
+        t0.seq,
+        t1.seq
+    );
+
+    // Zero current: the plant's arm sags under gravity.
+    run(&mut hal, 300, |_, tau| tau.fill(0.0));
+    let t2 = newest(&truth);
+    let sag = max_dev(t2.q(), &q0);
+    assert!(
+        sag > 0.01,
+        "the arm sags without gravity compensation: {sag}"
+    );
+    assert!(!emu.stats().faulted);
+
+    hal.shutdown().unwrap();
+    let released = stats_until(&emu, |s| !s.plant_port_held);
+    assert!(!released.plant_port_held, "{released:?}");
+    drop(hal);
+    emu.stop();
+    drop((truth, readings, node));
+    let err = plant.stop();
+    let commanded: u64 = err
+        .split(" commanded")
+        .next()
+        .and_then(|s| s.rsplit('(').next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or_else(|| panic!("sim-plant summary: {err}"));
+    assert!(commanded >= 100, "the plant stepped on our currents: {err}");
+}
+
+#[test]
+fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
+    let _serial = serial();
+    let ns = Namespace::new("swap");
+    let _plant = PlantGuard::spawn(&ns);
+    let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
+    let node = ns.node();
+    let robot = ns.robot_name();
+    let mut hal = kortex(&emu);
+    run(&mut hal, 50, |_, tau| tau.fill(0.0));
+    let st = emu.stats();
+    assert!(
+        st.plant_port_held,
+        "active: the bridge holds the port: {st:?}"
+    );
+    // Another HAL cannot take it meanwhile.
+    let taken = SimHal::new(&node, &robot, Actuators::gen3());
+    assert!(
+        matches!(
+            taken,
+            Err(hal::sim::SimHalError::Port(
+                ipc::PortError::PublisherTaken { .. }
+            ))
+        ),
+        "{taken:?}"
+    );
+
+    hal.shutdown().unwrap();
+    let mut sim = SimHal::waiting_for_port(
+        &node,
+        &robot,
+        Actuators::gen3(),
+        hal::new_instance_id(),
+        Duration::from_millis(100),
+    )
+    .expect("the bridge released the currents port within 100 ms");
+    let st = emu.stats();
+    assert!(!st.plant_port_held, "{st:?}");
+    // The sim HAL drives the same arm now.
+    let mut s = Sensors::new(7, sim.identity().backend).unwrap();
+    assert!(sim.read_sensors(READ_TIMEOUT, &mut s).unwrap());
+    sim.safe_state().unwrap();
+    assert_eq!(
+        sim.last_currents().hal_instance_id,
+        sim.identity().instance_id
+    );
+}
+
+#[test]
+fn busy_port_is_counted_and_taken_once_free() {
+    let _serial = serial();
+    let ns = Namespace::new("busy");
+    let _plant = PlantGuard::spawn(&ns);
+    let node = ns.node();
+    let robot = ns.robot_name();
+    // Bridge start-up refuses torque constants for another joint count.
+    let mut six = bridge(&ns);
+    six.params.joint.pop();
+    match Emulator::start(six) {
+        Err(EmulatorError::JointCount {
+            params: 6,
+            readings: 7,
+            ..
+        }) => {}
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("6 torque constants for a 7-joint plant accepted"),
+    }
+
+    let sim = SimHal::new(&node, &robot, Actuators::gen3()).expect("the sim HAL takes the port");
+    let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
+    let mut hal = kortex(&emu);
+    run(&mut hal, 50, |_, tau| tau.fill(0.0));
+    let st = emu.stats();
+    assert!(st.plant_port_busy >= 50, "{st:?}");
+    assert!(!st.plant_port_held, "{st:?}");
+    assert_eq!(st.plant_currents_sent, 0, "{st:?}");
+    assert_eq!(st.active_periods, 0, "{st:?}");
+    assert!(
+        st.plant_readings_seq > 0,
+        "answers from the latest readings"
+    );
+
+    drop(sim);
+    // The next refresh takes the port.
+    run(&mut hal, 5, |_, tau| tau.fill(0.0));
+    let st = emu.stats();
+    assert!(st.plant_port_held, "{st:?}");
+    assert!(st.plant_currents_sent >= 4, "{st:?}");
+    assert!(st.active_periods >= 4, "{st:?}");
+    hal.shutdown().unwrap();
+}
+
+#[test]
+fn no_plant_is_an_error_naming_robot_and_service() {
+    let ns = Namespace::new("none");
+    let mut cfg = bridge(&ns);
+    if let PhysicsSource::PlantBridge(b) = &mut cfg.physics {
+        b.startup_timeout = Duration::from_millis(100);
+    }
+    let err = match Emulator::start(cfg) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("started without a plant"),
+    };
+    assert!(
+        err.contains(&format!(
+            "no sim-plant publishes readings for robot '{}'",
+            ns.robot
+        )) && err.contains(&format!("pliant/{}/plant/readings", ns.robot)),
+        "{err}"
+    );
+}
+
+#[test]
+fn cli_refuses_q0_with_the_plant_bridge() {
+    let out = Command::new(PLIANT)
+        .args([
+            "kortex-emulator",
+            "--plant",
+            "iceoryx2",
+            "--q0",
+            "0,0,0,0,0,0,0",
+        ])
+        .args(["--tcp-port", "0", "--udp-port", "0"])
+        .env_remove("PLIANT_IOX2_PREFIX")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("--q0") && err.contains("--plant iceoryx2"),
+        "{err}"
+    );
+}
