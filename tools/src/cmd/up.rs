@@ -77,8 +77,9 @@ pub struct UpArgs {
     #[arg(long, short)]
     quiet: bool,
     /// The device behind the HAL: `sim` (sim-plant over iceoryx2) or
-    /// `kortex-emulated` (`pliant kortex-emulator` on loopback, driven by
-    /// `hal --backend kortex` over real TCP/UDP sockets).
+    /// `kortex-emulated` (the same sim-plant behind `pliant kortex-emulator`
+    /// on loopback, driven by `hal --backend kortex` over real TCP/UDP
+    /// sockets). Either can be swapped for the other while running.
     #[arg(long, value_enum, default_value_t = HalChoice::Sim)]
     hal: HalChoice,
 }
