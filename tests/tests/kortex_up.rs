@@ -123,6 +123,52 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         max_drift < HOLD_TOLERANCE_RAD,
         "arm drifted {max_drift:.2e} rad over {HOLD_PERIODS} periods ({samples} samples)"
     );
+    // The same arm through the sim backend: swap while the controller runs.
+    let out = run_with_timeout(
+        &bin("pliant"),
+        &args(&[
+            "swap-hal",
+            "--to",
+            "sim",
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+        ]),
+        Duration::from_secs(90),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "swap to sim failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        up.stderr_text()
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("old_hal="))
+        .expect("report line");
+    println!("kortex -> sim: {line}");
+    let new_id = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("new_hal=0x"))
+        .and_then(|v| u64::from_str_radix(v, 16).ok())
+        .expect("new_hal= in the report");
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Ok(Some(s)) = sensors.take_next()
+            && s.hal_instance_id == new_id
+        {
+            assert_eq!(s.backend_kind, hal::wire::BackendKind::Sim.code());
+            break;
+        }
+        assert!(
+            Instant::now() < end,
+            "no sensors from the sim HAL:\n{}",
+            up.stderr_text()
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
     drop(sensors);
     drop(status);
     drop(client);
@@ -155,6 +201,11 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no drift in: {summary}"));
     assert!(drift < HOLD_TOLERANCE_RAD, "{summary}");
+    // The kortex HAL was released to the sim HAL; the sim HAL stopped on the signal.
+    assert!(
+        err.contains("hal: stopped (released to a successor)"),
+        "{err}"
+    );
     assert!(err.contains("hal: stopped (stop requested)"), "{err}");
     assert_clean(&ns);
 }

@@ -4,7 +4,9 @@
 //! compensation and zero current makes it sag (the physics are the
 //! plant's); after the backend's shutdown a sim HAL takes the currents
 //! port; while a sim HAL holds it, the emulator answers from the latest
-//! readings and counts it, and takes the port once the sim HAL is gone.
+//! readings and counts it, and takes the port once the sim HAL is gone;
+//! a client gone silent past its connection inactivity timeout loses the
+//! arm and the port.
 //! Start-up refusals: no plant, a joint-count mismatch, `--q0` with
 //! `--plant iceoryx2`.
 
@@ -189,15 +191,19 @@ fn bridge(ns: &Namespace) -> EmulatorConfig {
     }
 }
 
-fn kortex(emu: &Emulator) -> KortexHal {
-    let cfg = KortexConfig {
+fn kortex_config(emu: &Emulator) -> KortexConfig {
+    KortexConfig {
         tcp_port: emu.tcp_addr().port(),
         udp_port: emu.udp_addr().port(),
         reply_timeout: Duration::from_millis(20),
         device_timeout: Duration::from_secs(2),
         ..KortexConfig::new(LOOPBACK)
-    };
-    KortexHal::connect(cfg, Actuators::gen3()).expect("the backend connects to the bridge")
+    }
+}
+
+fn kortex(emu: &Emulator) -> KortexHal {
+    KortexHal::connect(kortex_config(emu), Actuators::gen3())
+        .expect("the backend connects to the bridge")
 }
 
 /// The newest sample of `rx`, waiting up to 2 s.
@@ -379,6 +385,42 @@ fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
         sim.last_currents().hal_instance_id,
         sim.identity().instance_id
     );
+}
+
+#[test]
+fn connection_timeout_releases_the_port_without_a_refresh() {
+    let _serial = serial();
+    let ns = Namespace::new("watchdog");
+    let _plant = PlantGuard::spawn(&ns);
+    let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
+    let node = ns.node();
+    let robot = ns.robot_name();
+    let mut cfg = kortex_config(&emu);
+    cfg.session.connection_inactivity_timeout_ms = 100;
+    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    run(&mut hal, 50, |_, tau| tau.fill(0.0));
+    assert!(emu.stats().plant_port_held);
+    // The client hangs: its sockets stay open, nothing more is sent (no
+    // refresh, no keep-alive, no shutdown). Leaked on purpose.
+    std::mem::forget(hal);
+    let mut sim = SimHal::waiting_for_port(
+        &node,
+        &robot,
+        Actuators::gen3(),
+        hal::new_instance_id(),
+        Duration::from_secs(10), // hang guard
+    )
+    .expect("the watchdog released the currents port");
+    let st = emu.stats();
+    assert_eq!(st.connection_timeouts, 1, "{st:?}");
+    assert!(!st.plant_port_held, "{st:?}");
+    assert_eq!(
+        st.servoing_mode,
+        Some(hal::kortex::messages::ServoingMode::SingleLevel)
+    );
+    let mut s = Sensors::new(7, sim.identity().backend).unwrap();
+    assert!(sim.read_sensors(READ_TIMEOUT, &mut s).unwrap());
+    sim.safe_state().unwrap();
 }
 
 #[test]

@@ -204,7 +204,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         .fold(0.0, f64::max);
     emu.stop();
     eprintln!(
-        "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, max |q - q0| = {:.4} rad{}",
+        "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, {} connection timeouts, {} connections dropped, max |q - q0| = {:.4} rad{}",
         s.refreshes,
         s.replies,
         s.dropped,
@@ -218,6 +218,8 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         s.plant_currents_sent,
         s.plant_errors,
         s.plant_readings_seq,
+        s.connection_timeouts,
+        s.connections_dropped,
         drift,
         if s.faulted {
             ", FAULTED (following error)"
