@@ -209,6 +209,8 @@ pub struct KortexHal {
     pending: Option<(u32, Instant)>,
     /// Last valid reply (or start), for the device timeout.
     last_reply_at: Instant,
+    /// CLOCK_MONOTONIC when servoing started, ns (device time zero).
+    servoing_since_ns: u64,
     /// When the next TCP keep-alive is due while servoing.
     next_keep_alive: Instant,
     /// Unwrapped positions of the last delivered measurement, rad.
@@ -306,6 +308,7 @@ impl KortexHal {
             pending: None,
             last_reply_at: Instant::now(),
             next_keep_alive: Instant::now(),
+            servoing_since_ns: monotonic_ns(),
             q_prev: [0.0; MAX_JOINTS],
             device_seq: 0,
             effort_mode_on: false,
@@ -343,6 +346,7 @@ impl KortexHal {
         let n = self.actuators.n_joints();
         let t = self.config.call_timeout;
         self.servoing = true;
+        self.servoing_since_ns = monotonic_ns();
         self.set_servoing(ServoingMode::LowLevel)
             .map_err(step("SetServoingMode(LOW_LEVEL_SERVOING)"))?;
         let mut fb = Feedback::default();
@@ -557,7 +561,9 @@ impl KortexHal {
         out.n_joints = n as u32;
         out.hal_instance_id = self.identity.instance_id;
         out.backend_kind = self.identity.backend.code();
-        out.device_time_ns = now;
+        // The Gen3's feedback carries no clock: device time is this
+        // backend's own, from the start of servoing.
+        out.device_time_ns = now.saturating_sub(self.servoing_since_ns);
         out.source_stamp_ns = now;
         let first = self.device_seq == 1;
         let mut fault = false;
