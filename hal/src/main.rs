@@ -238,8 +238,9 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
         ownership.waited().as_secs_f64() * 1e3,
     );
 
-    let mut hal_loop =
-        HalLoop::new(&node, hal, sensors_tx, torques_rx, settings).with_control(control_rx);
+    let mut hal_loop = HalLoop::new(&node, hal, sensors_tx, torques_rx, settings)
+        .with_control(control_rx)
+        .with_spin_ns(cli.common.spin_us * 1_000);
     let outcome = hal_loop.run();
     let stats = hal_loop.stats();
     drop(hal_loop); // the device is let go (a Kortex arm back in position mode) …

@@ -16,13 +16,32 @@
 //! drops its ports so that the successor can take the one-publisher currents
 //! service.
 //!
+//! Spin-then-block: once the controller has answered, the loop, having
+//! published a sensor sample, polls the command queue for up to
+//! [`HalLoop::with_spin_ns`] (default `--spin-us`
+//! [`DEFAULT_SPIN_US`]), yielding the CPU
+//! between polls, and only then sleeps on the iceoryx2 event. Why: waking
+//! a sleeping process costs more than the whole answer on a shared CPU (a
+//! context switch through the event socket, several listener calls), and a
+//! wake-up across CPUs costs about 30 µs on the reference VM. The spin is
+//! bounded per period and yields, so a controller on the same CPU at the
+//! same SCHED_FIFO priority runs at once; the command queue is read from
+//! shared memory without a system call. Lockstep results do not depend on
+//! it (only how the HAL waits changes, not what it applies).
+//!
+//! Timeouts: every wait on the command event ends on time
+//! ([`Receiver::wait_event`]): iceoryx2 0.10's own timed wait is a socket
+//! receive timeout, which Linux rounds up to whole scheduler ticks (a
+//! 100 µs timeout took 5.5–12 ms on the reference VM), so a late answer
+//! made the HAL oversleep its command window by several periods.
+//!
 //! Allocation: none per cycle beyond iceoryx2's own; error paths format.
 
 use core::time::Duration;
 
 use crate::backend::{CommandError, DeviceError, Hal, HalStats};
 use crate::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
-use crate::runtime::{TimingMode, is_interrupt, sleep_until, stop_requested};
+use crate::runtime::{DEFAULT_SPIN_US, TimingMode, is_interrupt, sleep_until, stop_requested};
 use crate::wire::{HalControl, Sensors, Torques, monotonic_ns};
 
 /// Longest single blocking wait, so that a stop request is seen within it.
@@ -156,6 +175,8 @@ pub struct HalLoop<'a, H: Hal> {
     /// CLOCK_MONOTONIC since when a device measurement is due, ns (0: no
     /// measurement ever, the device is not expected yet).
     device_due_since_ns: u64,
+    /// Spin-then-block budget per period, ns (0: sleep on the event at once).
+    spin_ns: u64,
     stats: LoopStats,
 }
 
@@ -188,8 +209,18 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             missing: 0,
             in_safe_state: false,
             device_due_since_ns: 0,
+            spin_ns: DEFAULT_SPIN_US * 1_000,
             stats: LoopStats::default(),
         }
+    }
+
+    /// Poll for the answering command for up to `spin_ns` per period before
+    /// sleeping on the event (see the module docs; `--spin-us`); 0 turns
+    /// the spin off. Default [`DEFAULT_SPIN_US`] µs. Without effect with
+    /// `busy_poll`, which spins anyway.
+    pub fn with_spin_ns(mut self, spin_ns: u64) -> Self {
+        self.spin_ns = spin_ns;
+        self
     }
 
     /// Also obey release requests from `control_rx` (see the module docs).
@@ -206,19 +237,27 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             return false;
         };
         let me = self.hal.identity().instance_id;
-        // Events only wake; drain them so the listener does not fill up.
-        let _ = rx.drain_events();
         let mut release = false;
+        let mut seen = false;
         loop {
             match rx.take_next() {
                 Ok(Some(c)) => {
+                    seen = true;
                     release |= c.request == HalControl::RELEASE && c.instance_id == me;
                 }
-                Ok(None) => return release,
-                Err(RecvError::Malformed { .. }) => {}
-                Err(_) => return release,
+                Ok(None) => break,
+                Err(RecvError::Malformed { .. }) => seen = true,
+                Err(_) => break,
             }
         }
+        if seen {
+            // Nobody sleeps on this event: drain it only when a request
+            // came, so that the empty look, once per period and per wait
+            // slice, costs no system call. An undrained listener does not
+            // fill up: iceoryx2 signals it again only once it was drained.
+            let _ = rx.drain_events();
+        }
+        release
     }
 
     /// Counters so far (the backend's included).
@@ -297,12 +336,61 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         Ok(())
     }
 
+    /// Looks at every queued command (a stale one may sit before the
+    /// answer) and returns the answer to the current sample with its
+    /// arrival time, if it is there. Shared memory only: no system call.
+    fn take_answer(&mut self) -> Result<Option<(Torques, u64)>, LoopFault> {
+        let me = self.hal.identity().instance_id;
+        loop {
+            match self.torques_rx.take_next() {
+                Ok(Some(t)) if t.hal_instance_id == me && t.sensor_seq == self.seq => {
+                    return Ok(Some((t, monotonic_ns())));
+                }
+                Ok(Some(_)) => self.stats.stale += 1,
+                Ok(None) => return Ok(None),
+                Err(RecvError::Malformed { .. }) => {
+                    self.stats.malformed += 1;
+                    self.stats.rejections += 1;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+
+    /// The spin of spin-then-block: polls for the answer (and, as every
+    /// wait slice does, for a release) until `until_ns`, yielding the CPU
+    /// between polls (a controller on this CPU runs in the yield). Leaves
+    /// the torques event undrained: the sleep that may follow then returns
+    /// at once and drains it, and meanwhile the controller's notifications
+    /// cost it no system call.
+    fn spin_answer(&mut self, until_ns: u64) -> Result<Option<Answer>, LoopFault> {
+        loop {
+            if self.release_requested() {
+                return Ok(Some(Answer::Released));
+            }
+            if let Some((t, at)) = self.take_answer()? {
+                return Ok(Some(Answer::Command(t, at)));
+            }
+            if monotonic_ns() >= until_ns {
+                return Ok(None);
+            }
+            std::thread::yield_now();
+        }
+    }
+
     /// Waits for the command answering the current sample until
     /// `deadline_ns` (None: forever, re-publishing the sample every slice so
     /// that a controller that starts later gets it, and forwarding a new
-    /// measurement should the device restart).
+    /// measurement should the device restart). Spins first (see the module
+    /// docs) once the controller has answered.
     fn wait_answer(&mut self, deadline_ns: Option<u64>) -> Result<Answer, LoopFault> {
-        let me = self.hal.identity().instance_id;
+        if self.spin_ns > 0 && self.answered && !self.settings.busy_poll {
+            let until = monotonic_ns().saturating_add(self.spin_ns);
+            let until = deadline_ns.map_or(until, |d| d.min(until));
+            if let Some(answer) = self.spin_answer(until)? {
+                return Ok(answer);
+            }
+        }
         loop {
             if stop_requested(self.node) {
                 return Ok(Answer::Stop);
@@ -310,26 +398,14 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             if self.release_requested() {
                 return Ok(Answer::Released);
             }
-            // Drain before taking (ipc ordering rule), then look at every
-            // queued command: a stale one may sit before the answer.
+            // Drain before taking (ipc ordering rule).
             match self.torques_rx.drain_events() {
                 Ok(_) => {}
                 Err(e) if is_interrupt(&e) => {}
                 Err(e) => return Err(e.into()),
             }
-            loop {
-                match self.torques_rx.take_next() {
-                    Ok(Some(t)) if t.hal_instance_id == me && t.sensor_seq == self.seq => {
-                        return Ok(Answer::Command(t, monotonic_ns()));
-                    }
-                    Ok(Some(_)) => self.stats.stale += 1,
-                    Ok(None) => break,
-                    Err(RecvError::Malformed { .. }) => {
-                        self.stats.malformed += 1;
-                        self.stats.rejections += 1;
-                    }
-                    Err(e) => return Err(e.into()),
-                }
+            if let Some((t, at)) = self.take_answer()? {
+                return Ok(Answer::Command(t, at));
             }
             let now = monotonic_ns();
             let left = match deadline_ns {

@@ -65,7 +65,33 @@ pub struct CommonArgs {
     /// Lock all memory (mlockall) so the loop never page-faults.
     #[arg(long)]
     pub mlock: bool,
+    /// Spin-then-block budget per control period, µs (0..=1000; 0 = always
+    /// sleep on the iceoryx2 event). The HAL, having published a sensor
+    /// sample, polls for the answering command for up to this long before
+    /// it sleeps on the event; the controller (real time) sleeps until
+    /// shortly before the next expected sensor sample and polls for it
+    /// within a window of this length. Polls yield the CPU in between
+    /// (`sched_yield`), so processes sharing one CPU still run; outside the
+    /// window everything sleeps. Ignored with --busy-poll and by sim-plant.
+    /// Also read from `PLIANT_SPIN_US`, which the processes `pliant up`
+    /// starts inherit.
+    #[arg(
+        long,
+        default_value_t = DEFAULT_SPIN_US,
+        value_name = "US",
+        env = "PLIANT_SPIN_US",
+        value_parser = clap::value_parser!(u64).range(0..=MAX_SPIN_US)
+    )]
+    pub spin_us: u64,
 }
+
+/// Default of `--spin-us`, µs: covers the controller's answer on this
+/// machine kind (wake-up plus control law, p99 about 30 µs) and costs at
+/// most this much CPU per period when the answer is late.
+pub const DEFAULT_SPIN_US: u64 = 50;
+
+/// Largest accepted `--spin-us`, µs (a whole period at 1 kHz).
+pub const MAX_SPIN_US: u64 = 1000;
 
 /// Why a process could not set itself up.
 #[derive(Debug, thiserror::Error)]

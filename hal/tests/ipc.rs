@@ -329,3 +329,53 @@ fn setpoint_history_reaches_a_late_subscriber() {
     }
     env.assert_clean();
 }
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid timespec pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// `wait_event` sleeps (little CPU) for at least its timeout when nothing
+/// comes, returns at once with a pending notification, and then sleeps
+/// again. (Lower bounds only: a sleep that ends early is a bug; how late it
+/// ends is the latency tool's business.)
+#[test]
+fn wait_event_sleeps_until_the_timeout_or_a_notification() {
+    let env = TestEnv::new("precise");
+    {
+        let node = ipc::open_node("precise", &env.config).unwrap();
+        let tx = Sender::create(&node, &service::torques(&env.robot)).unwrap();
+        let rx = Receiver::<Torques>::create(&node, &service::torques(&env.robot), Buffer::Latest)
+            .unwrap();
+        let _ = rx.drain_events().unwrap();
+        let timeout = Duration::from_millis(20);
+        let (t0, c0) = (hal::monotonic_ns(), thread_cpu_ns());
+        let w = rx.wait_event(timeout).unwrap();
+        let (wall, cpu) = (hal::monotonic_ns() - t0, thread_cpu_ns() - c0);
+        assert!(w.is_empty(), "nothing was sent: {w:?}");
+        assert!(
+            wall >= 20_000_000,
+            "returned after {wall} ns, before the timeout"
+        );
+        assert!(
+            cpu < wall / 2,
+            "spun instead of sleeping: {cpu} ns CPU in {wall} ns"
+        );
+
+        tx.send(&Torques::new(7, hal::wire::ControlMode::Joint).unwrap())
+            .unwrap();
+        let w = rx.wait_event(Duration::from_secs(10)).unwrap();
+        assert_eq!(w.data, 1, "the pending notification");
+        assert!(rx.take_latest().unwrap().is_some());
+        // Drained: the next wait sleeps again.
+        let t0 = hal::monotonic_ns();
+        assert!(rx.wait_event(timeout).unwrap().is_empty());
+        assert!(hal::monotonic_ns() - t0 >= 20_000_000);
+    }
+    env.assert_clean();
+}

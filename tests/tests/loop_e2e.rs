@@ -156,6 +156,10 @@ fn push_deflects_and_the_arm_returns() {
         "pliant push: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // From now (the push is on), not from the last sample seen before the
+    // push process ran: the loop ran on meanwhile (faster than real time in
+    // lockstep) and the queue kept only its newest samples.
+    s.pump();
     s.advance(1.4);
     let pushed = tip(&s.truth_now().q[..N], &mut data);
     let dy = pushed.y - before.y;

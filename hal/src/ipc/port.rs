@@ -78,6 +78,11 @@ fn open_services<T: WireSample>(
         let r = node
             .service_builder(&name)
             .event()
+            // Our ids are 0..=3. Every listener call resets one counter per
+            // possible id (iceoryx2's default is 256 of them, 2–3 µs per call
+            // on the reference VM); opening a service created with more still
+            // works (the check is "at least").
+            .event_id_max_value(event_id::PUBLISHER_DEAD)
             .max_notifiers(spec.max_publishers)
             .max_listeners(spec.max_subscribers)
             .max_nodes(spec.max_nodes)
@@ -349,17 +354,54 @@ impl<T: WireSample> Receiver<T> {
             event_id::PUBLISHER_DEAD => wake.dead += e.count,
             _ => {}
         };
-        let r = match wait {
-            // iceoryx2 0.10 turns a wait below 1 µs into a socket timeout of
-            // zero, which blocks forever: below that, only look.
-            Some(t) if t >= MIN_WAIT => self.listener.timed_wait(on_event, t),
-            _ => self.listener.try_wait(on_event),
-        };
-        r.map_err(|source| RecvError::Wait {
+        let wait_err = |source| RecvError::Wait {
             service: self.name.clone(),
             source,
-        })?;
+        };
+        self.listener.try_wait(on_event).map_err(wait_err)?;
+        let Some(timeout) = wait.filter(|t| *t >= MIN_WAIT) else {
+            return Ok(wake);
+        };
+        if !wake.is_empty() {
+            return Ok(wake);
+        }
+        self.sleep_on_socket(timeout);
+        let mut wake = Wake::default();
+        let on_event = |e: iceoryx2::prelude::EventActivation| match e.id.as_value() {
+            event_id::DATA => wake.data += e.count,
+            event_id::PUBLISHER_JOINED => wake.joined += e.count,
+            event_id::PUBLISHER_LEFT => wake.left += e.count,
+            event_id::PUBLISHER_DEAD => wake.dead += e.count,
+            _ => {}
+        };
+        self.listener.try_wait(on_event).map_err(wait_err)?;
         Ok(wake)
+    }
+
+    /// Sleeps until the listener's socket is readable (a notification is
+    /// pending) or `timeout` passes, in `ppoll`, whose timeout is a
+    /// high-resolution timer (exact at SCHED_FIFO; within the timer slack,
+    /// 50 µs by default, otherwise). iceoryx2 0.10's own `timed_wait` is a
+    /// socket receive timeout, which Linux rounds up to whole scheduler
+    /// ticks: a 100 µs wait took 5.5–12 ms on the reference VM. A signal
+    /// (EINTR) ends the sleep like a timeout; the caller looks for a stop
+    /// request and waits again. No allocation.
+    fn sleep_on_socket(&self, timeout: Duration) {
+        use iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: the descriptor belongs to the listener, which `self` keeps
+        // open for the whole call; ppoll only reads its readiness.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd and a valid timespec; no signal mask.
+        unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
     }
 
     /// Drains pending event notifications without blocking. Call it after a
@@ -370,8 +412,10 @@ impl<T: WireSample> Receiver<T> {
     }
 
     /// Blocks until an event arrives or `timeout` passes, draining what
-    /// arrived. Returns an empty [`Wake`] on timeout. Returns
-    /// [`RecvError::Wait`] with `InterruptSignal` on SIGINT/SIGTERM.
+    /// arrived; returns at once with what is pending. Returns an empty
+    /// [`Wake`] on timeout, and on a signal (the caller checks for a stop
+    /// request). The timeout ends on time (see `sleep_on_socket`): iceoryx2's
+    /// own timed wait oversleeps by scheduler ticks.
     pub fn wait_event(&self, timeout: Duration) -> Result<Wake, RecvError> {
         self.collect(Some(timeout))
     }

@@ -199,7 +199,7 @@ impl<Out: WireSample, In: WireSample> Ports<Out, In> {
 
     /// The next sample within `timeout`: sleeping on the event, or spinning
     /// when `busy` (Pliant spinning as the controller does with
-    /// `--busy-poll`: drain events, take the latest).
+    /// `--busy-poll`: take the latest, events left undrained).
     #[inline]
     pub fn recv(
         &self,
@@ -212,7 +212,6 @@ impl<Out: WireSample, In: WireSample> Ports<Out, In> {
             (Transport::Pliant, false) => Ok(self.pliant_rx.recv_timeout(timeout)?),
             (Transport::Pliant, true) => loop {
                 for _ in 0..SPINS_PER_CLOCK_READ {
-                    self.pliant_rx.drain_events()?;
                     if let Some(s) = self.pliant_rx.take_latest()? {
                         return Ok(Some(s));
                     }
