@@ -283,7 +283,10 @@ fn the_service_graph_is_in_one_place() {
     assert_eq!(service::sensors(&r).max_publishers, 2, "hot-swap overlap");
     // Arm ownership: one HAL at a time, whatever its backend.
     let owner = service::hal_owner(&r).info();
-    assert_eq!((owner.max_publishers, owner.type_name), (1, "pliant/HalOwner/v1"));
+    assert_eq!(
+        (owner.max_publishers, owner.type_name),
+        (1, "pliant/HalOwner/v1")
+    );
     assert_eq!(service::setpoint(&r).history, 1);
     assert_eq!(service::sensors(&r).info().type_name, "pliant/Sensors/v1");
     let s = service::status(&r);

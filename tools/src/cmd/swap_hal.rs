@@ -116,10 +116,7 @@ fn swap(a: SwapHalArgs) -> Result<()> {
         }
     }
     let supervised = request.is_some();
-    if !supervised
-        && a.to == HalBackend::Kortex
-        && !a.hal_args.iter().any(|x| x == "--address")
-    {
+    if !supervised && a.to == HalBackend::Kortex && !a.hal_args.iter().any(|x| x == "--address") {
         bail!(
             "--to kortex without a supervising `pliant up`: give the arm's address after `--` (e.g. `-- --address 192.168.1.10`, or the loopback address and ports of a `pliant kortex-emulator --plant iceoryx2`); a real-time `pliant up` starts the emulator itself"
         );
