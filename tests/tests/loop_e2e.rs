@@ -134,34 +134,56 @@ fn push_deflects_and_the_arm_returns() {
     );
     s.advance(1.0);
     let before = tip(&s.truth_now().q[..N], &mut data);
-    let out = tests::run_with_timeout(
-        &tests::bin("pliant"),
-        &args(&[
-            "push",
-            "--robot",
-            &s.ns.robot,
-            "--iceoryx2-prefix",
-            &s.ns.prefix,
-            "--frame",
-            "end_effector_link",
-            "--force",
-            "0,10,0",
-            "--duration",
-            "1.5",
-        ]),
-        std::time::Duration::from_secs(60),
-    );
-    assert!(
-        out.status.success(),
-        "pliant push: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    // From now (the push is on), not from the last sample seen before the
-    // push process ran: the loop ran on meanwhile (faster than real time in
-    // lockstep) and the queue kept only its newest samples.
-    s.pump();
-    s.advance(1.4);
+    // `pliant push` runs as its own process while the loop goes on (in
+    // lockstep faster than real time): follow every truth sample meanwhile
+    // and take the simulated time the external torque first shows as the
+    // start of the push, so the measurement below falls inside it whatever
+    // the machine's load.
+    let push_args = args(&[
+        "push",
+        "--robot",
+        &s.ns.robot,
+        "--iceoryx2-prefix",
+        &s.ns.prefix,
+        "--frame",
+        "end_effector_link",
+        "--force",
+        "0,10,0",
+        "--duration",
+        "1.5",
+    ]);
+    let mut push =
+        tests::ChildGuard::spawn("push", &tests::bin("pliant"), &push_args, s.dir.path());
+    let mut applied_at: Option<f64> = None;
+    let hang = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        s.advance_with(0.001, |t| {
+            if applied_at.is_none() && t.tau_ext[..N].iter().any(|v| *v != 0.0) {
+                applied_at = Some(t.device_time_ns as f64 * 1e-9);
+            }
+        });
+        if applied_at.is_some() {
+            break;
+        }
+        if let Some(st) = push.try_wait() {
+            assert!(
+                st.success() && applied_at.is_some(),
+                "pliant push ({st}): {}",
+                push.stderr_text()
+            );
+        }
+        assert!(std::time::Instant::now() < hang, "the push never acted");
+    }
+    let t_push = applied_at.expect("seen");
+    // 1.4 s into the 1.5 s push.
+    let left = t_push + 1.4 - s.t();
+    assert!(left > 0.0, "the push was seen {:.3} s late", -left);
+    s.advance(left);
     let pushed = tip(&s.truth_now().q[..N], &mut data);
+    let st = push
+        .wait_timeout(std::time::Duration::from_secs(60))
+        .expect("pliant push exits");
+    assert!(st.success(), "pliant push ({st}): {}", push.stderr_text());
     let dy = pushed.y - before.y;
     let k = 10.0 / dy;
     println!("push: deflection {dy:.4} m, apparent stiffness {k:.1} N/m (configured 200 N/m)");

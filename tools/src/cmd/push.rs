@@ -2,13 +2,13 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use clap::Args;
-use hal::ipc::Sender;
-use hal::service;
-use hal::wire::Wrench;
+use hal::ipc::{Receiver, Sender};
+use hal::service::{self, Buffer};
+use hal::wire::{Truth, Wrench};
 use model::Model;
 
 use crate::cmd::parse_vector;
@@ -69,6 +69,30 @@ pub fn build(
 }
 
 /// Run `pliant push`.
+/// Waits until the plant's truth shows the wrench acting (an external joint
+/// torque; for an all-zero wrench, any period after the send). The
+/// publisher must outlive the sample: iceoryx2 drops what a subscriber has
+/// not taken yet once the publisher is gone, so exiting right after the
+/// send could lose the push on a busy machine.
+fn confirm(truth: &Receiver<Truth>, w: &Wrench, robot: &str) -> Result<()> {
+    let zero = w.force.iter().chain(&w.torque).all(|v| *v == 0.0);
+    let end = Instant::now() + CONFIRM_TIMEOUT;
+    while Instant::now() < end {
+        if let Some(t) = truth.recv_timeout(Duration::from_millis(20))?
+            && t.stamp_ns > w.stamp_ns
+            && (zero || t.tau_ext().iter().any(|v| *v != 0.0))
+        {
+            return Ok(());
+        }
+    }
+    bail!(
+        "the simulated plant of robot '{robot}' took the wrench but shows no external torque within {CONFIRM_TIMEOUT:?} (is it running, in lockstep without a controller?)"
+    )
+}
+
+/// How long `pliant push` waits to see its wrench act.
+const CONFIRM_TIMEOUT: Duration = Duration::from_secs(5);
+
 pub fn run(a: PushArgs) -> ExitCode {
     let r = (|| -> Result<usize> {
         let mut w = build(
@@ -79,6 +103,11 @@ pub fn run(a: PushArgs) -> ExitCode {
             a.urdf.as_deref(),
         )?;
         let client = a.robot.connect("pliant-push")?;
+        let truth = Receiver::<Truth>::create(
+            &client.node,
+            &service::truth(&client.robot),
+            Buffer::Latest,
+        )?;
         let tx = Sender::<Wrench>::create(&client.node, &service::wrench(&client.robot))?;
         w.seq = hal::monotonic_ns();
         w.stamp_ns = w.seq;
@@ -87,6 +116,7 @@ pub fn run(a: PushArgs) -> ExitCode {
             tx.update_connections()?;
             let n = tx.send(&w)?;
             if n > 0 {
+                confirm(&truth, &w, &a.robot.robot)?;
                 return Ok(n);
             }
             std::thread::sleep(Duration::from_millis(20));

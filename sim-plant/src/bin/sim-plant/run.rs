@@ -10,8 +10,9 @@
 //!   any other Currents is stale and ignored (counted). **Realtime**: the
 //!   plant steps with the command when one matches, and with no command
 //!   (`step(None)`: the previous current is held, and the plant's brake
-//!   timeout engages after `brake.timeout`) when none arrived within one
-//!   control period of the last step. A command that answers the readings
+//!   timeout engages after `brake.timeout`) when none arrived within 1.5
+//!   control periods of the last commanded step (half a period of grace
+//!   for the HAL's jitter), then once per period while none comes. A command that answers the readings
 //!   *before* such a timeout step is late, not stale: it has not been applied
 //!   yet, so it is applied in the next step (each readings seq is answered at
 //!   most once).
@@ -226,7 +227,14 @@ impl Loop {
             self.poll_wrench(ports)?;
             let deadline = match self.timing {
                 TimingMode::Lockstep => self.last_publish + REPUBLISH,
-                TimingMode::Realtime => self.last_step + self.period,
+                // After a commanded step, half a period of grace: the HAL's
+                // next command comes one tick later, give or take its jitter,
+                // and a timeout step that races it (it did in 7 % of the
+                // periods with no grace) steps the plant twice within
+                // microseconds and runs the physics in the middle of the
+                // loop's wake-ups. Without commands, one step per period.
+                TimingMode::Realtime if self.uncommanded => self.last_step + self.period,
+                TimingMode::Realtime => self.last_step + self.period * 3 / 2,
             };
             match self.wait_command(node, ports, deadline)? {
                 Wait::Terminated => return Ok(()),
