@@ -480,7 +480,7 @@ fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
 
     let ctl = cn.controller();
     let frame = &ctl.model().frames()[ctl.params().frame.0].name;
-    eprintln!(
+    hal::log_line!(
         "controller: robot {robot} ({} joints, task frame {frame}), timing {}{}, dt {} ms, friction observer {}, \
          sensor timeout {} periods ({} ms); waiting for sensors on {}",
         ctl.model().nq(),
@@ -510,15 +510,15 @@ fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     drop(node);
     Ok(match stop {
         Stop::Signal => {
-            eprintln!("controller: stopped on request: {text}");
+            hal::log_line!("controller: stopped on request: {text}");
             ExitCode::SUCCESS
         }
         Stop::Fault(fault) => {
-            eprintln!("controller: stopped by a fault: {fault}; {text}");
+            hal::log_line!("controller: stopped by a fault: {fault}; {text}");
             ExitCode::from(3)
         }
         Stop::Ipc(e) => {
-            eprintln!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
+            hal::log_line!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
             ExitCode::from(3)
         }
     })
@@ -529,7 +529,7 @@ fn main() -> ExitCode {
     match run(&cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("controller: error: {e:#}");
+            hal::log_line!("controller: error: {e:#}");
             ExitCode::from(1)
         }
     }

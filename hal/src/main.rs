@@ -165,7 +165,7 @@ fn main() -> ExitCode {
     match run(&cli) {
         Ok(code) => code,
         Err(message) => {
-            eprintln!("hal: {message}");
+            hal::log_line!("hal: {message}");
             ExitCode::from(1)
         }
     }
@@ -229,7 +229,7 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
             cli.period_us, cli.command_window
         ),
     };
-    eprintln!(
+    hal::log_line!(
         "hal: backend {} for robot {robot}, {n} joints, timing {timing}, watchdog {} periods, device timeout {} ms, instance {:#018x}, arm owned after {:.1} ms",
         id.backend.as_str(),
         cli.watchdog,
@@ -243,6 +243,21 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
         .with_spin_ns(cli.common.spin_us * 1_000);
     let outcome = hal_loop.run();
     let stats = hal_loop.stats();
+    if let AnyHal::Kortex(k) = hal_loop.hal() {
+        let l = k.link_stats();
+        hal::log_line!(
+            "hal: kortex link: {} refreshes sent, {} replies, {} dropped, {} late, {} malformed, {} unexpected, {} with a fault bank set, {} keep-alives ({} answered)",
+            l.refreshes_sent,
+            l.replies,
+            l.replies_dropped,
+            l.replies_late,
+            l.malformed,
+            l.unexpected,
+            l.faulted_replies,
+            l.keep_alives_sent,
+            l.keep_alive_replies
+        );
+    }
     drop(hal_loop); // the device is let go (a Kortex arm back in position mode) …
     drop(ownership); // … before the arm is handed on; ports go before the node
     let code = match outcome {
@@ -252,12 +267,12 @@ fn run(cli: &Cli) -> Result<ExitCode, String> {
                 LoopEnd::CyclesDone => "cycles done",
                 LoopEnd::Released => "released to a successor",
             };
-            eprintln!("hal: stopped ({why}): {}", summary(&stats));
+            hal::log_line!("hal: stopped ({why}): {}", summary(&stats));
             ExitCode::SUCCESS
         }
         Err(fault) => {
-            eprintln!("hal: {fault}");
-            eprintln!("hal: stopped (fault): {}", summary(&stats));
+            hal::log_line!("hal: {fault}");
+            hal::log_line!("hal: stopped (fault): {}", summary(&stats));
             ExitCode::from(3)
         }
     };

@@ -260,6 +260,11 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         release
     }
 
+    /// The backend (for its own counters at stop).
+    pub fn hal(&self) -> &H {
+        &self.hal
+    }
+
     /// Counters so far (the backend's included).
     pub fn stats(&self) -> LoopStats {
         LoopStats {

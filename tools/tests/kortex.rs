@@ -488,3 +488,37 @@ fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
     hal.shutdown().unwrap();
     assert_released(&emu);
 }
+
+#[test]
+fn a_stall_of_the_hal_itself_is_not_a_lost_device() {
+    // The HAL process is descheduled (or blocked in a slow call) past the
+    // device timeout while the robot's reply waits in the socket: the
+    // reply is taken, the device is not declared lost.
+    let emu = emulator(Faults::default());
+    let cfg = KortexConfig {
+        device_timeout: Duration::from_millis(100),
+        reply_timeout: Duration::from_millis(20),
+        ..config(&emu)
+    };
+    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut ctl = GravityComp::new(hal.identity().instance_id);
+    run(&mut hal, &mut ctl, 20, false);
+    let mut s = Sensors::new(7, hal.identity().backend).unwrap();
+    let cmd = *ctl.answer(&hal_sample(&mut hal, &mut s), 100, 0.0);
+    hal.write_command(&cmd, 0).unwrap();
+    // At least 150 ms without looking (sleep never returns early).
+    std::thread::sleep(Duration::from_millis(150));
+    assert!(
+        hal.read_sensors(READ_TIMEOUT, &mut s).unwrap(),
+        "the queued reply is the measurement"
+    );
+    assert!(!hal.is_stopped());
+    hal.shutdown().unwrap();
+    assert_released(&emu);
+}
+
+/// The latest measurement (after the previous command's reply).
+fn hal_sample(hal: &mut KortexHal, s: &mut Sensors) -> Sensors {
+    assert!(hal.read_sensors(READ_TIMEOUT, s).unwrap());
+    *s
+}

@@ -657,22 +657,32 @@ impl Hal for KortexHal {
             };
             let now = Instant::now();
             let device_deadline = self.last_reply_at + self.config.device_timeout;
-            if now >= device_deadline {
-                let e = self.lost();
-                return Err(self.fail(e));
-            }
-            let resend_at = sent_at + self.config.reply_timeout;
-            if now >= resend_at {
-                // Dropped: the previous command again (counted in send).
-                self.send_refresh()?;
-                continue;
-            }
-            if now >= give_up {
-                return Ok(false);
-            }
-            let wait = give_up.min(resend_at).min(device_deadline) - now;
             let n = self.actuators.n_joints();
-            let kind = match self.udp.recv(wait) {
+            let received = if now >= device_deadline {
+                // Past the deadline, look at what is queued before giving
+                // up: it may be this process that stalled (descheduled,
+                // a slow call), with the device's replies waiting.
+                match self.udp.try_recv() {
+                    Ok(None) => {
+                        let e = self.lost();
+                        return Err(self.fail(e));
+                    }
+                    r => r,
+                }
+            } else {
+                let resend_at = sent_at + self.config.reply_timeout;
+                if now >= resend_at {
+                    // Dropped: the previous command again (counted in send).
+                    self.send_refresh()?;
+                    continue;
+                }
+                if now >= give_up {
+                    return Ok(false);
+                }
+                let wait = give_up.min(resend_at).min(device_deadline) - now;
+                self.udp.recv(wait)
+            };
+            let kind = match received {
                 Ok(None) => continue,
                 Ok(Some(bytes)) => classify(bytes, frame_id, n, &mut self.scratch),
                 Err(e) => return Err(self.fail(link(e))),

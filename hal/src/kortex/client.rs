@@ -431,6 +431,35 @@ impl UdpLink {
         }
     }
 
+    /// The next queued datagram without waiting (`MSG_DONTWAIT`; a socket
+    /// timeout cannot be zero, and a short one is rounded up to a
+    /// scheduler tick by the kernel).
+    pub fn try_recv(&mut self) -> Result<Option<&[u8]>, ClientError> {
+        use std::os::fd::AsRawFd;
+        // SAFETY: valid socket fd owned by `self.socket`; the buffer is
+        // `self.in_buf`, valid for its length.
+        let n = unsafe {
+            libc::recv(
+                self.socket.as_raw_fd(),
+                self.in_buf.as_mut_ptr().cast(),
+                self.in_buf.len(),
+                libc::MSG_DONTWAIT,
+            )
+        };
+        if n >= 0 {
+            return Ok(Some(&self.in_buf[..n as usize]));
+        }
+        let e = std::io::Error::last_os_error();
+        if is_timeout(&e)
+            || e.kind() == ErrorKind::Interrupted
+            || e.kind() == ErrorKind::ConnectionRefused
+        {
+            Ok(None)
+        } else {
+            Err(io("UDP recv (non-blocking)")(e))
+        }
+    }
+
     /// One request/response exchange (setup only): sends `request`, waits up
     /// to `timeout` for the response to it and decodes it into `response`.
     /// Returns the response header.

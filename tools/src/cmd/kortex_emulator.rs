@@ -92,8 +92,8 @@ pub fn run(args: KortexEmulatorArgs) -> ExitCode {
             // Start-up errors of the library already name the command.
             let msg = format!("{e:#}");
             match msg.strip_prefix("kortex-emulator: ") {
-                Some(m) => eprintln!("kortex-emulator: {m}"),
-                None => eprintln!("kortex-emulator: {msg}"),
+                Some(m) => hal::log_line!("kortex-emulator: {m}"),
+                None => hal::log_line!("kortex-emulator: {msg}"),
             }
             ExitCode::from(1)
         }
@@ -173,7 +173,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
             ..EmulatorConfig::gen3_loopback()
         }
     })?;
-    eprintln!(
+    hal::log_line!(
         "kortex-emulator: tcp {} udp {} (emulated Gen3, {} joints, {serving})",
         emu.tcp_addr(),
         emu.udp_addr(),
@@ -203,7 +203,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         .map(|(q, q0)| (q - q0).abs())
         .fold(0.0, f64::max);
     emu.stop();
-    eprintln!(
+    hal::log_line!(
         "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, {} connection timeouts, {} connections dropped, max |q - q0| = {:.4} rad{}",
         s.refreshes,
         s.replies,

@@ -89,7 +89,7 @@ pub fn run(a: UpArgs) -> ExitCode {
     match up(a) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("pliant up: error: {e:#}");
+            hal::log_line!("pliant up: error: {e:#}");
             ExitCode::from(2)
         }
     }
@@ -170,7 +170,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         scratch: scratch.path().to_path_buf(),
         timing,
     };
-    eprintln!(
+    hal::log_line!(
         "pliant up: robot '{}', {} mode, HAL {}",
         a.robot.robot,
         timing.as_str(),
@@ -180,7 +180,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         }
     );
     for (name, pid) in sup.pids() {
-        eprintln!("  {name:<15} pid {pid}");
+        hal::log_line!("  {name:<15} pid {pid}");
     }
     let mut hal_id = 0u64;
     let mut handover: Option<(Handover, Instant)> = None;
@@ -213,11 +213,11 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
     })?;
     match outcome {
         Outcome::Requested => {
-            eprintln!("pliant up: stopped on request; all processes stopped");
+            hal::log_line!("pliant up: stopped on request; all processes stopped");
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Died { name, status } => {
-            eprintln!("pliant up: {name} exited ({status}); stopped the others");
+            hal::log_line!("pliant up: {name} exited ({status}); stopped the others");
             Ok(ExitCode::from(1))
         }
     }
@@ -265,7 +265,7 @@ fn serve_swaps(
             Ok(Some(r)) => r,
             Ok(None) => break,
             Err(e) => {
-                eprintln!("pliant up: ignored a supervisor request: {e}");
+                hal::log_line!("pliant up: ignored a supervisor request: {e}");
                 continue;
             }
         };
@@ -275,12 +275,12 @@ fn serve_swaps(
         }
         *served_seq = req.seq;
         if handover.is_some() {
-            eprintln!("pliant up: swap request ignored: a handover is already running");
+            hal::log_line!("pliant up: swap request ignored: a handover is already running");
             continue;
         }
         match start_swap(sup, client, &req, hal_args, hal_id) {
             Ok(h) => *handover = Some((h, Instant::now())),
-            Err(e) => eprintln!("pliant up: swap refused: {e:#}"),
+            Err(e) => hal::log_line!("pliant up: swap refused: {e:#}"),
         }
     }
     let Some((h, since)) = handover else {
@@ -288,7 +288,7 @@ fn serve_swaps(
     };
     match h.poll() {
         Ok(HandoverState::Done(new)) => {
-            eprintln!(
+            hal::log_line!(
                 "pliant up: HAL handed over: {:#018x} -> {new:#018x} ({} release requests)",
                 h.old_instance_id(),
                 h.releases_sent()
@@ -296,7 +296,7 @@ fn serve_swaps(
             *handover = None;
         }
         Ok(_) if since.elapsed() > HANDOVER_TIMEOUT => {
-            eprintln!(
+            hal::log_line!(
                 "pliant up: handover from HAL {:#018x} did not complete within {HANDOVER_TIMEOUT:?}; stopping the old HAL",
                 h.old_instance_id()
             );
@@ -305,7 +305,7 @@ fn serve_swaps(
         }
         Ok(_) => {}
         Err(e) => {
-            eprintln!("pliant up: handover failed: {e:#}");
+            hal::log_line!("pliant up: handover failed: {e:#}");
             *handover = None;
         }
     }
@@ -337,7 +337,7 @@ fn start_swap(
                     // signals it after the HAL (which needs it to let go).
                     sup.add_before("hal", &hal_args.emulator, SETTLE, false)?;
                     let k = emulator_ports(sup, &hal_args.scratch)?;
-                    eprintln!(
+                    hal::log_line!(
                         "pliant up: started {KORTEX_EMULATOR} in front of the plant ({})",
                         k.join(" ")
                     );
@@ -366,7 +366,7 @@ fn start_swap(
     // Before the new HAL starts, so that its joining is seen.
     let h = Handover::new(&client.node, &client.robot, old)?;
     let pid = sup.hand_over("hal", &spec)?;
-    eprintln!(
+    hal::log_line!(
         "pliant up: swap: started hal pid {pid} (backend {}), releasing HAL {old:#018x}",
         backend.as_str()
     );
@@ -381,7 +381,7 @@ fn print_status(s: &hal::wire::Status) {
     let mode = ControlMode::from_code("status", s.mode)
         .map(|x| format!("{x:?}"))
         .unwrap_or_else(|_| "?".into());
-    eprintln!(
+    hal::log_line!(
         "  t = {:9.3} s  controller {state:<17} {mode:<5}  commands {:>9}  compute {:>6.2} µs  HAL {:x}",
         s.device_time_ns as f64 * 1e-9,
         s.commands,

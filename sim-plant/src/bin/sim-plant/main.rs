@@ -77,18 +77,18 @@ fn main() -> ExitCode {
     let setup = match setup(&cli) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("sim-plant: {e:#}");
+            hal::log_line!("sim-plant: {e:#}");
             return ExitCode::from(1);
         }
     };
     match run::run(&cli.common, setup) {
         Ok(()) => ExitCode::SUCCESS,
         Err(run::RunError::Startup(e)) => {
-            eprintln!("sim-plant: {e:#}");
+            hal::log_line!("sim-plant: {e:#}");
             ExitCode::from(1)
         }
         Err(run::RunError::Fault(e)) => {
-            eprintln!("sim-plant: runtime fault: {e:#}");
+            hal::log_line!("sim-plant: runtime fault: {e:#}");
             ExitCode::from(3)
         }
     }

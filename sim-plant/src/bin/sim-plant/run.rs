@@ -118,7 +118,7 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
             .map_err(|e| startup(e.into()))?,
     };
     common.apply_realtime().map_err(|e| startup(e.into()))?;
-    eprintln!(
+    hal::log_line!(
         "{}",
         crate::start_line(common, &setup.plant, setup.log.as_ref())
     );
@@ -129,7 +129,7 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
 
     let log_result = lp.log.as_ref().map(|l| (l.write(), l));
     let s = &lp.stats;
-    eprintln!(
+    hal::log_line!(
         "sim-plant: stopped at t = {:.3} s after {} steps ({} commanded, {} without command), \
          {} stale and {} refused commands ignored, {} re-publications, {} wrenches ({} refused){}",
         lp.plant.true_state().t,
@@ -373,7 +373,7 @@ impl Loop {
         self.stats.rejected += 1;
         if !self.reported_bad_command {
             self.reported_bad_command = true;
-            eprintln!("sim-plant: ignoring a current command (reported once): {why}");
+            hal::log_line!("sim-plant: ignoring a current command (reported once): {why}");
         }
     }
 
@@ -383,7 +383,7 @@ impl Loop {
         self.stats.wrenches_rejected += 1;
         if !self.reported_bad_wrench {
             self.reported_bad_wrench = true;
-            eprintln!("sim-plant: ignoring a wrench (reported once): {why}");
+            hal::log_line!("sim-plant: ignoring a wrench (reported once): {why}");
         }
     }
 
