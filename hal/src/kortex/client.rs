@@ -358,7 +358,6 @@ pub struct UdpLink {
     in_buf: Vec<u8>,
     session_id: u16,
     message_id: u16,
-    read_timeout: Option<Duration>,
 }
 
 impl UdpLink {
@@ -383,7 +382,6 @@ impl UdpLink {
             in_buf: vec![0; DEFAULT_MAX_FRAME_LEN],
             session_id: 0,
             message_id: 0,
-            read_timeout: None,
         })
     }
 
@@ -411,24 +409,26 @@ impl UdpLink {
     /// Waits up to `timeout` for one datagram; `Ok(None)` on timeout. The
     /// bytes are valid until the next call.
     pub fn recv(&mut self, timeout: Duration) -> Result<Option<&[u8]>, ClientError> {
-        let t = at_least_1us(timeout);
-        if self.read_timeout != t {
-            self.socket
-                .set_read_timeout(t)
-                .map_err(io("UDP set_read_timeout"))?;
-            self.read_timeout = t;
+        use std::os::fd::AsRawFd;
+        // Not SO_RCVTIMEO: the kernel rounds a socket timeout up to whole
+        // scheduler ticks (milliseconds), so a wait inside a 1 ms period
+        // would overrun it. ppoll's timeout is a high-resolution timer.
+        let mut pfd = libc::pollfd {
+            fd: self.socket.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd and a valid timespec; no signal mask. A
+        // signal (EINTR) ends the wait like a timeout.
+        let ready = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+        if ready <= 0 {
+            return Ok(None);
         }
-        match self.socket.recv(&mut self.in_buf) {
-            Ok(n) => Ok(Some(&self.in_buf[..n])),
-            Err(e)
-                if is_timeout(&e)
-                    || e.kind() == ErrorKind::Interrupted
-                    || e.kind() == ErrorKind::ConnectionRefused =>
-            {
-                Ok(None)
-            }
-            Err(e) => Err(io("UDP recv")(e)),
-        }
+        self.try_recv()
     }
 
     /// The next queued datagram without waiting (`MSG_DONTWAIT`; a socket
