@@ -174,6 +174,15 @@ fn main() -> ExitCode {
 /// Start-up errors come back as `Err` (exit 1); the loop's outcome as the code.
 fn run(cli: &Cli) -> Result<ExitCode, String> {
     let settings = cli.settings()?;
+    if cli.backend == Backend::Kortex && settings.timing == TimingMode::Lockstep {
+        // A Kortex arm is refreshed at 1 kHz and watches its sessions for
+        // silence; a lockstep HAL waits for the controller as long as it
+        // takes and would leave both without traffic.
+        return Err(
+            "--backend kortex with --timing lockstep: the kortex backend runs only in real time (accepted: --timing realtime)"
+                .into(),
+        );
+    }
     let actuators = cli.actuators()?;
     let robot = cli.common.robot_name().map_err(|e| e.to_string())?;
     let instance_id = new_instance_id();

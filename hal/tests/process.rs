@@ -457,7 +457,21 @@ fn bad_options_exit_1_naming_the_value() {
             &["--torque-constant", "1,2", "--current-limit", "1"][..],
             "current_limit has 1",
         ),
-        (&["--backend", "kortex"][..], "kortex"),
+        // The default timing is lockstep, which the kortex backend refuses.
+        (&["--backend", "kortex"][..], "runs only in real time"),
+        (
+            &[
+                "--backend",
+                "kortex",
+                "--timing",
+                "realtime",
+                "--address",
+                "127.0.0.1",
+                "--kortex-tcp-port",
+                "1",
+            ][..],
+            "127.0.0.1:1",
+        ),
     ] {
         let (status, stderr) = HalProcess::spawn(&env, args).wait();
         assert_eq!(status.code(), Some(1), "{args:?}: {stderr}");
