@@ -302,6 +302,16 @@ impl System {
             ("controller", &extra.controller),
         ] {
             let mut a = Self::common(&ns, timing);
+            // Lockstep results must not depend on the machine's load: with
+            // the default 100 ms answer timeout a controller descheduled
+            // that long (two test binaries on 2 CPUs) made the HAL hold
+            // commands, and a test saw it as a control error.
+            if name == "hal"
+                && timing == "lockstep"
+                && !more.iter().any(|m| m == "--lockstep-timeout")
+            {
+                a.extend(args(&["--lockstep-timeout", "10000"]));
+            }
             a.extend(more.iter().cloned());
             children.push(ChildGuard::spawn(name, &bin(name), &a, dir.path()));
         }
@@ -454,4 +464,81 @@ pub fn assert_clean(ns: &Namespace) {
         "left after removing the global segment: {:?}",
         ns.leftovers()
     );
+}
+
+/// `value` of the word `key=value` in `line`; panics naming the key.
+pub fn field<'a>(line: &'a str, key: &str) -> &'a str {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
+        .unwrap_or_else(|| panic!("no {key}= in {line:?}"))
+}
+
+/// What one `pliant swap-hal` printed on stdout.
+#[derive(Debug, Clone)]
+pub struct SwapOutput {
+    /// All of stdout.
+    pub stdout: String,
+    /// The report line (`old_hal=… new_hal=… lost_periods=…`).
+    pub report: String,
+}
+
+impl SwapOutput {
+    /// A `key=value` of the report.
+    pub fn field(&self, key: &str) -> &str {
+        field(&self.report, key)
+    }
+
+    /// A HAL instance id of the report (`old_hal` or `new_hal`, hex).
+    pub fn hal_id(&self, key: &str) -> u64 {
+        u64::from_str_radix(self.field(key).trim_start_matches("0x"), 16)
+            .unwrap_or_else(|e| panic!("{key} in {:?}: {e}", self.report))
+    }
+}
+
+/// Runs `pliant swap-hal ARGS --robot … --iceoryx2-prefix …` for `ns`
+/// (90 s at most); panics with its stderr and `context()` (e.g. the
+/// supervisor's stderr) unless it succeeds and prints its report line.
+pub fn swap_hal(ns: &Namespace, a: &[&str], context: impl Fn() -> String) -> SwapOutput {
+    let mut argv = args(&["swap-hal"]);
+    argv.extend(args(a));
+    argv.extend(args(&[
+        "--robot",
+        &ns.robot,
+        "--iceoryx2-prefix",
+        &ns.prefix,
+    ]));
+    let out = run_with_timeout(&bin("pliant"), &argv, Duration::from_secs(90));
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "pliant swap-hal {a:?} failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        context()
+    );
+    let report = stdout
+        .lines()
+        .find(|l| l.starts_with("old_hal="))
+        .unwrap_or_else(|| panic!("no report line in {stdout:?}"))
+        .to_string();
+    SwapOutput { stdout, report }
+}
+
+/// Waits (at most `timeout`) until a supervising `pliant up` has reported
+/// `n` handovers and reaped `n` old HALs that exited cleanly.
+pub fn wait_handovers(up: &ChildGuard, n: usize, timeout: Duration) {
+    let end = Instant::now() + timeout;
+    let done = |e: &str| {
+        e.matches("HAL handed over").count() == n
+            && e.matches("exited after the handover (exit status: 0)")
+                .count()
+                == n
+    };
+    while !done(&up.stderr_text()) {
+        assert!(
+            Instant::now() < end,
+            "not {n} clean handovers:\n{}",
+            up.stderr_text()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }

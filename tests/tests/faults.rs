@@ -7,7 +7,10 @@
 use std::time::{Duration, Instant};
 
 use hal::wire::{ControllerState, Readings, Status, Truth};
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+use tests::{
+    ChildGuard, Namespace, System, args, assert_clean, bin, field, run_with_timeout, swap_hal,
+    wait_handovers,
+};
 
 const N: usize = 7;
 /// Wall-time watchdog of every wait in these tests (never asserted on).
@@ -83,13 +86,6 @@ fn respawn(sys: &mut System, name: &str, timing: &str, extra: &[&str]) {
     sys.children.push(c);
 }
 
-/// Parses `key=value` from swap-hal's stdout line.
-fn field<'a>(line: &'a str, key: &str) -> &'a str {
-    line.split_whitespace()
-        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
-        .unwrap_or_else(|| panic!("no {key}= in {line:?}"))
-}
-
 #[test]
 fn twenty_swaps_under_pliant_up_hold_the_pose() {
     let ns = Namespace::new("swap20");
@@ -133,28 +129,9 @@ fn twenty_swaps_under_pliant_up_hold_the_pose() {
     let mut drift: f64 = 0.0;
     let mut worst_step: f64 = 0.0;
     let mut worst_lost = 0u64;
-    let sw = args(&[
-        "swap-hal",
-        "--to",
-        "sim",
-        "--robot",
-        &ns.robot,
-        "--iceoryx2-prefix",
-        &ns.prefix,
-    ]);
     for i in 1..=20 {
-        let out = run_with_timeout(&bin("pliant"), &sw, Duration::from_secs(60));
-        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-        assert!(
-            out.status.success(),
-            "swap {i} failed: {}\n{}",
-            String::from_utf8_lossy(&out.stderr),
-            up.stderr_text()
-        );
-        let line = stdout
-            .lines()
-            .find(|l| l.starts_with("old_hal="))
-            .expect("report line");
+        let sw = swap_hal(&ns, &["--to", "sim"], || up.stderr_text());
+        let line = sw.report.as_str();
         let lost: u64 = field(line, "lost_periods").parse().unwrap();
         let step: f64 = field(line, "torque_step_nm").parse().unwrap();
         let dev: f64 = field(line, "max_link_deviation_rad").parse().unwrap();
@@ -176,21 +153,7 @@ fn twenty_swaps_under_pliant_up_hold_the_pose() {
     assert_eq!(worst_lost, 0);
     assert!(drift <= 1e-3, "link drift {drift} rad over 20 swaps");
     // pliant up reaps the last old HAL on its next supervision tick.
-    let end = Instant::now() + WATCHDOG;
-    let done = |e: &str| {
-        e.matches("HAL handed over").count() == 20
-            && e.matches("exited after the handover (exit status: 0)")
-                .count()
-                == 20
-    };
-    while !done(&up.stderr_text()) {
-        assert!(
-            Instant::now() < end,
-            "not 20 clean handovers:\n{}",
-            up.stderr_text()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_handovers(&up, 20, WATCHDOG);
     drop(truth);
     drop(client);
     up.signal(libc::SIGINT);
@@ -237,35 +200,25 @@ fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
         assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
     }
     let log = sys.dir.path().join("new-hal.log");
-    let sw = args(&[
-        "swap-hal",
-        "--to",
-        "sim",
-        "--detached",
-        "--timing",
-        "realtime",
-        "--robot",
-        &sys.ns.robot,
-        "--iceoryx2-prefix",
-        &sys.ns.prefix,
-        "--log",
-        &log.display().to_string(),
-    ]);
-    let out = run_with_timeout(&bin("pliant"), &sw, Duration::from_secs(60));
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "{}\n{stdout}",
-        String::from_utf8_lossy(&out.stderr)
+    let log = log.display().to_string();
+    let sw = swap_hal(
+        &sys.ns,
+        &[
+            "--to",
+            "sim",
+            "--detached",
+            "--timing",
+            "realtime",
+            "--log",
+            &log,
+        ],
+        String::new,
     );
-    let pid: i32 = field(stdout.lines().next().unwrap(), "pid")
+    let pid: i32 = field(sw.stdout.lines().next().unwrap(), "pid")
         .parse()
         .unwrap();
     let _new_hal = PidGuard(pid);
-    let line = stdout
-        .lines()
-        .find(|l| l.starts_with("old_hal="))
-        .expect("report line");
+    let line = sw.report.as_str();
     println!(
         "real-time swap: lost periods {}, largest torque step {} Nm, brakes engaged {}",
         field(line, "lost_periods"),

@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use hal::ipc::Receiver;
 use hal::service::{self, Buffer};
 use hal::wire::{BackendKind, Readings, Sensors, Status, Truth};
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+use tests::{
+    ChildGuard, Namespace, System, args, assert_clean, bin, field, swap_hal, wait_handovers,
+};
 
 /// Upper bound on any one wait; only a hang reaches it.
 const HANG: Duration = Duration::from_secs(120);
@@ -17,17 +19,6 @@ const HANG: Duration = Duration::from_secs(120);
 const AFTER_SWAP_PERIODS: usize = 500;
 /// Largest link deviation accepted during a swap, rad.
 const SWAP_DEVIATION_RAD: f64 = 1e-3;
-
-/// Parses `key=value` from swap-hal's stdout line.
-fn field<'a>(line: &'a str, key: &str) -> &'a str {
-    line.split_whitespace()
-        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
-        .unwrap_or_else(|| panic!("no {key}= in {line:?}"))
-}
-
-fn hex(v: &str) -> u64 {
-    u64::from_str_radix(v.trim_start_matches("0x"), 16).unwrap()
-}
 
 struct Watch {
     truth: Receiver<Truth>,
@@ -129,22 +120,10 @@ fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
         ("kortex", BackendKind::Real),
         ("sim", BackendKind::Sim),
     ] {
-        let mut sw = args(&["swap-hal", "--to", to]);
-        sw.extend(args(&robot));
-        let out = run_with_timeout(&bin("pliant"), &sw, Duration::from_secs(90));
-        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-        assert!(
-            out.status.success(),
-            "swap to {to} failed: {}\n{}",
-            String::from_utf8_lossy(&out.stderr),
-            up.stderr_text()
-        );
-        let line = stdout
-            .lines()
-            .find(|l| l.starts_with("old_hal="))
-            .expect("report line");
-        let new = hex(field(line, "new_hal"));
-        assert_eq!(hex(field(line, "old_hal")), old);
+        let sw = swap_hal(&ns, &["--to", to], || up.stderr_text());
+        let line = sw.report.as_str();
+        let new = sw.hal_id("new_hal");
+        assert_eq!(sw.hal_id("old_hal"), old);
         assert_ne!(new, old);
         let dev: f64 = field(line, "max_link_deviation_rad").parse().unwrap();
         assert!(
@@ -171,21 +150,7 @@ fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
         old = new;
     }
     // pliant up reaps each old HAL on a later supervision tick.
-    let end = Instant::now() + HANG;
-    let done = |e: &str| {
-        e.matches("HAL handed over").count() == 3
-            && e.matches("exited after the handover (exit status: 0)")
-                .count()
-                == 3
-    };
-    while !done(&up.stderr_text()) {
-        assert!(
-            Instant::now() < end,
-            "not 3 clean handovers:\n{}",
-            up.stderr_text()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_handovers(&up, 3, HANG);
     let err = up.stderr_text();
     assert_eq!(
         err.matches("started kortex-emulator in front of the plant")

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout, swap_hal};
 
 /// Simulated periods (1 ms each) the arm must hold for: ~2 s.
 const HOLD_PERIODS: u64 = 2000;
@@ -124,36 +124,9 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         "arm drifted {max_drift:.2e} rad over {HOLD_PERIODS} periods ({samples} samples)"
     );
     // The same arm through the sim backend: swap while the controller runs.
-    let out = run_with_timeout(
-        &bin("pliant"),
-        &args(&[
-            "swap-hal",
-            "--to",
-            "sim",
-            "--robot",
-            &ns.robot,
-            "--iceoryx2-prefix",
-            &ns.prefix,
-        ]),
-        Duration::from_secs(90),
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "swap to sim failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        up.stderr_text()
-    );
-    let line = stdout
-        .lines()
-        .find(|l| l.starts_with("old_hal="))
-        .expect("report line");
-    println!("kortex -> sim: {line}");
-    let new_id = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("new_hal=0x"))
-        .and_then(|v| u64::from_str_radix(v, 16).ok())
-        .expect("new_hal= in the report");
+    let sw = swap_hal(&ns, &["--to", "sim"], || up.stderr_text());
+    println!("kortex -> sim: {}", sw.report);
+    let new_id = sw.hal_id("new_hal");
     let end = Instant::now() + Duration::from_secs(60);
     loop {
         if let Ok(Some(s)) = sensors.take_next()

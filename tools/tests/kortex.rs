@@ -10,9 +10,10 @@ use hal::kortex::messages::{ControlMode, ServoingMode};
 use hal::kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
 use hal::wire::{ControlMode as LawMode, Sensors, Torques};
 use hal::{Actuators, CommandError, DeviceError, Hal};
-use model::math::JointVector;
-use model::{Data, Model, gravity};
 use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0};
+
+mod common;
+use common::GravityComp;
 
 const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
 /// Generous: these tests must not depend on the machine's load.
@@ -33,46 +34,6 @@ fn config(emu: &Emulator) -> KortexConfig {
         reply_timeout: Duration::from_millis(20),
         device_timeout: Duration::from_secs(2),
         ..KortexConfig::new(LOOPBACK)
-    }
-}
-
-/// A gravity-compensating controller: tau_c = g(q_s) (+ `extra` on the
-/// last joint), answering each sample.
-struct GravityComp {
-    model: Model,
-    data: Data,
-    q: JointVector,
-    cmd: Torques,
-}
-
-impl GravityComp {
-    fn new(id: u64) -> Self {
-        let model = Model::gen3();
-        let data = Data::new(&model);
-        let mut cmd = Torques::new(7, LawMode::Joint).unwrap();
-        cmd.hal_instance_id = id;
-        Self {
-            model,
-            data,
-            q: JointVector::zeros(7),
-            cmd,
-        }
-    }
-
-    fn answer(&mut self, s: &Sensors, seq: u64, extra: f64) -> &Torques {
-        self.q.as_mut_slice().copy_from_slice(s.q_s());
-        let g = gravity(&self.model, &mut self.data, &self.q);
-        self.cmd.tau_c_mut().copy_from_slice(g.as_slice());
-        self.cmd.tau_c_mut()[6] += extra;
-        self.cmd.sensor_seq = seq;
-        &self.cmd
-    }
-
-    fn g(&mut self, q: &[f64]) -> Vec<f64> {
-        self.q.as_mut_slice().copy_from_slice(q);
-        gravity(&self.model, &mut self.data, &self.q)
-            .as_slice()
-            .to_vec()
     }
 }
 

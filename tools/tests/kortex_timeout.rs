@@ -11,11 +11,12 @@ use hal::kortex::messages::{
     ServoingMode, ServoingModeInformation,
 };
 use hal::kortex::{KortexConfig, KortexHal, SessionSettings, TcpClient, UdpLink, rpc};
-use hal::wire::{ControlMode as LawMode, Sensors, Torques};
+use hal::wire::Sensors;
 use hal::{Actuators, Hal};
-use model::math::JointVector;
-use model::{Data, Model, gravity};
 use tools::kortex_emulator::{Emulator, EmulatorConfig, EmulatorStats};
+
+mod common;
+use common::GravityComp;
 
 const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
 /// Generous bound on each call: the tests must not depend on the load.
@@ -130,37 +131,6 @@ impl RawClient {
     }
 }
 
-/// A gravity-compensating controller: tau_c = g(q_s), answering each sample.
-struct GravityComp {
-    model: Model,
-    data: Data,
-    q: JointVector,
-    cmd: Torques,
-}
-
-impl GravityComp {
-    fn new(id: u64) -> Self {
-        let model = Model::gen3();
-        let data = Data::new(&model);
-        let mut cmd = Torques::new(7, LawMode::Joint).unwrap();
-        cmd.hal_instance_id = id;
-        Self {
-            model,
-            data,
-            q: JointVector::zeros(7),
-            cmd,
-        }
-    }
-
-    fn answer(&mut self, s: &Sensors, seq: u64) -> &Torques {
-        self.q.as_mut_slice().copy_from_slice(s.q_s());
-        let g = gravity(&self.model, &mut self.data, &self.q);
-        self.cmd.tau_c_mut().copy_from_slice(g.as_slice());
-        self.cmd.sensor_seq = seq;
-        &self.cmd
-    }
-}
-
 #[test]
 fn keep_alives_of_the_backend_keep_it_servoing() {
     let emu = emulator();
@@ -185,7 +155,7 @@ fn keep_alives_of_the_backend_keep_it_servoing() {
             "no measurement at cycle {k}"
         );
         k += 1;
-        let cmd = *ctl.answer(&s, k);
+        let cmd = *ctl.answer(&s, k, 0.0);
         hal.write_command(&cmd, 0).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
