@@ -417,7 +417,14 @@ impl ControlNode {
         if self.state == ControllerState::Fault {
             return Ok(Cycle::Ignored(Ignored::Fault));
         }
-        if s.n_joints() != self.n || s.n_joints as usize > MAX_JOINTS {
+        // Refused before the state machine looks at it: a non-finite sample
+        // must not advance the sequence, switch the HAL followed (retiring
+        // the live one) or count as a sign of life.
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if s.n_joints() != self.n
+            || s.n_joints as usize > MAX_JOINTS
+            || !(finite(s.q_s()) && finite(s.qd_s()) && finite(s.tau_s()))
+        {
             self.stats.invalid_sensors += 1;
             return Ok(Cycle::Ignored(Ignored::Invalid));
         }

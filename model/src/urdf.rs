@@ -18,10 +18,32 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3 {
     Isometry3::from_parts(Translation3::new(p.xyz[0], p.xyz[1], p.xyz[2]), rot)
 }
 
+/// The first non-finite entry of a pose (`xyz` then `rpy`), as the field
+/// name and value for an error message.
+fn non_finite_pose(p: &urdf_rs::Pose) -> Option<(String, Real)> {
+    let xyz = p
+        .xyz
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (format!("xyz[{i}]"), *v));
+    let rpy = p
+        .rpy
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (format!("rpy[{i}]"), *v));
+    xyz.chain(rpy).find(|(_, v)| !v.is_finite())
+}
+
 /// Check a link's mass and inertia tensor and return its inertia about its
 /// centre of mass in the link frame.
 fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     let ine = &link.inertial;
+    if let Some((field, value)) = non_finite_pose(&ine.origin) {
+        return Err(ModelError::BadInertia {
+            link: link.name.clone(),
+            reason: format!("inertial origin {field} = {value} is not finite"),
+        });
+    }
     let m = ine.mass.value;
     if !(m.is_finite() && m >= 0.0) {
         return Err(ModelError::BadMass {
@@ -33,13 +55,28 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     let i_frame = Matrix3::new(
         i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
     );
-    if i_frame.iter().any(|x| !x.is_finite()) {
+    let entries = [
+        ("ixx", i.ixx),
+        ("ixy", i.ixy),
+        ("ixz", i.ixz),
+        ("iyy", i.iyy),
+        ("iyz", i.iyz),
+        ("izz", i.izz),
+    ];
+    if let Some((field, value)) = entries.iter().find(|(_, v)| !v.is_finite()) {
         return Err(ModelError::BadInertia {
             link: link.name.clone(),
-            reason: "non-finite entry".into(),
+            reason: format!("inertia {field} = {value} kg·m² is not finite"),
         });
     }
     let mut eig: Vec<Real> = i_frame.symmetric_eigenvalues().iter().copied().collect();
+    if eig.iter().any(|x| !x.is_finite()) {
+        // Entries near f64::MAX overflow the eigen-solver.
+        return Err(ModelError::BadInertia {
+            link: link.name.clone(),
+            reason: format!("principal moments {eig:?} kg·m² are not finite (entries too large)"),
+        });
+    }
     eig.sort_by(|a, b| a.total_cmp(b));
     let scale = eig[2].abs().max(Real::MIN_POSITIVE);
     if eig[0] < -INERTIA_TOL * scale {
@@ -63,7 +100,58 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     let x = pose(&ine.origin);
     let r = x.rotation.to_rotation_matrix();
     let i_c = r.matrix() * i_frame * r.matrix().transpose();
-    Ok(Inertia::from_com(m, &x.translation.vector, &i_c))
+    finite_inertia(
+        &link.name,
+        Inertia::from_com(m, &x.translation.vector, &i_c),
+    )
+}
+
+/// Refuses an inertia that overflowed while being composed (finite but huge
+/// mass, centre of mass or moments).
+fn finite_inertia(link: &str, i: Inertia) -> Result<Inertia, ModelError> {
+    if i.m.is_finite() && i.h.iter().chain(i.i_o.iter()).all(|v| v.is_finite()) {
+        Ok(i)
+    } else {
+        Err(ModelError::BadInertia {
+            link: link.into(),
+            reason: "mass, centre of mass and inertia overflow (values too large)".into(),
+        })
+    }
+}
+
+/// Checks a moving joint's `<limit>`: effort and velocity finite and >= 0
+/// (0 = not given); for a revolute or prismatic joint lower and upper finite
+/// with lower <= upper; a continuous joint's lower and upper are ignored but
+/// must not be NaN.
+fn check_limits(j: &urdf_rs::Joint, kind: JointKind) -> Result<(Real, Real), ModelError> {
+    let l = &j.limit;
+    let bad = |reason: String| ModelError::BadJoint {
+        joint: j.name.clone(),
+        reason,
+    };
+    for (field, v, unit) in [
+        ("effort", l.effort, "Nm or N"),
+        ("velocity", l.velocity, "rad/s or m/s"),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad(format!(
+                "limit {field} = {v} {unit}; accepted: finite and >= 0"
+            )));
+        }
+    }
+    let ranged = !matches!(kind, JointKind::Continuous);
+    for (field, v) in [("lower", l.lower), ("upper", l.upper)] {
+        if v.is_nan() || (ranged && !v.is_finite()) {
+            return Err(bad(format!("limit {field} = {v}; accepted: finite")));
+        }
+    }
+    if !ranged {
+        return Ok((Real::NEG_INFINITY, Real::INFINITY));
+    }
+    if l.lower > l.upper {
+        return Err(bad(format!("limits lower {} > upper {}", l.lower, l.upper)));
+    }
+    Ok((l.lower, l.upper))
 }
 
 fn joint_kind(j: &urdf_rs::Joint) -> Result<Option<JointKind>, ModelError> {
@@ -138,8 +226,20 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
         .enumerate()
         .map(|(i, l)| (l.name.as_str(), i))
         .collect();
+    if robot.links.is_empty() {
+        return Err(ModelError::Structure("the robot has no links".into()));
+    }
     if link_index.len() != robot.links.len() {
-        return Err(ModelError::Structure("two links share a name".into()));
+        let dup = duplicate(robot.links.iter().map(|l| l.name.as_str()));
+        return Err(ModelError::Structure(format!(
+            "two links are named '{}'",
+            dup.unwrap_or_default()
+        )));
+    }
+    if let Some(dup) = duplicate(robot.joints.iter().map(|j| j.name.as_str())) {
+        return Err(ModelError::Structure(format!(
+            "two joints are named '{dup}'"
+        )));
     }
     let mut has_parent = vec![false; robot.links.len()];
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
@@ -210,9 +310,19 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
     )?;
     model.bodies_c = model.bodies.iter().map(ComInertia::from_inertia).collect();
     if visited != robot.links.len() {
-        return Err(ModelError::Structure(
-            "some links are not connected to the root".into(),
-        ));
+        let reached: std::collections::HashSet<&str> =
+            model.frames.iter().map(|f| f.name.as_str()).collect();
+        let cut: Vec<&str> = robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|l| !reached.contains(l))
+            .collect();
+        return Err(ModelError::Structure(format!(
+            "links {} are not connected to the root '{}' (their joints form a loop)",
+            cut.join(", "),
+            robot.links[root].name
+        )));
     }
     // The end frame: the deepest frame on the last moving body, i.e. the last
     // one pushed for it in depth-first order.
@@ -225,6 +335,12 @@ fn build(robot: &urdf_rs::Robot) -> Result<Model, ModelError> {
             .unwrap_or(0),
     );
     Ok(model)
+}
+
+/// A name that occurs twice, if any.
+fn duplicate<'a>(names: impl Iterator<Item = &'a str>) -> Option<&'a str> {
+    let mut seen = std::collections::HashSet::new();
+    names.into_iter().find(|n| !seen.insert(*n))
 }
 
 /// Visit the joints below `link` (which belongs to `body`, its frame at
@@ -244,13 +360,26 @@ fn walk(
         let j = &robot.joints[ji];
         let child = link_index[j.child.link.as_str()];
         let lnk = &robot.links[child];
+        if let Some((field, value)) = non_finite_pose(&j.origin) {
+            return Err(ModelError::BadJoint {
+                joint: j.name.clone(),
+                reason: format!("origin {field} = {value} is not finite"),
+            });
+        }
         let b_mj = b_ml * pose(&j.origin);
+        if b_mj.translation.vector.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::BadJoint {
+                joint: j.name.clone(),
+                reason: "origin overflows composed with its fixed parents (values too large)"
+                    .into(),
+            });
+        }
         *visited += 1;
         match joint_kind(j)? {
             None => {
                 // Fixed: the child link is rigid in `body`; its frame stays addressable.
-                let ine = link_inertia(lnk)?.transformed(&b_mj);
-                model.bodies[body] = model.bodies[body] + ine;
+                let ine = finite_inertia(&lnk.name, link_inertia(lnk)?.transformed(&b_mj))?;
+                model.bodies[body] = finite_inertia(&lnk.name, model.bodies[body] + ine)?;
                 model.frames.push(Frame {
                     name: lnk.name.clone(),
                     body,
@@ -262,16 +391,7 @@ fn walk(
             }
             Some(kind) => {
                 let (axis, axis_form) = axis_of(j)?;
-                let (lower, upper) = match kind {
-                    JointKind::Continuous => (Real::NEG_INFINITY, Real::INFINITY),
-                    _ => (j.limit.lower, j.limit.upper),
-                };
-                if lower.is_nan() || upper.is_nan() || lower > upper {
-                    return Err(ModelError::BadJoint {
-                        joint: j.name.clone(),
-                        reason: format!("limits lower {lower} > upper {upper}"),
-                    });
-                }
+                let (lower, upper) = check_limits(j, kind)?;
                 let idx = model.joints.len();
                 model.joints.push(Joint {
                     name: j.name.clone(),
