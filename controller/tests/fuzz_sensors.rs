@@ -193,3 +193,33 @@ fn a_running_node_ignores_bad_sensor_samples_without_changing_state() {
     eprintln!("sensor campaign: {seen:?}");
     assert!(seen.commands > 50 && seen.ignored > 50, "{seen:?}");
 }
+
+/// Regression found by the campaign: a non-finite sample used to pass the
+/// state machine before the law refused it, so a NaN sample of another HAL
+/// id retired the live HAL (whose samples were then ignored), and NaN
+/// samples of the live HAL kept the sensor deadline alive without a command.
+#[test]
+fn a_non_finite_sample_neither_switches_the_hal_nor_extends_the_deadline() {
+    let mut n = node();
+    let deadline = n.sensor_deadline_ns();
+    let mut other = sample(5);
+    other.hal_instance_id = ID + 1;
+    other.qd_s[3] = f64::NAN;
+    assert!(matches!(
+        n.on_sensors(&other, 2 * MS).unwrap(),
+        Cycle::Ignored(_)
+    ));
+    let mut same = sample(u64::MAX);
+    same.tau_s[0] = f64::INFINITY;
+    assert!(matches!(
+        n.on_sensors(&same, 3 * MS).unwrap(),
+        Cycle::Ignored(_)
+    ));
+    assert_eq!(
+        (n.hal_instance_id(), n.sensor_deadline_ns()),
+        (ID, deadline)
+    );
+    assert_eq!(n.stats().invalid_sensors, 2);
+    // The live HAL's next sample is answered.
+    assert_eq!(n.on_sensors(&sample(2), 4 * MS).unwrap(), Cycle::Command);
+}

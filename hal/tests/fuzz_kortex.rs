@@ -517,9 +517,9 @@ fn refresh_builder_refuses_bad_feedback_and_torques_without_changing_state() {
             }
             let (before, id) = (b.command().clone(), b.frame_id());
             let result = if as_current {
-                b.current(&fb, &effort).map(|c| c.clone())
+                b.current(&fb, &effort).cloned()
             } else {
-                b.torque(&fb, &effort).map(|c| c.clone())
+                b.torque(&fb, &effort).cloned()
             };
             match result {
                 Ok(cmd) => {
