@@ -162,6 +162,12 @@ fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 1 } else { 0 });
         }
     };
+    // As in `pliant`: only parse (the README test's check of the commands
+    // that need a real Gen3).
+    if std::env::var_os("PLIANT_CHECK_ARGS").is_some() {
+        eprintln!("hal: the arguments parse (PLIANT_CHECK_ARGS is set: nothing run)");
+        return ExitCode::SUCCESS;
+    }
     match run(&cli) {
         Ok(code) => code,
         Err(message) => {

@@ -3,6 +3,8 @@
 //! robot namespace and iceoryx2 prefix, and check what was left in shared
 //! memory.
 
+pub mod readme;
+
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
@@ -91,10 +93,23 @@ pub struct ChildGuard {
 impl ChildGuard {
     /// Start `program` with `args`, output to files in `dir`.
     pub fn spawn(name: &str, program: &Path, args: &[String], dir: &Path) -> ChildGuard {
+        Self::spawn_env(name, program, args, dir, &[])
+    }
+
+    /// As [`ChildGuard::spawn`], with `env` set (name, value) on top of the
+    /// test's own environment.
+    pub fn spawn_env(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        dir: &Path,
+        env: &[(&str, std::ffi::OsString)],
+    ) -> ChildGuard {
         let stdout = dir.join(format!("{name}.out"));
         let stderr = dir.join(format!("{name}.err"));
         let mut cmd = Command::new(program);
         cmd.args(args)
+            .envs(env.iter().map(|(k, v)| (k, v)))
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&stdout).unwrap())
             .stderr(std::fs::File::create(&stderr).unwrap())

@@ -44,8 +44,17 @@ enum Command {
     KortexEmulator(cmd::kortex_emulator::KortexEmulatorArgs),
 }
 
+/// With this variable in the environment the command only parses its
+/// arguments and exits 0 (a usage error still exits 2): how the README test
+/// checks the commands it cannot run here, the ones that need a real Gen3.
+const CHECK_ARGS_ENV: &str = "PLIANT_CHECK_ARGS";
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if std::env::var_os(CHECK_ARGS_ENV).is_some() {
+        eprintln!("pliant: the arguments parse ({CHECK_ARGS_ENV} is set: nothing run)");
+        return ExitCode::SUCCESS;
+    }
     match cli.command {
         Command::Model(c) => cmd::model::run(c),
         Command::Sim(c) => cmd::sim::run(c),
