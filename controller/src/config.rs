@@ -220,29 +220,18 @@ impl ControllerConfig {
 
     /// This configuration with the fields given in the partial TOML `s`
     /// replaced: tables merge key by key, any other value (scalar, array,
-    /// matrix) replaces the base value whole.
+    /// matrix) replaces the base value whole ([`hal::config::merge_toml`],
+    /// the rule of every Pliant configuration).
     pub fn merged_with_toml(&self, s: &str) -> Result<Self, ConfigParseError> {
         let mut base = toml::Table::try_from(self)?;
         let user: toml::Table = toml::from_str(s)?;
-        merge_tables(&mut base, user);
+        hal::config::merge_toml(&mut base, user);
         Ok(base.try_into()?)
     }
 
     /// The configuration as TOML, e.g. to write a complete file to edit.
     pub fn to_toml_string(&self) -> Result<String, ConfigParseError> {
         Ok(toml::to_string(self)?)
-    }
-}
-
-/// Deep merge: `over`'s tables merge into `base`'s, other values replace.
-fn merge_tables(base: &mut toml::Table, over: toml::Table) {
-    for (key, value) in over {
-        match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
-            (_, v) => {
-                base.insert(key, v);
-            }
-        }
     }
 }
 

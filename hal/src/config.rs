@@ -74,8 +74,14 @@ impl HalConfig {
     pub fn from_toml_str(text: &str) -> Result<Self, HalConfigError> {
         let table: toml::Table =
             toml::from_str(text).map_err(|e| HalConfigError::Parse(e.to_string()))?;
+        Self::from_table(&table)
+    }
+
+    /// Reads a parsed table (e.g. the `[hal]` table of a system file);
+    /// unknown keys are refused.
+    pub fn from_table(table: &toml::Table) -> Result<Self, HalConfigError> {
         let mut cfg = Self::default();
-        for (key, value) in &table {
+        for (key, value) in table {
             let field = match KEYS.iter().find(|k| **k == key) {
                 Some(k) => *k,
                 None => return Err(HalConfigError::UnknownKey { key: key.clone() }),
@@ -114,6 +120,48 @@ impl HalConfig {
                 .as_deref()
                 .unwrap_or(gen3.current_limit()),
         )
+    }
+}
+
+/// Deep merge of a configuration written by a user (`over`) into its
+/// defaults (`base`), the one rule every Pliant configuration follows:
+///
+/// - a table merges key by key, at any depth (`[plant.switches]` with one key
+///   changes that key alone);
+/// - an array of tables (`[[plant.joint]]`) merges entry by entry, by index:
+///   the file's i-th entry over the defaults' i-th; entries beyond the
+///   defaults' length are taken whole, and the defaults' entries beyond the
+///   file's stay as they are (so a file can change the first joints alone,
+///   or, with empty `[[joint]]` headers before it, any one joint);
+/// - every other value (numbers, strings, plain arrays such as `kp = [...]`,
+///   matrices as lists of rows) replaces the default whole.
+///
+/// Keys the defaults lack are kept: whoever reads the result refuses them.
+pub fn merge_toml(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match base.get_mut(&key) {
+            Some(b) => merge_value(b, value),
+            None => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+fn merge_value(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => merge_toml(b, o),
+        (toml::Value::Array(b), toml::Value::Array(o))
+            if b.iter().chain(o.iter()).all(toml::Value::is_table) =>
+        {
+            for (i, entry) in o.into_iter().enumerate() {
+                match b.get_mut(i) {
+                    Some(be) => merge_value(be, entry),
+                    None => b.push(entry),
+                }
+            }
+        }
+        (b, o) => *b = o,
     }
 }
 

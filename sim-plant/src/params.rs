@@ -64,7 +64,7 @@
 //!   0.03 Nm standard deviation, no bias.
 
 use model::Model;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The embedded Gen3 parameter file.
@@ -72,7 +72,7 @@ pub const GEN3_TOML: &str = include_str!("gen3.toml");
 
 /// Per-joint actuator, friction and sensor parameters. All at the joint
 /// output (link side of the gear), SI units.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointParams {
     /// Joint name; must equal the model joint at the same index.
@@ -108,7 +108,7 @@ pub struct JointParams {
 }
 
 /// Validation switches that simplify the plant.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Switches {
     /// Motor and link move as one body (θ = q); the rotor inertia is added to
@@ -124,7 +124,7 @@ pub struct Switches {
 }
 
 /// Brake settings.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BrakeParams {
     /// Time without a current command after which the brakes engage, s.
@@ -132,7 +132,7 @@ pub struct BrakeParams {
 }
 
 /// Sensor settings common to all joints.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorParams {
     /// Sign of the torque reading: τ_s = sign (τ_J + bias) + noise; +1 or −1.
@@ -140,7 +140,7 @@ pub struct SensorParams {
 }
 
 /// End stops (link side), active only on joints with finite URDF limits.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitParams {
     /// Distance of the stop beyond the URDF limit, rad.
@@ -154,7 +154,7 @@ pub struct LimitParams {
 /// Every plant parameter. Build with [`PlantParams::gen3`] or
 /// [`PlantParams::from_toml_str`], then check with [`PlantParams::validate`]
 /// (the plant does this in `Plant::new`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantParams {
     /// Control period: time one `Plant::step` advances, s.
@@ -256,6 +256,27 @@ impl PlantParams {
     /// validate against a model; see [`PlantParams::validate`].
     pub fn from_toml_str(s: &str) -> Result<Self, ParamsError> {
         toml::from_str(s).map_err(|e| ParamsError::Parse(e.to_string()))
+    }
+
+    /// These parameters with the partial TOML `s` merged over them
+    /// ([`hal::config::merge_toml`]: tables key by key at any depth,
+    /// `[[joint]]` entries by index, other values whole). Does not validate.
+    pub fn merged_with_toml(&self, s: &str) -> Result<Self, ParamsError> {
+        let over: toml::Table = toml::from_str(s).map_err(|e| ParamsError::Parse(e.to_string()))?;
+        self.merged_with_table(over)
+    }
+
+    /// [`PlantParams::merged_with_toml`] for a parsed table.
+    pub fn merged_with_table(&self, over: toml::Table) -> Result<Self, ParamsError> {
+        let mut base = self.to_table();
+        hal::config::merge_toml(&mut base, over);
+        base.try_into()
+            .map_err(|e: toml::de::Error| ParamsError::Parse(e.to_string()))
+    }
+
+    /// The parameters as a TOML table (every key).
+    pub fn to_table(&self) -> toml::Table {
+        toml::Table::try_from(self).expect("plant parameters are plain TOML data")
     }
 
     /// Integration step h = control_period / substeps, s.
@@ -501,6 +522,22 @@ mod tests {
         let mut p = PlantParams::gen3();
         p.joint[3].name = "elbow".into();
         assert!(p.validate(&m).unwrap_err().to_string().contains("'elbow'"));
+    }
+
+    #[test]
+    fn a_partial_file_merges_over_the_defaults_at_any_depth() {
+        let base = PlantParams::gen3();
+        let p = base
+            .merged_with_toml("[switches]\nfrictionless = true\n[[joint]]\n[[joint]]\nstiffness = 3000.0\n")
+            .unwrap();
+        assert!(p.switches.frictionless && !p.switches.rigid);
+        assert_eq!(p.joint.len(), 7);
+        assert_eq!(p.joint[0], base.joint[0]);
+        assert_eq!(p.joint[1].stiffness, 3000.0);
+        assert_eq!(p.joint[1].name, "joint_2");
+        assert_eq!(p.substeps, base.substeps);
+        let e = base.merged_with_toml("[brake]\ntimout = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("timout"), "{e}");
     }
 
     #[test]

@@ -53,12 +53,21 @@ pub fn max_natural_frequency(
     let Some(chol) = mass.cholesky() else {
         return f64::INFINITY;
     };
-    let l_inv = chol
-        .l()
-        .try_inverse()
-        .expect("a Cholesky factor is invertible");
+    // Invertible in exact arithmetic; a diagonal that underflowed is a mode
+    // no substep resolves.
+    let Some(l_inv) = chol.l().try_inverse() else {
+        return f64::INFINITY;
+    };
     let a = &l_inv * stiff * l_inv.transpose();
     let a = (&a + a.transpose()) * 0.5;
+    // Extreme (finite) inertias or stiffnesses can overflow: such a mode is
+    // not resolvable by any substep, and NaN must not read as "slow".
+    if !a.iter().all(|x| x.is_finite()) {
+        return f64::INFINITY;
+    }
     let lambda = a.symmetric_eigenvalues().max();
+    if lambda.is_nan() {
+        return f64::INFINITY;
+    }
     lambda.max(0.0).sqrt()
 }

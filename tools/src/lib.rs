@@ -1,6 +1,7 @@
 //! Library side of the `pliant` command: the logic its subcommands call.
 
 pub mod client;
+pub mod config;
 pub mod demo;
 pub mod kortex_emulator;
 pub mod latency;

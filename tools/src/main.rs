@@ -22,6 +22,9 @@ enum Command {
     /// Run the simulated plant offline (no IPC) and write CSV.
     #[command(subcommand)]
     Sim(cmd::sim::SimCommand),
+    /// Check a system configuration file, or show it merged over the defaults.
+    #[command(subcommand)]
+    Config(cmd::config::ConfigCommand),
     /// Start plant, HAL and controller as separate processes and supervise them.
     Up(cmd::up::UpArgs),
     /// Send a validated setpoint (joint or pose) to the running controller.
@@ -49,6 +52,7 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Model(c) => cmd::model::run(c),
         Command::Sim(c) => cmd::sim::run(c),
+        Command::Config(c) => cmd::config::run(c),
         Command::Up(a) => cmd::up::run(a),
         Command::Set(a) => cmd::set::run(a),
         Command::Push(a) => cmd::push::run(a),

@@ -1,11 +1,12 @@
 //! The plan of a running system: which three processes, with which
 //! arguments, from one optional system configuration file.
 //!
-//! A system file is TOML with up to three tables, each handed to its process
-//! as that process's own configuration:
+//! A system file is TOML with up to three tables, merged over the defaults
+//! and validated together by [`crate::config`]; each process is then handed
+//! its complete merged table as its own configuration file:
 //!
 //! ```toml
-//! [controller]   # controller TOML (gains, dt, extensions), over the Gen3 defaults
+//! [controller]   # controller TOML (gains, dt, extensions)
 //! [plant]        # sim-plant TOML
 //! [hal]          # hal TOML
 //! ```
@@ -117,32 +118,13 @@ pub fn kortex_hal_args(tcp: u16, udp: u16) -> Vec<String> {
     ]
 }
 
-/// Split a system file into one file per process in `dir`; returns the
-/// per-process paths (absent tables give `None`).
+/// Load the system file with [`crate::config::load_file`] (merged over the
+/// defaults, validated as a whole: nothing starts on a bad file) and write
+/// each process's complete configuration into `dir`; returns
+/// `(process, path)` for `sim-plant`, `hal` and `controller`.
 pub fn split_config(path: &Path, dir: &Path) -> Result<Vec<(String, PathBuf)>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read --config {}", path.display()))?;
-    let table: toml::Table = toml::from_str(&text)
-        .with_context(|| format!("--config {} is not valid TOML", path.display()))?;
-    let mut out = Vec::new();
-    for (key, value) in table {
-        let proc_name = match key.as_str() {
-            "controller" => "controller",
-            "plant" => "sim-plant",
-            "hal" => "hal",
-            other => bail!(
-                "--config {}: unknown table '{other}' (accepted: controller, plant, hal)",
-                path.display()
-            ),
-        };
-        let toml::Value::Table(t) = value else {
-            bail!("--config {}: '{key}' must be a table", path.display());
-        };
-        let file = dir.join(format!("{proc_name}.toml"));
-        std::fs::write(&file, toml::to_string(&t)?)?;
-        out.push((proc_name.to_string(), file));
-    }
-    Ok(out)
+    let system = crate::config::load_file(path)?;
+    system.write_process_files(dir)
 }
 
 /// The emulator process in front of the plant of `opts` (ephemeral ports

@@ -120,7 +120,8 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("--plant-config {}", path.display()))?;
-            PlantParams::from_toml_str(&text)
+            PlantParams::gen3()
+                .merged_with_toml(&text)
                 .with_context(|| format!("--plant-config {}", path.display()))?
         }
         None => PlantParams::gen3(),

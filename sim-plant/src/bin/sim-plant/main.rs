@@ -108,14 +108,23 @@ fn setup(cli: &Cli) -> anyhow::Result<Setup> {
         }
         None => Model::gen3(),
     };
+    // A file is merged over the Gen3 defaults (partial tables fill in); for
+    // a model with other joints the Gen3 joints mean nothing, so its file
+    // lists every `[[joint]]` in full.
+    let mut base = PlantParams::gen3();
+    let gen3_joints = base.joint.len() == model.nq()
+        && base.joint.iter().zip(model.joints()).all(|(p, j)| p.name == j.name);
+    if !gen3_joints {
+        base.joint.clear();
+    }
     let mut params = match &cli.common.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("--config {}: cannot read", path.display()))?;
-            PlantParams::from_toml_str(&text)
+            base.merged_with_toml(&text)
                 .with_context(|| format!("--config {}", path.display()))?
         }
-        None => PlantParams::gen3(),
+        None => base,
     };
     if let Some(seed) = cli.seed {
         params.seed = seed;
