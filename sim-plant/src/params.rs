@@ -528,7 +528,9 @@ mod tests {
     fn a_partial_file_merges_over_the_defaults_at_any_depth() {
         let base = PlantParams::gen3();
         let p = base
-            .merged_with_toml("[switches]\nfrictionless = true\n[[joint]]\n[[joint]]\nstiffness = 3000.0\n")
+            .merged_with_toml(
+                "[switches]\nfrictionless = true\n[[joint]]\n[[joint]]\nstiffness = 3000.0\n",
+            )
             .unwrap();
         assert!(p.switches.frictionless && !p.switches.rigid);
         assert_eq!(p.joint.len(), 7);
@@ -536,7 +538,9 @@ mod tests {
         assert_eq!(p.joint[1].stiffness, 3000.0);
         assert_eq!(p.joint[1].name, "joint_2");
         assert_eq!(p.substeps, base.substeps);
-        let e = base.merged_with_toml("[brake]\ntimout = 1.0\n").unwrap_err();
+        let e = base
+            .merged_with_toml("[brake]\ntimout = 1.0\n")
+            .unwrap_err();
         assert!(e.to_string().contains("timout"), "{e}");
     }
 

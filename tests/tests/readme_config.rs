@@ -55,7 +55,10 @@ fn readme_example_passes_config_check_and_show() {
     assert!(out.contains("seed = 7"), "{out}");
     assert!(out.contains("frictionless = true"), "{out}");
     assert!(out.contains("dt = 0.001  # s"), "{out}");
-    assert!(out.contains("current_limit = [8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0]  # A"), "{out}");
+    assert!(
+        out.contains("current_limit = [8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0]  # A"),
+        "{out}"
+    );
     // What `show` prints is itself a valid system file with the same result.
     std::fs::write(dir.path().join("shown.toml"), &out).unwrap();
     let (s, out2, err) = pliant(dir.path(), &["config", "show", "shown.toml"]);
@@ -69,7 +72,13 @@ fn readme_example_passes_config_check_and_show() {
 fn status_text(ns: &Namespace, dir: &Path) -> (bool, String) {
     let (s, out, _) = pliant(
         dir,
-        &["status", "--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix],
+        &[
+            "status",
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+        ],
     );
     (s.success(), out)
 }
@@ -202,6 +211,35 @@ fn a_bad_file_starts_nothing_and_up_says_why_last() {
     assert!(!ok, "{text}");
     let (s, out, err) = pliant(dir.path(), &["config", "check", "system.toml"]);
     assert_eq!(s.code(), Some(1), "{out}");
-    assert!(err.contains("system.toml, line 2: plant.substeps = 1"), "{err}");
+    assert!(
+        err.contains("system.toml, line 2: plant.substeps = 1"),
+        "{err}"
+    );
     assert_clean(&ns);
+}
+
+#[test]
+fn each_process_accepts_a_partial_file_of_its_own() {
+    // What the issue found: a partial [plant] gave `missing field`. Each
+    // binary merges its own file over the defaults by the same rule.
+    let files = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = files.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let plant = write("plant.toml", "[switches]\nfrictionless = true\n");
+    let hal = write("hal.toml", "current_limit = [8, 8, 8, 8, 4, 4, 4]\n");
+    let controller = write("controller.toml", "[gains]\nkd = 3.0\n");
+    let extra = tests::Extra {
+        plant: args(&["--config", &plant]),
+        hal: args(&["--config", &hal]),
+        controller: args(&["--config", &controller]),
+    };
+    let mut sys = tests::System::start("partialcfg", &extra);
+    sys.wait_running();
+    sys.advance(0.05);
+    let plant_err = sys.child("sim-plant").stderr_text();
+    assert!(plant_err.contains("switches: frictionless"), "{plant_err}");
+    sys.stop_and_check_clean();
 }

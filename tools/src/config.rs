@@ -378,11 +378,7 @@ fn controller_field(e: &controller::ConfigError) -> String {
         | E::OutOfRange { field, .. }
         | E::WrongSize { field, .. }
         | E::NotSymmetric { field, .. }
-        | E::NotDefinite { field, .. } => field
-            .split(' ')
-            .next()
-            .unwrap_or(field)
-            .to_string(),
+        | E::NotDefinite { field, .. } => field.split(' ').next().unwrap_or(field).to_string(),
         E::UnknownFrame(_) => "end_frame".into(),
     }
 }
@@ -642,7 +638,10 @@ fn unit(key: &str) -> Option<&'static str> {
 
 const UNITS: &[(&str, &str)] = &[
     ("controller.dt", "s, > 0; = plant.control_period"),
-    ("controller.alpha", "torque low-pass of eq. (1), 0 <= alpha < 1"),
+    (
+        "controller.alpha",
+        "torque low-pass of eq. (1), 0 <= alpha < 1",
+    ),
     ("controller.hold", "\"joint\" or \"task\""),
     ("controller.end_frame", "frame name of the model"),
     (
@@ -688,7 +687,10 @@ const UNITS: &[(&str, &str)] = &[
     ("controller.shortest_path.enabled", "true or false"),
     ("controller.joint_limit_push.enabled", "true or false"),
     ("controller.joint_limit_push.margin", "rad (or m), >= 0"),
-    ("controller.joint_limit_push.stiffness", "Nm/rad (or N/m), >= 0"),
+    (
+        "controller.joint_limit_push.stiffness",
+        "Nm/rad (or N/m), >= 0",
+    ),
     ("plant.control_period", "s, > 0"),
     (
         "plant.substeps",
@@ -702,7 +704,10 @@ const UNITS: &[(&str, &str)] = &[
         "true or false (only with rigid)",
     ),
     ("plant.switches.no_limits", "true or false"),
-    ("plant.brake.timeout", "s without a command before the brakes engage, > 0"),
+    (
+        "plant.brake.timeout",
+        "s without a command before the brakes engage, > 0",
+    ),
     ("plant.sensor.torque_sign", "+1 or -1"),
     ("plant.limits.margin", "rad beyond the URDF limit, >= 0"),
     ("plant.limits.stiffness", "Nm/rad, > 0"),

@@ -38,7 +38,10 @@ fn a_file_with_only_a_hal_table_works() {
     let d = defaults();
     assert_eq!(c.plant, d.plant);
     assert_eq!(c.controller, d.controller);
-    assert_eq!(c.hal.current_limit, Some(vec![8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0]));
+    assert_eq!(
+        c.hal.current_limit,
+        Some(vec![8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0])
+    );
 }
 
 #[test]
@@ -58,7 +61,12 @@ fn plant_substeps_1_gives_the_stability_check_message() {
         &e,
         "plant.substeps",
         Some(2),
-        &["plant.substeps = 1", "stability check", "omega_max", "substeps >= "],
+        &[
+            "plant.substeps = 1",
+            "stability check",
+            "omega_max",
+            "substeps >= ",
+        ],
     );
 }
 
@@ -79,7 +87,12 @@ fn joint_entries_merge_by_index() {
         &["= -5", "accepted > 0 Nm/rad"],
     );
     let e = bad("[[plant.joint]]\nname = \"joint_4\"\n");
-    assert_err(&e, "plant.joint[0].name", Some(2), &["'joint_4'", "'joint_1'"]);
+    assert_err(
+        &e,
+        "plant.joint[0].name",
+        Some(2),
+        &["'joint_4'", "'joint_1'"],
+    );
 }
 
 #[test]
@@ -104,15 +117,35 @@ fn wrong_types_name_key_value_and_what_is_accepted() {
 #[test]
 fn unknown_keys_and_tables_are_refused_with_their_path() {
     let e = bad("[controller.gains]\nkpp = 1\n");
-    assert_err(&e, "controller.gains.kpp", Some(2), &["unknown field", "kp"]);
+    assert_err(
+        &e,
+        "controller.gains.kpp",
+        Some(2),
+        &["unknown field", "kp"],
+    );
     let e = bad("\n[plant]\nsubstpes = 3\n");
-    assert_err(&e, "plant.substpes", Some(3), &["unknown field", "substeps"]);
+    assert_err(
+        &e,
+        "plant.substpes",
+        Some(3),
+        &["unknown field", "substeps"],
+    );
     let e = bad("[[plant.joint]]\nstiffnes = 3\n");
     assert_err(&e, "plant.joint[0].stiffnes", Some(2), &["unknown field"]);
     let e = bad("[hal]\nspeed = [1]\n");
-    assert_err(&e, "hal.speed", Some(2), &["unknown key", "torque_constant"]);
+    assert_err(
+        &e,
+        "hal.speed",
+        Some(2),
+        &["unknown key", "torque_constant"],
+    );
     let e = bad("[plantt]\nseed = 1\n");
-    assert_err(&e, "plantt", Some(1), &["unknown table", "controller, plant, hal"]);
+    assert_err(
+        &e,
+        "plantt",
+        Some(1),
+        &["unknown table", "controller, plant, hal"],
+    );
 }
 
 #[test]
@@ -123,15 +156,35 @@ fn nan_inf_negative_and_huge_values_are_refused_with_the_range() {
     assert_err(&e, "controller.alpha", Some(2), &["= inf", "finite"]);
     // Even in a disabled extension.
     let e = bad("[controller.null_space]\ndamping = -inf\n");
-    assert_err(&e, "controller.null_space.damping", Some(2), &["-inf", "finite"]);
+    assert_err(
+        &e,
+        "controller.null_space.damping",
+        Some(2),
+        &["-inf", "finite"],
+    );
     let e = bad("[hal]\ntorque_constant = [11, 11, 11, nan, 7.6, 7.6, 7.6]\n");
     assert_err(&e, "hal.torque_constant[3]", Some(2), &["nan", "finite"]);
     let e = bad("[controller]\nalpha = 1.5\n");
-    assert_err(&e, "controller.alpha", Some(2), &["= 1.5", "0 <= alpha < 1"]);
+    assert_err(
+        &e,
+        "controller.alpha",
+        Some(2),
+        &["= 1.5", "0 <= alpha < 1"],
+    );
     let e = bad("[plant]\nsubsteps = -1\n");
-    assert_err(&e, "plant.substeps", Some(2), &["-1", "accepted an integer 0..=4294967295"]);
+    assert_err(
+        &e,
+        "plant.substeps",
+        Some(2),
+        &["-1", "accepted an integer 0..=4294967295"],
+    );
     let e = bad("[plant]\nsubsteps = 99999999999\n");
-    assert_err(&e, "plant.substeps", Some(2), &["99999999999", "0..=4294967295"]);
+    assert_err(
+        &e,
+        "plant.substeps",
+        Some(2),
+        &["99999999999", "0..=4294967295"],
+    );
     let e = bad("[plant.brake]\ntimeout = -0.01\n");
     assert_err(&e, "plant.brake.timeout", Some(2), &["= -0.01", "> 0 s"]);
     let e = bad("[hal]\ncurrent_limit = [8, 8, 8, 8, 4, 4, -4]\n");
@@ -146,9 +199,19 @@ fn nan_inf_negative_and_huge_values_are_refused_with_the_range() {
 #[test]
 fn joint_counts_must_agree_with_the_model() {
     let e = bad("[hal]\ntorque_constant = [11, 11]\ncurrent_limit = [8, 8]\n");
-    assert_err(&e, "hal.torque_constant", Some(2), &["2 entries", "accepted 7"]);
+    assert_err(
+        &e,
+        "hal.torque_constant",
+        Some(2),
+        &["2 entries", "accepted 7"],
+    );
     let e = bad("[hal]\ncurrent_limit = [8, 8]\n");
-    assert_err(&e, "hal.current_limit", Some(2), &["7 entries", "current_limit has 2"]);
+    assert_err(
+        &e,
+        "hal.current_limit",
+        Some(2),
+        &["7 entries", "current_limit has 2"],
+    );
     let e = bad("[controller.gains]\nkp = [1, 2, 3]\n");
     assert_err(&e, "controller.gains.kp", Some(2), &["3 values", "7"]);
     let mut eight = String::new();
@@ -161,7 +224,12 @@ fn joint_counts_must_agree_with_the_model() {
         .replace("joint_1", "joint_8");
     eight.push_str(&joint);
     let e = bad(&eight);
-    assert_err(&e, "plant.joint", Some(1), &["8 [[joint]] tables", "7 joints"]);
+    assert_err(
+        &e,
+        "plant.joint",
+        Some(1),
+        &["8 [[joint]] tables", "7 joints"],
+    );
 }
 
 #[test]
@@ -172,7 +240,12 @@ fn controller_torque_limit_is_checked_against_hal_current_limit_times_torque_con
         &e,
         "hal.current_limit[0]",
         Some(2),
-        &["joint 0", "39 Nm", "1 A x 11 Nm/A = 11 Nm", "accepted <= 11 Nm"],
+        &[
+            "joint 0",
+            "39 Nm",
+            "1 A x 11 Nm/A = 11 Nm",
+            "accepted <= 11 Nm",
+        ],
     );
     let e = bad("[controller.torque_limit]\nmax = 100\n");
     assert_err(
@@ -183,13 +256,20 @@ fn controller_torque_limit_is_checked_against_hal_current_limit_times_torque_con
     );
     // Below the HAL's limit it is fine; with the limit off it is the user's call.
     ok("[controller.torque_limit]\nmax = 30\n");
-    ok("[hal]\ncurrent_limit = [1, 8, 8, 8, 4, 4, 4]\n[controller.torque_limit]\nenabled = false\n");
+    ok(
+        "[hal]\ncurrent_limit = [1, 8, 8, 8, 4, 4, 4]\n[controller.torque_limit]\nenabled = false\n",
+    );
 }
 
 #[test]
 fn controller_dt_must_be_the_plant_control_period() {
     let e = bad("[controller]\ndt = 0.002\n");
-    assert_err(&e, "controller.dt", Some(2), &["0.002 s", "0.001 s", "accepted equal"]);
+    assert_err(
+        &e,
+        "controller.dt",
+        Some(2),
+        &["0.002 s", "0.001 s", "accepted equal"],
+    );
     ok("[controller]\ndt = 0.002\n[plant]\ncontrol_period = 0.002\nsubsteps = 20\n");
 }
 
@@ -213,8 +293,14 @@ fn a_rejected_file_changes_nothing() {
 fn show_output_is_a_system_file_that_loads_to_the_same_config() {
     let c = ok("[plant]\nseed = 7\n[controller.gains]\nkl = 0\n");
     let shown = c.to_annotated_toml();
-    assert!(shown.contains("seed = 7  # sensor-noise RNG seed"), "{shown}");
+    assert!(
+        shown.contains("seed = 7  # sensor-noise RNG seed"),
+        "{shown}"
+    );
     assert!(shown.contains("[[plant.joint]]"), "{shown}");
-    assert!(shown.contains("# max: omitted = the URDF effort limit"), "{shown}");
+    assert!(
+        shown.contains("# max: omitted = the URDF effort limit"),
+        "{shown}"
+    );
     assert_eq!(ok(&shown), c);
 }

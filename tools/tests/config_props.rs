@@ -12,7 +12,7 @@ use std::cell::Cell;
 use tools::config::{SystemConfig, defaults, load_str_for};
 
 /// Cases per property: a few seconds in the test profile.
-const CASES: u32 = 600;
+const CASES: u32 = 1000;
 
 #[derive(Debug, Clone)]
 enum Seg {
@@ -63,7 +63,9 @@ fn put(root: &mut toml::Table, path: &[Seg], value: toml::Value) {
     let mut cur = root;
     for (i, seg) in path.iter().enumerate() {
         let last = i + 1 == path.len();
-        let Seg::Key(k) = seg else { unreachable!("a path starts with a key") };
+        let Seg::Key(k) = seg else {
+            unreachable!("a path starts with a key")
+        };
         if last {
             cur.insert(k.clone(), value);
             return;
@@ -259,7 +261,9 @@ fn random_values_and_trees_in_valid_files_never_panic_and_name_the_key() {
                         prop_assert_eq!(&key, k, "{}\n{}", msg, text);
                     } else {
                         prop_assert!(
-                            key == *k || key.starts_with(&format!("{k}.")) || key.starts_with(&format!("{k}[")),
+                            key == *k
+                                || key.starts_with(&format!("{k}."))
+                                || key.starts_with(&format!("{k}[")),
                             "{k} was bad, the error names {key}: {msg}\n{text}"
                         );
                     }
@@ -267,7 +271,10 @@ fn random_values_and_trees_in_valid_files_never_panic_and_name_the_key() {
             }
         }
         // A refusal changed nothing: the earlier result loads the same.
-        prop_assert_eq!(&load_str_for(good_text, "good.toml", &model).unwrap(), &good);
+        prop_assert_eq!(
+            &load_str_for(good_text, "good.toml", &model).unwrap(),
+            &good
+        );
         Ok(())
     });
     eprintln!(
@@ -275,7 +282,11 @@ fn random_values_and_trees_in_valid_files_never_panic_and_name_the_key() {
         tried.get(),
         refused.get(),
         tried.get() - refused.get(),
-        if result.is_ok() { "no panic, every refusal names its key" } else { "FAILED" }
+        if result.is_ok() {
+            "no panic, every refusal names its key"
+        } else {
+            "FAILED"
+        }
     );
     result.unwrap();
     assert!(tried.get() >= CASES);

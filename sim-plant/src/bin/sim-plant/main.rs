@@ -113,7 +113,11 @@ fn setup(cli: &Cli) -> anyhow::Result<Setup> {
     // lists every `[[joint]]` in full.
     let mut base = PlantParams::gen3();
     let gen3_joints = base.joint.len() == model.nq()
-        && base.joint.iter().zip(model.joints()).all(|(p, j)| p.name == j.name);
+        && base
+            .joint
+            .iter()
+            .zip(model.joints())
+            .all(|(p, j)| p.name == j.name);
     if !gen3_joints {
         base.joint.clear();
     }
