@@ -268,13 +268,19 @@ impl PlantParams {
 
     /// [`PlantParams::merged_with_toml`] for a parsed table.
     pub fn merged_with_table(&self, over: toml::Table) -> Result<Self, ParamsError> {
-        let mut base = self.to_table();
+        let mut base =
+            toml::Table::try_from(self).map_err(|e| ParamsError::Parse(e.to_string()))?;
         hal::config::merge_toml(&mut base, over);
         base.try_into()
             .map_err(|e: toml::de::Error| ParamsError::Parse(e.to_string()))
     }
 
     /// The parameters as a TOML table (every key).
+    ///
+    /// # Panics
+    ///
+    /// If `seed` exceeds `i64::MAX` (TOML integers are i64; a seed read from
+    /// TOML never does).
     pub fn to_table(&self) -> toml::Table {
         toml::Table::try_from(self).expect("plant parameters are plain TOML data")
     }
