@@ -21,6 +21,7 @@
 //! [torque_rate_limit]
 //! [null_space]
 //! [setpoint_filter]
+//! [setpoint_step]       # largest step of one setpoint while the filter is off
 //! [shortest_path]
 //! [joint_limit_push]
 //! ```
@@ -143,6 +144,38 @@ pub struct SetpointFilterConfig {
     pub time_constant: Real,
 }
 
+/// Largest step one setpoint may ask from the nominal state while
+/// `[setpoint_filter]` is off (`[setpoint_step]`): without interpolation a
+/// step is a jump of the law's target, which a real arm cannot follow.
+/// Steps are measured from q_n (joint) or from x_n = FK(q_n) (task); a
+/// continuous joint with `[shortest_path]` on counts its shortest way.
+/// Omitted: the Gen3 defaults below (see `config/gen3.toml` for why).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetpointStepConfig {
+    /// Apply the bounds. Default `true`.
+    pub enabled: bool,
+    /// Largest |q_d,i - q_n,i| per joint, rad (m for prismatic joints), > 0.
+    /// Default 0.5.
+    pub max_joint: Real,
+    /// Largest |p_d - p_n| of the task frame's origin, m, > 0. Default 0.2.
+    pub max_position: Real,
+    /// Largest rotation angle from the nominal to the desired task-frame
+    /// orientation, rad, > 0 (at most π is ever measured). Default 0.5.
+    pub max_rotation: Real,
+}
+
+impl Default for SetpointStepConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max_joint: 0.5,
+            max_position: 0.2,
+            max_rotation: 0.5,
+        }
+    }
+}
+
 /// Extension: shortest-path targets for continuous joints (`[shortest_path]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -189,6 +222,9 @@ pub struct ControllerConfig {
     pub null_space: NullSpaceConfig,
     /// Extension: setpoint filter.
     pub setpoint_filter: SetpointFilterConfig,
+    /// Largest setpoint step while the filter is off.
+    #[serde(default)]
+    pub setpoint_step: SetpointStepConfig,
     /// Extension: shortest path for continuous joints.
     pub shortest_path: ShortestPathConfig,
     /// Extension: joint-limit push.

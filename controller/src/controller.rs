@@ -260,6 +260,27 @@ impl Controller {
                         }
                     }
                 }
+                if let Some(bound) = &p.setpoint_step {
+                    for (i, &v) in q_d.iter().enumerate() {
+                        let from = self.state.q_n[i];
+                        // The way the law will go: the shortest one for a
+                        // continuous joint with shortest_path on.
+                        let step = if p.shortest_path[i] {
+                            extensions::wrap_to_pi(v - from)
+                        } else {
+                            v - from
+                        };
+                        if step.abs() > bound.max_joint {
+                            return Err(SetpointError::JointStep {
+                                index: i,
+                                value: v,
+                                from,
+                                step,
+                                max: bound.max_joint,
+                            });
+                        }
+                    }
+                }
                 if self.mode != Mode::Joint {
                     // Filter restarts from where the nominal arm is.
                     self.q_f.copy_from(&self.state.q_n);
@@ -300,6 +321,45 @@ impl Controller {
                         norm,
                         tolerance: QUATERNION_NORM_TOLERANCE,
                     });
+                }
+                let reach = &p.reach;
+                let distance = (position - reach.center).norm();
+                if distance > reach.radius {
+                    return Err(SetpointError::OutOfReach {
+                        x: position.x,
+                        y: position.y,
+                        z: position.z,
+                        distance,
+                        cx: reach.center.x,
+                        cy: reach.center.y,
+                        cz: reach.center.z,
+                        reach: reach.radius,
+                    });
+                }
+                if let Some(bound) = &p.setpoint_step {
+                    let x_n = law::x_n(
+                        &self.model,
+                        &mut self.data_n,
+                        p.frame,
+                        &self.state.q_n,
+                        &mut self.ws.j_n,
+                    );
+                    let step = (position - x_n.translation.vector).norm();
+                    if step > bound.max_position {
+                        return Err(SetpointError::PositionStep {
+                            step,
+                            max: bound.max_position,
+                        });
+                    }
+                    let step = x_n
+                        .rotation
+                        .angle_to(&UnitQuaternion::new_normalize(orientation));
+                    if step > bound.max_rotation {
+                        return Err(SetpointError::RotationStep {
+                            step,
+                            max: bound.max_rotation,
+                        });
+                    }
                 }
                 if self.mode != Mode::Task {
                     let ws = &mut self.ws;

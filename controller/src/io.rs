@@ -176,6 +176,65 @@ pub enum SetpointError {
         /// Upper bound.
         upper: Real,
     },
+    /// A task position no pose of the arm reaches: farther from the first
+    /// joint's origin than the sum of the link offsets ([`crate::Reach`]).
+    #[error(
+        "setpoint position ({x}, {y}, {z}) m is {distance} m from the first joint's origin ({cx}, {cy}, {cz}) m; accepted: <= {reach} m (the arm's reach: the sum of the link offsets from the model)"
+    )]
+    OutOfReach {
+        /// Position x, m, base frame.
+        x: Real,
+        /// Position y, m.
+        y: Real,
+        /// Position z, m.
+        z: Real,
+        /// Its distance from the centre, m.
+        distance: Real,
+        /// Centre x (the first moving joint's origin), m.
+        cx: Real,
+        /// Centre y, m.
+        cy: Real,
+        /// Centre z, m.
+        cz: Real,
+        /// The reach, m.
+        reach: Real,
+    },
+    /// A joint target too far from q_n while no setpoint filter is on.
+    #[error(
+        "setpoint q_d[{index}] = {value} is a step of {step} from q_n[{index}] = {from}; accepted: |step| <= setpoint_step.max_joint = {max} rad (or m) while setpoint_filter is off"
+    )]
+    JointStep {
+        /// Joint index.
+        index: usize,
+        /// The target, rad (or m).
+        value: Real,
+        /// The nominal position it is measured from, rad (or m).
+        from: Real,
+        /// The step (shortest way for continuous joints with shortest_path on).
+        step: Real,
+        /// The bound.
+        max: Real,
+    },
+    /// A task position too far from x_n while no setpoint filter is on.
+    #[error(
+        "setpoint position is {step} m from the nominal task-frame position; accepted: <= setpoint_step.max_position = {max} m while setpoint_filter is off"
+    )]
+    PositionStep {
+        /// |p_d - p_n|, m.
+        step: Real,
+        /// The bound, m.
+        max: Real,
+    },
+    /// A task orientation too far from x_n's while no setpoint filter is on.
+    #[error(
+        "setpoint orientation is {step} rad from the nominal task-frame orientation; accepted: <= setpoint_step.max_rotation = {max} rad while setpoint_filter is off"
+    )]
+    RotationStep {
+        /// Rotation angle between the two orientations, rad, in [0, π].
+        step: Real,
+        /// The bound, rad.
+        max: Real,
+    },
     /// A quaternion whose norm is not 1.
     #[error(
         "setpoint orientation has norm {norm}; accepted: a unit quaternion (|norm - 1| <= {tolerance})"

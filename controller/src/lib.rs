@@ -51,10 +51,14 @@ pub mod law;
 pub mod node;
 mod params;
 
-pub use config::{ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, VectorSpec};
+pub use config::{
+    ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, VectorSpec,
+};
 pub use controller::Controller;
 pub use io::{
     Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
     StepOutput,
 };
-pub use params::{ConfigError, LimitPushParams, NullSpaceParams, Params};
+pub use params::{
+    ConfigError, LimitPushParams, NullSpaceParams, Params, Reach, SetpointStepParams,
+};

@@ -55,10 +55,17 @@
 //! is asked to do; with no setpoint ever accepted the arm holds where the
 //! measurement says it is. A setpoint that arrives while not running is kept
 //! and validated at the next start (the joint limits need the law).
+//!
+//! Every setpoint applied (at once, or at the start that takes a kept one)
+//! is answered: [`ControlNode::take_reply`] gives a [`SetpointReply`],
+//! accepted or refused with the [`SetpointRejected`] text (the bound broken,
+//! its value and accepted range), which the binary publishes for the tool
+//! that sent it. A refused setpoint changes nothing: the goal stays.
 
 use crate::{Controller, Mode, Reading, Setpoint, SetpointError, StepError};
 use hal::wire::{
-    self, ControlMode, ControllerState, MAX_JOINTS, Sensors, Status, Torques, monotonic_ns,
+    self, ControlMode, ControllerState, MAX_JOINTS, Sensors, SetpointReply, Status, Torques,
+    monotonic_ns,
 };
 use model::math::{Isometry3, Real, Vector3};
 use model::{Data, forward_kinematics, frame_placement};
@@ -200,6 +207,10 @@ pub struct ControlNode {
     /// A setpoint received while not running, validated at the next start.
     pending: Option<wire::Setpoint>,
     last_rejection: Option<SetpointRejected>,
+    /// The answer to the last setpoint taken or refused.
+    reply: SetpointReply,
+    /// Whether `reply` was filled since [`ControlNode::take_reply`].
+    reply_ready: bool,
     torques: Torques,
     status: Status,
     stats: NodeStats,
@@ -264,6 +275,8 @@ impl ControlNode {
             goal: None,
             pending: None,
             last_rejection: None,
+            reply: SetpointReply::default(),
+            reply_ready: false,
             torques,
             status,
             stats: NodeStats::default(),
@@ -306,6 +319,20 @@ impl ControlNode {
         self.last_rejection.as_ref()
     }
 
+    /// The answer to the setpoint handled since the last call, if any (the
+    /// binary publishes it, so the tool that sent the setpoint learns the
+    /// verdict and, when refused, the bound it broke). A setpoint kept while
+    /// not running is answered when it is applied at the next start.
+    pub fn take_reply(&mut self) -> Option<&SetpointReply> {
+        if !self.reply_ready {
+            return None;
+        }
+        self.reply_ready = false;
+        self.reply.seq += 1;
+        self.reply.stamp_ns = monotonic_ns();
+        Some(&self.reply)
+    }
+
     /// The command of the last [`Cycle::Command`].
     pub fn torques(&self) -> &Torques {
         &self.torques
@@ -336,14 +363,17 @@ impl ControlNode {
 
     /// Validates and applies `sp` to the running law, counting the outcome.
     fn apply(&mut self, sp: &wire::Setpoint) -> bool {
+        self.reply_ready = true;
         match self.try_apply(sp) {
             Ok(()) => {
                 self.goal = Some(*sp);
                 self.stats.setpoints_accepted += 1;
+                self.reply.fill(sp.seq, None);
                 true
             }
             Err(e) => {
                 self.stats.setpoints_rejected += 1;
+                self.reply.fill(sp.seq, Some(&e));
                 self.last_rejection = Some(e);
                 false
             }

@@ -2,7 +2,7 @@
 //! and turned into the matrices the law uses (inverses computed once here).
 
 use crate::config::{ControllerConfig, HoldMode, MatrixSpec, VectorSpec};
-use model::math::{JointMatrix, JointVector, Matrix6, Real};
+use model::math::{JointMatrix, JointVector, Matrix6, Real, Vector3};
 use model::{FrameId, JointKind, Model, ModelError};
 use nalgebra::DMatrix;
 use thiserror::Error;
@@ -121,6 +121,64 @@ pub struct Params {
     pub upper: JointVector,
     /// Joint velocity limits from the model (0 = not given), rad/s or m/s.
     pub velocity: JointVector,
+    /// Where the task frame can be at all, from the kinematic chain.
+    pub reach: Reach,
+    /// Largest setpoint step; `None` when `[setpoint_step]` is off or the
+    /// setpoint filter is on (then the filter spreads a step over time).
+    pub setpoint_step: Option<SetpointStepParams>,
+}
+
+/// A ball that holds every position the task frame's origin can take:
+/// centred on the first moving joint's origin (fixed in the base frame, and
+/// on its axis for a revolute joint), radius the sum of the lengths of the
+/// link offsets from there to the frame plus the travel of prismatic joints
+/// (rotations keep lengths, so no pose reaches farther). A bound, not the
+/// exact workspace: a position outside it is unreachable for sure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reach {
+    /// Centre, m, base frame.
+    pub center: Vector3,
+    /// Radius, m.
+    pub radius: Real,
+}
+
+impl Reach {
+    /// The reach of `frame` of `model`.
+    pub fn of(model: &Model, frame: FrameId) -> Self {
+        let f = &model.frames()[frame.0];
+        let chain = model.support(f.body);
+        let joints = model.joints();
+        let Some(&first) = chain.first() else {
+            // Fixed to the base: one point.
+            return Self {
+                center: f.placement.translation.vector,
+                radius: 0.0,
+            };
+        };
+        let travel = |j: usize| match joints[j].kind {
+            JointKind::Prismatic => joints[j].lower.abs().max(joints[j].upper.abs()),
+            JointKind::Revolute | JointKind::Continuous => 0.0,
+        };
+        let mut radius = f.placement.translation.vector.norm() + travel(first);
+        for &j in &chain[1..] {
+            radius += joints[j].origin.translation.vector.norm() + travel(j);
+        }
+        Self {
+            center: joints[first].origin.translation.vector,
+            radius,
+        }
+    }
+}
+
+/// Setpoint step bounds, validated (`[setpoint_step]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetpointStepParams {
+    /// Largest |q_d,i - q_n,i|, rad (m for prismatic joints).
+    pub max_joint: Real,
+    /// Largest |p_d - p_n|, m.
+    pub max_position: Real,
+    /// Largest rotation angle between x_n and x_d, rad.
+    pub max_rotation: Real,
 }
 
 /// Null-space extension parameters.
@@ -448,6 +506,33 @@ impl ControllerConfig {
         } else {
             None
         };
+        let st = &self.setpoint_step;
+        let setpoint_step = if st.enabled {
+            let bounds = SetpointStepParams {
+                max_joint: check_range(
+                    "setpoint_step.max_joint",
+                    st.max_joint,
+                    st.max_joint > 0.0,
+                    "> 0 rad (m for prismatic joints)",
+                )?,
+                max_position: check_range(
+                    "setpoint_step.max_position",
+                    st.max_position,
+                    st.max_position > 0.0,
+                    "> 0 m",
+                )?,
+                max_rotation: check_range(
+                    "setpoint_step.max_rotation",
+                    st.max_rotation,
+                    st.max_rotation > 0.0,
+                    "> 0 rad",
+                )?,
+            };
+            // The filter spreads a step over time: no bound while it is on.
+            setpoint_filter_beta.is_none().then_some(bounds)
+        } else {
+            None
+        };
         let shortest_path = joints
             .iter()
             .map(|j| self.shortest_path.enabled && j.kind == JointKind::Continuous)
@@ -495,6 +580,8 @@ impl ControllerConfig {
             lower: JointVector::from_iterator(n, joints.iter().map(|j| j.lower)),
             upper: JointVector::from_iterator(n, joints.iter().map(|j| j.upper)),
             velocity: JointVector::from_iterator(n, joints.iter().map(|j| j.velocity)),
+            reach: Reach::of(model, frame),
+            setpoint_step,
         })
     }
 }

@@ -61,11 +61,32 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             sp
         })
         .collect();
-    let mut task = Setpoint::pose([0.4, 0.1, 0.5], [0.0, 1.0, 0.0, 0.0]).unwrap();
+    // 5 cm from the tool's pose at Q0 (within the setpoint step bounds).
+    let x0 = {
+        let m = Model::gen3();
+        let mut d = model::Data::new(&m);
+        model::forward_kinematics(
+            &m,
+            &mut d,
+            &model::math::JointVector::from_column_slice(&Q0),
+        );
+        model::frame_placement(&m, &d, m.end_frame())
+    };
+    let p0 = x0.translation.vector;
+    let r0 = x0.rotation.quaternion();
+    let mut task = Setpoint::pose([p0.x + 0.05, p0.y, p0.z], [r0.w, r0.i, r0.j, r0.k]).unwrap();
     task.seq = 100;
     let mut not_unit = task;
     not_unit.x_d_orientation = [0.5, 0.0, 0.0, 0.0];
     not_unit.seq = 101;
+    // Refused by the law: beyond the reach, and a step beyond max_position.
+    let mut out_of_reach = Setpoint::pose([5.0, 0.0, 0.4], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    out_of_reach.seq = 102;
+    let mut big_step = task;
+    big_step.x_d_position[2] += 0.5;
+    big_step.seq = 103;
+    let mut replies = 0u64;
+    let mut refusals = 0u64;
     // Warm-up outside the count (first start).
     s.seq = 1;
     assert_eq!(node.on_sensors(&s, MS).unwrap(), Cycle::Command);
@@ -80,6 +101,8 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             if k == 2500 {
                 node.on_setpoint(&task);
                 node.on_setpoint(&not_unit); // refused by the wire check
+                node.on_setpoint(&out_of_reach);
+                node.on_setpoint(&big_step);
             }
             if k == 3000 {
                 s.hal_instance_id = 2; // HAL switch while running
@@ -104,6 +127,11 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             }
             s.seq += 1;
             assert_eq!(node.on_sensors(&s, now).unwrap(), Cycle::Command);
+            // The answer to the last setpoint handled (the binary sends it).
+            if let Some(r) = node.take_reply() {
+                replies += 1;
+                refusals += u64::from(!r.accepted());
+            }
             // A repeated sample is stale.
             assert_eq!(
                 node.on_sensors(&s, now).unwrap(),
@@ -125,7 +153,11 @@ fn ten_thousand_node_cycles_allocate_nothing() {
     assert_eq!(st.sensor_losses, 1);
     // First start and the restart after the loss; the HAL switch keeps the state.
     assert_eq!(st.starts, 2);
-    assert_eq!(st.setpoints_rejected, 1);
+    assert_eq!(st.setpoints_rejected, 3);
+    // One reply per cycle with setpoints (for the last one handled): the 9
+    // joint cycles (at 5000 the one kept for the restart answers last) and
+    // the cycle of the four task ones (big_step, refused, last).
+    assert_eq!((replies, refusals), (10, 1));
     assert_eq!(st.retired_sensors, 1);
     assert_eq!(node.status().setpoint_seq, 10, "the last joint setpoint");
 }
@@ -136,6 +168,8 @@ fn cycles_with_real_ports_allocate_at_most_once_per_send() {
     let prefix = format!("pliant_ctl_alloc_{pid}_");
     let mut config = ipc::config(None).unwrap();
     ipc::set_prefix(&mut config, &prefix).unwrap();
+    // Gives the prefix back should the test fail (dropped after the nodes).
+    let _owned = ipc::PrefixGuard::new(&config);
     let robot = RobotName::new(&format!("ctl-alloc-{pid}")).unwrap();
     const CYCLES: usize = 2000;
     const WARM_UP: u64 = 10;

@@ -31,6 +31,9 @@ struct Env {
     config: Config,
     robot: RobotName,
     prefix: String,
+    /// Gives the prefix back when the test ends, failing or not (the env is
+    /// declared before the test's nodes and children, so it drops after them).
+    _owned: ipc::PrefixGuard,
 }
 
 impl Env {
@@ -41,6 +44,7 @@ impl Env {
         ipc::set_prefix(&mut config, &prefix).unwrap();
         let robot = RobotName::new(&format!("ctl-{test}-{pid}")).unwrap();
         Self {
+            _owned: ipc::PrefixGuard::new(&config),
             config,
             robot,
             prefix,

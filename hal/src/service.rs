@@ -10,6 +10,7 @@
 //! | `pliant/<robot>/controller/torques` | [`Torques`] | controller → hal | 0 | 256 | 1 | 8 |
 //! | `pliant/<robot>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
 //! | `pliant/<robot>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
+//! | `pliant/<robot>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 256 | 1 | 8 |
 //! | `pliant/<robot>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
 //! | `pliant/<robot>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
 //! | `pliant/<robot>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
@@ -43,8 +44,8 @@
 use core::marker::PhantomData;
 
 use crate::wire::{
-    Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, Status, SupervisorRequest,
-    Torques, Truth, Wrench,
+    Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply, Status,
+    SupervisorRequest, Torques, Truth, Wrench,
 };
 
 /// Event ids used on every event service.
@@ -302,6 +303,13 @@ pub fn status(robot: &RobotName) -> ServiceSpec<Status> {
     spec(robot, "controller/status", 0, 1, "controller")
 }
 
+/// `pliant/<robot>/controller/setpoint_reply`: the answer to each setpoint
+/// (accepted, or refused and why), controller → tools. No history: a tool
+/// subscribes before it publishes its setpoint and waits for its own `seq`.
+pub fn setpoint_reply(robot: &RobotName) -> ServiceSpec<SetpointReply> {
+    spec(robot, "controller/setpoint_reply", 0, 1, "controller")
+}
+
 /// `pliant/<robot>/tools/setpoint`: goals, tools → controller (history 1).
 pub fn setpoint(robot: &RobotName) -> ServiceSpec<Setpoint> {
     spec(robot, "tools/setpoint", 1, 4, "tools")
@@ -346,6 +354,7 @@ pub fn all(robot: &RobotName) -> Vec<ServiceInfo> {
         sensors(robot).info(),
         torques(robot).info(),
         setpoint(robot).info(),
+        setpoint_reply(robot).info(),
         status(robot).info(),
         wrench(robot).info(),
         truth(robot).info(),

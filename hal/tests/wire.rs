@@ -269,6 +269,7 @@ fn the_service_graph_is_in_one_place() {
             "pliant/gen3/hal/sensors",
             "pliant/gen3/controller/torques",
             "pliant/gen3/tools/setpoint",
+            "pliant/gen3/controller/setpoint_reply",
             "pliant/gen3/controller/status",
             "pliant/gen3/tools/wrench",
             "pliant/gen3/plant/truth",

@@ -177,6 +177,8 @@ fn command(seq: u64, readings_seq: u64) -> Currents {
 #[test]
 fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
     let (prefix, cfg) = config("ls");
+    // Gives the prefix back when the test ends, failing or not.
+    let _owned = ipc::PrefixGuard::new(&cfg);
     let robot = format!("sp-ls-{}", std::process::id());
     let log = tempfile::NamedTempFile::new().unwrap();
     let log_path = log.path().to_str().unwrap().to_owned();
@@ -269,6 +271,8 @@ fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
 #[test]
 fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
     let (prefix, cfg) = config("rt");
+    // Gives the prefix back when the test ends, failing or not.
+    let _owned = ipc::PrefixGuard::new(&cfg);
     let robot = format!("sp-rt-{}", std::process::id());
     let plant = Plant::start(&prefix, &robot, &["--timing", "realtime"]);
     let peer = Peer::open(&cfg, &robot);
@@ -311,7 +315,8 @@ fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
 
 #[test]
 fn bad_start_options_exit_1_naming_the_field() {
-    let (prefix, _) = config("bad");
+    let (prefix, cfg) = config("bad");
+    let _owned = ipc::PrefixGuard::new(&cfg);
     for (args, needle) in [
         (vec!["--q0", "0,0"], "--q0 has 2 entries"),
         (vec!["--q0", "0,2.9,0,0,0,0,0"], "--q0[1]"),
@@ -343,6 +348,8 @@ fn bad_start_options_exit_1_naming_the_field() {
 #[ignore]
 fn lockstep_round_trip_figure() {
     let (prefix, cfg) = config("rate");
+    // Gives the prefix back when the test ends, failing or not.
+    let _owned = ipc::PrefixGuard::new(&cfg);
     let robot = format!("sp-rate-{}", std::process::id());
     let plant = Plant::start(&prefix, &robot, &[]);
     let peer = Peer::open(&cfg, &robot);

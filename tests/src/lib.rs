@@ -32,13 +32,18 @@ pub fn bin(name: &str) -> PathBuf {
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
 /// A robot namespace and iceoryx2 prefix unique to this test in this run:
-/// parallel tests never see each other's services or files.
+/// parallel tests never see each other's services or files. When the last
+/// clone drops (a passing or a failing test), the prefix is given back
+/// ([`hal::ipc::release_prefix`]: dead nodes' files, then the global
+/// segment if no node is alive), so a failed test leaves nothing either.
+/// Declare it before the children of the test, so it drops after them.
 #[derive(Debug, Clone)]
 pub struct Namespace {
     /// Robot name (`pliant/<robot>/...`).
     pub robot: String,
     /// iceoryx2 file prefix.
     pub prefix: String,
+    _owned: std::sync::Arc<hal::ipc::PrefixGuard>,
 }
 
 impl Namespace {
@@ -46,9 +51,13 @@ impl Namespace {
     pub fn new(tag: &str) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let id = format!("{}_{}", std::process::id(), n);
+        let prefix = format!("pt{id}_");
+        let mut cfg = hal::ipc::config(None).expect("iceoryx2 default config");
+        hal::ipc::set_prefix(&mut cfg, &prefix).expect("valid prefix");
         Namespace {
             robot: format!("t{id}_{tag}"),
-            prefix: format!("pt{id}_"),
+            prefix,
+            _owned: std::sync::Arc::new(hal::ipc::PrefixGuard::new(&cfg)),
         }
     }
 
@@ -217,8 +226,6 @@ pub fn run_with_timeout(program: &Path, args: &[String], timeout: Duration) -> O
 /// A running three-process system in its own namespace, plus the test's own
 /// node to watch and command it. Everything is stopped on drop.
 pub struct System {
-    /// Namespace.
-    pub ns: Namespace,
     /// Scratch directory (logs of the children, CSV logs).
     pub dir: tempfile::TempDir,
     /// The children, in start order.
@@ -233,6 +240,9 @@ pub struct System {
     pub last_truth: Option<hal::wire::Truth>,
     /// Latest status seen.
     pub last_status: Option<hal::wire::Status>,
+    /// Namespace; the last field, so it drops after the children and the
+    /// client (its prefix is given back then).
+    pub ns: Namespace,
 }
 
 /// Extra arguments per process for [`System::start`].
@@ -457,8 +467,8 @@ pub fn assert_clean(ns: &Namespace) {
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     let mut cfg = hal::ipc::config(None).unwrap();
     hal::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
-    // SAFETY: every process of this prefix has stopped (checked above).
-    unsafe { hal::ipc::remove_global_segment(&cfg) };
+    // Every process of this prefix has stopped: no node is alive.
+    hal::ipc::release_prefix(&cfg);
     assert!(
         ns.leftovers().is_empty(),
         "left after removing the global segment: {:?}",

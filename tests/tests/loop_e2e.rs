@@ -295,9 +295,10 @@ fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
     let mut q_bad: Vec<f64> = q0[..N].to_vec();
     q_bad[1] = 2.5;
     let before = s.status_now().setpoints_rejected;
-    assert_eq!(
-        s.set(Setpoint::joint(&q_bad, None).unwrap()),
-        SetpointAnswer::Refused
+    let answer = s.set(Setpoint::joint(&q_bad, None).unwrap());
+    assert!(
+        matches!(&answer, SetpointAnswer::Refused(why) if why.contains("q_d[1] = 2.5")),
+        "{answer:?}"
     );
     let mut drift: f64 = 0.0;
     s.advance_with(2.0, |t| {

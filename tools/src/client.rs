@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use hal::ipc::{self, IpcNode, Receiver, Sender};
 use hal::service::{self, Buffer, RobotName};
-use hal::wire::{Setpoint, Status};
+use hal::wire::{Setpoint, SetpointReply, Status};
 
 /// Which running system a tool talks to.
 #[derive(Debug, Clone, Args)]
@@ -70,12 +70,13 @@ pub struct Client {
 }
 
 /// How a controller answered a setpoint.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SetpointAnswer {
-    /// The controller took it (its status reports this setpoint's seq).
+    /// The controller took it: it is the new goal.
     Accepted,
-    /// The controller refused it (its rejected counter went up).
-    Refused,
+    /// The controller refused it and keeps its previous goal; the
+    /// controller's reason (the bound broken: name, value, accepted range).
+    Refused(String),
 }
 
 impl Client {
@@ -88,22 +89,27 @@ impl Client {
         )?)
     }
 
-    /// Publish `sp` and keep the publisher until the controller answers (its
-    /// status shows the setpoint's sequence number, or one more rejection),
-    /// or `timeout` passes. iceoryx2 delivers history only from a live
+    /// Publish `sp` and keep the publisher until the controller answers on
+    /// its setpoint-reply service (the reply naming this setpoint's seq), or
+    /// `timeout` passes. iceoryx2 delivers history only from a live
     /// publisher, so a fire-and-forget publish could be lost.
     pub fn send_setpoint(&self, mut sp: Setpoint, timeout: Duration) -> Result<SetpointAnswer> {
         let status =
             Receiver::<Status>::create(&self.node, &service::status(&self.robot), Buffer::Latest)?;
+        // Subscribed before publishing: the answer cannot be missed.
+        let replies = Receiver::<SetpointReply>::create(
+            &self.node,
+            &service::setpoint_reply(&self.robot),
+            Buffer::All,
+        )?;
         let tx = Sender::<Setpoint>::create(&self.node, &service::setpoint(&self.robot))?;
-        // The first status tells the rejection count before our setpoint.
-        let first = status.recv_timeout(timeout)?.with_context(|| {
+        // A status tells that a controller runs.
+        status.recv_timeout(timeout)?.with_context(|| {
             format!(
                 "no controller is running for robot '{}' (no status within {timeout:?})",
                 self.robot.as_str()
             )
         })?;
-        let rejected_before = first.setpoints_rejected;
         // Unique across tools and runs: the monotonic clock.
         sp.seq = hal::monotonic_ns();
         sp.stamp_ns = sp.seq;
@@ -111,14 +117,17 @@ impl Client {
         let end = Instant::now() + timeout;
         while Instant::now() < end {
             tx.update_connections()?;
-            if let Some(s) = status.recv_timeout(Duration::from_millis(20))? {
-                if s.setpoint_seq == sp.seq {
-                    return Ok(SetpointAnswer::Accepted);
-                }
-                if s.setpoints_rejected > rejected_before {
-                    return Ok(SetpointAnswer::Refused);
+            // Every reply in order (another tool's may come first).
+            while let Some(r) = replies.take_next()? {
+                if r.setpoint_seq == sp.seq {
+                    return Ok(if r.accepted() {
+                        SetpointAnswer::Accepted
+                    } else {
+                        SetpointAnswer::Refused(r.text()?.to_owned())
+                    });
                 }
             }
+            replies.wait_event(Duration::from_millis(20))?;
         }
         bail!(
             "the controller of robot '{}' did not answer the setpoint within {timeout:?}",

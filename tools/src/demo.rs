@@ -135,7 +135,9 @@ impl Run {
                 self.goal = goal;
                 Ok(())
             }
-            SetpointAnswer::Refused => bail!("the controller refused the demo's setpoint"),
+            SetpointAnswer::Refused(why) => {
+                bail!("the controller refused the demo's setpoint: {why}")
+            }
         }
     }
 

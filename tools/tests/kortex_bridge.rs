@@ -119,9 +119,9 @@ impl Namespace {
 
 impl Drop for Namespace {
     fn drop(&mut self) {
-        // SAFETY: the prefix is this test's own and every node of it (the
-        // test's, the emulator's, the plant's) is gone by now.
-        unsafe { ipc::remove_global_segment(&self.config) };
+        // The prefix is this test's own and every node of it (the test's,
+        // the emulator's, the plant's) is gone by now.
+        ipc::release_prefix(&self.config);
         for p in self.leftovers() {
             let _ = std::fs::remove_file(p);
         }

@@ -32,6 +32,14 @@ fn namespace(tag: &str) -> (String, String) {
     (format!("lat{id}_{tag}"), format!("plat{id}_"))
 }
 
+/// Gives `prefix` back when the test ends, failing or not (hold it before
+/// the test's children, so it drops after them).
+fn owned(prefix: &str) -> hal::ipc::PrefixGuard {
+    let mut cfg = hal::ipc::config(None).unwrap();
+    hal::ipc::set_prefix(&mut cfg, prefix).unwrap();
+    hal::ipc::PrefixGuard::new(&cfg)
+}
+
 fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
     fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
         let Ok(rd) = std::fs::read_dir(dir) else {
@@ -194,6 +202,7 @@ fn measures_a_running_lockstep_system() {
     let _serial = serial();
     binaries_built();
     let (robot, prefix) = namespace("up");
+    let _owned = owned(&prefix);
     let dir = tempfile::tempdir().unwrap();
     let up_err = dir.path().join("up.err");
     let mut up = Guard::spawn(
@@ -341,6 +350,7 @@ fn measures_a_running_lockstep_system() {
 fn says_so_when_nothing_runs() {
     let _serial = serial();
     let (robot, prefix) = namespace("none");
+    let _owned = owned(&prefix);
     let out = pliant(&["latency", "--robot", &robot, "--duration", "1"], &prefix);
     assert!(!out.status.success());
     let err = text(&out.stderr);

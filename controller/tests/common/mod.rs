@@ -72,7 +72,8 @@ pub fn plain_config(n: usize, gains: &str) -> ControllerConfig {
          ktp = [200, 200, 200, 100, 100, 100]\nktd = [40, 40, 40, 20, 20, 20]\n\
          [torque_limit]\nenabled = false\n[torque_rate_limit]\nenabled = false\nmax_rate = 1000\n\
          [null_space]\nenabled = false\nstiffness = 0\ndamping = 1\nlambda = 0.01\n\
-         [setpoint_filter]\nenabled = false\ntime_constant = 0.1\n[shortest_path]\nenabled = false\n\
+         [setpoint_filter]\nenabled = false\ntime_constant = 0.1\n\
+         [setpoint_step]\nenabled = false\nmax_joint = 0.5\nmax_position = 0.2\nmax_rotation = 0.5\n[shortest_path]\nenabled = false\n\
          [joint_limit_push]\nenabled = false\nmargin = 0.1\nstiffness = 50\n",
         v(20.0),
         v(2.0),
@@ -87,10 +88,13 @@ pub fn plain_config(n: usize, gains: &str) -> ControllerConfig {
         .unwrap()
 }
 
-/// Gen3 defaults with every extension off: the pure formulation.
+/// Gen3 defaults with every extension off: the pure formulation (and no
+/// setpoint step bound: these tests jump the target on purpose).
 pub fn gen3_pure() -> ControllerConfig {
     ControllerConfig::gen3_default()
-        .merged_with_toml("[torque_limit]\nenabled = false\n[shortest_path]\nenabled = false\n")
+        .merged_with_toml(
+            "[torque_limit]\nenabled = false\n[shortest_path]\nenabled = false\n[setpoint_step]\nenabled = false\n",
+        )
         .unwrap()
 }
 

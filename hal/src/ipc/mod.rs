@@ -110,6 +110,81 @@ pub unsafe fn remove_global_segment(config: &Config) -> bool {
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Service>(config) }.unwrap_or(false)
 }
 
+/// What [`release_prefix`] found and did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Release {
+    /// Nodes of the prefix still alive (then nothing global was removed).
+    pub alive: usize,
+    /// Dead nodes (killed processes) whose resources were removed.
+    pub dead_removed: usize,
+    /// Nodes that could not be classified or cleaned (other user, broken).
+    pub unknown: usize,
+    /// Whether the global management segment was removed.
+    pub global_removed: bool,
+}
+
+/// Gives back what a command or test created under its own prefix, when it
+/// is the last user: removes the resources of dead nodes of `config`'s
+/// prefix, then, if no node of the prefix is alive (and none is of unknown
+/// state), the global management segment (see [`remove_global_segment`]).
+/// Call after dropping every node of this process that uses the prefix.
+///
+/// A node that another process creates between the check and the removal
+/// would lose its node counter; its id stays unique anyway (iceoryx2 builds
+/// it from pid, counter and creation time), and the segment is created
+/// again by the next node. Meant for prefixes one command or test owns.
+pub fn release_prefix(config: &Config) -> Release {
+    use iceoryx2::node::NodeState;
+    use iceoryx2::prelude::CallbackProgression;
+    let mut r = Release::default();
+    let listed = Node::<Service>::list(config, |state| {
+        match state {
+            NodeState::Alive(_) => r.alive += 1,
+            NodeState::Dead(view) => match view.try_remove_stale_resources() {
+                Ok(()) => r.dead_removed += 1,
+                Err(_) => r.unknown += 1,
+            },
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => r.unknown += 1,
+        }
+        CallbackProgression::Continue
+    });
+    if listed.is_ok() && r.alive == 0 && r.unknown == 0 {
+        // SAFETY: no node of this prefix is alive (checked just above); see
+        // the race noted in the doc comment.
+        r.global_removed = unsafe { remove_global_segment(config) };
+    }
+    r
+}
+
+/// Calls [`release_prefix`] when dropped: a test or command that owns a
+/// prefix holds one, so the prefix is given back even when it fails
+/// (panics unwind through the guard). Drop it after every node and child
+/// process of the prefix is gone.
+#[derive(Debug)]
+pub struct PrefixGuard {
+    config: Config,
+}
+
+impl PrefixGuard {
+    /// Guards `config`'s prefix.
+    pub fn new(config: &Config) -> Self {
+        Self {
+            config: config.clone(),
+        }
+    }
+
+    /// The guarded config.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+}
+
+impl Drop for PrefixGuard {
+    fn drop(&mut self) {
+        release_prefix(&self.config);
+    }
+}
+
 /// Why a node could not be created.
 #[derive(Debug, thiserror::Error)]
 pub enum NodeOpenError {

@@ -9,6 +9,7 @@
 //! | [`Sensors`] | HAL → controller | `pliant/Sensors/v1` |
 //! | [`Torques`] | controller → HAL | `pliant/Torques/v1` |
 //! | [`Setpoint`] | tools → controller | `pliant/Setpoint/v1` |
+//! | [`SetpointReply`] | controller → tools | `pliant/SetpointReply/v1` |
 //! | [`Status`] | controller → tools | `pliant/Status/v1` |
 //! | [`Wrench`] | tools → plant | `pliant/Wrench/v1` |
 //! | [`Truth`] | plant → tools | `pliant/Truth/v1` |
@@ -40,6 +41,7 @@ mod hal_owner;
 mod readings;
 mod sensors;
 mod setpoint;
+mod setpoint_reply;
 mod status;
 mod supervisor;
 mod torques;
@@ -52,6 +54,7 @@ pub use hal_owner::HalOwner;
 pub use readings::Readings;
 pub use sensors::Sensors;
 pub use setpoint::{Setpoint, SetpointError};
+pub use setpoint_reply::{SETPOINT_REPLY_MESSAGE_CAPACITY, SetpointReply};
 pub use status::Status;
 pub use supervisor::{SUPERVISOR_ARGS_CAPACITY, SupervisorRequest, SupervisorRequestError};
 pub use torques::Torques;
@@ -348,6 +351,7 @@ fixed_layout! {
     Sensors => 11 * 8 + 2 * 4 + 3 * MAX_JOINTS * 8,
     Torques => 5 * 8 + 2 * 4 + MAX_JOINTS * 8,
     Setpoint => 2 * 8 + 2 * 4 + 2 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
+    SetpointReply => 3 * 8 + 2 * 4 + SETPOINT_REPLY_MESSAGE_CAPACITY,
     Status => 10 * 8 + 4 * 4 + 5 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
     Wrench => 3 * 8 + LINK_NAME_CAPACITY + 6 * 8,
     Truth => 3 * 8 + 2 * 4 + 7 * MAX_JOINTS * 8,

@@ -15,6 +15,9 @@ pub struct TestEnv {
     pub config: Config,
     pub robot: RobotName,
     pub prefix: String,
+    /// Gives the prefix back when the test ends, failing or not (declare the
+    /// env before the test's nodes and children, so it drops after them).
+    _owned: hal::ipc::PrefixGuard,
 }
 
 impl TestEnv {
@@ -25,6 +28,7 @@ impl TestEnv {
         hal::ipc::set_prefix(&mut config, &prefix).expect("valid prefix");
         let robot = RobotName::new(&format!("{test}-{pid}")).expect("valid robot name");
         Self {
+            _owned: hal::ipc::PrefixGuard::new(&config),
             config,
             robot,
             prefix,

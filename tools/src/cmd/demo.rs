@@ -31,11 +31,23 @@ pub fn run(a: DemoArgs) -> ExitCode {
         iceoryx2_config: None,
         iceoryx2_prefix: Some(prefix),
     };
+    // Gives the prefix back (iceoryx2's global segment included) once the
+    // demo's processes and nodes are gone, on every way out.
+    let owned = match robot.iceoryx2() {
+        Ok(cfg) => hal::ipc::PrefixGuard::new(&cfg),
+        Err(e) => {
+            eprintln!("pliant demo: error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
     eprintln!(
         "pliant demo: three processes (sim-plant, hal, controller) in lockstep, robot '{}'",
         a.robot
     );
-    let r = match demo::run(&robot) {
+    let r = demo::run(&robot);
+    // demo::run stopped its processes and dropped its node.
+    drop(owned);
+    let r = match r {
         Ok(r) => r,
         Err(e) => {
             eprintln!("pliant demo: error: {e:#}");

@@ -122,9 +122,9 @@ pub fn run(a: SetArgs) -> ExitCode {
             println!("setpoint accepted");
             ExitCode::SUCCESS
         }
-        Ok(SetpointAnswer::Refused) => {
+        Ok(SetpointAnswer::Refused(why)) => {
             eprintln!(
-                "error: the controller refused the setpoint; the robot keeps its previous goal"
+                "error: the controller refused the setpoint: {why}; the robot keeps its previous goal"
             );
             ExitCode::from(1)
         }

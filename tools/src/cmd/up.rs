@@ -86,13 +86,22 @@ pub struct UpArgs {
 
 /// Run `pliant up`.
 pub fn run(a: UpArgs) -> ExitCode {
-    match up(a) {
+    // Gives the prefix back (iceoryx2's global segment) after the system
+    // stopped, when no node of the prefix is left alive.
+    let owned = a
+        .robot
+        .iceoryx2()
+        .ok()
+        .map(|c| hal::ipc::PrefixGuard::new(&c));
+    let code = match up(a) {
         Ok(code) => code,
         Err(e) => {
             hal::log_line!("pliant up: error: {e:#}");
             ExitCode::from(2)
         }
-    }
+    };
+    drop(owned);
+    code
 }
 
 fn up(a: UpArgs) -> anyhow::Result<ExitCode> {

@@ -336,6 +336,9 @@ impl Drop for EchoGuard {
 pub fn run(opts: &BenchOptions, mut progress: impl FnMut(f64)) -> Result<BenchReport, BenchError> {
     let prefix = unique_prefix();
     let cfg = config(&prefix)?;
+    // Declared before the echo's guard and the node, so dropped after them:
+    // the prefix is given back on every way out, errors included.
+    let owned = ipc::PrefixGuard::new(&cfg);
     opts.apply()?;
     let busy = opts.pin.is_none();
     let plan = schedule(opts.iterations, busy);
@@ -422,9 +425,9 @@ pub fn run(opts: &BenchOptions, mut progress: impl FnMut(f64)) -> Result<BenchRe
             progress((total - opts.iterations + i) as f64 / total as f64);
         }
     });
-    // SAFETY: the echo has exited and this process dropped its node: no
-    // process uses this run's unique prefix any more.
-    unsafe { ipc::remove_global_segment(&cfg) };
+    // The echo has exited and this process dropped its node: give the
+    // prefix back (global segment included) before the leftover check.
+    drop(owned);
     progress(1.0);
     Ok(report(opts, &prefix, &hists, timer.summary(), busy))
 }

@@ -22,7 +22,7 @@ use hal::ipc::{IpcNode, Receiver, RecvError, Sender};
 use hal::monotonic_ns;
 use hal::runtime::CommonArgs;
 use hal::service::{self, Buffer};
-use hal::wire::{Sensors, Setpoint, Status, Torques};
+use hal::wire::{Sensors, Setpoint, SetpointReply, Status, Torques};
 use model::Model;
 
 mod wait;
@@ -68,6 +68,7 @@ struct Ports {
     status: Sender<Status>,
     sensors: Receiver<Sensors>,
     setpoint: Receiver<Setpoint>,
+    setpoint_reply: Sender<SetpointReply>,
 }
 
 /// Why the loop ended.
@@ -122,11 +123,13 @@ fn open_ports(node: &IpcNode, robot: &service::RobotName) -> anyhow::Result<Port
     let status = Sender::create(node, &service::status(robot))?;
     let sensors = Receiver::create(node, &service::sensors(robot), Buffer::Latest)?;
     let setpoint = Receiver::create(node, &service::setpoint(robot), Buffer::Latest)?;
+    let setpoint_reply = Sender::create(node, &service::setpoint_reply(robot))?;
     Ok(Ports {
         torques,
         status,
         sensors,
         setpoint,
+        setpoint_reply,
     })
 }
 
@@ -260,6 +263,13 @@ fn control_loop(
         };
         if let Err(stop) = result {
             return stop;
+        }
+        // After the command: a setpoint's answer never delays the loop's
+        // output. At most one per setpoint taken.
+        if let Some(reply) = cn.take_reply()
+            && let Err(e) = ports.setpoint_reply.send(reply)
+        {
+            return Stop::Ipc(e.into());
         }
     }
 }
