@@ -253,7 +253,7 @@ fn a_setpoint_that_arrives_while_lost_replaces_the_goal_at_restart() {
     n.on_setpoint(&joint_setpoint(1, &Q0));
     assert!(n.on_idle(100 * MS));
     let mut goal = Q0;
-    goal[0] = 0.7;
+    goal[0] = 0.4; // within setpoint_step.max_joint of the measurement
     n.on_setpoint(&joint_setpoint(2, &goal));
     assert_eq!(n.status().setpoint_seq, 1, "not applied before the restart");
     n.on_sensors(&sample(2, 1), 200 * MS).unwrap();

@@ -61,32 +61,16 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             sp
         })
         .collect();
-    // 5 cm from the tool's pose at Q0 (within the setpoint step bounds).
-    let x0 = {
-        let m = Model::gen3();
-        let mut d = model::Data::new(&m);
-        model::forward_kinematics(
-            &m,
-            &mut d,
-            &model::math::JointVector::from_column_slice(&Q0),
-        );
-        model::frame_placement(&m, &d, m.end_frame())
-    };
-    let p0 = x0.translation.vector;
-    let r0 = x0.rotation.quaternion();
-    let mut task = Setpoint::pose([p0.x + 0.05, p0.y, p0.z], [r0.w, r0.i, r0.j, r0.k]).unwrap();
+    // Task setpoints, filled at k = 2500 from the nominal pose then (5 cm
+    // from it, within the setpoint step bounds); copies, no allocation.
+    let mut task = Setpoint::pose([0.0; 3], [1.0, 0.0, 0.0, 0.0]).unwrap();
     task.seq = 100;
-    let mut not_unit = task;
-    not_unit.x_d_orientation = [0.5, 0.0, 0.0, 0.0];
-    not_unit.seq = 101;
-    // Refused by the law: beyond the reach, and a step beyond max_position.
+    // Refused by the law: beyond the reach.
     let mut out_of_reach = Setpoint::pose([5.0, 0.0, 0.4], [1.0, 0.0, 0.0, 0.0]).unwrap();
     out_of_reach.seq = 102;
-    let mut big_step = task;
-    big_step.x_d_position[2] += 0.5;
-    big_step.seq = 103;
     let mut replies = 0u64;
     let mut refusals = 0u64;
+
     // Warm-up outside the count (first start).
     s.seq = 1;
     assert_eq!(node.on_sensors(&s, MS).unwrap(), Cycle::Command);
@@ -99,6 +83,17 @@ fn ten_thousand_node_cycles_allocate_nothing() {
                 node.on_setpoint(&joint[(k / 1000) as usize]);
             }
             if k == 2500 {
+                let st = node.status();
+                let p = st.x_n_position;
+                task.x_d_position = [p[0] + 0.05, p[1], p[2]];
+                task.x_d_orientation = st.x_n_orientation;
+                let mut not_unit = task;
+                not_unit.x_d_orientation = [0.5, 0.0, 0.0, 0.0];
+                not_unit.seq = 101;
+                // Refused by the law: a step beyond max_position.
+                let mut big_step = task;
+                big_step.x_d_position[2] += 0.5;
+                big_step.seq = 103;
                 node.on_setpoint(&task);
                 node.on_setpoint(&not_unit); // refused by the wire check
                 node.on_setpoint(&out_of_reach);
@@ -153,7 +148,7 @@ fn ten_thousand_node_cycles_allocate_nothing() {
     assert_eq!(st.sensor_losses, 1);
     // First start and the restart after the loss; the HAL switch keeps the state.
     assert_eq!(st.starts, 2);
-    assert_eq!(st.setpoints_rejected, 3);
+    assert_eq!(st.setpoints_rejected, 3, "{:?}", node.last_rejection());
     // One reply per cycle with setpoints (for the last one handled): the 9
     // joint cycles (at 5000 the one kept for the restart answers last) and
     // the cycle of the four task ones (big_step, refused, last).
