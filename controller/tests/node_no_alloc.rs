@@ -61,11 +61,16 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             sp
         })
         .collect();
-    let mut task = Setpoint::pose([0.4, 0.1, 0.5], [0.0, 1.0, 0.0, 0.0]).unwrap();
+    // Task setpoints, filled at k = 2500 from the nominal pose then (5 cm
+    // from it, within the setpoint step bounds); copies, no allocation.
+    let mut task = Setpoint::pose([0.0; 3], [1.0, 0.0, 0.0, 0.0]).unwrap();
     task.seq = 100;
-    let mut not_unit = task;
-    not_unit.x_d_orientation = [0.5, 0.0, 0.0, 0.0];
-    not_unit.seq = 101;
+    // Refused by the law: beyond the reach.
+    let mut out_of_reach = Setpoint::pose([5.0, 0.0, 0.4], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    out_of_reach.seq = 102;
+    let mut replies = 0u64;
+    let mut refusals = 0u64;
+
     // Warm-up outside the count (first start).
     s.seq = 1;
     assert_eq!(node.on_sensors(&s, MS).unwrap(), Cycle::Command);
@@ -78,8 +83,21 @@ fn ten_thousand_node_cycles_allocate_nothing() {
                 node.on_setpoint(&joint[(k / 1000) as usize]);
             }
             if k == 2500 {
+                let st = node.status();
+                let p = st.x_n_position;
+                task.x_d_position = [p[0] + 0.05, p[1], p[2]];
+                task.x_d_orientation = st.x_n_orientation;
+                let mut not_unit = task;
+                not_unit.x_d_orientation = [0.5, 0.0, 0.0, 0.0];
+                not_unit.seq = 101;
+                // Refused by the law: a step beyond max_position.
+                let mut big_step = task;
+                big_step.x_d_position[2] += 0.5;
+                big_step.seq = 103;
                 node.on_setpoint(&task);
                 node.on_setpoint(&not_unit); // refused by the wire check
+                node.on_setpoint(&out_of_reach);
+                node.on_setpoint(&big_step);
             }
             if k == 3000 {
                 s.hal_instance_id = 2; // HAL switch while running
@@ -104,6 +122,11 @@ fn ten_thousand_node_cycles_allocate_nothing() {
             }
             s.seq += 1;
             assert_eq!(node.on_sensors(&s, now).unwrap(), Cycle::Command);
+            // The answer to the last setpoint handled (the binary sends it).
+            if let Some(r) = node.take_reply() {
+                replies += 1;
+                refusals += u64::from(!r.accepted());
+            }
             // A repeated sample is stale.
             assert_eq!(
                 node.on_sensors(&s, now).unwrap(),
@@ -125,7 +148,11 @@ fn ten_thousand_node_cycles_allocate_nothing() {
     assert_eq!(st.sensor_losses, 1);
     // First start and the restart after the loss; the HAL switch keeps the state.
     assert_eq!(st.starts, 2);
-    assert_eq!(st.setpoints_rejected, 1);
+    assert_eq!(st.setpoints_rejected, 3, "{:?}", node.last_rejection());
+    // One reply per cycle with setpoints (for the last one handled): the 9
+    // joint cycles (at 5000 the one kept for the restart answers last) and
+    // the cycle of the four task ones (big_step, refused, last).
+    assert_eq!((replies, refusals), (10, 1));
     assert_eq!(st.retired_sensors, 1);
     assert_eq!(node.status().setpoint_seq, 10, "the last joint setpoint");
 }
@@ -136,6 +163,8 @@ fn cycles_with_real_ports_allocate_at_most_once_per_send() {
     let prefix = format!("pliant_ctl_alloc_{pid}_");
     let mut config = ipc::config(None).unwrap();
     ipc::set_prefix(&mut config, &prefix).unwrap();
+    // Gives the prefix back should the test fail (dropped after the nodes).
+    let _owned = ipc::PrefixGuard::new(&config);
     let robot = RobotName::new(&format!("ctl-alloc-{pid}")).unwrap();
     const CYCLES: usize = 2000;
     const WARM_UP: u64 = 10;
