@@ -311,6 +311,13 @@ impl ControlNode {
         &self.torques
     }
 
+    /// Stamps the command as handed to iceoryx2 at `now_ns` (CLOCK_MONOTONIC,
+    /// ns: [`Torques::sent_ns`]); call right before sending it, so that
+    /// controller → HAL transport excludes the status bookkeeping.
+    pub fn stamp_sent(&mut self, now_ns: u64) {
+        self.torques.sent_ns = now_ns;
+    }
+
     /// The status of the last command, or of the last idle report.
     pub fn status(&self) -> &Status {
         &self.status
@@ -410,8 +417,8 @@ impl ControlNode {
         true
     }
 
-    /// One sensor sample, arrived at `now_ns` (monotonic, ns): the state
-    /// machine, then one step. On [`Cycle::Command`], [`Self::torques`]
+    /// One sensor sample, arrived at `now_ns` (monotonic, ns; also the
+    /// command's [`Torques::sensor_taken_ns`]): the state machine, then one step. On [`Cycle::Command`], [`Self::torques`]
     /// answers the sample and [`Self::status`] describes the step.
     pub fn on_sensors(&mut self, s: &Sensors, now_ns: u64) -> Result<Cycle, NodeFault> {
         if self.state == ControllerState::Fault {
@@ -462,6 +469,7 @@ impl ControlNode {
         self.state = ControllerState::Running;
         self.last_sensor_seq = s.seq;
         self.last_sensor_ns = now_ns;
+        self.torques.sensor_taken_ns = now_ns;
         self.step(s)
     }
 

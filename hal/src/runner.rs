@@ -294,21 +294,28 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     }
 
     /// Reads the device for up to `timeout`; a new measurement becomes the
-    /// period's sample. Keeps the device-lost clock.
-    fn poll_device(&mut self, timeout: Duration) -> Result<Poll, LoopFault> {
+    /// period's sample, stamped with `ready_ns` (CLOCK_MONOTONIC when the
+    /// loop started looking for it, read by the caller) and the time the
+    /// read returned ([`Sensors::source_ready_ns`], `source_taken_ns`).
+    /// Keeps the device-lost clock.
+    fn poll_device(&mut self, timeout: Duration, ready_ns: u64) -> Result<Poll, LoopFault> {
         match self.hal.read_sensors(timeout, &mut self.scratch) {
             Ok(true) => {}
             Ok(false) => return Ok(Poll::Nothing),
             Err(DeviceError::Receive(e)) if is_interrupt(&e) => return Ok(Poll::Nothing),
             Err(e) => return Err(e.into()),
         }
-        self.device_due_since_ns = monotonic_ns();
+        // One clock read: the device-lost clock and the take stamp.
+        let taken_ns = monotonic_ns();
+        self.device_due_since_ns = taken_ns;
         let seq = self.hal.device_seq();
         if seq == self.forwarded_device_seq {
             return Ok(Poll::Repeat);
         }
         self.forwarded_device_seq = seq;
         self.sample = self.scratch;
+        self.sample.source_ready_ns = ready_ns;
+        self.sample.source_taken_ns = taken_ns;
         Ok(Poll::New)
     }
 
@@ -426,7 +433,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             if deadline_ns.is_none() && !woke {
                 // Waiting for the first answer: keep the device and a late
                 // controller in the loop.
-                match self.poll_device(Duration::ZERO)? {
+                match self.poll_device(Duration::ZERO, monotonic_ns())? {
                     Poll::New => self.publish_sensors(true)?,
                     Poll::Repeat | Poll::Nothing => self.publish_sensors(false)?,
                 }
@@ -488,7 +495,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             // Phase 1: the device's next measurement (the plant steps only
             // on our current command, so it answers the last one).
             let slice = self.slice(SLICE_NS);
-            if self.poll_device(slice)? != Poll::New {
+            if self.poll_device(slice, monotonic_ns())? != Poll::New {
                 self.check_device()?;
                 continue;
             }
@@ -527,7 +534,9 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             let fresh = loop {
                 let now = monotonic_ns();
                 let left = window_end.saturating_sub(now);
-                match self.poll_device(self.slice(left))? {
+                // `now` doubles as the readings' ready stamp: the tick
+                // wait ends here.
+                match self.poll_device(self.slice(left), now)? {
                     Poll::New => break true,
                     Poll::Repeat | Poll::Nothing => {
                         self.check_device()?;

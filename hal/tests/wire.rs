@@ -31,10 +31,10 @@ fn every_sample_has_its_documented_layout_and_versioned_name() {
         layout::<Truth>(),
     ];
     let expected = [
-        ("pliant/Readings/v1", 560),
+        ("pliant/Readings/v2", 568),
         ("pliant/Currents/v1", 176),
-        ("pliant/Sensors/v1", 480),
-        ("pliant/Torques/v1", 176),
+        ("pliant/Sensors/v2", 496),
+        ("pliant/Torques/v2", 192),
         ("pliant/Setpoint/v1", 336),
         ("pliant/Status/v1", 792),
         ("pliant/Wrench/v1", 136),
@@ -44,9 +44,10 @@ fn every_sample_has_its_documented_layout_and_versioned_name() {
         assert_eq!(*name, want_name);
         assert_eq!(*size, want_size, "{name}");
         assert_eq!(*align, 8, "{name}");
+        let version = name.rsplit_once("/v").map(|(_, v)| v);
         assert!(
-            name.starts_with("pliant/") && name.ends_with("/v1"),
-            "{name}"
+            name.starts_with("pliant/") && version.is_some_and(|v| v.parse::<u32>().is_ok()),
+            "{name}: pliant/<Type>/v<N>"
         );
     }
     let mut names: Vec<_> = table.iter().map(|t| t.0).collect();
@@ -110,7 +111,7 @@ fn check_refuses_what_a_receiver_must_not_trust() {
     assert_eq!(
         s.check(),
         Err(WireError::TooManyJoints {
-            sample: "pliant/Sensors/v1",
+            sample: "pliant/Sensors/v2",
             value: 17
         })
     );
@@ -288,7 +289,7 @@ fn the_service_graph_is_in_one_place() {
         (1, "pliant/HalOwner/v1")
     );
     assert_eq!(service::setpoint(&r).history, 1);
-    assert_eq!(service::sensors(&r).info().type_name, "pliant/Sensors/v1");
+    assert_eq!(service::sensors(&r).info().type_name, "pliant/Sensors/v2");
     let s = service::status(&r);
     assert_eq!(s.buffer_size(service::Buffer::Latest), 2);
     assert_eq!(s.buffer_size(service::Buffer::All), s.max_buffer);

@@ -241,13 +241,23 @@ fn measures_a_running_lockstep_system() {
     );
     let stdout = text(&out.stdout);
     for row in [
-        "plant → HAL",
-        "HAL → controller",
-        "controller → HAL",
+        "HAL → controller transport",
+        "controller take → send",
+        "of which compute",
+        "controller → HAL transport",
         "end to end",
+        "HAL → plant transport",
+        "plant step",
+        "HAL tick wait",
+        "plant → HAL transport",
+        "HAL readings → sensors",
+        "cycle period",
         "cycle jitter",
     ] {
-        assert!(stdout.contains(row), "table lacks {row}:\n{stdout}");
+        assert!(
+            stdout.lines().any(|l| l.starts_with(row)),
+            "table lacks {row}:\n{stdout}"
+        );
     }
 
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -284,7 +294,70 @@ fn measures_a_running_lockstep_system() {
     ] {
         counts.insert(key, check_summary(key, &m[key], true));
     }
+    for key in [
+        "plant_to_hal_transport",
+        "hal_forward",
+        "hal_to_controller_transport",
+        "controller_answer",
+        "controller_to_hal_transport",
+        "hal_to_plant_transport",
+        "plant_step",
+    ] {
+        counts.insert(key, check_summary(key, &m[key], true));
+    }
+    // In lockstep the HAL reads before the plant publishes: often 0.
+    counts.insert(
+        "hal_tick_wait",
+        check_summary("hal_tick_wait", &m["hal_tick_wait"], false),
+    );
     check_summary("cycle_jitter", &m["cycle_jitter"], false);
+    // Each whole and its parts come from the same samples: equal counts,
+    // every part at most the whole at every percentile, and the means add
+    // up (HdrHistogram keeps 3 digits: within 0.1 % each).
+    for (whole, parts) in [
+        (
+            "end_to_end",
+            &[
+                "hal_to_controller_transport",
+                "controller_answer",
+                "controller_to_hal_transport",
+            ][..],
+        ),
+        (
+            "hal_to_plant",
+            &["hal_to_plant_transport", "plant_step"][..],
+        ),
+        (
+            "plant_to_hal",
+            &["hal_tick_wait", "plant_to_hal_transport", "hal_forward"][..],
+        ),
+    ] {
+        let mean = |k: &str| m[k]["mean_ns"].as_f64().unwrap();
+        let mut sum = 0.0;
+        for part in parts {
+            assert_eq!(counts[part], counts[whole], "{part} vs {whole}");
+            for q in &SUMMARY_KEYS[1..8] {
+                assert!(
+                    u(&m[*part], q) <= u(&m[whole], q),
+                    "{part} {q} {} > {whole} {q} {}",
+                    u(&m[*part], q),
+                    u(&m[whole], q)
+                );
+            }
+            sum += mean(part);
+        }
+        assert!(
+            (sum - mean(whole)).abs() <= 0.002 * mean(whole) + 3.0,
+            "{parts:?} add up to {sum} ns, {whole} is {} ns",
+            mean(whole)
+        );
+    }
+    // The controller's turn contains its law: with no status lost, every
+    // command of the turn's samples has its compute among the law's.
+    if u(w, "status_lost") == 0 {
+        assert!(u(&m["controller_answer"], "min_ns") >= u(&m["controller_compute"], "min_ns"));
+    }
+    assert_eq!(counts["controller_to_hal"], counts["end_to_end"]);
     assert!(m["jitter_reference"] == "median" || m["jitter_reference"] == "nominal");
     // One sample per cycle; joins may miss the cycles cut by the window's
     // edges and those lost, and the plant's readings may run one cycle

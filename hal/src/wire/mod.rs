@@ -4,10 +4,10 @@
 //!
 //! | sample | from → to | type name |
 //! |---|---|---|
-//! | [`Readings`] | plant → HAL | `pliant/Readings/v1` |
+//! | [`Readings`] | plant → HAL | `pliant/Readings/v2` |
 //! | [`Currents`] | HAL → plant | `pliant/Currents/v1` |
-//! | [`Sensors`] | HAL → controller | `pliant/Sensors/v1` |
-//! | [`Torques`] | controller → HAL | `pliant/Torques/v1` |
+//! | [`Sensors`] | HAL → controller | `pliant/Sensors/v2` |
+//! | [`Torques`] | controller → HAL | `pliant/Torques/v2` |
 //! | [`Setpoint`] | tools → controller | `pliant/Setpoint/v1` |
 //! | [`Status`] | controller → tools | `pliant/Status/v1` |
 //! | [`Wrench`] | tools → plant | `pliant/Wrench/v1` |
@@ -15,6 +15,13 @@
 //! | [`HalControl`] | tools → HAL | `pliant/HalControl/v1` |
 //! | [`HalOwner`] | HAL → tools | `pliant/HalOwner/v1` |
 //! | [`SupervisorRequest`] | tools → `pliant up` | `pliant/SupervisorRequest/v1` |
+//!
+//! Layout history: v2 of `Readings`, `Sensors` and `Torques` added the
+//! CLOCK_MONOTONIC stamps (ns, u64) that split each hop of `pliant latency`
+//! into pure transport and the waits around it: `Readings::currents_taken_ns`,
+//! `Sensors::source_ready_ns` and `source_taken_ns`,
+//! `Torques::sensor_taken_ns` and `sent_ns`. Every other field kept its
+//! meaning.
 //!
 //! Rules every sample follows:
 //! - `#[repr(C)]`, `Copy`, no pointers, fixed size: joint arrays hold
@@ -26,7 +33,7 @@
 //!   would be undefined behaviour.
 //! - iceoryx2 0.10 compares only type name, size and alignment when a second
 //!   process opens a service, so each type name ends in a layout version
-//!   (`/v1`): bump it whenever a field is added, removed, reordered or changes
+//!   (`/v1`, `/v2`, …): bump it whenever a field is added, removed, reordered or changes
 //!   meaning, and mismatched builds then refuse to connect.
 //! - Every sample carries `seq` (per-publisher counter starting at 1) and
 //!   `stamp_ns` (CLOCK_MONOTONIC when the sample was written, see
@@ -76,7 +83,7 @@ pub const ZERO_JOINTS: JointArray = [0.0; MAX_JOINTS];
 /// and the common header (sequence number, monotonic stamp, active joints).
 pub trait WireSample: Copy + core::fmt::Debug + ZeroCopySend + 'static {
     /// The iceoryx2 type name, layout version included (e.g.
-    /// `pliant/Sensors/v1`); equal to the `#[type_name]` the struct derives.
+    /// `pliant/Sensors/v2`); equal to the `#[type_name]` the struct derives.
     const TYPE_NAME: &'static str;
     /// Per-publisher sequence number (1 for the first sample, 0 = unset).
     fn seq(&self) -> u64;
@@ -343,10 +350,10 @@ macro_rules! fixed_layout {
 }
 
 fixed_layout! {
-    Readings => 4 * 8 + 4 * 4 + 4 * MAX_JOINTS * 8,
+    Readings => 5 * 8 + 4 * 4 + 4 * MAX_JOINTS * 8,
     Currents => 5 * 8 + 2 * 4 + MAX_JOINTS * 8,
-    Sensors => 11 * 8 + 2 * 4 + 3 * MAX_JOINTS * 8,
-    Torques => 5 * 8 + 2 * 4 + MAX_JOINTS * 8,
+    Sensors => 13 * 8 + 2 * 4 + 3 * MAX_JOINTS * 8,
+    Torques => 7 * 8 + 2 * 4 + MAX_JOINTS * 8,
     Setpoint => 2 * 8 + 2 * 4 + 2 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
     Status => 10 * 8 + 4 * 4 + 5 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
     Wrench => 3 * 8 + LINK_NAME_CAPACITY + 6 * 8,

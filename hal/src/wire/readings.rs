@@ -12,7 +12,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Gen3 encoders do.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("pliant/Readings/v1")]
+#[type_name("pliant/Readings/v2")]
 pub struct Readings {
     /// Device sample counter, 1 for the first sample.
     pub seq: u64,
@@ -26,6 +26,11 @@ pub struct Readings {
     /// measurement was taken (0 = none yet): in lockstep, the command this
     /// reading answers.
     pub currents_seq: u64,
+    /// CLOCK_MONOTONIC when the device took that currents sample from its
+    /// queue, ns (0 = none yet, or a device that does not say). New in v2:
+    /// HAL → plant transport is `currents_taken_ns` minus the currents'
+    /// `stamp_ns`, the plant's step `stamp_ns - currents_taken_ns`.
+    pub currents_taken_ns: u64,
     /// Active joint count, 1..=[`MAX_JOINTS`](super::MAX_JOINTS).
     pub n_joints: u32,
     /// Device-level flags: [`Readings::FAULT`], [`Readings::BRAKES_ENGAGED`],
@@ -45,7 +50,7 @@ pub struct Readings {
     pub current: JointArray,
 }
 
-wire_sample!(Readings, "pliant/Readings/v1", |s| {
+wire_sample!(Readings, "pliant/Readings/v2", |s| {
     super::check_joint_count(<Readings as super::WireSample>::TYPE_NAME, s.n_joints)
 });
 

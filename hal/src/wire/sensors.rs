@@ -14,7 +14,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// spring, expressed on the link side of the gear.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("pliant/Sensors/v1")]
+#[type_name("pliant/Sensors/v2")]
 pub struct Sensors {
     /// HAL sensor counter, 1 for the first sample of this HAL instance; a
     /// command answers it in [`Torques::sensor_seq`](super::Torques::sensor_seq).
@@ -45,6 +45,15 @@ pub struct Sensors {
     /// end to end is `last_command_arrival_ns` minus the `stamp_ns` of sensor
     /// sample `last_command_sensor_seq`.
     pub last_command_arrival_ns: u64,
+    /// CLOCK_MONOTONIC when the HAL started the device read that returned
+    /// the readings of this sample, ns (real time: its wake-up at the tick).
+    /// New in v2: the readings waited `source_ready_ns - source_stamp_ns`
+    /// for the HAL when that is positive (the tick wait of `pliant latency`).
+    pub source_ready_ns: u64,
+    /// CLOCK_MONOTONIC when that read returned the readings, ns. New in v2:
+    /// plant → HAL transport is `source_taken_ns - max(source_stamp_ns,
+    /// source_ready_ns)`, the HAL's own forwarding `stamp_ns - source_taken_ns`.
+    pub source_taken_ns: u64,
     /// [`Sensors::DEVICE_FAULT`], [`Sensors::BRAKES_ENGAGED`],
     /// [`Sensors::SAFE_STATE`], [`Sensors::DEVICE_LOST`].
     pub flags: u64,
@@ -60,7 +69,7 @@ pub struct Sensors {
     pub tau_s: JointArray,
 }
 
-wire_sample!(Sensors, "pliant/Sensors/v1", |s| {
+wire_sample!(Sensors, "pliant/Sensors/v2", |s| {
     super::check_joint_count(<Sensors as super::WireSample>::TYPE_NAME, s.n_joints)?;
     s.backend().map(|_| ())
 });

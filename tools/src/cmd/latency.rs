@@ -151,7 +151,7 @@ fn attach_run(a: &LatencyArgs) -> Result<()> {
         w.sensors_lost,
         w.period_nominal_ns as f64 * 1e-3
     );
-    let lw = 22;
+    let lw = 27;
     println!("{}", stats::header(lw));
     for (label, s) in attach::table_rows(&r.metrics) {
         println!("{}", stats::row(label, lw, s));

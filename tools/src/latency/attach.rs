@@ -201,15 +201,46 @@ pub struct Window {
     pub hal_switches: u64,
     /// Nominal control period from the sensor samples, ns.
     pub period_nominal_ns: u64,
-    /// Stamp pairs found out of order (not recorded; 0 on one host).
+    /// Samples with stamps out of order or missing (not recorded; 0 on one host).
     pub inverted_stamps: u64,
 }
 
-/// The distributions (`null` when no sample of that kind was seen).
+/// The distributions (`null` when no sample of that kind was seen). The
+/// `*_transport` keys are publish stamp → the subscriber's take stamp; the
+/// older publish-to-publish keys (`plant_to_hal`, `hal_to_controller`,
+/// `controller_to_hal`, `hal_to_plant`) are kept as they were.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Metrics {
-    /// Readings published (plant) → sensors published (HAL).
+    /// Readings published (plant) → sensors published (HAL): tick wait,
+    /// transport and the HAL's forwarding together.
     pub plant_to_hal: Option<Summary>,
+    /// Readings published → the HAL starts reading, when it starts later
+    /// (real time: asleep until its tick), else 0.
+    #[serde(default)]
+    pub hal_tick_wait: Option<Summary>,
+    /// Readings published, or the HAL's start of reading if later → the HAL
+    /// has them.
+    #[serde(default)]
+    pub plant_to_hal_transport: Option<Summary>,
+    /// The HAL has the readings → the sensors made from them published.
+    #[serde(default)]
+    pub hal_forward: Option<Summary>,
+    /// Sensors published (HAL) → taken by the controller.
+    #[serde(default)]
+    pub hal_to_controller_transport: Option<Summary>,
+    /// Sensors taken by the controller → its command handed to iceoryx2
+    /// (setpoint look, law, status bookkeeping).
+    #[serde(default)]
+    pub controller_answer: Option<Summary>,
+    /// Command handed to iceoryx2 (controller) → taken by the HAL.
+    #[serde(default)]
+    pub controller_to_hal_transport: Option<Summary>,
+    /// Currents published (HAL) → taken by the plant.
+    #[serde(default)]
+    pub hal_to_plant_transport: Option<Summary>,
+    /// Currents taken by the plant → the readings after its step published.
+    #[serde(default)]
+    pub plant_step: Option<Summary>,
     /// Sensors published → control law started (controller).
     pub hal_to_controller: Option<Summary>,
     /// Control law done (command stamped) → command taken by the HAL.
@@ -369,6 +400,14 @@ pub fn finish(rec: Recorder, robot: &RobotArgs, duration_s: f64) -> Measurement 
         },
         metrics: Metrics {
             plant_to_hal: h.plant_to_hal.summary(),
+            hal_tick_wait: h.hal_tick_wait.summary(),
+            plant_to_hal_transport: h.plant_to_hal_transport.summary(),
+            hal_forward: h.hal_forward.summary(),
+            hal_to_controller_transport: h.hal_to_controller_transport.summary(),
+            controller_answer: h.controller_answer.summary(),
+            controller_to_hal_transport: h.controller_to_hal_transport.summary(),
+            hal_to_plant_transport: h.hal_to_plant_transport.summary(),
+            plant_step: h.plant_step.summary(),
             hal_to_controller: h.hal_to_controller.summary(),
             controller_to_hal: h.controller_to_hal.summary(),
             hal_to_plant: h.hal_to_plant.summary(),
@@ -386,26 +425,41 @@ pub fn finish(rec: Recorder, robot: &RobotArgs, duration_s: f64) -> Measurement 
         },
     };
     let histograms = vec![
-        ("plant_to_hal", h.plant_to_hal),
-        ("hal_to_controller", h.hal_to_controller),
-        ("controller_to_hal", h.controller_to_hal),
-        ("hal_to_plant", h.hal_to_plant),
-        ("end_to_end", h.end_to_end),
+        ("hal_tick_wait", h.hal_tick_wait),
+        ("plant_to_hal_transport", h.plant_to_hal_transport),
+        ("hal_to_controller_transport", h.hal_to_controller_transport),
         ("controller_compute", h.controller_compute),
+        ("controller_to_hal_transport", h.controller_to_hal_transport),
+        ("hal_to_plant_transport", h.hal_to_plant_transport),
+        ("plant_step", h.plant_step),
+        ("end_to_end", h.end_to_end),
         ("cycle_jitter", j),
     ];
     Measurement { report, histograms }
 }
 
-/// The rows of the stdout table: (label, summary), in loop order.
+/// The rows of the stdout table: (label, summary), in loop order from the
+/// sensor sample: the three rows above `end to end` add up to it, the two
+/// plant rows to currents → readings, the last three HAL-side rows to
+/// readings → sensors (the README explains each row).
 pub fn table_rows(m: &Metrics) -> Vec<(&'static str, Option<&Summary>)> {
     vec![
-        ("plant → HAL", m.plant_to_hal.as_ref()),
-        ("HAL → controller", m.hal_to_controller.as_ref()),
-        ("controller compute", m.controller_compute.as_ref()),
-        ("controller → HAL", m.controller_to_hal.as_ref()),
-        ("HAL → plant (+step)", m.hal_to_plant.as_ref()),
+        (
+            "HAL → controller transport",
+            m.hal_to_controller_transport.as_ref(),
+        ),
+        ("controller take → send", m.controller_answer.as_ref()),
+        ("  of which compute", m.controller_compute.as_ref()),
+        (
+            "controller → HAL transport",
+            m.controller_to_hal_transport.as_ref(),
+        ),
         ("end to end", m.end_to_end.as_ref()),
+        ("HAL → plant transport", m.hal_to_plant_transport.as_ref()),
+        ("plant step", m.plant_step.as_ref()),
+        ("HAL tick wait", m.hal_tick_wait.as_ref()),
+        ("plant → HAL transport", m.plant_to_hal_transport.as_ref()),
+        ("HAL readings → sensors", m.hal_forward.as_ref()),
         ("cycle period", m.cycle_period.as_ref()),
         ("cycle jitter", m.cycle_jitter.as_ref()),
     ]

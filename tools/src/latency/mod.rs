@@ -11,22 +11,42 @@
 //!
 //! | key | from → to | stamps |
 //! |---|---|---|
-//! | `plant_to_hal` | readings published → sensors made from them published | `Sensors::stamp_ns − Sensors::source_stamp_ns` |
-//! | `hal_to_controller` | sensors published → control law started | `Torques::stamp_ns − Status::compute_ns − Torques::sensor_stamp_ns` |
-//! | `controller_compute` | the control law's step | `Status::compute_ns` |
-//! | `controller_to_hal` | command stamped (law done) → taken by the HAL | `Sensors::last_command_arrival_ns − Torques::stamp_ns` |
-//! | `hal_to_plant` | currents published → next readings published | `Readings::stamp_ns − Currents::stamp_ns` (`Readings::currents_seq`) |
-//! | `end_to_end` | sensors published → the answering command at the HAL | `Sensors::last_command_arrival_ns − Torques::sensor_stamp_ns` |
+//! | `hal_to_controller_transport` | sensors published → taken by the controller | `Torques::sensor_taken_ns − Torques::sensor_stamp_ns` |
+//! | `controller_answer` | sensors taken → command handed to iceoryx2 | `Torques::sent_ns − Torques::sensor_taken_ns` |
+//! | `controller_compute` | the control law's step (part of `controller_answer`) | `Status::compute_ns` |
+//! | `controller_to_hal_transport` | command handed to iceoryx2 → taken by the HAL | `Sensors::last_command_arrival_ns − Torques::sent_ns` |
+//! | `end_to_end` | sensors published → the answering command taken by the HAL | `Sensors::last_command_arrival_ns − Torques::sensor_stamp_ns` |
+//! | `hal_to_plant_transport` | currents published → taken by the plant | `Readings::currents_taken_ns − Currents::stamp_ns` (`Readings::currents_seq`) |
+//! | `plant_step` | currents taken → the readings after the step published | `Readings::stamp_ns − Readings::currents_taken_ns` |
+//! | `hal_tick_wait` | readings published → the HAL starts reading, if later | `max(0, Sensors::source_ready_ns − Sensors::source_stamp_ns)` |
+//! | `plant_to_hal_transport` | readings published (or the HAL ready, if later) → the HAL has them | `Sensors::source_taken_ns − max(source_stamp_ns, source_ready_ns)` |
+//! | `hal_forward` | the HAL has the readings → sensors published | `Sensors::stamp_ns − Sensors::source_taken_ns` |
 //! | `cycle_period` | between consecutive new sensor samples | `Sensors::stamp_ns` differences |
 //! | `cycle_jitter` | \|period − reference\| | reference: `Sensors::period_ns`, or the median period when that is more than 25 % off (lockstep) |
 //!
-//! `hal_to_controller + controller_compute + controller_to_hal` is
-//! `end_to_end` sample by sample. What the publish-to-publish hops include
-//! beyond the transport: `plant_to_hal` also the HAL's conversion and, in
-//! real time, the wait for the tick (the HAL takes the newest readings at
-//! the tick: this is the age of the measurement when it is forwarded);
-//! `hal_to_plant` also the plant's integration step;
-//! `hal_to_controller` also the controller's setpoint check.
+//! Publish-to-publish keys, kept from before the transport split:
+//!
+//! | key | from → to | stamps |
+//! |---|---|---|
+//! | `plant_to_hal` | readings published → sensors made from them published | `Sensors::stamp_ns − Sensors::source_stamp_ns` |
+//! | `hal_to_controller` | sensors published → control law started | `Torques::stamp_ns − Status::compute_ns − Torques::sensor_stamp_ns` |
+//! | `controller_to_hal` | law done → command taken by the HAL | `Sensors::last_command_arrival_ns − Torques::stamp_ns` |
+//! | `hal_to_plant` | currents published → next readings published | `Readings::stamp_ns − Currents::stamp_ns` |
+//!
+//! Three groups add up sample by sample, each part recorded from the same
+//! samples as its whole (equal counts): `hal_to_controller_transport +
+//! controller_answer + controller_to_hal_transport = end_to_end`;
+//! `hal_to_plant_transport + plant_step = hal_to_plant`; `hal_tick_wait +
+//! plant_to_hal_transport + hal_forward = plant_to_hal`. A transport is the
+//! publisher's stamp right before it hands the sample to iceoryx2 to the
+//! subscriber's stamp right after it took it: delivery, the wake-up of a
+//! sleeping subscriber, and the take. The one wait that is not transport is
+//! the HAL's: in real time it sleeps until its next tick and then reads the
+//! newest readings, which the plant published right after the previous
+//! period's currents (`hal_tick_wait`, most of a period; in lockstep about
+//! 0); transport then runs from its wake-up. The controller and the plant
+//! wait on their events (no tick), so their transports include their
+//! wake-up.
 //!
 //! Deadline misses: `count` is the growth of the HAL's `deadline_misses`
 //! counter over the window; `longest_run` the longest run of consecutive
@@ -45,7 +65,10 @@
 //!               "hal_switches", "period_nominal_ns", "inverted_stamps" },   // integers
 //!   "metrics": {
 //!     "plant_to_hal" | "hal_to_controller" | "controller_to_hal" | "hal_to_plant" |
-//!     "end_to_end" | "controller_compute" | "cycle_period" | "cycle_jitter": SUMMARY | null,
+//!     "end_to_end" | "controller_compute" | "cycle_period" | "cycle_jitter" |
+//!     "hal_tick_wait" | "plant_to_hal_transport" | "hal_forward" |
+//!     "hal_to_controller_transport" | "controller_answer" |
+//!     "controller_to_hal_transport" | "hal_to_plant_transport" | "plant_step": SUMMARY | null,
 //!     "jitter_reference_ns": integer, "jitter_reference": "nominal" | "median"
 //!   },
 //!   "deadline_misses": { "count", "held_commands_seen", "longest_run" }      // integers

@@ -18,10 +18,33 @@ use super::stats::LatencyHistogram;
 const PENDING_CAP: usize = 4096;
 
 /// The histograms of one measurement, ns.
+///
+/// Three groups whose parts add up sample by sample (same samples, same
+/// count): readings → sensors (`hal_tick_wait + plant_to_hal_transport +
+/// hal_forward = plant_to_hal`), sensors → command at the HAL
+/// (`hal_to_controller_transport + controller_answer +
+/// controller_to_hal_transport = end_to_end`), currents → readings
+/// (`hal_to_plant_transport + plant_step = hal_to_plant`).
 #[derive(Debug, Clone, Default)]
 pub struct Hops {
     /// Readings published (plant) → sensors made from them published (HAL).
     pub plant_to_hal: LatencyHistogram,
+    /// Readings published → the HAL starts reading (its tick), when later.
+    pub hal_tick_wait: LatencyHistogram,
+    /// Readings published, or the HAL ready if later → the HAL has them.
+    pub plant_to_hal_transport: LatencyHistogram,
+    /// The HAL has the readings → sensors published (conversion, publish).
+    pub hal_forward: LatencyHistogram,
+    /// Sensors published → taken by the controller.
+    pub hal_to_controller_transport: LatencyHistogram,
+    /// Sensors taken by the controller → its command handed to iceoryx2.
+    pub controller_answer: LatencyHistogram,
+    /// Command handed to iceoryx2 (controller) → taken by the HAL.
+    pub controller_to_hal_transport: LatencyHistogram,
+    /// Currents published (HAL) → taken by the plant.
+    pub hal_to_plant_transport: LatencyHistogram,
+    /// Currents taken by the plant → the readings after its step published.
+    pub plant_step: LatencyHistogram,
     /// Sensors published (HAL) → control law started (controller).
     pub hal_to_controller: LatencyHistogram,
     /// Command stamped (controller, end of the law) → command taken (HAL).
@@ -71,8 +94,8 @@ pub struct Seen {
     pub hal_switches: u64,
     /// Nominal period from the sensor samples, ns.
     pub period_ns: u64,
-    /// Stamp pairs out of order (a later stamp before an earlier one): not
-    /// recorded; must stay 0 on one host.
+    /// Samples whose stamps are out of order (a later stamp before an
+    /// earlier one) or missing (0): not recorded; must stay 0 on one host.
     pub inverted: u64,
 }
 
@@ -108,6 +131,34 @@ fn gap(last: &mut u64, seq: u64) -> u64 {
     skipped
 }
 
+/// What the joins keep of a command: its HAL instance and stamps, ns.
+#[derive(Debug, Clone, Copy)]
+struct Cmd {
+    hal: u64,
+    /// End of the law (`Torques::stamp_ns`).
+    stamp: u64,
+    sensor_stamp: u64,
+    sensor_taken: u64,
+    sent: u64,
+}
+
+impl Cmd {
+    fn of(t: &Torques) -> Self {
+        Self {
+            hal: t.hal_instance_id,
+            stamp: t.stamp_ns,
+            sensor_stamp: t.sensor_stamp_ns,
+            sensor_taken: t.sensor_taken_ns,
+            sent: t.sent_ns,
+        }
+    }
+}
+
+/// True when every stamp is set and each is no earlier than the one before.
+fn ordered(stamps: &[u64]) -> bool {
+    stamps.iter().all(|&s| s != 0) && stamps.windows(2).all(|w| w[0] <= w[1])
+}
+
 /// The join state; see the module docs.
 #[derive(Debug, Default)]
 pub struct Recorder {
@@ -118,18 +169,18 @@ pub struct Recorder {
     hal_id: u64,
     last_sensor: Option<(u64, u64)>,
     last_command_seq: u64,
-    /// Torques by sensor_seq: (hal id, stamp, sensor stamp), for the HAL arrival join.
-    torques_a: BTreeMap<u64, (u64, u64, u64)>,
+    /// Torques by sensor_seq, for the HAL arrival join.
+    torques_a: BTreeMap<u64, Cmd>,
     /// HAL arrivals by sensor_seq: (hal id, arrival).
     arrivals: BTreeMap<u64, (u64, u64)>,
     /// Torques by sensor_seq, for the status join.
-    torques_b: BTreeMap<u64, (u64, u64, u64)>,
+    torques_b: BTreeMap<u64, Cmd>,
     /// Command statuses by sensor_seq: (hal id, stamp, compute).
     statuses: BTreeMap<u64, (u64, u64, u64)>,
     /// Currents by seq: stamp.
     currents: BTreeMap<u64, u64>,
-    /// First readings after each currents seq: stamp.
-    readings: BTreeMap<u64, u64>,
+    /// First readings after each currents seq: (stamp, currents taken).
+    readings: BTreeMap<u64, (u64, u64)>,
     last_readings_currents_seq: u64,
     last_currents_seq: u64,
     last_torques_seq: u64,
@@ -185,13 +236,13 @@ impl Recorder {
         if k != 0 && k != self.last_command_seq {
             self.last_command_seq = k;
             let id = self.hal_id;
-            if let Some(((_, arrival), (tid, t1, sensor_stamp))) = join(
+            if let Some(((_, arrival), cmd)) = join(
                 &mut self.arrivals,
                 &mut self.torques_a,
                 k,
                 (id, s.last_command_arrival_ns),
             ) {
-                self.arrival_matched(tid, arrival, t1, sensor_stamp);
+                self.arrival_matched(arrival, cmd);
             }
         }
         // Repeats (lockstep, before the first answer) keep their seq.
@@ -212,32 +263,48 @@ impl Recorder {
         self.seen.sensor_seq_first.get_or_insert(s.seq);
         self.seen.sensor_seq_last = s.seq;
         self.seen.sensors_seen += 1;
-        if let Some(d) = self.diff(s.stamp_ns, s.source_stamp_ns) {
-            self.hops.plant_to_hal.record(d);
+        let (published, ready, taken) = (s.source_stamp_ns, s.source_ready_ns, s.source_taken_ns);
+        // The readings waited for the HAL only if it started reading after
+        // they were published; transport runs from the later of the two.
+        let start = published.max(ready);
+        if ordered(&[published, start, taken, s.stamp_ns]) && ready != 0 {
+            let h = &mut self.hops;
+            h.plant_to_hal.record(s.stamp_ns - published);
+            h.hal_tick_wait.record(start - published);
+            h.plant_to_hal_transport.record(taken - start);
+            h.hal_forward.record(s.stamp_ns - taken);
+        } else {
+            self.seen.inverted += 1;
         }
     }
 
-    fn arrival_matched(&mut self, torques_hal: u64, arrival: u64, t1: u64, sensor_stamp: u64) {
-        if torques_hal != self.hal_id {
+    fn arrival_matched(&mut self, arrival: u64, c: Cmd) {
+        if c.hal != self.hal_id {
             return;
         }
-        if let Some(d) = self.diff(arrival, t1) {
-            self.hops.controller_to_hal.record(d);
-        }
-        if let Some(d) = self.diff(arrival, sensor_stamp) {
-            self.hops.end_to_end.record(d);
+        // The parts and the whole from the same command, or none of them.
+        let h = &mut self.hops;
+        if ordered(&[c.sensor_stamp, c.sensor_taken, c.sent, arrival]) && c.stamp <= arrival {
+            h.hal_to_controller_transport
+                .record(c.sensor_taken - c.sensor_stamp);
+            h.controller_answer.record(c.sent - c.sensor_taken);
+            h.controller_to_hal_transport.record(arrival - c.sent);
+            h.controller_to_hal.record(arrival - c.stamp);
+            h.end_to_end.record(arrival - c.sensor_stamp);
+        } else {
+            self.seen.inverted += 1;
         }
     }
 
-    fn status_matched(&mut self, t: (u64, u64, u64), st: (u64, u64, u64)) {
-        let ((tid, t1, sensor_stamp), (sid, stamp, compute)) = (t, st);
+    fn status_matched(&mut self, t: Cmd, st: (u64, u64, u64)) {
+        let (sid, stamp, compute) = st;
         // Both carry the end of the law (t1): a status published without a
         // command (idle) has another stamp and is no match.
-        if tid != sid || stamp != t1 {
+        if t.hal != sid || stamp != t.stamp {
             return;
         }
         self.hops.controller_compute.record(compute);
-        if let Some(d) = self.diff(t1.saturating_sub(compute), sensor_stamp) {
+        if let Some(d) = self.diff(t.stamp.saturating_sub(compute), t.sensor_stamp) {
             self.hops.hal_to_controller.record(d);
         }
     }
@@ -245,12 +312,12 @@ impl Recorder {
     /// A command (controller → HAL).
     pub fn on_torques(&mut self, t: &Torques) {
         self.seen.torques_lost += gap(&mut self.last_torques_seq, t.seq);
-        let v = (t.hal_instance_id, t.stamp_ns, t.sensor_stamp_ns);
+        let v = Cmd::of(t);
         if let Some((t, (id, arrival))) =
             join(&mut self.torques_a, &mut self.arrivals, t.sensor_seq, v)
-            && id == t.0
+            && id == t.hal
         {
-            self.arrival_matched(t.0, arrival, t.1, t.2);
+            self.arrival_matched(arrival, t);
         }
         if let Some((t, st)) = join(&mut self.torques_b, &mut self.statuses, t.sensor_seq, v) {
             self.status_matched(t, st);
@@ -288,10 +355,20 @@ impl Recorder {
         } else {
             self.miss_run = 0;
         }
-        if let Some((stamp, r)) = join(&mut self.currents, &mut self.readings, c.seq, c.stamp_ns)
-            && let Some(d) = self.diff(r, stamp)
-        {
-            self.hops.hal_to_plant.record(d);
+        if let Some((stamp, r)) = join(&mut self.currents, &mut self.readings, c.seq, c.stamp_ns) {
+            self.plant_matched(stamp, r);
+        }
+    }
+
+    /// Currents published at `sent` → taken by the plant → readings published.
+    fn plant_matched(&mut self, sent: u64, (readings, taken): (u64, u64)) {
+        if ordered(&[sent, taken, readings]) {
+            let h = &mut self.hops;
+            h.hal_to_plant.record(readings - sent);
+            h.hal_to_plant_transport.record(taken - sent);
+            h.plant_step.record(readings - taken);
+        } else {
+            self.seen.inverted += 1;
         }
     }
 
@@ -305,10 +382,9 @@ impl Recorder {
             return;
         }
         self.last_readings_currents_seq = c;
-        if let Some((rs, stamp)) = join(&mut self.readings, &mut self.currents, c, r.stamp_ns)
-            && let Some(d) = self.diff(rs, stamp)
-        {
-            self.hops.hal_to_plant.record(d);
+        let v = (r.stamp_ns, r.currents_taken_ns);
+        if let Some((rs, stamp)) = join(&mut self.readings, &mut self.currents, c, v) {
+            self.plant_matched(stamp, rs);
         }
     }
 }
@@ -329,6 +405,9 @@ mod tests {
             seq,
             stamp_ns: stamp,
             source_stamp_ns: stamp - 3_000,
+            // Readings waited 0.5 µs for the HAL, 1.5 µs transport, 1 µs forward.
+            source_ready_ns: stamp - 2_500,
+            source_taken_ns: stamp - 1_000,
             hal_instance_id: HAL,
             period_ns: 1_000_000,
             last_command_sensor_seq: last_cmd,
@@ -337,9 +416,10 @@ mod tests {
         }
     }
 
-    /// One lockstep-like cycle k at base time t: sensors at t, law from
-    /// t + 5 µs to t + 25 µs, command taken at t + 32 µs, currents at
-    /// t + 33 µs, readings at t + 90 µs.
+    /// One lockstep-like cycle k at base time t: sensors at t, taken by the
+    /// controller at t + 2 µs, law from t + 5 µs to t + 25 µs, command sent
+    /// at t + 27 µs and taken at t + 32 µs, currents at t + 33 µs, taken by
+    /// the plant at t + 40 µs, readings at t + 90 µs.
     fn cycle(r: &mut Recorder, k: u64, t: u64, order: u8) {
         let prev_arrival = if k > 1 { t - 1_000_000 + 32_000 } else { 0 };
         let s = sensors(k, t, k - 1, prev_arrival);
@@ -349,6 +429,8 @@ mod tests {
             sensor_seq: k,
             sensor_stamp_ns: t,
             hal_instance_id: HAL,
+            sensor_taken_ns: t + 2_000,
+            sent_ns: t + 27_000,
             ..Torques::default()
         };
         let st = Status {
@@ -375,6 +457,7 @@ mod tests {
             seq: k + 1,
             stamp_ns: t + 90_000,
             currents_seq: k,
+            currents_taken_ns: t + 40_000,
             ..Readings::default()
         };
         if order == 0 {
@@ -411,6 +494,20 @@ mod tests {
             near(h.controller_to_hal.quantile(0.5), 7_000);
             assert_eq!(h.hal_to_plant.len(), 100);
             near(h.hal_to_plant.quantile(0.5), 57_000);
+            // The parts, from the same samples as their whole.
+            for (part, n, want) in [
+                (&h.hal_tick_wait, 100, 500),
+                (&h.plant_to_hal_transport, 100, 1_500),
+                (&h.hal_forward, 100, 1_000),
+                (&h.hal_to_controller_transport, 99, 2_000),
+                (&h.controller_answer, 99, 25_000),
+                (&h.controller_to_hal_transport, 99, 5_000),
+                (&h.hal_to_plant_transport, 100, 7_000),
+                (&h.plant_step, 100, 50_000),
+            ] {
+                assert_eq!(part.len(), n, "order {order}");
+                near(part.quantile(0.5), want);
+            }
             assert_eq!(h.cycle_period.len(), 99);
             assert!((h.cycle_period.quantile(0.5) as i64 - 1_000_000).abs() < 1_000);
             assert_eq!(r.seen.held, 10);
@@ -470,6 +567,71 @@ mod tests {
         r.on_sensors(&s);
         assert_eq!(r.seen.hal_switches, 1);
         assert_eq!(r.seen.sensor_seq_first, Some(1));
+    }
+}
+
+#[cfg(test)]
+mod split_tests {
+    use super::*;
+
+    /// Readings published after the HAL started reading (lockstep): no
+    /// tick wait, transport from the publish; published before (real time,
+    /// the HAL asleep until its tick): the wait until the tick, transport
+    /// from there. Either way the parts add up to the publish-to-publish hop.
+    #[test]
+    fn tick_wait_is_what_the_readings_waited_for_the_hal() {
+        for (ready, wait, transport) in [(500, 0, 4_000), (900_000, 899_000, 3_000)] {
+            let mut r = Recorder::new();
+            r.on_sensors(&Sensors {
+                seq: 1,
+                source_stamp_ns: 1_000,
+                source_ready_ns: ready,
+                source_taken_ns: 1_000 + wait + transport,
+                stamp_ns: 1_000 + wait + transport + 2_000,
+                hal_instance_id: 5,
+                ..Sensors::default()
+            });
+            let h = &r.hops;
+            assert_eq!(h.hal_tick_wait.len(), 1);
+            assert_eq!(h.hal_tick_wait.inner().max(), h.hal_tick_wait.inner().min());
+            assert!(h.hal_tick_wait.quantile(0.5).abs_diff(wait) <= wait / 1000);
+            assert!(h.plant_to_hal_transport.quantile(0.5).abs_diff(transport) <= transport / 1000);
+            assert!(h.hal_forward.quantile(0.5).abs_diff(2_000) <= 2);
+            assert_eq!(r.seen.inverted, 0);
+        }
+    }
+
+    /// A sample with a missing or out-of-order stamp records none of the
+    /// parts nor the whole (counts stay equal) and is counted.
+    #[test]
+    fn out_of_order_or_missing_stamps_record_nothing() {
+        let mut r = Recorder::new();
+        r.on_sensors(&Sensors {
+            seq: 1,
+            source_stamp_ns: 1_000,
+            source_ready_ns: 0,
+            source_taken_ns: 2_000,
+            stamp_ns: 3_000,
+            hal_instance_id: 5,
+            ..Sensors::default()
+        });
+        r.on_currents(&Currents {
+            seq: 1,
+            stamp_ns: 10_000,
+            hal_instance_id: 5,
+            ..Currents::default()
+        });
+        r.on_readings(&Readings {
+            seq: 2,
+            currents_seq: 1,
+            currents_taken_ns: 9_000,
+            stamp_ns: 20_000,
+            ..Readings::default()
+        });
+        let h = &r.hops;
+        assert!(h.plant_to_hal.is_empty() && h.hal_tick_wait.is_empty());
+        assert!(h.hal_to_plant.is_empty() && h.plant_step.is_empty());
+        assert_eq!(r.seen.inverted, 2);
     }
 }
 

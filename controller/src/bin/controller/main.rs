@@ -164,8 +164,14 @@ fn drain<T: hal::wire::WireSample>(rx: &Receiver<T>) -> Result<(), Stop> {
 /// Publishes the command (if `command`) and the status. With `yield_cpu`
 /// the CPU is offered between the two: a HAL spinning for the command on
 /// this CPU takes it before the status is written (see `--spin-us`).
-fn publish(ports: &Ports, cn: &ControlNode, command: bool, yield_cpu: bool) -> Result<(), Stop> {
+fn publish(
+    ports: &Ports,
+    cn: &mut ControlNode,
+    command: bool,
+    yield_cpu: bool,
+) -> Result<(), Stop> {
     if command {
+        cn.stamp_sent(monotonic_ns());
         ports
             .torques
             .send(cn.torques())
@@ -230,6 +236,9 @@ fn control_loop(
             }
             Err(e) => return Stop::Ipc(e.into()),
         };
+        // The take stamp (Torques::sensor_taken_ns), read before the
+        // setpoint queue is looked at so that it is the sensor hop's alone.
+        let taken_ns = if sample.is_some() { monotonic_ns() } else { 0 };
         if let Err(stop) = take_setpoint(ports, cn, ls) {
             return stop;
         }
@@ -237,7 +246,7 @@ fn control_loop(
             grid.on_sample(s.stamp_ns, s.period_ns, s.hal_instance_id);
         }
         let commanded = match sample {
-            Some(s) => match cn.on_sensors(&s, monotonic_ns()) {
+            Some(s) => match cn.on_sensors(&s, taken_ns) {
                 Ok(Cycle::Command) => true,
                 Ok(Cycle::Ignored(_)) => false,
                 Err(fault) => {

@@ -35,7 +35,7 @@ use anyhow::anyhow;
 use hal::ipc::{IpcNode, Receiver, RecvError, Sender};
 use hal::runtime::{CommonArgs, TimingMode};
 use hal::service::{self, Buffer};
-use hal::wire::{Currents, Readings, Truth, Wrench};
+use hal::wire::{Currents, Readings, Truth, Wrench, monotonic_ns};
 use model::math::Vector6;
 use sim_plant::{Command, Plant};
 
@@ -87,8 +87,9 @@ struct Ports {
 
 /// What a wait for a command ended with.
 enum Wait {
-    /// A command to apply now.
-    Command(Currents),
+    /// A command to apply now, and when it was taken from the queue
+    /// (CLOCK_MONOTONIC, ns: [`Readings::currents_taken_ns`]).
+    Command(Currents, u64),
     /// The deadline passed without one.
     Deadline,
     /// SIGINT/SIGTERM.
@@ -179,6 +180,8 @@ struct Loop {
     answered: u64,
     /// Seq of the last Currents applied (0 = none).
     currents_seq: u64,
+    /// When that Currents sample was taken from the queue, ns (0 = none).
+    currents_taken_ns: u64,
     last_step: Instant,
     last_publish: Instant,
     stats: Stats,
@@ -209,6 +212,7 @@ impl Loop {
             latest: 0,
             answered: 0,
             currents_seq: 0,
+            currents_taken_ns: 0,
             last_step: now,
             last_publish: now,
             stats: Stats::default(),
@@ -238,7 +242,7 @@ impl Loop {
             };
             match self.wait_command(node, ports, deadline)? {
                 Wait::Terminated => return Ok(()),
-                Wait::Command(c) => {
+                Wait::Command(c, taken_ns) => {
                     // A wrench sent just before this command acts in this step.
                     self.poll_wrench(ports)?;
                     let cmd = Command {
@@ -251,6 +255,7 @@ impl Loop {
                     }
                     self.answered = c.readings_seq;
                     self.currents_seq = c.seq;
+                    self.currents_taken_ns = taken_ns;
                     self.stats.steps_commanded += 1;
                     self.uncommanded = false;
                     self.after_step(ports)?;
@@ -300,6 +305,7 @@ impl Loop {
             0
         };
         self.readings.flags |= uncommanded;
+        self.readings.currents_taken_ns = self.currents_taken_ns;
         ports.readings.send(&self.readings)?;
         fill_truth(&self.plant, self.latest, self.period_ns, &mut self.truth);
         self.truth.flags |= uncommanded;
@@ -341,7 +347,9 @@ impl Loop {
             }
             loop {
                 match ports.currents.take_next() {
-                    Ok(Some(c)) if self.accepts(&c) => return Ok(Wait::Command(c)),
+                    Ok(Some(c)) if self.accepts(&c) => {
+                        return Ok(Wait::Command(c, monotonic_ns()));
+                    }
                     Ok(Some(_)) => self.stats.stale += 1,
                     Ok(None) => break,
                     // A sample that breaks the wire contract is a bad command.
