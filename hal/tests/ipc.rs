@@ -53,6 +53,18 @@ macro_rules! probe {
 probe!(ProbeV1, "pliant/Probe/v1");
 probe!(ProbeV2, "pliant/Probe/v2");
 
+/// The sensor sample of the builds before the latency stamps (v1, 480
+/// bytes): what an old process would bring to the sensors service.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("pliant/Sensors/v1")]
+struct SensorsV1 {
+    seq: u64,
+    stamp_ns: u64,
+    rest: [u64; 58],
+}
+probe!(SensorsV1, "pliant/Sensors/v1");
+
 /// A spec for a probe service under the test's robot namespace, with the
 /// settings of the sensors service.
 fn probe_spec<T: WireSample>(env: &TestEnv) -> ServiceSpec<T> {
@@ -88,6 +100,38 @@ fn layout_version_mismatch_is_refused() {
             Sender::create(&node_b, &probe_spec::<ProbeV2>(&env)),
             Err(PortError::IncompatibleType { .. })
         ));
+    }
+    env.assert_clean();
+}
+
+/// A process built before `pliant/Sensors/v2` and one of this build refuse
+/// each other's sensors service, whichever created it.
+#[test]
+fn the_previous_sensors_layout_is_refused_both_ways() {
+    let env = TestEnv::new("sensorsv1");
+    {
+        assert_eq!(size_of::<SensorsV1>(), 480);
+        assert_ne!(size_of::<Sensors>(), 480);
+        let node = ipc::open_node("v1-v2", &env.config).unwrap();
+        let sensors = service::sensors(&env.robot);
+        let _tx = Sender::create(&node, &sensors).unwrap();
+        let old: ServiceSpec<SensorsV1> = sensors.with_name_and_type(sensors.name.clone());
+        match Receiver::create(&node, &old, Buffer::Latest).err() {
+            Some(PortError::IncompatibleType { type_name, .. }) => {
+                assert_eq!(type_name, "pliant/Sensors/v1")
+            }
+            other => panic!("expected IncompatibleType, got {other:?}"),
+        }
+        let old_first: ServiceSpec<SensorsV1> =
+            sensors.with_name_and_type(format!("{}_old", sensors.name));
+        let _old_tx = Sender::create(&node, &old_first).unwrap();
+        let new: ServiceSpec<Sensors> = old_first.with_name_and_type(old_first.name.clone());
+        match Receiver::create(&node, &new, Buffer::Latest).err() {
+            Some(PortError::IncompatibleType { type_name, .. }) => {
+                assert_eq!(type_name, "pliant/Sensors/v2")
+            }
+            other => panic!("expected IncompatibleType, got {other:?}"),
+        }
     }
     env.assert_clean();
 }

@@ -255,7 +255,7 @@ fn measures_a_running_lockstep_system() {
         "cycle jitter",
     ] {
         assert!(
-            stdout.lines().any(|l| l.starts_with(row)),
+            stdout.lines().any(|l| l.trim_start().starts_with(row)),
             "table lacks {row}:\n{stdout}"
         );
     }

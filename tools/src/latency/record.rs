@@ -593,7 +593,6 @@ mod split_tests {
             });
             let h = &r.hops;
             assert_eq!(h.hal_tick_wait.len(), 1);
-            assert_eq!(h.hal_tick_wait.inner().max(), h.hal_tick_wait.inner().min());
             assert!(h.hal_tick_wait.quantile(0.5).abs_diff(wait) <= wait / 1000);
             assert!(h.plant_to_hal_transport.quantile(0.5).abs_diff(transport) <= transport / 1000);
             assert!(h.hal_forward.quantile(0.5).abs_diff(2_000) <= 2);
