@@ -1,0 +1,971 @@
+//! Issue 12, deliverable 6: the fault campaign, with the real binaries under
+//! `pliant up --restart`: 100 kill -9 of a seeded random choice of plant,
+//! HAL and controller (lockstep); SIGSTOP of each process for longer than
+//! its peers' watchdogs, then SIGCONT (real time); the old or the new HAL
+//! killed in the middle of a `pliant swap-hal`; the plant restarted under a
+//! running controller.
+//!
+//! What every case checks, from every truth, status and current sample the
+//! test sees (counted in periods and device time, never in wall time):
+//! - **A command behind every motion.** Lockstep: every plant step answers a
+//!   current command a HAL published for the readings before it (the test
+//!   subscribes to the currents service), and no step is flagged
+//!   `UNCOMMANDED`. Real time: the plant steps without a command
+//!   (`UNCOMMANDED`) with its brakes released for at most its brake timeout
+//!   (10 periods), and the link barely moves meanwhile.
+//! - **Brakes within the documented time.** The HAL repeats a held current
+//!   for fewer than its `--watchdog` (20) periods, then commands the brakes;
+//!   the device time from the controller's last command to the brakes is
+//!   reported per fault.
+//! - **Nothing drives the arm twice.** The HAL instances publishing currents
+//!   never alternate (once a new HAL drove the arm, the old one never
+//!   does again); one controller at a time (a second one is refused while
+//!   the first is stalled; a stalled one resumes with its own counter).
+//! - **The arm holds**: the link position stays within [`HOLD_TOL`] of the
+//!   start pose throughout.
+//! - **Recovery without clean-up by hand**: the test only injects the fault;
+//!   the restarted (or resumed) process brings the controller's status back,
+//!   and at the end nothing of the namespace is left in shared memory.
+//!
+//! Run with `--nocapture` to see the figures (one table row per fault class).
+
+use std::collections::{HashMap, HashSet};
+use std::time::{Duration, Instant};
+
+use hal::ipc::Receiver;
+use hal::service::{self, Buffer};
+use hal::wire::{ControllerState, Currents, HalControl, Readings, Status, Truth};
+use tests::{
+    ChildGuard, Namespace, System, args, assert_clean, bin, child_processes, run_with_timeout,
+};
+
+/// Joints of the Gen3 (the default system).
+const N: usize = 7;
+/// Control period of the default system, ns.
+const PERIOD_NS: u64 = 1_000_000;
+/// The HAL's `--watchdog` default, periods.
+const HAL_WATCHDOG: u64 = 20;
+/// The plant's brake timeout (10 ms) in periods.
+const PLANT_BRAKE_PERIODS: u64 = 10;
+/// Largest link deviation from the start pose accepted at any time, rad.
+const HOLD_TOL: f64 = 2e-3;
+/// Largest link speed accepted while the plant steps without a command and
+/// its brakes are released, rad/s.
+const UNCOMMANDED_QD_TOL: f64 = 0.05;
+/// Running statuses after a fault that count as recovered.
+const RECOVERED_COMMANDS: usize = 100;
+/// Wall-time watchdog of every wait (never asserted on: a hung case fails
+/// with the supervisor's log instead of hanging CI).
+const WATCHDOG: Duration = Duration::from_secs(40);
+
+fn state(s: &Status) -> ControllerState {
+    ControllerState::from_code("status", s.state).expect("state code")
+}
+
+/// One plant step as the truth showed it.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    /// Plant instance (0 = the first plant; +1 per restart).
+    epoch: u32,
+    seq: u64,
+    t_ns: u64,
+    braked: bool,
+}
+
+/// One command of the controller as its status showed it.
+#[derive(Debug, Clone, Copy)]
+struct Cmd {
+    /// Plant instance the answered sensors came from.
+    epoch: u32,
+    t_ns: u64,
+    commands: u64,
+    hal: u64,
+}
+
+/// Every sample of truth, status and currents, checked as it arrives.
+struct Observer {
+    truth: Receiver<Truth>,
+    status: Receiver<Status>,
+    currents: Receiver<Currents>,
+    lockstep: bool,
+    q_start: Option<[f64; N]>,
+    last_truth: Option<Truth>,
+    steps: Vec<Step>,
+    /// Device time of the last step of each plant instance, ns.
+    epoch_end_ns: Vec<u64>,
+    truth_lost: u64,
+    max_dev: f64,
+    /// Real time: steps flagged UNCOMMANDED with the brakes released.
+    uncommanded_free: u64,
+    uncommanded_run: u64,
+    max_uncommanded_run: u64,
+    max_uncommanded_qd: f64,
+    /// Lockstep: steps flagged UNCOMMANDED (must stay 0).
+    uncommanded_lockstep: u64,
+    // Currents.
+    cur_epoch: u32,
+    last_readings_seq: u64,
+    last_cur: HashMap<u64, u64>,
+    last_cur_hal: u64,
+    answered: HashSet<(u32, u64)>,
+    unverified: HashSet<(u32, u64)>,
+    currents_lost: u64,
+    hal_order: Vec<u64>,
+    hal_alternations: u64,
+    held_run: u64,
+    max_held_run: u64,
+    // Status.
+    last_status: Option<Status>,
+    cmds: Vec<Cmd>,
+    status_epoch: u32,
+    controller_starts: u64,
+}
+
+impl Observer {
+    fn new(client: &tools::client::Client, lockstep: bool) -> Observer {
+        let node = &client.node;
+        Observer {
+            truth: Receiver::create(node, &service::truth(&client.robot), Buffer::All)
+                .expect("truth subscriber"),
+            status: Receiver::create(node, &service::status(&client.robot), Buffer::All)
+                .expect("status subscriber"),
+            currents: Receiver::create(
+                &client.node,
+                &service::currents(&client.robot),
+                Buffer::All,
+            )
+            .expect("currents subscriber"),
+            lockstep,
+            q_start: None,
+            last_truth: None,
+            steps: Vec::new(),
+            epoch_end_ns: vec![0],
+            truth_lost: 0,
+            max_dev: 0.0,
+            uncommanded_free: 0,
+            uncommanded_run: 0,
+            max_uncommanded_run: 0,
+            max_uncommanded_qd: 0.0,
+            uncommanded_lockstep: 0,
+            cur_epoch: 0,
+            last_readings_seq: 0,
+            last_cur: HashMap::new(),
+            last_cur_hal: 0,
+            answered: HashSet::new(),
+            unverified: HashSet::new(),
+            currents_lost: 0,
+            hal_order: Vec::new(),
+            hal_alternations: 0,
+            held_run: 0,
+            max_held_run: 0,
+            last_status: None,
+            cmds: Vec::new(),
+            status_epoch: 0,
+            controller_starts: 0,
+        }
+    }
+
+    /// Takes every queued sample: currents first (a step's command is
+    /// published before the step's truth).
+    fn pump(&mut self) {
+        while let Ok(Some(c)) = self.currents.take_next() {
+            self.on_currents(&c);
+        }
+        while let Ok(Some(s)) = self.status.take_next() {
+            self.on_status(&s);
+        }
+        while let Ok(Some(t)) = self.truth.take_next() {
+            self.on_truth(&t);
+        }
+    }
+
+    fn epoch(&self) -> u32 {
+        (self.epoch_end_ns.len() - 1) as u32
+    }
+
+    fn on_truth(&mut self, t: &Truth) {
+        if let Some(p) = self.last_truth {
+            if t.seq < p.seq {
+                self.epoch_end_ns.push(0);
+                self.uncommanded_run = 0;
+            } else if t.seq == p.seq {
+                // Lockstep re-publication of an unchanged state.
+                return;
+            } else if t.seq > p.seq + 1 {
+                self.truth_lost += t.seq - p.seq - 1;
+                self.uncommanded_run = 0;
+            }
+        }
+        self.last_truth = Some(*t);
+        let q: [f64; N] = t.q[..N].try_into().unwrap();
+        let q0 = *self.q_start.get_or_insert(q);
+        let dev = q.iter().zip(&q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        self.max_dev = self.max_dev.max(dev);
+        let braked = t.flags & Readings::BRAKES_ENGAGED != 0;
+        let uncommanded = t.flags & Readings::UNCOMMANDED != 0;
+        if self.lockstep {
+            self.uncommanded_lockstep += u64::from(uncommanded);
+        } else if uncommanded && !braked {
+            self.uncommanded_free += 1;
+            self.uncommanded_run += 1;
+            self.max_uncommanded_run = self.max_uncommanded_run.max(self.uncommanded_run);
+            let qd = t.qd[..N].iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+            self.max_uncommanded_qd = self.max_uncommanded_qd.max(qd);
+        } else {
+            self.uncommanded_run = 0;
+        }
+        let epoch = self.epoch();
+        *self.epoch_end_ns.last_mut().unwrap() = t.device_time_ns;
+        self.steps.push(Step {
+            epoch,
+            seq: t.seq,
+            t_ns: t.device_time_ns,
+            braked,
+        });
+    }
+
+    fn on_currents(&mut self, c: &Currents) {
+        let id = c.hal_instance_id;
+        if c.readings_seq > 0 {
+            if c.readings_seq < self.last_readings_seq {
+                self.cur_epoch += 1;
+            } else if let Some(&last) = self.last_cur.get(&id)
+                && c.seq > last + 1
+            {
+                // Lost samples: the steps between are not verifiable.
+                self.currents_lost += c.seq - last - 1;
+                for r in self.last_readings_seq + 1..c.readings_seq {
+                    self.unverified.insert((self.cur_epoch, r));
+                }
+            }
+            self.last_readings_seq = c.readings_seq;
+            self.answered.insert((self.cur_epoch, c.readings_seq));
+        }
+        self.last_cur.insert(id, c.seq);
+        if id != self.last_cur_hal {
+            if self.hal_order.contains(&id) {
+                self.hal_alternations += 1;
+            } else {
+                self.hal_order.push(id);
+            }
+            self.last_cur_hal = id;
+            self.held_run = 0;
+        }
+        if c.has(Currents::HELD) && !c.has(Currents::BRAKE) {
+            self.held_run += 1;
+            self.max_held_run = self.max_held_run.max(self.held_run);
+        } else {
+            self.held_run = 0;
+        }
+    }
+
+    fn on_status(&mut self, s: &Status) {
+        self.last_status = Some(*s);
+        if state(s) != ControllerState::Running {
+            return;
+        }
+        if let Some(p) = self.cmds.last() {
+            if s.device_time_ns < p.t_ns {
+                self.status_epoch += 1;
+            }
+            if s.commands <= p.commands {
+                self.controller_starts += 1;
+            }
+        }
+        self.cmds.push(Cmd {
+            epoch: self.status_epoch,
+            t_ns: s.device_time_ns,
+            commands: s.commands,
+            hal: s.hal_instance_id,
+        });
+    }
+
+    /// Plant periods stepped without a controller command between
+    /// `cmds[from]` and `cmds[to]` (lost status samples are told apart by
+    /// the controller's command counter), and the device time from the last
+    /// controller command to the brakes, ms, if they engaged in a gap.
+    fn window(&self, from: usize, to: usize) -> (u64, Option<f64>) {
+        let mut uncommanded = 0;
+        let mut brake_ms: Option<f64> = None;
+        for w in self.cmds[from..=to].windows(2) {
+            let (p, s) = (w[0], w[1]);
+            let between = if s.commands > p.commands {
+                s.commands - p.commands - 1
+            } else {
+                s.commands.saturating_sub(1)
+            };
+            let gap = if s.epoch == p.epoch {
+                ((s.t_ns - p.t_ns) / PERIOD_NS).saturating_sub(1)
+            } else {
+                // Across a plant restart: after the last command to the old
+                // plant, and before the first to the new one.
+                let old_end = self.epoch_end_ns[p.epoch as usize];
+                (old_end.saturating_sub(p.t_ns) / PERIOD_NS).saturating_sub(1)
+                    + s.t_ns / PERIOD_NS
+            };
+            let lost = gap.saturating_sub(between);
+            uncommanded += lost;
+            if lost > 0 && brake_ms.is_none() {
+                brake_ms = self
+                    .steps
+                    .iter()
+                    .find(|st| {
+                        st.epoch == p.epoch && st.braked && st.t_ns > p.t_ns && st.t_ns <= s.t_ns
+                    })
+                    .map(|st| (st.t_ns - p.t_ns) as f64 * 1e-6);
+            }
+        }
+        (uncommanded, brake_ms)
+    }
+
+    /// Lockstep: every step answers a current command seen on the bus.
+    /// Returns (steps verified, steps without a command).
+    fn check_commands(&self) -> (u64, Vec<(u32, u64)>) {
+        let mut verified = 0;
+        let mut missing = Vec::new();
+        for s in &self.steps {
+            if s.seq < 2 {
+                continue;
+            }
+            let key = (s.epoch, s.seq - 1);
+            // Its command was published before the step, but perhaps after
+            // the last take from the currents queue: checked next time.
+            let pending = s.epoch > self.cur_epoch
+                || (s.epoch == self.cur_epoch && key.1 > self.last_readings_seq);
+            if pending {
+                continue;
+            }
+            if self.answered.contains(&key) {
+                verified += 1;
+            } else if !self.unverified.contains(&key) {
+                missing.push(key);
+            }
+        }
+        (verified, missing)
+    }
+
+    /// The invariants that hold at every moment of every case.
+    fn assert_invariants(&self, context: &str) {
+        assert!(
+            self.max_dev <= HOLD_TOL,
+            "link moved {} rad from the start pose\n{context}",
+            self.max_dev
+        );
+        assert_eq!(
+            self.hal_alternations, 0,
+            "an old HAL drove the arm again after another took over (HALs {:x?})\n{context}",
+            self.hal_order
+        );
+        assert!(
+            self.max_held_run < HAL_WATCHDOG,
+            "a HAL held its current for {} periods (watchdog {HAL_WATCHDOG})\n{context}",
+            self.max_held_run
+        );
+        if self.lockstep {
+            assert_eq!(
+                self.uncommanded_lockstep, 0,
+                "lockstep plant stepped without a command\n{context}"
+            );
+            let (_, missing) = self.check_commands();
+            assert!(
+                missing.is_empty(),
+                "{} plant steps without a current command behind them, first (plant, readings seq) {:?}\n{context}",
+                missing.len(),
+                &missing[..missing.len().min(5)]
+            );
+        } else {
+            assert!(
+                self.max_uncommanded_run <= PLANT_BRAKE_PERIODS,
+                "the plant stepped {} periods without a command before braking (timeout {PLANT_BRAKE_PERIODS})\n{context}",
+                self.max_uncommanded_run
+            );
+            assert!(
+                self.max_uncommanded_qd <= UNCOMMANDED_QD_TOL,
+                "link speed {} rad/s while stepping without a command\n{context}",
+                self.max_uncommanded_qd
+            );
+        }
+    }
+}
+
+/// A `pliant up --restart` in its own namespace, watched by an [`Observer`].
+struct Up {
+    ns: Namespace,
+    dir: tempfile::TempDir,
+    up: ChildGuard,
+    client: tools::client::Client,
+    obs: Observer,
+}
+
+impl Up {
+    fn start(tag: &str, timing: &str) -> Up {
+        let ns = Namespace::new(tag);
+        let dir = tempfile::tempdir().unwrap();
+        let client = System::robot_args(&ns).connect("test").expect("test node");
+        let obs = Observer::new(&client, timing == "--lockstep");
+        let a = args(&[
+            "up",
+            timing,
+            "--restart",
+            "-q",
+            "--robot",
+            &ns.robot,
+            "--iceoryx2-prefix",
+            &ns.prefix,
+        ]);
+        let up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
+        let mut u = Up {
+            ns,
+            dir,
+            up,
+            client,
+            obs,
+        };
+        u.wait("the system runs", |o| o.cmds.len() > 200);
+        u
+    }
+
+    fn log(&self) -> String {
+        self.up.stderr_text()
+    }
+
+    fn pump(&mut self) {
+        if let Some(s) = self.up.try_wait() {
+            panic!("pliant up exited ({s}):\n{}", self.log());
+        }
+        self.obs.pump();
+    }
+
+    /// Pumps until `done`; panics after the watchdog with the log.
+    fn wait(&mut self, what: &str, mut done: impl FnMut(&Observer) -> bool) {
+        let end = Instant::now() + WATCHDOG;
+        loop {
+            self.pump();
+            if done(&self.obs) {
+                return;
+            }
+            assert!(
+                Instant::now() < end,
+                "timed out waiting for: {what}\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_micros(300));
+        }
+    }
+
+    /// Pumps until `n` more plant steps were seen.
+    fn steps(&mut self, n: usize) {
+        let target = self.obs.steps.len() + n;
+        self.wait("plant steps", |o| o.steps.len() >= target);
+    }
+
+    /// PIDs of `pliant up`'s live children called `name`.
+    fn pids(&self, name: &str) -> Vec<u32> {
+        child_processes(self.up.pid())
+            .into_iter()
+            .filter(|(_, c)| c == name)
+            .map(|(p, _)| p)
+            .collect()
+    }
+
+    fn pid(&self, name: &str) -> u32 {
+        let p = self.pids(name);
+        assert_eq!(p.len(), 1, "{name} processes {p:?}\n{}", self.log());
+        p[0]
+    }
+
+    /// Waits until `name` runs under a PID other than `old`.
+    fn wait_replaced(&mut self, name: &str, old: u32) -> u32 {
+        let end = Instant::now() + WATCHDOG;
+        loop {
+            self.pump();
+            let p = self.pids(name);
+            if p.len() == 1 && p[0] != old {
+                return p[0];
+            }
+            assert!(
+                Instant::now() < end,
+                "{name} (pid {old}) not restarted\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Waits until the controller has commanded [`RECOVERED_COMMANDS`]
+    /// times since `cmds[from]` and `ok` holds for the latest command; then
+    /// the controller's status flows again.
+    fn wait_recovered(&mut self, from: usize, what: &str, ok: impl Fn(&Observer, &Cmd) -> bool) {
+        self.wait(what, |o| {
+            o.cmds.len() > from + RECOVERED_COMMANDS
+                && ok(o, o.cmds.last().unwrap())
+                && o.last_truth
+                    .is_some_and(|t| t.flags & Readings::BRAKES_ENGAGED == 0)
+        });
+    }
+
+    fn signal(&self, pid: u32, sig: i32) {
+        // SAFETY: kill(2) on a process our child `pliant up` started.
+        unsafe { libc::kill(pid as libc::pid_t, sig) };
+    }
+
+    /// Stops `pliant up` (SIGINT), checks it exits 0 and leaves nothing.
+    fn stop(mut self) {
+        self.pump();
+        // The commands of the last steps taken.
+        std::thread::sleep(Duration::from_millis(20));
+        while let Ok(Some(c)) = self.obs.currents.take_next() {
+            self.obs.on_currents(&c);
+        }
+        let context = self.log();
+        self.obs.assert_invariants(&context);
+        self.up.signal(libc::SIGINT);
+        let s = self.up.wait_timeout(WATCHDOG).expect("pliant up stops");
+        assert!(s.success(), "{s}: {}", self.log());
+        let Up {
+            ns, client, obs, ..
+        } = self;
+        drop(obs);
+        drop(client);
+        assert_clean(&ns);
+    }
+}
+
+/// What one fault class measured.
+#[derive(Debug, Default)]
+struct Figures {
+    runs: u32,
+    recovered: u32,
+    brake_ms: Vec<f64>,
+    uncommanded: Vec<u64>,
+}
+
+impl Figures {
+    fn add(&mut self, (uncommanded, brake): (u64, Option<f64>)) {
+        self.runs += 1;
+        self.recovered += 1;
+        self.uncommanded.push(uncommanded);
+        if let Some(b) = brake {
+            self.brake_ms.push(b);
+        }
+    }
+
+    /// A markdown table row.
+    fn row(&self, class: &str) -> String {
+        let range = |v: &[f64]| {
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(0.0, f64::max);
+            if v.is_empty() {
+                "not engaged".to_string()
+            } else if lo == hi {
+                format!("{lo:.0} ms ({} runs)", v.len())
+            } else {
+                format!("{lo:.0}–{hi:.0} ms ({} runs)", v.len())
+            }
+        };
+        let lo = self.uncommanded.iter().min().copied().unwrap_or(0);
+        let hi = self.uncommanded.iter().max().copied().unwrap_or(0);
+        format!(
+            "| {class} | {} | {} | {} | {lo}–{hi} |",
+            self.runs,
+            self.recovered,
+            range(&self.brake_ms)
+        )
+    }
+}
+
+/// A small seeded generator (xorshift64*): the campaign is the same on
+/// every run; `PLIANT_FAULT_SEED` picks another.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+#[test]
+fn hundred_kill_9_under_pliant_up_restart_recover_and_hold() {
+    let seed: u64 = std::env::var("PLIANT_FAULT_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0x5eed_1212);
+    let mut rng = Rng(seed | 1);
+    let mut sys = Up::start("kill100", "--lockstep");
+    let names = ["sim-plant", "hal", "controller"];
+    let mut figures: HashMap<&str, Figures> = HashMap::new();
+    for i in 0..100 {
+        // Between faults: a random 10..200 periods of normal holding.
+        sys.steps(10 + rng.below(190) as usize);
+        let name = names[rng.below(3) as usize];
+        let pid = sys.pid(name);
+        let from = sys.obs.cmds.len() - 1;
+        let (starts, epoch) = (sys.obs.controller_starts, sys.obs.status_epoch);
+        let hal = sys.obs.cmds[from].hal;
+        sys.signal(pid, libc::SIGKILL);
+        sys.wait_replaced(name, pid);
+        sys.wait_recovered(from, &format!("recovery from kill {i} of {name}"), |o, c| {
+            match name {
+                "controller" => o.controller_starts > starts,
+                "hal" => c.hal != hal,
+                _ => o.status_epoch > epoch,
+            }
+        });
+        let to = sys.obs.cmds.len() - 1;
+        figures.entry(name).or_default().add(sys.obs.window(from, to));
+        let log = sys.log();
+        sys.obs
+            .assert_invariants(&format!("after kill {i} of {name}\n{log}"));
+    }
+    let (verified, _) = sys.obs.check_commands();
+    println!(
+        "kill -9 campaign (seed {seed:#x}): {} plant steps, {verified} verified against a current command \
+         ({} currents and {} truth samples not seen), link deviation at most {:.2e} rad, {} controller starts, {} HAL instances",
+        sys.obs.steps.len(),
+        sys.obs.currents_lost,
+        sys.obs.truth_lost,
+        sys.obs.max_dev,
+        sys.obs.controller_starts,
+        sys.obs.hal_order.len()
+    );
+    println!("| fault | runs | recovered | brakes engaged (device time after the last command) | periods without a command |");
+    println!("|---|---|---|---|---|");
+    for name in names {
+        if let Some(f) = figures.get(name) {
+            println!("{}", f.row(&format!("kill -9 {name} (lockstep)")));
+        }
+    }
+    let total: u32 = figures.values().map(|f| f.runs).sum();
+    assert_eq!(total, 100);
+    assert!(verified > 1000, "only {verified} steps verified");
+    sys.stop();
+}
+
+/// Prints the figures of `rows` as a markdown table.
+fn print_table(title: &str, rows: &[(String, Figures)]) {
+    println!("{title}");
+    println!(
+        "| fault | runs | recovered | brakes engaged (device time after the last command) | periods without a command |"
+    );
+    println!("|---|---|---|---|---|");
+    for (class, f) in rows {
+        println!("{}", f.row(class));
+    }
+}
+
+/// The stalled process is still the one running (`pliant up` restarts only
+/// dead processes), then resumed: the system recovers.
+#[test]
+fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
+    const RUNS: usize = 2;
+    let mut sys = Up::start("stop", "--realtime");
+    let control = Receiver::<HalControl>::create(
+        &sys.client.node,
+        &service::hal_control(&sys.client.robot),
+        Buffer::All,
+    )
+    .unwrap();
+    let mut rows: Vec<(String, Figures)> = Vec::new();
+
+    // The controller: the HAL holds, then its watchdog brakes the arm; a
+    // second controller is refused meanwhile; the stalled one resumes.
+    let mut f = Figures::default();
+    for _ in 0..RUNS {
+        sys.steps(200);
+        let pid = sys.pid("controller");
+        let from = sys.obs.cmds.len() - 1;
+        let starts = sys.obs.controller_starts;
+        let n0 = sys.obs.steps.len();
+        sys.signal(pid, libc::SIGSTOP);
+        sys.wait("the HAL's watchdog brakes the arm", |o| {
+            o.steps.len() > n0 + 2 * HAL_WATCHDOG as usize
+                && o.last_truth
+                    .is_some_and(|t| t.flags & Readings::BRAKES_ENGAGED != 0)
+        });
+        let out = run_with_timeout(
+            &bin("controller"),
+            &System::common(&sys.ns, "realtime"),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "a second controller beside a stalled one: {err}"
+        );
+        sys.signal(pid, libc::SIGCONT);
+        sys.wait_recovered(from, "the stalled controller resumes", |_, _| true);
+        assert_eq!(sys.pid("controller"), pid, "the stalled controller was replaced");
+        assert_eq!(
+            sys.obs.controller_starts, starts,
+            "another controller commanded (its counter restarted)"
+        );
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    rows.push(("SIGSTOP controller, then SIGCONT (real time)".into(), f));
+
+    // The HAL: the plant brakes on its own timeout and the controller
+    // reports SensorsLost; the resumed HAL (or, had it judged the device
+    // lost, its restarted successor) drives again.
+    let mut f = Figures::default();
+    for _ in 0..RUNS {
+        sys.steps(200);
+        let pid = sys.pid("hal");
+        let from = sys.obs.cmds.len() - 1;
+        let n0 = sys.obs.steps.len();
+        sys.signal(pid, libc::SIGSTOP);
+        sys.wait("brakes and SensorsLost", |o| {
+            o.steps.len() > n0 + 60
+                && o.last_truth
+                    .is_some_and(|t| t.flags & Readings::BRAKES_ENGAGED != 0)
+                && o.last_status
+                    .is_some_and(|s| state(&s) == ControllerState::SensorsLost)
+        });
+        sys.signal(pid, libc::SIGCONT);
+        sys.wait_recovered(from, "the stalled HAL resumes", |_, _| true);
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    rows.push(("SIGSTOP HAL, then SIGCONT (real time)".into(), f));
+
+    // The HAL stalled while a swap replaces it: the new HAL cannot take the
+    // arm from a stalled owner; the resumed old HAL sees the release and
+    // leaves; the new one drives, and the old one never again.
+    let mut f = Figures::default();
+    for _ in 0..RUNS {
+        sys.steps(200);
+        let pid = sys.pid("hal");
+        let from = sys.obs.cmds.len() - 1;
+        let old = sys.obs.cmds[from].hal;
+        let n0 = sys.obs.steps.len();
+        sys.signal(pid, libc::SIGSTOP);
+        sys.wait("SensorsLost", |o| {
+            o.steps.len() > n0 + 60
+                && o.last_status
+                    .is_some_and(|s| state(&s) == ControllerState::SensorsLost)
+        });
+        let mut swap = spawn_swap(&sys);
+        let end = Instant::now() + WATCHDOG;
+        let mut released = false;
+        while !released {
+            sys.pump();
+            while let Ok(Some(c)) = control.take_next() {
+                released |= c.request == HalControl::RELEASE && c.instance_id == old;
+            }
+            assert!(Instant::now() < end, "no release request:\n{}", sys.log());
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // The owner is stalled: the new HAL waits and commands nothing.
+        let n1 = sys.obs.steps.len();
+        sys.wait("steps while the owner is stalled", |o| o.steps.len() > n1 + 50);
+        assert_eq!(
+            sys.obs.last_cur_hal, old,
+            "a HAL drove the arm while its owner was stalled"
+        );
+        sys.signal(pid, libc::SIGCONT);
+        let s = swap.wait_timeout(WATCHDOG).expect("swap-hal finishes");
+        assert!(
+            s.success(),
+            "swap-hal: {}\n{}\n{}",
+            swap.stderr_text(),
+            swap.stdout_text(),
+            sys.log()
+        );
+        sys.wait_recovered(from, "the new HAL drives", |_, c| c.hal != old);
+        let end = Instant::now() + WATCHDOG;
+        while sys.pids("hal").len() != 1 {
+            assert!(Instant::now() < end, "old HAL still there:\n{}", sys.log());
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    assert!(sys.log().contains("released to a successor"), "{}", sys.log());
+    rows.push(("SIGSTOP HAL, swap-hal, SIGCONT (real time)".into(), f));
+
+    // The plant: the HAL finds the device lost and exits (3); `pliant up`
+    // restarts it; the resumed plant is driven again.
+    let mut f = Figures::default();
+    for _ in 0..RUNS {
+        sys.steps(200);
+        let pid = sys.pid("sim-plant");
+        let hal_pid = sys.pid("hal");
+        let from = sys.obs.cmds.len() - 1;
+        let old = sys.obs.cmds[from].hal;
+        sys.signal(pid, libc::SIGSTOP);
+        sys.wait_replaced("hal", hal_pid);
+        sys.wait("SensorsLost", |o| {
+            o.last_status
+                .is_some_and(|s| state(&s) == ControllerState::SensorsLost)
+        });
+        sys.signal(pid, libc::SIGCONT);
+        sys.wait_recovered(from, "the resumed plant is driven", |_, c| c.hal != old);
+        assert_eq!(sys.pid("sim-plant"), pid, "the stalled plant was replaced");
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    rows.push(("SIGSTOP plant, then SIGCONT (real time)".into(), f));
+
+    // The plant restarted (kill -9) under the running controller.
+    let mut f = Figures::default();
+    for _ in 0..RUNS {
+        sys.steps(200);
+        let pid = sys.pid("sim-plant");
+        let ctl = sys.pid("controller");
+        let from = sys.obs.cmds.len() - 1;
+        let epoch = sys.obs.status_epoch;
+        sys.signal(pid, libc::SIGKILL);
+        sys.wait_replaced("sim-plant", pid);
+        sys.wait_recovered(from, "the restarted plant is driven", |o, _| {
+            o.status_epoch > epoch
+        });
+        assert_eq!(sys.pid("controller"), ctl, "the controller was restarted");
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    rows.push(("kill -9 plant under a running controller (real time)".into(), f));
+
+    print_table(
+        &format!(
+            "SIGSTOP campaign: plant stepped without a command with brakes released {} periods in all, \
+             at most {} in a row, link speed meanwhile at most {:.2e} rad/s, link deviation at most {:.2e} rad",
+            sys.obs.uncommanded_free,
+            sys.obs.max_uncommanded_run,
+            sys.obs.max_uncommanded_qd,
+            sys.obs.max_dev
+        ),
+        &rows,
+    );
+    drop(control);
+    sys.stop();
+}
+
+/// `pliant swap-hal --to sim` for `sys`, not waited for.
+fn spawn_swap(sys: &Up) -> ChildGuard {
+    let a = args(&[
+        "swap-hal",
+        "--to",
+        "sim",
+        "--robot",
+        &sys.ns.robot,
+        "--iceoryx2-prefix",
+        &sys.ns.prefix,
+    ]);
+    ChildGuard::spawn("swap-hal", &bin("pliant"), &a, sys.dir.path())
+}
+
+/// The old or the new HAL killed in the middle of a swap (as soon as the
+/// new HAL process exists, or once the release request is out): `pliant
+/// up` restarts what died, and one HAL drives the arm again.
+#[test]
+fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
+    let mut sys = Up::start("swapkill", "--lockstep");
+    let control = Receiver::<HalControl>::create(
+        &sys.client.node,
+        &service::hal_control(&sys.client.robot),
+        Buffer::All,
+    )
+    .unwrap();
+    let mut rows: Vec<(String, Figures)> = Vec::new();
+    for (victim, when) in [
+        ("new", "started"),
+        ("new", "released"),
+        ("old", "started"),
+        ("old", "released"),
+    ] {
+        let mut f = Figures::default();
+        for _ in 0..2 {
+            sys.steps(100);
+            let old_pid = sys.pid("hal");
+            let from = sys.obs.cmds.len() - 1;
+            let old = sys.obs.cmds[from].hal;
+            while control.take_next().ok().flatten().is_some() {}
+            let mut swap = spawn_swap(&sys);
+            let end = Instant::now() + WATCHDOG;
+            let new_pid = loop {
+                sys.pump();
+                let new = sys.pids("hal").into_iter().find(|&p| p != old_pid);
+                let mut released = false;
+                while let Ok(Some(c)) = control.take_next() {
+                    released |= c.request == HalControl::RELEASE && c.instance_id == old;
+                }
+                if let Some(p) = new
+                    && (when == "started" || released)
+                {
+                    break p;
+                }
+                assert!(
+                    Instant::now() < end,
+                    "swap did not get to {when}:\n{}",
+                    sys.log()
+                );
+                std::thread::sleep(Duration::from_micros(200));
+            };
+            let victim_pid = if victim == "new" { new_pid } else { old_pid };
+            sys.signal(victim_pid, libc::SIGKILL);
+            let s = swap.wait_timeout(WATCHDOG).expect("swap-hal finishes");
+            sys.wait_recovered(from, "one HAL drives again", |_, c| c.hal != old || victim == "new");
+            let end = Instant::now() + WATCHDOG;
+            while sys.pids("hal").len() != 1 {
+                sys.pump();
+                assert!(Instant::now() < end, "two HALs stay:\n{}", sys.log());
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            println!(
+                "kill {victim} HAL once {when}: swap-hal {s}, now HAL {:#x} (old {old:#x})",
+                sys.obs.cmds.last().unwrap().hal
+            );
+            let to = sys.obs.cmds.len() - 1;
+            f.add(sys.obs.window(from, to));
+            sys.obs.assert_invariants(&sys.log());
+        }
+        rows.push((format!("kill -9 {victim} HAL mid-swap, once {when} (lockstep)"), f));
+    }
+    print_table("HAL killed in the middle of a swap", &rows);
+    drop(control);
+    sys.stop();
+}
+
+/// The plant stopped (SIGTERM) and restarted by `pliant up --restart`
+/// under the running controller, three times: the controller is never
+/// restarted and drives the new plant.
+#[test]
+fn the_plant_restarted_under_a_running_controller() {
+    let mut sys = Up::start("plantrestart", "--lockstep");
+    let ctl = sys.pid("controller");
+    let mut f = Figures::default();
+    for _ in 0..3 {
+        sys.steps(100);
+        let pid = sys.pid("sim-plant");
+        let from = sys.obs.cmds.len() - 1;
+        let epoch = sys.obs.status_epoch;
+        sys.signal(pid, libc::SIGTERM);
+        sys.wait_replaced("sim-plant", pid);
+        sys.wait_recovered(from, "the restarted plant is driven", |o, _| {
+            o.status_epoch > epoch
+        });
+        let to = sys.obs.cmds.len() - 1;
+        f.add(sys.obs.window(from, to));
+        sys.obs.assert_invariants(&sys.log());
+    }
+    assert_eq!(sys.pid("controller"), ctl, "the controller was restarted");
+    assert_eq!(sys.obs.controller_starts, 0, "{}", sys.log());
+    print_table(
+        "plant restart",
+        &[("plant stopped and restarted under a running controller (lockstep)".into(), f)],
+    );
+    sys.stop();
+}
