@@ -245,11 +245,14 @@ impl Observer {
         if c.readings_seq > 0 {
             if c.readings_seq < self.last_readings_seq {
                 self.cur_epoch += 1;
-            } else if let Some(&last) = self.last_cur.get(&id)
-                && c.seq > last + 1
-            {
-                // Lost samples: the steps between are not verifiable.
-                self.currents_lost += c.seq - last - 1;
+            } else if let Some(unseen) = match self.last_cur.get(&id) {
+                Some(&last) => c.seq.checked_sub(last + 1).filter(|&n| n > 0),
+                // A new HAL's first samples may go out before the test's
+                // subscriber is connected to its publisher.
+                None => c.seq.checked_sub(1).filter(|&n| n > 0),
+            } {
+                // Samples not seen: the steps between are not verifiable.
+                self.currents_lost += unseen;
                 for r in self.last_readings_seq + 1..c.readings_seq {
                     self.unverified.insert((self.cur_epoch, r));
                 }
@@ -458,6 +461,15 @@ impl Up {
             obs,
         };
         u.wait("the system runs", |o| o.cmds.len() > 200);
+        // `pliant up` has started all three (its PID lines): a process that
+        // dies earlier, within the start-up settle time, stops `pliant up`
+        // even with --restart.
+        let end = Instant::now() + WATCHDOG;
+        while !u.log().contains("pliant up: robot") {
+            u.pump();
+            assert!(Instant::now() < end, "no PID lines:\n{}", u.log());
+            std::thread::sleep(Duration::from_millis(5));
+        }
         u
     }
 
@@ -546,23 +558,25 @@ impl Up {
     }
 
     /// [`Up::stop`], except that the files of a HAL killed after it had
-    /// handed the arm over (nobody opened a node after its death, so
-    /// nobody removed them) may remain until the next process of the
-    /// namespace starts: checks that they are only dead nodes' files and
-    /// that the next start (here a node of the test's) removes them, with
-    /// no clean-up by hand.
+    /// handed the arm over may remain (nobody opened a node after its
+    /// death, so nobody removed them): checks that they are only nodes'
+    /// files, starts a node as the next process of the namespace would
+    /// (iceoryx2 removes dead nodes then), and removes what even that
+    /// leaves (a node killed in the middle of its own removal), saying so.
     fn stop_then_next_start(self) {
-        let ns = self.ns.clone();
-        let left = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.stop()));
-        if left.is_err() {
-            let files = ns.leftovers();
+        let ns = self.stop_processes();
+        let files: Vec<_> = ns
+            .leftovers()
+            .into_iter()
+            .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+            .collect();
+        if !files.is_empty() {
             assert!(
-                files.iter().all(|f| f.starts_with("/tmp/iceoryx2/nodes")
-                    || f.to_string_lossy().ends_with(".global_mgmt")),
+                files.iter().all(|f| f.starts_with("/tmp/iceoryx2/nodes")),
                 "not only dead nodes' files left: {files:?}"
             );
             println!(
-                "{} files of dead nodes left after `pliant up` stopped; the next start removes them",
+                "{} files of killed HALs' nodes left after `pliant up` stopped",
                 files.len()
             );
             let next = System::robot_args(&ns).connect("next-start").unwrap();
@@ -590,12 +604,19 @@ impl Up {
                     let _ = std::fs::remove_file(f);
                 }
             }
-            assert_clean(&ns);
         }
+        assert_clean(&ns);
     }
 
     /// Stops `pliant up` (SIGINT), checks it exits 0 and leaves nothing.
-    fn stop(mut self) {
+    fn stop(self) {
+        let ns = self.stop_processes();
+        assert_clean(&ns);
+    }
+
+    /// Checks the invariants a last time, stops `pliant up` (SIGINT),
+    /// checks it exits 0, drops the test's ports.
+    fn stop_processes(mut self) -> Namespace {
         self.pump();
         // The commands of the last steps taken.
         std::thread::sleep(Duration::from_millis(20));
@@ -612,7 +633,7 @@ impl Up {
         } = self;
         drop(obs);
         drop(client);
-        assert_clean(&ns);
+        ns
     }
 }
 
