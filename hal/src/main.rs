@@ -96,8 +96,9 @@ struct Cli {
     /// Stop cleanly (exit 0) after this many periods.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     cycles: Option<u64>,
-    /// Wall time without device measurements (after the first) before the
-    /// device counts as lost (exit 3), ms.
+    /// Wall time without a new device measurement (after the first; counted
+    /// from the first command after the latest one) before the device counts
+    /// as lost (exit 3), ms.
     #[arg(long, value_name = "MS", default_value_t = 100,
           value_parser = clap::value_parser!(u64).range(1..=3_600_000))]
     device_timeout: u64,

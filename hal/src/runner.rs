@@ -64,8 +64,11 @@ pub struct LoopSettings {
     /// Consecutive periods without a valid command after which the HAL
     /// commands the safe state (≥ 1).
     pub watchdog_periods: u32,
-    /// Wall time without any device measurement (after the first, and after
-    /// the last current sent) after which the device counts as lost, ns.
+    /// Wall time without a new device measurement after which the device
+    /// counts as lost, ns: counted from the first current command sent after
+    /// the latest new measurement (from that measurement while none was
+    /// sent: a device that waits for a command and re-publishes its last
+    /// measurement is alive). Only after the first measurement.
     pub device_timeout_ns: u64,
     /// Stop cleanly after this many periods (None: run until a signal).
     pub cycles: Option<u64>,
@@ -175,6 +178,12 @@ pub struct HalLoop<'a, H: Hal> {
     /// CLOCK_MONOTONIC since when a device measurement is due, ns (0: no
     /// measurement ever, the device is not expected yet).
     device_due_since_ns: u64,
+    /// A current command went to the device since its latest new
+    /// measurement: from then on only a new measurement shows it alive (a
+    /// restarted plant re-publishes its start state, unchanged, until it
+    /// hears a command; when that command was lost, the repeats must not
+    /// keep the loop waiting for ever).
+    device_commanded: bool,
     /// Spin-then-block budget per period, ns (0: sleep on the event at once).
     spin_ns: u64,
     stats: LoopStats,
@@ -209,6 +218,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             missing: 0,
             in_safe_state: false,
             device_due_since_ns: 0,
+            device_commanded: false,
             spin_ns: DEFAULT_SPIN_US * 1_000,
             stats: LoopStats::default(),
         }
@@ -294,7 +304,9 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     }
 
     /// Reads the device for up to `timeout`; a new measurement becomes the
-    /// period's sample. Keeps the device-lost clock.
+    /// period's sample. Keeps the device-lost clock: a new measurement
+    /// restarts it, a repeat only while no command has been sent since the
+    /// last new one (see `device_commanded`).
     fn poll_device(&mut self, timeout: Duration) -> Result<Poll, LoopFault> {
         match self.hal.read_sensors(timeout, &mut self.scratch) {
             Ok(true) => {}
@@ -302,11 +314,15 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             Err(DeviceError::Receive(e)) if is_interrupt(&e) => return Ok(Poll::Nothing),
             Err(e) => return Err(e.into()),
         }
-        self.device_due_since_ns = monotonic_ns();
         let seq = self.hal.device_seq();
         if seq == self.forwarded_device_seq {
+            if !self.device_commanded {
+                self.device_due_since_ns = monotonic_ns();
+            }
             return Ok(Poll::Repeat);
         }
+        self.device_due_since_ns = monotonic_ns();
+        self.device_commanded = false;
         self.forwarded_device_seq = seq;
         self.sample = self.scratch;
         Ok(Poll::New)
@@ -440,9 +456,13 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     /// command and once the watchdog has expired.
     fn end_period(&mut self, answer: Option<(Torques, u64)>) -> Result<(), LoopFault> {
         self.stats.cycles += 1;
-        if self.device_due_since_ns != 0 {
-            // The device answers this command: its silence counts from now.
+        if self.device_due_since_ns != 0 && !self.device_commanded {
+            // The device answers the first command after its latest
+            // measurement: its silence counts from now, and not again from
+            // the next commands (in real time one goes every period, so a
+            // dead device would never time out).
             self.device_due_since_ns = self.device_due_since_ns.max(monotonic_ns());
+            self.device_commanded = true;
         }
         match answer {
             Some((command, arrival_ns)) => {

@@ -430,6 +430,70 @@ fn device_lost_after_readings_exits_3_and_commands_nothing() {
     env.assert_clean();
 }
 
+/// A device that re-publishes its last measurement unchanged (as sim-plant
+/// does while it waits for a command) is alive while no command has gone to
+/// it, and lost once a command went and no new measurement followed (a
+/// restarted plant that never got the command: the loop must not wait on
+/// its repeats for ever).
+#[test]
+fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
+    let env = TestEnv::new("hal_repeats");
+    let mut hal = HalProcess::spawn(&env, &["--device-timeout", "100"]);
+    {
+        let peer = Peer::new(&env);
+        let s1 = peer.first_sensors(&readings(1));
+        // No answer yet: three device timeouts of repeats keep the HAL up.
+        let idle_until = Instant::now() + Duration::from_millis(300);
+        while Instant::now() < idle_until {
+            peer.readings_tx.send(&readings(1)).unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(hal.is_running(), "an idle device counted as lost");
+        peer.answer(&s1, &TAU_A);
+        assert_eq!(peer.next_currents().readings_seq, 1);
+        // The command is not answered: only repeats of seq 1 come.
+        let deadline = Instant::now() + PATIENCE;
+        while hal.is_running() {
+            assert!(Instant::now() < deadline, "repeats kept the HAL waiting");
+            peer.readings_tx.send(&readings(1)).unwrap();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let (status, stderr) = hal.wait();
+        assert_eq!(status.code(), Some(3), "stderr: {stderr}");
+        assert!(stderr.contains("device lost"), "{stderr}");
+    }
+    env.assert_clean();
+}
+
+/// Real time: the HAL commands every period whatever the device does, so
+/// its device clock must not restart on each command: a device that stops
+/// after its first measurement is lost.
+#[test]
+fn realtime_device_lost_after_readings_exits_3() {
+    let env = TestEnv::new("hal_rtlost");
+    let hal = HalProcess::spawn(
+        &env,
+        &[
+            "--timing",
+            "realtime",
+            "--period-us",
+            "5000",
+            "--device-timeout",
+            "100",
+        ],
+    );
+    {
+        let peer = Peer::new(&env);
+        peer.first_sensors(&readings(1));
+        // The device stops; the HAL goes on commanding the safe state.
+        assert!(peer.next_currents().has(Currents::BRAKE));
+        let (status, stderr) = hal.wait();
+        assert_eq!(status.code(), Some(3), "stderr: {stderr}");
+        assert!(stderr.contains("device lost"), "{stderr}");
+    }
+    env.assert_clean();
+}
+
 #[test]
 fn a_second_hal_for_the_same_robot_is_refused() {
     let env = TestEnv::new("hal_second");

@@ -589,7 +589,7 @@ impl Up {
             .collect();
         if !files.is_empty() {
             assert!(
-                files.iter().all(|f| f.starts_with("/tmp/iceoryx2/nodes")),
+                files.iter().all(|f| dead_port_leftover(f)),
                 "not only dead nodes' files left: {files:?}"
             );
             println!(
@@ -601,8 +601,10 @@ impl Up {
             // Left even so: a HAL killed while iceoryx2 created or removed
             // its node (killed right after its start, or while exiting
             // after the release) leaves a node without its details file,
-            // which iceoryx2's dead-node clean-up does not find. Reported;
-            // removed here so that the test leaves nothing.
+            // which iceoryx2's dead-node clean-up does not find; one killed
+            // while dropping a listener leaves that listener's event file
+            // (see `dead_port_leftover`). Reported; removed here so that the
+            // test leaves nothing.
             let stuck: Vec<_> = ns
                 .leftovers()
                 .into_iter()
@@ -614,11 +616,7 @@ impl Up {
                     stuck.len()
                 );
                 for f in &stuck {
-                    assert!(
-                        f.starts_with("/tmp/iceoryx2/nodes"),
-                        "not a node's file: {}",
-                        f.display()
-                    );
+                    assert!(dead_port_leftover(f), "not a node's file: {}", f.display());
                     let _ = std::fs::remove_file(f);
                 }
             }
@@ -1077,7 +1075,6 @@ fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
 /// with `PublishSubscribeOpenError(HangsInCreation)`, and `pliant up
 /// --restart` restarts it forever (the issue 12 fault-campaign report).
 #[test]
-#[ignore = "finds a bug now and then: a HAL killed while it removes its ports leaves hal/owner unopenable (HangsInCreation); run with --ignored"]
 fn the_old_hal_killed_once_released_recovers() {
     swap_kills("swapkillold", &[("old", "released")]);
 }
@@ -1154,6 +1151,14 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
         ));
     }
     print_table("HAL killed in the middle of a swap", &rows);
+    // A HAL killed while it removed its ports can leave a service without
+    // its dynamic config; the next HAL removes that leftover (hal::ipc).
+    println!(
+        "half-removed services repaired by a starting HAL: {}",
+        sys.log()
+            .matches("removed the leftover of a process killed")
+            .count()
+    );
     drop(control);
     sys.stop_then_next_start();
 }
@@ -1162,7 +1167,6 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
 /// under the running controller, three times: the controller is never
 /// restarted and drives the new plant.
 #[test]
-#[ignore = "stalls now and then: after a plant restart that the HAL survives, the loop can stop with no watchdog firing (see the issue 12 fault-campaign report); run with --ignored"]
 fn the_plant_restarted_under_a_running_controller() {
     let mut sys = Up::start("plantrestart", "--lockstep");
     let ctl = sys.pid("controller");
@@ -1192,4 +1196,13 @@ fn the_plant_restarted_under_a_running_controller() {
         )],
     );
     sys.stop();
+}
+
+/// A file that a HAL killed while it created or removed a port can leave:
+/// its node's files, or the event file of one of its listeners (iceoryx2
+/// 0.10 drops a listener's entry in the service first and its event file
+/// after; killed in between, no dead-node clean-up finds the file).
+fn dead_port_leftover(f: &std::path::Path) -> bool {
+    f.starts_with("/tmp/iceoryx2/nodes")
+        || (f.starts_with("/dev/shm") && f.to_string_lossy().ends_with(".event_mgmt"))
 }

@@ -10,6 +10,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{EventId, ServiceName};
+use iceoryx2::service::internal::ServiceInternal;
+use iceoryx2::service::messaging_pattern::MessagingPattern;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use super::{IpcNode, PortError, RecvError, SendError, Service};
@@ -22,9 +24,48 @@ type Factories<T> = (
     event::PortFactory<Service>,
 );
 
+/// Tries to repair a service that `open_or_create` reported as
+/// `HangsInCreation`, and says whether to try again.
+///
+/// Why: iceoryx2 0.10 removes a service in the drop of its last user in
+/// this order: the user's service tag, the dynamic config, then the static
+/// config. A process killed between the last two leaves a static config
+/// whose dynamic config is gone; every later open waits the whole creation
+/// timeout for the dynamic config and fails with `HangsInCreation`, and the
+/// dead node's cleanup no longer finds the service (its tag is gone). The
+/// failed open has already waited the creation timeout, so no live creator
+/// is still at work: a static config without a dynamic one is a leftover,
+/// and iceoryx2's own removal of a corrupted service removes it (the one
+/// its dead-node cleanup uses for a dynamic config found missing).
+fn remove_half_removed(node: &IpcNode, name: &ServiceName, pattern: MessagingPattern) -> bool {
+    use iceoryx2::service::Service as _;
+    match Service::details(name, node.config(), pattern) {
+        // Gone meanwhile: opening again creates it.
+        Ok(None) => true,
+        Ok(Some(d)) if d.dynamic_details.is_none() => {
+            // SAFETY: nobody uses a service without a dynamic config (no
+            // port can be opened on it), and a creator would have finished
+            // within the creation timeout the open has just waited.
+            let removed =
+                unsafe { Service::__internal_force_remove_service(name, node.config(), pattern) }
+                    .is_ok();
+            // Start-up only: say so once, an operator may wonder what died.
+            crate::log_line!(
+                "{name} ({pattern:?}): removed the leftover of a process killed while removing the service (static config without dynamic config): {}",
+                if removed { "done" } else { "failed" }
+            );
+            removed
+        }
+        // In use, or not readable: not ours to remove.
+        Ok(Some(_)) | Err(_) => false,
+    }
+}
+
 /// The pub/sub service and its event service, both opened with the spec's
 /// settings. Retries briefly while another process is creating or removing
-/// the same service (`SystemInFlux`, `IsMarkedForDestruction`).
+/// the same service (`SystemInFlux`, `IsMarkedForDestruction`), and once
+/// after removing the leftover of a process killed while removing it (see
+/// [`remove_half_removed`]).
 fn open_services<T: WireSample>(
     node: &IpcNode,
     spec: &ServiceSpec<T>,
@@ -38,6 +79,7 @@ fn open_services<T: WireSample>(
     // Bounded: a service being removed is gone within a few ms; a longer wait
     // means something is wrong and the caller should hear about it.
     let mut attempts = 0;
+    let mut repaired = false;
     let pubsub = loop {
         let r = node
             .service_builder(&name)
@@ -65,6 +107,12 @@ fn open_services<T: WireSample>(
                 attempts += 1;
                 std::thread::sleep(Duration::from_millis(2));
             }
+            Err(E::PublishSubscribeOpenError(PublishSubscribeOpenError::HangsInCreation))
+                if !repaired
+                    && remove_half_removed(node, &name, MessagingPattern::PublishSubscribe) =>
+            {
+                repaired = true;
+            }
             Err(source) => {
                 return Err(PortError::PubSub {
                     service: spec.name.clone(),
@@ -74,6 +122,7 @@ fn open_services<T: WireSample>(
         }
     };
     let mut attempts = 0;
+    let mut repaired = false;
     let ev = loop {
         let r = node
             .service_builder(&name)
@@ -98,6 +147,11 @@ fn open_services<T: WireSample>(
             {
                 attempts += 1;
                 std::thread::sleep(Duration::from_millis(2));
+            }
+            Err(V::EventOpenError(EventOpenError::HangsInCreation))
+                if !repaired && remove_half_removed(node, &name, MessagingPattern::Event) =>
+            {
+                repaired = true;
             }
             Err(source) => {
                 return Err(PortError::Event {
