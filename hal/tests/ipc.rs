@@ -379,3 +379,67 @@ fn wait_event_sleeps_until_the_timeout_or_a_notification() {
     }
     env.assert_clean();
 }
+
+/// A process killed while iceoryx2 removed a service, between its dynamic
+/// and its static config, leaves a static config alone; every open then
+/// failed with `HangsInCreation` (found by the fault campaign: a HAL killed
+/// once released left `hal/owner` so, and no HAL could start again). The
+/// state is made here as the kill leaves it: the service's dynamic config
+/// removed, its user gone without removing the rest. Opening repairs it.
+#[test]
+fn a_service_left_half_removed_is_repaired_on_open() {
+    let env = TestEnv::new("halfremoved");
+    {
+        let spec = probe_spec::<ProbeV1>(&env);
+        let killed = ipc::open_node("killed", &env.config).unwrap();
+        let before = env.leftovers();
+        let name = hal::iceoryx2::prelude::ServiceName::new(&spec.name).unwrap();
+        let factory = killed
+            .service_builder(&name)
+            .publish_subscribe::<ProbeV1>()
+            .history_size(spec.history)
+            .subscriber_max_buffer_size(spec.max_buffer)
+            .max_publishers(spec.max_publishers)
+            .max_subscribers(spec.max_subscribers)
+            .max_nodes(spec.max_nodes)
+            .enable_safe_overflow(true)
+            .create()
+            .unwrap();
+        let dynamic: Vec<_> = env
+            .leftovers()
+            .into_iter()
+            .filter(|f| !before.contains(f) && f.ends_with(".dynamic"))
+            .collect();
+        assert_eq!(dynamic.len(), 1, "{dynamic:?}");
+        std::fs::remove_file(&dynamic[0]).unwrap();
+        // The user dies here: nothing of its service state runs again.
+        std::mem::forget(factory);
+
+        let next = ipc::open_node("next", &env.config).unwrap();
+        let tx = Sender::<ProbeV1>::create(&next, &spec).expect("the leftover is repaired");
+        let rx = Receiver::<ProbeV1>::create(&next, &spec, Buffer::All).unwrap();
+        tx.send(&ProbeV1 {
+            seq: 1,
+            stamp_ns: 1,
+            value: 0.5,
+        })
+        .unwrap();
+        assert_eq!(rx.take_next().unwrap().map(|p| p.seq), Some(1));
+    }
+    // The simulated death keeps the killed node alive in this process (the
+    // forgotten factory holds it), where a real one leaves it to iceoryx2's
+    // dead-node clean-up: remove its files, and only node files, here.
+    for f in env.leftovers() {
+        let path = std::path::Path::new(&f);
+        if path.starts_with("/tmp/iceoryx2/nodes") {
+            std::fs::remove_file(path).unwrap();
+            if let Some(dir) = path
+                .parent()
+                .filter(|d| *d != std::path::Path::new("/tmp/iceoryx2/nodes"))
+            {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+    }
+    env.assert_clean();
+}
