@@ -26,7 +26,10 @@ fn torque_limit_is_on_by_default_at_the_urdf_effort() {
     let q_s = [0.0; 7];
     let mut c = start(&cfg, &q_s);
     // A far target with stiff gains asks for far more than 39 / 9 Nm.
-    let cfg_stiff = cfg.merged_with_toml("[gains]\nkp = 2000.0\n").unwrap();
+    // (The far target is the point: the step bound is off.)
+    let cfg_stiff = cfg
+        .merged_with_toml("[gains]\nkp = 2000.0\n[setpoint_step]\nenabled = false\n")
+        .unwrap();
     let mut s = start(&cfg_stiff, &q_s);
     let q_d = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
     s.set_setpoint(&Setpoint::Joint {
@@ -107,7 +110,8 @@ fn shortest_path_for_continuous_joints_is_on_by_default() {
     let z = [0.0; 7];
     let on = ControllerConfig::gen3_default();
     let off = on
-        .merged_with_toml("[shortest_path]\nenabled = false\n")
+        // The long way round is a 6 rad step, which the step bound refuses.
+        .merged_with_toml("[shortest_path]\nenabled = false\n[setpoint_step]\nenabled = false\n")
         .unwrap();
     let mut c = start(&on, &q_s);
     c.set_setpoint(&Setpoint::Joint {

@@ -66,7 +66,12 @@ fn allocations(config: &ControllerConfig, task: bool) -> usize {
 
 #[test]
 fn ten_thousand_steps_allocate_nothing() {
-    let pure = ControllerConfig::gen3_default();
+    // The setpoints below jump far from the start pose, which the default
+    // step bound refuses (its own allocation-free refusals are counted in
+    // node_no_alloc); here they must be taken, so the bound is off.
+    let pure = ControllerConfig::gen3_default()
+        .merged_with_toml("[setpoint_step]\nenabled = false\n")
+        .unwrap();
     let all = pure.merged_with_toml(ALL_EXTENSIONS).unwrap();
     // The counter must see allocations at all, or the test proves nothing.
     let (seen, v) = alloc_count::count(|| std::hint::black_box(Vec::<u8>::with_capacity(64)));

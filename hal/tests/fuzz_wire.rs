@@ -322,6 +322,17 @@ fn every_sample_type_survives_random_bytes_and_field_values() {
             }
         },
     );
+
+    let mut reply = SetpointReply::default();
+    reply.fill(3, Some(&"kp[0] = -1: accepted: >= 0 Nm/rad"));
+    campaign(reply, CASES, 11, |s, ok| {
+        // The verdict code and the message text are what `check` refuses on.
+        let known = s.verdict == SetpointReply::ACCEPTED || s.verdict == SetpointReply::REFUSED;
+        assert_eq!(ok, known && s.text().is_ok());
+        if let Ok(text) = s.text() {
+            assert_eq!(text.len(), s.message_len as usize);
+        }
+    });
 }
 
 /// `Setpoint` has a second, stricter check (`validate`) for a robot of a

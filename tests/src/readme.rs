@@ -90,6 +90,36 @@ pub fn all_blocks() -> Vec<Block> {
     parse_blocks(&text())
 }
 
+/// The files the README asks its reader to write: every block whose
+/// preceding paragraph says "Save this as `NAME`", as (NAME, content). The
+/// commands after it use the file by that name, so the test writes it into
+/// each block's working directory first, exactly as the reader would.
+pub fn saved_files(markdown: &str) -> Vec<(String, String)> {
+    const CUE: &str = "Save this as `";
+    let lines: Vec<&str> = markdown.lines().collect();
+    let mut out = Vec::new();
+    for b in parse_blocks(markdown) {
+        // The paragraph right above the fence (1-based `line`).
+        let mut para = Vec::new();
+        let above = lines[..b.line - 1].iter().rev();
+        for l in above.skip_while(|l| l.trim().is_empty()) {
+            if l.trim().is_empty() {
+                break;
+            }
+            para.push(*l);
+        }
+        para.reverse();
+        let para = para.join(" ");
+        if let Some(at) = para.find(CUE) {
+            let rest = &para[at + CUE.len()..];
+            if let Some(end) = rest.find('`') {
+                out.push((rest[..end].to_string(), b.body() + "\n"));
+            }
+        }
+    }
+    out
+}
+
 /// One command line of a shell block (continuations joined).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Command {
@@ -252,6 +282,15 @@ pub fn named_paths(markdown: &str, roots: &[&str]) -> Vec<(usize, String)> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn saved_files_are_the_blocks_the_text_says_to_save() {
+        let md = "Intro.\n\nSave this as `a.toml` (then run it):\n\n```toml\nx = 1\n```\n\nOther:\n\n```toml\ny = 2\n```\n";
+        assert_eq!(
+            super::saved_files(md),
+            vec![("a.toml".to_string(), "x = 1\n".to_string())]
+        );
+    }
+
     use super::*;
 
     fn block(body: &str) -> Block {

@@ -58,10 +58,9 @@ fn handling(lang: &str) -> Option<&'static str> {
     match lang {
         // Syntax lines (placeholders), diagrams: not commands.
         "text" => Some("not run"),
-        // TODO(readme_config): the Configuration section's example belongs to
-        // tests/tests/readme_config.rs (the configuration loader's owner),
-        // which takes it with `tests::readme::blocks("toml")`. Until that
-        // test exists, no test runs this block.
+        // The Configuration section's example: tests/tests/readme_config.rs
+        // checks and starts it, and the sh blocks find it saved under the
+        // name the README gives (`readme::saved_files`).
         "toml" => Some("run by tests/tests/readme_config.rs"),
         _ => None,
     }
@@ -304,6 +303,10 @@ fn run_block(block: &Block) -> Result<String, String> {
         jobs: Vec::new(),
         n: 0,
     };
+    // The files the README tells its reader to save, under their names.
+    for (name, content) in readme::saved_files(&readme::text()) {
+        std::fs::write(sh.dir.path().join(&name), content).unwrap();
+    }
     let mut log = String::new();
     let mut result = Ok(());
     for c in &cmds {
