@@ -43,6 +43,9 @@
 //! Units are SI: rad, rad/s, Nm (m, N for prismatic joints), s. Cartesian
 //! quantities are in the world frame (the URDF root).
 
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
 pub mod config;
 mod controller;
 pub mod extensions;

@@ -33,6 +33,8 @@
 //! - [`runner`]: the `hal` binary's loop (lockstep and real time, watchdog);
 //! - [`config`]: the `hal` binary's TOML file (actuator constants).
 
+#![warn(missing_docs)]
+
 pub mod actuator;
 mod backend;
 pub mod config;

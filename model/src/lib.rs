@@ -25,6 +25,9 @@
 //!   kinematic tree from the root (for a serial chain: base to tip).
 //! - Frame Jacobians are 6×n, rows linear (0..3) then angular (3..6).
 
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
 pub mod algorithm;
 mod data;
 mod error;

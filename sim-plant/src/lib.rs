@@ -45,6 +45,9 @@
 //! beside it. Rigid mode with rotor inertia has ω_max ≈ 330 rad/s (end stops
 //! on M + B) and runs at one substep per millisecond.
 
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
 pub mod energy;
 pub mod friction;
 pub mod integrate;

@@ -1,5 +1,7 @@
 //! Library side of the `pliant` command: the logic its subcommands call.
 
+#![warn(missing_docs)]
+
 pub mod client;
 pub mod config;
 pub mod demo;
