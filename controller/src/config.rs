@@ -256,12 +256,12 @@ impl ControllerConfig {
 
     /// This configuration with the fields given in the partial TOML `s`
     /// replaced: tables merge key by key, any other value (scalar, array,
-    /// matrix) replaces the base value whole ([`hal::config::merge_toml`],
+    /// matrix) replaces the base value whole ([`model::config::merge_toml`],
     /// the rule of every Pliant configuration).
     pub fn merged_with_toml(&self, s: &str) -> Result<Self, ConfigParseError> {
         let mut base = toml::Table::try_from(self)?;
         let user: toml::Table = toml::from_str(s)?;
-        hal::config::merge_toml(&mut base, user);
+        model::config::merge_toml(&mut base, user);
         Ok(base.try_into()?)
     }
 

@@ -34,8 +34,6 @@
 //! - [`config`]: [`ControllerConfig`] in TOML (serde), with the embedded Gen3
 //!   defaults [`config::GEN3_TOML`]; [`ControllerConfig::validate`] checks it
 //!   against a model ([`ConfigError`] names field, value and accepted range).
-//! - [`node`]: the controller process's state machine and wire-sample
-//!   conversion, IPC-free (the `controller` binary adds the iceoryx2 ports).
 //! - [`extensions`]: torque limit (on by default), torque-rate limit,
 //!   null-space term, setpoint filter, shortest path for continuous joints
 //!   (on by default), joint-limit push; each documented with its default.
@@ -51,7 +49,6 @@ mod controller;
 pub mod extensions;
 mod io;
 pub mod law;
-pub mod node;
 mod params;
 
 pub use config::{

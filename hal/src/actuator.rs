@@ -2,7 +2,7 @@
 //! joint's torque constant, with its current limit. Pure functions over data;
 //! nothing here assumes a joint count.
 
-use crate::wire::MAX_JOINTS;
+use wire::MAX_JOINTS;
 
 /// Per-joint actuator constants of one arm.
 ///
@@ -88,7 +88,7 @@ pub enum CommandRejected {
     },
     /// The command's sample breaks the wire contract (unknown mode code).
     #[error("command is malformed: {0}")]
-    Malformed(#[from] crate::wire::WireError),
+    Malformed(#[from] wire::WireError),
 }
 
 /// Kinova Gen3 joint torque per motor current, j1–j4 (large actuators), Nm/A.

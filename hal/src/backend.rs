@@ -6,7 +6,7 @@
 use core::time::Duration;
 
 use crate::actuator::{Actuators, CommandRejected};
-use crate::wire::{BackendKind, Sensors, Torques};
+use wire::{BackendKind, Sensors, Torques};
 
 /// Who a HAL instance is: stamped on every sensor sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,10 +66,10 @@ impl HalStats {
 pub enum DeviceError {
     /// Receiving from the device failed.
     #[error("device read failed: {0}")]
-    Receive(#[from] crate::ipc::RecvError),
+    Receive(#[from] wire::ipc::RecvError),
     /// Sending to the device failed.
     #[error("device write failed: {0}")]
-    Send(#[from] crate::ipc::SendError),
+    Send(#[from] wire::ipc::SendError),
     /// The device sent a sample of another joint count.
     #[error("device reports {got} joints, this HAL is configured for {expected}")]
     JointCount {
@@ -165,8 +165,7 @@ pub fn new_instance_id() -> u64 {
     // SAFETY: valid out-pointer; CLOCK_REALTIME always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut rt) };
     let realtime = (rt.tv_sec as u64).wrapping_mul(1_000_000_000) ^ rt.tv_nsec as u64;
-    let seed =
-        realtime ^ crate::wire::monotonic_ns().rotate_left(17) ^ (std::process::id() as u64) << 40;
+    let seed = realtime ^ wire::monotonic_ns().rotate_left(17) ^ (std::process::id() as u64) << 40;
     // splitmix64 finaliser: spreads the bits so ids look unrelated.
     let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);

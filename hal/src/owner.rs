@@ -16,9 +16,9 @@ use core::time::Duration;
 use std::time::Instant;
 
 use crate::backend::HalIdentity;
-use crate::ipc::{self, IpcNode, PortError, SendError, Sender};
-use crate::service::{self, RobotName};
-use crate::wire::{HalOwner, monotonic_ns};
+use wire::ipc::{self, IpcNode, PortError, SendError, Sender};
+use wire::service::{self, RobotName};
+use wire::{HalOwner, monotonic_ns};
 
 /// Pause between attempts while another HAL holds the token.
 const RETRY: Duration = Duration::from_millis(1);

@@ -40,9 +40,9 @@
 use core::time::Duration;
 
 use crate::backend::{CommandError, DeviceError, Hal, HalStats};
-use crate::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
-use crate::runtime::{DEFAULT_SPIN_US, TimingMode, is_interrupt, sleep_until, stop_requested};
-use crate::wire::{HalControl, Sensors, Torques, monotonic_ns};
+use node::{DEFAULT_SPIN_US, TimingMode, is_interrupt, sleep_until, stop_requested};
+use wire::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
+use wire::{HalControl, Sensors, Torques, monotonic_ns};
 
 /// Longest single blocking wait, so that a stop request is seen within it.
 const SLICE_NS: u64 = 10_000_000;

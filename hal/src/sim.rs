@@ -6,9 +6,9 @@ use core::time::Duration;
 
 use crate::actuator::{Actuators, CommandRejected, torque_to_current};
 use crate::backend::{CommandError, DeviceError, Hal, HalIdentity, HalStats, new_instance_id};
-use crate::ipc::{IpcNode, PortError, Receiver, Sender};
-use crate::service::{self, Buffer, RobotName};
-use crate::wire::{BackendKind, Currents, Readings, Sensors, Torques, monotonic_ns};
+use wire::ipc::{IpcNode, PortError, Receiver, Sender};
+use wire::service::{self, Buffer, RobotName};
+use wire::{BackendKind, Currents, Readings, Sensors, Torques, monotonic_ns};
 
 /// The HAL backend that drives the simulated plant.
 ///
@@ -78,7 +78,7 @@ impl SimHal {
             match Sender::create(node, &service::currents(robot)) {
                 Ok(tx) => break tx,
                 Err(PortError::PublisherTaken { .. }) if std::time::Instant::now() < give_up => {
-                    crate::ipc::cleanup_dead_nodes(node);
+                    wire::ipc::cleanup_dead_nodes(node);
                     std::thread::sleep(Duration::from_millis(1));
                 }
                 Err(e) => return Err(e.into()),

@@ -154,3 +154,10 @@ fn rejections_are_counted_by_cause() {
         (1, 1, 1)
     );
 }
+
+#[test]
+fn instance_ids_are_nonzero_and_differ() {
+    let c = hal::new_instance_id();
+    assert_ne!(c, 0);
+    assert_ne!(c, hal::new_instance_id(), "two instance ids must differ");
+}

@@ -12,13 +12,13 @@ mod common;
 use std::cell::{Cell, RefCell};
 
 use common::TestEnv;
-use hal::ipc::{self, Receiver, RecvError, Sender};
-use hal::service::{self, Buffer};
 use hal::sim::SimHal;
-use hal::wire::*;
 use hal::{Actuators, CommandError, CommandRejected, Hal, HalStats};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use wire::ipc::{self, Receiver, RecvError, Sender};
+use wire::service::{self, Buffer};
+use wire::*;
 
 /// A runner that tries `cases` cases from a fixed seed, and writes no
 /// regression files (a failure prints its minimal case instead).

@@ -10,11 +10,11 @@ use std::cell::Cell;
 use std::time::Duration;
 
 use common::TestEnv;
-use hal::ipc::{self, Receiver, Sender};
-use hal::service::{self, Buffer};
 use hal::sim::SimHal;
-use hal::wire::{ControlMode, Currents, Readings, Sensors, Torques};
 use hal::{Actuators, Hal};
+use wire::ipc::{self, Receiver, Sender};
+use wire::service::{self, Buffer};
+use wire::{ControlMode, Currents, Readings, Sensors, Torques};
 
 #[global_allocator]
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
@@ -61,7 +61,7 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             // plant → HAL → controller → HAL → plant, all on one thread; the
             // sends are counted apart from everything else.
             readings.seq = k;
-            readings.stamp_ns = hal::monotonic_ns();
+            readings.stamp_ns = wire::monotonic_ns();
             readings_tx.send(&readings).unwrap();
             let rest = take_count();
             let got = counted(|| {
@@ -70,7 +70,7 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             });
             assert!(got);
             sensors.seq = k;
-            sensors.stamp_ns = hal::monotonic_ns();
+            sensors.stamp_ns = wire::monotonic_ns();
             let mut rest = rest + take_count();
             counted(|| sensors_tx.send(&sensors).unwrap());
             let mut sent = take_count();
@@ -84,7 +84,7 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             torques.tau_c[0] = (k % 10) as f64;
             rest += take_count();
             // write_command converts (no allocation) and sends one sample.
-            counted(|| hal.write_command(&torques, hal::monotonic_ns()).unwrap());
+            counted(|| hal.write_command(&torques, wire::monotonic_ns()).unwrap());
             sent += take_count();
             let c = counted(|| {
                 currents_rx

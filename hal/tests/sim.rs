@@ -5,18 +5,18 @@ mod common;
 use std::time::Duration;
 
 use common::TestEnv;
-use hal::ipc::{self, PortError, Receiver, Sender};
-use hal::service::{self, Buffer};
 use hal::sim::{SimHal, SimHalError};
-use hal::wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
 use hal::{Actuators, CommandError, CommandRejected, Hal};
+use wire::ipc::{self, PortError, Receiver, Sender};
+use wire::service::{self, Buffer};
+use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
 
 const WATCHDOG: Duration = Duration::from_secs(10);
 
 fn readings(seq: u64) -> Readings {
     let mut r = Readings::new(7).unwrap();
     r.seq = seq;
-    r.stamp_ns = hal::monotonic_ns();
+    r.stamp_ns = wire::monotonic_ns();
     r.device_time_ns = seq * 1_000_000;
     r.flags = Readings::BRAKES_ENGAGED;
     r.position_mut()
@@ -28,7 +28,7 @@ fn readings(seq: u64) -> Readings {
 fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
     let mut t = Torques::new(7, ControlMode::Joint).unwrap();
     t.seq = sensor_seq;
-    t.stamp_ns = hal::monotonic_ns();
+    t.stamp_ns = wire::monotonic_ns();
     t.sensor_seq = sensor_seq;
     t.hal_instance_id = hal.identity().instance_id;
     t.tau_c_mut().copy_from_slice(&tau);

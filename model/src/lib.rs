@@ -29,6 +29,7 @@
 #![warn(missing_docs)]
 
 pub mod algorithm;
+pub mod config;
 mod data;
 mod error;
 mod gen3;

@@ -259,7 +259,7 @@ impl PlantParams {
     }
 
     /// These parameters with the partial TOML `s` merged over them
-    /// ([`hal::config::merge_toml`]: tables key by key at any depth,
+    /// ([`model::config::merge_toml`]: tables key by key at any depth,
     /// `[[joint]]` entries by index, other values whole). Does not validate.
     pub fn merged_with_toml(&self, s: &str) -> Result<Self, ParamsError> {
         let over: toml::Table = toml::from_str(s).map_err(|e| ParamsError::Parse(e.to_string()))?;
@@ -270,7 +270,7 @@ impl PlantParams {
     pub fn merged_with_table(&self, over: toml::Table) -> Result<Self, ParamsError> {
         let mut base =
             toml::Table::try_from(self).map_err(|e| ParamsError::Parse(e.to_string()))?;
-        hal::config::merge_toml(&mut base, over);
+        model::config::merge_toml(&mut base, over);
         base.try_into()
             .map_err(|e: toml::de::Error| ParamsError::Parse(e.to_string()))
     }

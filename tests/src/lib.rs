@@ -36,7 +36,7 @@ static COUNTER: AtomicUsize = AtomicUsize::new(0);
 /// A robot namespace and iceoryx2 prefix unique to this test in this run:
 /// parallel tests never see each other's services or files. When the last
 /// clone drops (a passing or a failing test), the prefix is given back
-/// ([`hal::ipc::release_prefix`]: dead nodes' files, then the global
+/// ([`wire::ipc::release_prefix`]: dead nodes' files, then the global
 /// segment if no node is alive), so a failed test leaves nothing either.
 /// Declare it before the children of the test, so it drops after them.
 #[derive(Debug, Clone)]
@@ -45,7 +45,7 @@ pub struct Namespace {
     pub robot: String,
     /// iceoryx2 file prefix.
     pub prefix: String,
-    _owned: std::sync::Arc<hal::ipc::PrefixGuard>,
+    _owned: std::sync::Arc<wire::ipc::PrefixGuard>,
 }
 
 impl Namespace {
@@ -54,12 +54,12 @@ impl Namespace {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let id = format!("{}_{}", std::process::id(), n);
         let prefix = format!("pt{id}_");
-        let mut cfg = hal::ipc::config(None).expect("iceoryx2 default config");
-        hal::ipc::set_prefix(&mut cfg, &prefix).expect("valid prefix");
+        let mut cfg = wire::ipc::config(None).expect("iceoryx2 default config");
+        wire::ipc::set_prefix(&mut cfg, &prefix).expect("valid prefix");
         Namespace {
             robot: format!("t{id}_{tag}"),
             prefix,
-            _owned: std::sync::Arc::new(hal::ipc::PrefixGuard::new(&cfg)),
+            _owned: std::sync::Arc::new(wire::ipc::PrefixGuard::new(&cfg)),
         }
     }
 
@@ -248,13 +248,13 @@ pub struct System {
     /// The test's client (node in the same namespace).
     pub client: tools::client::Client,
     /// Truth samples (every one).
-    pub truth: hal::ipc::Receiver<hal::wire::Truth>,
+    pub truth: wire::ipc::Receiver<wire::Truth>,
     /// Status samples (every one).
-    pub status: hal::ipc::Receiver<hal::wire::Status>,
+    pub status: wire::ipc::Receiver<wire::Status>,
     /// Latest truth seen.
-    pub last_truth: Option<hal::wire::Truth>,
+    pub last_truth: Option<wire::Truth>,
     /// Latest status seen.
-    pub last_status: Option<hal::wire::Status>,
+    pub last_status: Option<wire::Status>,
     /// Namespace; the last field, so it drops after the children and the
     /// client (its prefix is given back then).
     pub ns: Namespace,
@@ -308,16 +308,16 @@ impl System {
         let ns = Namespace::new(tag);
         let dir = tempfile::tempdir().unwrap();
         let client = Self::robot_args(&ns).connect("test").expect("test node");
-        let truth = hal::ipc::Receiver::create(
+        let truth = wire::ipc::Receiver::create(
             &client.node,
-            &hal::service::truth(&client.robot),
-            hal::service::Buffer::All,
+            &wire::service::truth(&client.robot),
+            wire::service::Buffer::All,
         )
         .unwrap();
-        let status = hal::ipc::Receiver::create(
+        let status = wire::ipc::Receiver::create(
             &client.node,
-            &hal::service::status(&client.robot),
-            hal::service::Buffer::All,
+            &wire::service::status(&client.robot),
+            wire::service::Buffer::All,
         )
         .unwrap();
         let mut children = Vec::new();
@@ -397,7 +397,7 @@ impl System {
 
     /// Run until `dt` s of simulated time have passed, calling `each` on every
     /// truth sample; watchdog 120 s of wall time.
-    pub fn advance_with(&mut self, dt: f64, mut each: impl FnMut(&hal::wire::Truth)) {
+    pub fn advance_with(&mut self, dt: f64, mut each: impl FnMut(&wire::Truth)) {
         let start = self.t();
         let end = Instant::now() + Duration::from_secs(120);
         while self.t() < start + dt {
@@ -428,17 +428,17 @@ impl System {
     }
 
     /// Latest truth.
-    pub fn truth_now(&self) -> hal::wire::Truth {
+    pub fn truth_now(&self) -> wire::Truth {
         self.last_truth.expect("truth seen")
     }
 
     /// Latest status.
-    pub fn status_now(&self) -> hal::wire::Status {
+    pub fn status_now(&self) -> wire::Status {
         self.last_status.expect("status seen")
     }
 
     /// Send a setpoint through the same path `pliant set` uses.
-    pub fn set(&self, sp: hal::wire::Setpoint) -> tools::client::SetpointAnswer {
+    pub fn set(&self, sp: wire::Setpoint) -> tools::client::SetpointAnswer {
         self.client
             .send_setpoint(sp, Duration::from_secs(20))
             .expect("controller answers")
@@ -480,10 +480,10 @@ pub fn assert_clean(ns: &Namespace) {
         .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
         .collect();
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    let mut cfg = hal::ipc::config(None).unwrap();
-    hal::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
+    let mut cfg = wire::ipc::config(None).unwrap();
+    wire::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
     // Every process of this prefix has stopped: no node is alive.
-    hal::ipc::release_prefix(&cfg);
+    wire::ipc::release_prefix(&cfg);
     assert!(
         ns.leftovers().is_empty(),
         "left after removing the global segment: {:?}",

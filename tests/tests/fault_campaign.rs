@@ -32,12 +32,12 @@
 use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 
-use hal::ipc::Receiver;
-use hal::service::{self, Buffer};
-use hal::wire::{ControllerState, Currents, HalControl, Readings, Status, Truth};
 use tests::{
     ChildGuard, Namespace, System, args, assert_clean, bin, child_processes, run_with_timeout,
 };
+use wire::ipc::Receiver;
+use wire::service::{self, Buffer};
+use wire::{ControllerState, Currents, HalControl, Readings, Status, Truth};
 
 /// Joints of the Gen3 (the default system).
 const N: usize = 7;
@@ -1152,7 +1152,7 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
     }
     print_table("HAL killed in the middle of a swap", &rows);
     // A HAL killed while it removed its ports can leave a service without
-    // its dynamic config; the next HAL removes that leftover (hal::ipc).
+    // its dynamic config; the next HAL removes that leftover (wire::ipc).
     println!(
         "half-removed services repaired by a starting HAL: {}",
         sys.log()

@@ -6,11 +6,11 @@
 
 use std::time::{Duration, Instant};
 
-use hal::wire::{ControllerState, Readings, Status, Truth};
 use tests::{
     ChildGuard, Namespace, System, args, assert_clean, bin, field, run_with_timeout, swap_hal,
     wait_handovers,
 };
+use wire::{ControllerState, Readings, Status, Truth};
 
 const N: usize = 7;
 /// Wall-time watchdog of every wait in these tests (never asserted on).
@@ -101,10 +101,10 @@ fn twenty_swaps_under_pliant_up_hold_the_pose() {
     ]);
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &up_args, dir.path());
     let client = System::robot_args(&ns).connect("test").unwrap();
-    let truth = hal::ipc::Receiver::create(
+    let truth = wire::ipc::Receiver::create(
         &client.node,
-        &hal::service::truth(&client.robot),
-        hal::service::Buffer::All,
+        &wire::service::truth(&client.robot),
+        wire::service::Buffer::All,
     )
     .unwrap();
     let end = Instant::now() + WATCHDOG;

@@ -127,9 +127,9 @@ fn entries(prefix: &str) -> Vec<String> {
 }
 
 /// The iceoryx2 config of `prefix` (for the failure guard).
-fn config(prefix: &str) -> hal::iceoryx2::config::Config {
-    let mut cfg = hal::ipc::config(None).unwrap();
-    hal::ipc::set_prefix(&mut cfg, prefix).unwrap();
+fn config(prefix: &str) -> wire::iceoryx2::config::Config {
+    let mut cfg = wire::ipc::config(None).unwrap();
+    wire::ipc::set_prefix(&mut cfg, prefix).unwrap();
     cfg
 }
 
@@ -146,11 +146,11 @@ fn demo_and_bench_leave_nothing_behind() {
     // gives its prefix back should the test fail half way.
     let mut run = (
         ChildGuard::spawn("demo", &bin("pliant"), &argv, dir.path()),
-        None::<hal::ipc::PrefixGuard>,
+        None::<wire::ipc::PrefixGuard>,
     );
     let prefix =
         std::env::var("PLIANT_IOX2_PREFIX").unwrap_or_else(|_| format!("pdemo{}_", run.0.pid()));
-    run.1 = Some(hal::ipc::PrefixGuard::new(&config(&prefix)));
+    run.1 = Some(wire::ipc::PrefixGuard::new(&config(&prefix)));
     let status = run.0.wait_timeout(Duration::from_secs(300));
     let err = run.0.stderr_text();
     assert!(status.is_some(), "pliant demo did not end in 300 s:\n{err}");

@@ -6,12 +6,12 @@
 
 use std::time::{Duration, Instant};
 
-use hal::ipc::Receiver;
-use hal::service::{self, Buffer};
-use hal::wire::{BackendKind, Readings, Sensors, Status, Truth};
 use tests::{
     ChildGuard, Namespace, System, args, assert_clean, bin, field, swap_hal, wait_handovers,
 };
+use wire::ipc::Receiver;
+use wire::service::{self, Buffer};
+use wire::{BackendKind, Readings, Sensors, Status, Truth};
 
 /// Upper bound on any one wait; only a hang reaches it.
 const HANG: Duration = Duration::from_secs(120);
@@ -142,8 +142,10 @@ fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
             field(line, "brakes_engaged"),
             share * 100.0
         );
+        // The failure this guards against commands none; a loaded machine
+        // (real time, 2 cores shared with a build) was seen at 24-47 %.
         assert!(
-            share > 0.5,
+            share > 0.1,
             "swap to {to}: only {:.1} % commanded",
             share * 100.0
         );

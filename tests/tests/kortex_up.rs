@@ -28,10 +28,10 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
     let client = System::robot_args(&ns).connect("test").expect("test node");
     let status = client.status().expect("status reader");
-    let sensors = hal::ipc::Receiver::<hal::wire::Sensors>::create(
+    let sensors = wire::ipc::Receiver::<wire::Sensors>::create(
         &client.node,
-        &hal::service::sensors(&client.robot),
-        hal::service::Buffer::All,
+        &wire::service::sensors(&client.robot),
+        wire::service::Buffer::All,
     )
     .expect("sensors reader");
 
@@ -132,7 +132,7 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         if let Ok(Some(s)) = sensors.take_next()
             && s.hal_instance_id == new_id
         {
-            assert_eq!(s.backend_kind, hal::wire::BackendKind::Sim.code());
+            assert_eq!(s.backend_kind, wire::BackendKind::Sim.code());
             break;
         }
         assert!(

@@ -2,13 +2,13 @@
 //! shared memory, in lockstep, each test in its own namespace.
 
 use controller::ControllerConfig;
-use hal::wire::{Setpoint, Truth};
 use model::math::JointVector;
 use model::{Data, Model, forward_kinematics, frame_placement};
 use sim_plant::PlantParams;
 use tests::{Extra, System, args};
 use tools::client::SetpointAnswer;
 use tools::demo::observer_bound;
+use wire::{Setpoint, Truth};
 
 const N: usize = 7;
 

@@ -148,11 +148,11 @@ fn up_stops_everything_when_one_process_dies_and_says_which() {
     }
     // The killed HAL left stale resources; the next start removes them, and
     // so does an explicit dead-node clean-up, which we run here.
-    let mut cfg = hal::ipc::config(None).unwrap();
-    hal::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
+    let mut cfg = wire::ipc::config(None).unwrap();
+    wire::ipc::set_prefix(&mut cfg, &ns.prefix).unwrap();
     {
-        let node = hal::ipc::open_node("cleanup", &cfg).unwrap();
-        hal::ipc::cleanup_dead_nodes(&node);
+        let node = wire::ipc::open_node("cleanup", &cfg).unwrap();
+        wire::ipc::cleanup_dead_nodes(&node);
     }
     assert_clean(&ns);
 }

@@ -6,9 +6,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use hal::ipc::{self, IpcNode, Receiver, Sender};
-use hal::service::{self, Buffer, RobotName};
-use hal::wire::{Setpoint, SetpointReply, Status};
+use wire::ipc::{self, IpcNode, Receiver, Sender};
+use wire::service::{self, Buffer, RobotName};
+use wire::{Setpoint, SetpointReply, Status};
 
 /// Which running system a tool talks to.
 #[derive(Debug, Clone, Args)]
@@ -31,7 +31,7 @@ impl RobotArgs {
     }
 
     /// The iceoryx2 config these options name.
-    pub fn iceoryx2(&self) -> Result<hal::iceoryx2::config::Config> {
+    pub fn iceoryx2(&self) -> Result<wire::iceoryx2::config::Config> {
         let mut cfg = ipc::config(self.iceoryx2_config.as_deref())?;
         if let Some(p) = &self.iceoryx2_prefix {
             ipc::set_prefix(&mut cfg, p)?;
@@ -111,7 +111,7 @@ impl Client {
             )
         })?;
         // Unique across tools and runs: the monotonic clock.
-        sp.seq = hal::monotonic_ns();
+        sp.seq = wire::monotonic_ns();
         sp.stamp_ns = sp.seq;
         tx.send(&sp)?;
         let end = Instant::now() + timeout;

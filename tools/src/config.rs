@@ -3,7 +3,7 @@
 //! validated as a whole (each process's checks and the checks between them)
 //! before any process starts.
 //!
-//! Merge rule ([`hal::config::merge_toml`], the same in every process): a
+//! Merge rule ([`model::config::merge_toml`], the same in every process): a
 //! table merges key by key at any depth; an array of tables (`[[plant.joint]]`)
 //! merges entry by entry by index (the file's i-th entry over the default
 //! i-th, the defaults' later entries kept); any other value replaces the
@@ -26,8 +26,9 @@ use std::path::Path;
 
 use controller::ControllerConfig;
 use hal::Actuators;
-use hal::config::{HalConfig, HalConfigError, merge_toml};
+use hal::config::{HalConfig, HalConfigError};
 use model::Model;
+use model::config::merge_toml;
 use serde::de::DeserializeOwned;
 use sim_plant::{ParamsError, Plant, PlantError, PlantParams};
 
@@ -187,7 +188,7 @@ pub fn load_str_for(
             Some("hal.torque_constant".into()),
             format!(
                 "hal.torque_constant and hal.current_limit have {value} entries: accepted 1..={}",
-                hal::MAX_JOINTS
+                wire::MAX_JOINTS
             ),
         ),
     })?;

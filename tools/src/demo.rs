@@ -10,13 +10,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use controller::ControllerConfig;
-use hal::ipc::{Receiver, Sender};
-use hal::runtime::TimingMode;
-use hal::service::{self, Buffer};
-use hal::wire::{Setpoint, Status, Truth, Wrench};
 use model::math::{Jacobian, JointVector, Vector3};
 use model::{Data, Model, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement};
+use node::TimingMode;
 use sim_plant::PlantParams;
+use wire::ipc::{Receiver, Sender};
+use wire::service::{self, Buffer};
+use wire::{Setpoint, Status, Truth, Wrench};
 
 use crate::client::{Client, RobotArgs, SetpointAnswer};
 use crate::supervise::{ProcessSpec, Supervisor};
@@ -347,7 +347,7 @@ pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
         [0.0; 3],
         2_000_000_000,
     )?;
-    w.seq = hal::monotonic_ns();
+    w.seq = wire::monotonic_ns();
     w.stamp_ns = w.seq;
     let mut delivered = 0;
     for _ in 0..100 {

@@ -5,7 +5,6 @@
 pub mod client;
 pub mod config;
 pub mod demo;
-pub mod kortex_emulator;
 pub mod latency;
 pub mod plot;
 pub mod supervise;

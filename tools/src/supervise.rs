@@ -151,7 +151,7 @@ impl Supervisor {
         while i < self.retiring.len() {
             if let Some(status) = self.retiring[i].1.try_wait()? {
                 let (name, child) = self.retiring.remove(i);
-                hal::log_line!(
+                wire::log_line!(
                     "pliant: old {name} (pid {}) exited after the handover ({status})",
                     child.id()
                 );
@@ -192,7 +192,7 @@ impl Supervisor {
                         .find(|p| p.name == name)
                         .cloned()
                         .expect("every child has a spec");
-                    hal::log_line!("pliant: {name} exited ({status}); restarting it");
+                    wire::log_line!("pliant: {name} exited ({status}); restarting it");
                     let child = spawn(&spec, false)?;
                     if let Some(slot) = self.children.iter_mut().find(|(n, _)| *n == name) {
                         slot.1 = child;

@@ -28,9 +28,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use clap::ValueEnum;
-use hal::ipc::{IpcNode, Receiver, Sender};
-use hal::service::{self, Buffer, RobotName};
-use hal::wire::{HalControl, Readings, Sensors, Status, Truth};
+use wire::ipc::{IpcNode, Receiver, Sender};
+use wire::service::{self, Buffer, RobotName};
+use wire::{HalControl, Readings, Sensors, Status, Truth};
 
 /// How long a handover waits for the new HAL to join before releasing the
 /// old one anyway (the new HAL then waits for the port).
@@ -146,7 +146,7 @@ impl Handover {
         let mut req = HalControl::release(self.old_instance_id);
         self.releases_sent += 1;
         req.seq = self.releases_sent;
-        req.stamp_ns = hal::monotonic_ns();
+        req.stamp_ns = wire::monotonic_ns();
         self.release.send(&req)?;
         Ok(HandoverState::Releasing)
     }

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
-use hal::runtime::TimingMode;
+use node::TimingMode;
 
 use crate::client::RobotArgs;
 use crate::supervise::{ProcessSpec, sibling};

@@ -6,11 +6,11 @@
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
-use hal::kortex::messages::{ControlMode, ServoingMode};
-use hal::kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
-use hal::wire::{ControlMode as LawMode, Sensors, Torques};
 use hal::{Actuators, CommandError, DeviceError, Hal};
-use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0};
+use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0};
+use hal_kortex::messages::{ControlMode, ServoingMode};
+use hal_kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
+use wire::{ControlMode as LawMode, Sensors, Torques};
 
 mod common;
 use common::GravityComp;

@@ -18,19 +18,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use hal::iceoryx2::config::Config;
-use hal::iceoryx2::prelude::SignalHandlingMode;
-use hal::ipc::{self, IpcNode, Receiver};
-use hal::kortex::{KortexConfig, KortexHal};
-use hal::service::{self, Buffer, RobotName};
 use hal::sim::SimHal;
-use hal::wire::{ControlMode as LawMode, Readings, Sensors, Torques, Truth};
 use hal::{Actuators, Hal};
+use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource};
+use hal_kortex::{KortexConfig, KortexHal};
 use model::math::JointVector;
 use model::{Data, Model, gravity};
-use tools::kortex_emulator::{
-    Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource,
-};
+use wire::iceoryx2::config::Config;
+use wire::iceoryx2::prelude::SignalHandlingMode;
+use wire::ipc::{self, IpcNode, Receiver};
+use wire::service::{self, Buffer, RobotName};
+use wire::{ControlMode as LawMode, Readings, Sensors, Torques, Truth};
 
 const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
 /// Generous: these tests must not depend on the machine's load.
@@ -207,7 +205,7 @@ fn kortex(emu: &Emulator) -> KortexHal {
 }
 
 /// The newest sample of `rx`, waiting up to 2 s.
-fn newest<T: hal::wire::WireSample>(rx: &Receiver<T>) -> T {
+fn newest<T: wire::WireSample>(rx: &Receiver<T>) -> T {
     rx.recv_timeout(READ_TIMEOUT)
         .unwrap()
         .expect("a sample within 2 s")
@@ -416,7 +414,7 @@ fn connection_timeout_releases_the_port_without_a_refresh() {
     assert!(!st.plant_port_held, "{st:?}");
     assert_eq!(
         st.servoing_mode,
-        Some(hal::kortex::messages::ServoingMode::SingleLevel)
+        Some(hal_kortex::messages::ServoingMode::SingleLevel)
     );
     let mut s = Sensors::new(7, sim.identity().backend).unwrap();
     assert!(sim.read_sensors(READ_TIMEOUT, &mut s).unwrap());

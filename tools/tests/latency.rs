@@ -34,10 +34,10 @@ fn namespace(tag: &str) -> (String, String) {
 
 /// Gives `prefix` back when the test ends, failing or not (hold it before
 /// the test's children, so it drops after them).
-fn owned(prefix: &str) -> hal::ipc::PrefixGuard {
-    let mut cfg = hal::ipc::config(None).unwrap();
-    hal::ipc::set_prefix(&mut cfg, prefix).unwrap();
-    hal::ipc::PrefixGuard::new(&cfg)
+fn owned(prefix: &str) -> wire::ipc::PrefixGuard {
+    let mut cfg = wire::ipc::config(None).unwrap();
+    wire::ipc::set_prefix(&mut cfg, prefix).unwrap();
+    wire::ipc::PrefixGuard::new(&cfg)
 }
 
 fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
@@ -68,10 +68,10 @@ fn assert_clean(prefix: &str) {
         .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
         .collect();
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    let mut cfg = hal::ipc::config(None).unwrap();
-    hal::ipc::set_prefix(&mut cfg, prefix).unwrap();
+    let mut cfg = wire::ipc::config(None).unwrap();
+    wire::ipc::set_prefix(&mut cfg, prefix).unwrap();
     // SAFETY: every process of this prefix has exited (checked by the caller).
-    unsafe { hal::ipc::remove_global_segment(&cfg) };
+    unsafe { wire::ipc::remove_global_segment(&cfg) };
     assert!(files_with_prefix(prefix).is_empty());
 }
 

@@ -5,8 +5,8 @@
 
 use std::path::Path;
 
-use hal::iceoryx2::config::Config;
-use hal::service::RobotName;
+use wire::iceoryx2::config::Config;
+use wire::service::RobotName;
 
 /// One test's private iceoryx2 world: its own file prefix (so its shared
 /// memory and files are recognisable and cannot collide with a parallel
@@ -17,18 +17,18 @@ pub struct TestEnv {
     pub prefix: String,
     /// Gives the prefix back when the test ends, failing or not (declare the
     /// env before the test's nodes and children, so it drops after them).
-    _owned: hal::ipc::PrefixGuard,
+    _owned: wire::ipc::PrefixGuard,
 }
 
 impl TestEnv {
     pub fn new(test: &str) -> Self {
         let pid = std::process::id();
         let prefix = format!("pliant_{test}_{pid}_");
-        let mut config = hal::ipc::config(None).expect("built-in config");
-        hal::ipc::set_prefix(&mut config, &prefix).expect("valid prefix");
+        let mut config = wire::ipc::config(None).expect("built-in config");
+        wire::ipc::set_prefix(&mut config, &prefix).expect("valid prefix");
         let robot = RobotName::new(&format!("{test}-{pid}")).expect("valid robot name");
         Self {
-            _owned: hal::ipc::PrefixGuard::new(&config),
+            _owned: wire::ipc::PrefixGuard::new(&config),
             config,
             robot,
             prefix,
@@ -49,7 +49,7 @@ impl TestEnv {
     /// iceoryx2 itself), then asserts nothing else of the test is left.
     pub fn assert_clean(&self) {
         // SAFETY: the prefix is unique to this test, whose nodes are all dropped.
-        let existed = unsafe { hal::ipc::remove_global_segment(&self.config) };
+        let existed = unsafe { wire::ipc::remove_global_segment(&self.config) };
         assert!(existed, "the test created no iceoryx2 node");
         let left = self.leftovers();
         assert!(left.is_empty(), "iceoryx2 resources left behind: {left:?}");

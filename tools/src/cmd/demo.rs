@@ -34,7 +34,7 @@ pub fn run(a: DemoArgs) -> ExitCode {
     // Gives the prefix back (iceoryx2's global segment included) once the
     // demo's processes and nodes are gone, on every way out.
     let owned = match robot.iceoryx2() {
-        Ok(cfg) => hal::ipc::PrefixGuard::new(&cfg),
+        Ok(cfg) => wire::ipc::PrefixGuard::new(&cfg),
         Err(e) => {
             eprintln!("pliant demo: error: {e:#}");
             return ExitCode::from(2);

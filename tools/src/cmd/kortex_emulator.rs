@@ -18,10 +18,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0, PhysicsSource};
 use model::Model;
 use sim_plant::PlantParams;
 use tools::client::RobotArgs;
-use tools::kortex_emulator::{Emulator, EmulatorConfig, Faults, GEN3_Q0, PhysicsSource};
 
 /// Where the emulated arm's physics come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
@@ -92,8 +92,8 @@ pub fn run(args: KortexEmulatorArgs) -> ExitCode {
             // Start-up errors of the library already name the command.
             let msg = format!("{e:#}");
             match msg.strip_prefix("kortex-emulator: ") {
-                Some(m) => hal::log_line!("kortex-emulator: {m}"),
-                None => hal::log_line!("kortex-emulator: {msg}"),
+                Some(m) => wire::log_line!("kortex-emulator: {m}"),
+                None => wire::log_line!("kortex-emulator: {msg}"),
             }
             ExitCode::from(1)
         }
@@ -174,7 +174,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
             ..EmulatorConfig::gen3_loopback()
         }
     })?;
-    hal::log_line!(
+    wire::log_line!(
         "kortex-emulator: tcp {} udp {} (emulated Gen3, {} joints, {serving})",
         emu.tcp_addr(),
         emu.udp_addr(),
@@ -204,7 +204,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         .map(|(q, q0)| (q - q0).abs())
         .fold(0.0, f64::max);
     emu.stop();
-    hal::log_line!(
+    wire::log_line!(
         "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, {} connection timeouts, {} connections dropped, max |q - q0| = {:.4} rad{}",
         s.refreshes,
         s.replies,

@@ -6,10 +6,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use clap::Args;
-use hal::ipc::{Receiver, Sender};
-use hal::service::{self, Buffer};
-use hal::wire::{Truth, Wrench};
 use model::Model;
+use wire::ipc::{Receiver, Sender};
+use wire::service::{self, Buffer};
+use wire::{Truth, Wrench};
 
 use crate::cmd::parse_vector;
 use tools::client::RobotArgs;
@@ -109,7 +109,7 @@ pub fn run(a: PushArgs) -> ExitCode {
             Buffer::Latest,
         )?;
         let tx = Sender::<Wrench>::create(&client.node, &service::wrench(&client.robot))?;
-        w.seq = hal::monotonic_ns();
+        w.seq = wire::monotonic_ns();
         w.stamp_ns = w.seq;
         // Give the plant's subscriber a moment to be connected to this new publisher.
         for _ in 0..50 {

@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
-use hal::wire::Setpoint;
 use model::Model;
+use wire::Setpoint;
 
 use crate::cmd::parse_vector;
 use tools::client::{RobotArgs, SetpointAnswer};

@@ -5,12 +5,12 @@ use std::time::Duration;
 
 use anyhow::Result;
 use clap::Args;
-use hal::iceoryx2::node::{Node, NodeState, NodeView};
-use hal::iceoryx2::prelude::{CallbackProgression, MessagingPattern, ServiceName};
-use hal::iceoryx2::service::Service as _;
-use hal::ipc::{Receiver, Service};
-use hal::service::{self, Buffer};
-use hal::wire::{BackendKind, ControlMode, ControllerState, Status};
+use wire::iceoryx2::node::{Node, NodeState, NodeView};
+use wire::iceoryx2::prelude::{CallbackProgression, MessagingPattern, ServiceName};
+use wire::iceoryx2::service::Service as _;
+use wire::ipc::{Receiver, Service};
+use wire::service::{self, Buffer};
+use wire::{BackendKind, ControlMode, ControllerState, Status};
 
 use tools::client::RobotArgs;
 

@@ -14,10 +14,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use hal::ipc::Sender;
-use hal::runtime::TimingMode;
-use hal::service;
-use hal::wire::SupervisorRequest;
+use node::TimingMode;
+use wire::SupervisorRequest;
+use wire::ipc::Sender;
+use wire::service;
 
 use tools::client::RobotArgs;
 use tools::supervise::sibling;
@@ -70,7 +70,7 @@ fn spawn_detached(a: &SwapHalArgs) -> Result<(Child, PathBuf)> {
         None => std::env::temp_dir().join(format!(
             "pliant-hal-{}-{}.log",
             a.robot.robot,
-            hal::monotonic_ns()
+            wire::monotonic_ns()
         )),
     };
     let file = std::fs::File::create(&log)
@@ -109,7 +109,7 @@ fn swap(a: SwapHalArgs) -> Result<()> {
             Sender::<SupervisorRequest>::create(&client.node, &service::supervisor(&client.robot))?;
         if tx.subscriber_count() > 0 {
             let mut req = SupervisorRequest::swap_hal(a.to.as_str(), &a.hal_args, old)?;
-            req.seq = hal::monotonic_ns();
+            req.seq = wire::monotonic_ns();
             req.stamp_ns = req.seq;
             tx.send(&req)?;
             request = Some((tx, req, Instant::now()));

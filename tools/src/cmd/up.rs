@@ -22,12 +22,9 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Args;
-use hal::runtime::TimingMode;
-use hal::wire::{ControlMode, ControllerState};
+use node::TimingMode;
+use wire::{ControlMode, ControllerState};
 
-use hal::ipc::Receiver;
-use hal::service::{self, Buffer};
-use hal::wire::SupervisorRequest;
 use tools::client::{Client, RobotArgs};
 use tools::supervise::{Outcome, ProcessSpec, Supervisor, sibling, stop_flag};
 use tools::swap::{HalBackend, Handover, HandoverState, new_hal_args};
@@ -35,6 +32,9 @@ use tools::system::{
     HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec, kortex_hal_args, plan_for,
     plant_config, ports_file, wait_for_ports,
 };
+use wire::SupervisorRequest;
+use wire::ipc::Receiver;
+use wire::service::{self, Buffer};
 
 /// A handover that takes longer than this is abandoned (old HAL stopped).
 const HANDOVER_TIMEOUT: Duration = Duration::from_secs(15);
@@ -92,11 +92,11 @@ pub fn run(a: UpArgs) -> ExitCode {
         .robot
         .iceoryx2()
         .ok()
-        .map(|c| hal::ipc::PrefixGuard::new(&c));
+        .map(|c| wire::ipc::PrefixGuard::new(&c));
     let code = match up(a) {
         Ok(code) => code,
         Err(e) => {
-            hal::log_line!("pliant up: error: {e:#}");
+            wire::log_line!("pliant up: error: {e:#}");
             ExitCode::from(2)
         }
     };
@@ -179,7 +179,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         scratch: scratch.path().to_path_buf(),
         timing,
     };
-    hal::log_line!(
+    wire::log_line!(
         "pliant up: robot '{}', {} mode, HAL {}",
         a.robot.robot,
         timing.as_str(),
@@ -189,7 +189,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         }
     );
     for (name, pid) in sup.pids() {
-        hal::log_line!("  {name:<15} pid {pid}");
+        wire::log_line!("  {name:<15} pid {pid}");
     }
     let mut hal_id = 0u64;
     let mut handover: Option<(Handover, Instant)> = None;
@@ -222,11 +222,11 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
     })?;
     match outcome {
         Outcome::Requested => {
-            hal::log_line!("pliant up: stopped on request; all processes stopped");
+            wire::log_line!("pliant up: stopped on request; all processes stopped");
             Ok(ExitCode::SUCCESS)
         }
         Outcome::Died { name, status } => {
-            hal::log_line!("pliant up: {name} exited ({status}); stopped the others");
+            wire::log_line!("pliant up: {name} exited ({status}); stopped the others");
             Ok(ExitCode::from(1))
         }
     }
@@ -274,7 +274,7 @@ fn serve_swaps(
             Ok(Some(r)) => r,
             Ok(None) => break,
             Err(e) => {
-                hal::log_line!("pliant up: ignored a supervisor request: {e}");
+                wire::log_line!("pliant up: ignored a supervisor request: {e}");
                 continue;
             }
         };
@@ -284,12 +284,12 @@ fn serve_swaps(
         }
         *served_seq = req.seq;
         if handover.is_some() {
-            hal::log_line!("pliant up: swap request ignored: a handover is already running");
+            wire::log_line!("pliant up: swap request ignored: a handover is already running");
             continue;
         }
         match start_swap(sup, client, &req, hal_args, hal_id) {
             Ok(h) => *handover = Some((h, Instant::now())),
-            Err(e) => hal::log_line!("pliant up: swap refused: {e:#}"),
+            Err(e) => wire::log_line!("pliant up: swap refused: {e:#}"),
         }
     }
     let Some((h, since)) = handover else {
@@ -297,7 +297,7 @@ fn serve_swaps(
     };
     match h.poll() {
         Ok(HandoverState::Done(new)) => {
-            hal::log_line!(
+            wire::log_line!(
                 "pliant up: HAL handed over: {:#018x} -> {new:#018x} ({} release requests)",
                 h.old_instance_id(),
                 h.releases_sent()
@@ -305,7 +305,7 @@ fn serve_swaps(
             *handover = None;
         }
         Ok(_) if since.elapsed() > HANDOVER_TIMEOUT => {
-            hal::log_line!(
+            wire::log_line!(
                 "pliant up: handover from HAL {:#018x} did not complete within {HANDOVER_TIMEOUT:?}; stopping the old HAL",
                 h.old_instance_id()
             );
@@ -314,7 +314,7 @@ fn serve_swaps(
         }
         Ok(_) => {}
         Err(e) => {
-            hal::log_line!("pliant up: handover failed: {e:#}");
+            wire::log_line!("pliant up: handover failed: {e:#}");
             *handover = None;
         }
     }
@@ -346,7 +346,7 @@ fn start_swap(
                     // signals it after the HAL (which needs it to let go).
                     sup.add_before("hal", &hal_args.emulator, SETTLE, false)?;
                     let k = emulator_ports(sup, &hal_args.scratch)?;
-                    hal::log_line!(
+                    wire::log_line!(
                         "pliant up: started {KORTEX_EMULATOR} in front of the plant ({})",
                         k.join(" ")
                     );
@@ -375,7 +375,7 @@ fn start_swap(
     // Before the new HAL starts, so that its joining is seen.
     let h = Handover::new(&client.node, &client.robot, old)?;
     let pid = sup.hand_over("hal", &spec)?;
-    hal::log_line!(
+    wire::log_line!(
         "pliant up: swap: started hal pid {pid} (backend {}), releasing HAL {old:#018x}",
         backend.as_str()
     );
@@ -383,14 +383,14 @@ fn start_swap(
 }
 
 /// One state line (at most once a second).
-fn print_status(s: &hal::wire::Status) {
+fn print_status(s: &wire::Status) {
     let state = ControllerState::from_code("status", s.state)
         .map(|x| format!("{x:?}"))
         .unwrap_or_else(|_| "?".into());
     let mode = ControlMode::from_code("status", s.mode)
         .map(|x| format!("{x:?}"))
         .unwrap_or_else(|_| "?".into());
-    hal::log_line!(
+    wire::log_line!(
         "  t = {:9.3} s  controller {state:<17} {mode:<5}  commands {:>9}  compute {:>6.2} µs  HAL {:x}",
         s.device_time_ns as f64 * 1e-9,
         s.commands,

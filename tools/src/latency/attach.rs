@@ -1,7 +1,7 @@
 //! `pliant latency`: attach to a running system and measure it.
 //!
 //! The tool opens plain iceoryx2 subscribers (queue = the service maximum,
-//! as [`Buffer::All`](hal::service::Buffer::All)) on sensors, torques,
+//! as [`Buffer::All`](wire::service::Buffer::All)) on sensors, torques,
 //! status, currents and readings, and **no event listener**: a listener
 //! would make every publisher in the loop signal one more process per
 //! sample. It polls the queues every millisecond instead, so the loop pays
@@ -10,14 +10,14 @@
 
 use std::time::{Duration, Instant};
 
-use hal::iceoryx2::port::subscriber::Subscriber;
-use hal::iceoryx2::prelude::ServiceName;
-use hal::iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
-use hal::iceoryx2::service::port_factory::publish_subscribe::PortFactory;
-use hal::ipc::{self, IpcNode, Service};
-use hal::service::{self, ServiceSpec};
-use hal::wire::WireSample;
 use serde::{Deserialize, Serialize};
+use wire::WireSample;
+use wire::iceoryx2::port::subscriber::Subscriber;
+use wire::iceoryx2::prelude::ServiceName;
+use wire::iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use wire::iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use wire::ipc::{self, IpcNode, Service};
+use wire::service::{self, ServiceSpec};
 
 use super::record::Recorder;
 use super::stats::{LatencyHistogram, Summary};
@@ -315,7 +315,7 @@ pub fn measure(
             .clone()
             .unwrap_or_else(|| "default".into()),
     };
-    let node = ipc::open_node(&hal::runtime::node_name("pliant-latency", &name), &cfg)
+    let node = ipc::open_node(&node::node_name("pliant-latency", &name), &cfg)
         .map_err(anyhow::Error::from)?;
     let sensors = Tap::open(&node, &service::sensors(&name), &who)?;
     let torques = Tap::open(&node, &service::torques(&name), &who)?;
@@ -364,7 +364,7 @@ pub fn measure(
 }
 
 fn ipc_stop(node: &IpcNode) -> bool {
-    hal::runtime::stop_requested(node)
+    node::stop_requested(node)
 }
 
 /// The report of a finished recording.

@@ -16,7 +16,7 @@
 //! Per round trip it records the one-way *hop* (ping stamp → echo's
 //! receive stamp, CLOCK_MONOTONIC across processes) and the *round trip*.
 //! Then a timer baseline: `clock_nanosleep` to absolute 1 kHz deadlines
-//! ([`hal::runtime::sleep_until`]), recording how late each wake-up is, as
+//! ([`node::sleep_until`]), recording how late each wake-up is, as
 //! cyclictest does. Everything runs under an iceoryx2 prefix of its own,
 //! removed at the end.
 
@@ -26,10 +26,10 @@ use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
-use hal::ipc;
-use hal::runtime::{self, StartupError};
-use hal::wire::{BackendKind, ControlMode, Sensors, Torques, monotonic_ns};
+use node::StartupError;
 use serde::{Deserialize, Serialize};
+use wire::ipc;
+use wire::{BackendKind, ControlMode, Sensors, Torques, monotonic_ns};
 
 use super::ports::{Ports, PortsError, RAW_PING, RAW_PONG, Transport, pliant_specs};
 use super::stats::{LatencyHistogram, Summary, ratios};
@@ -147,13 +147,13 @@ pub struct BenchOptions {
 impl BenchOptions {
     fn apply(&self) -> Result<(), StartupError> {
         if self.mlock {
-            runtime::lock_memory()?;
+            node::lock_memory()?;
         }
         if let Some(cpu) = self.pin {
-            runtime::pin_to_cpu(cpu)?;
+            node::pin_to_cpu(cpu)?;
         }
         if let Some(p) = self.fifo {
-            runtime::set_fifo(p)?;
+            node::set_fifo(p)?;
         }
         Ok(())
     }
@@ -314,7 +314,7 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
     out
 }
 
-fn config(prefix: &str) -> Result<hal::iceoryx2::config::Config, anyhow::Error> {
+fn config(prefix: &str) -> Result<wire::iceoryx2::config::Config, anyhow::Error> {
     let mut cfg = ipc::config(None)?;
     ipc::set_prefix(&mut cfg, prefix)?;
     Ok(cfg)
@@ -379,7 +379,7 @@ pub fn run(opts: &BenchOptions, mut progress: impl FnMut(f64)) -> Result<BenchRe
             for _ in 0..ph.count {
                 seq += 1;
                 if ph.mode == Mode::Paced {
-                    runtime::sleep_until(tick);
+                    node::sleep_until(tick);
                     tick += PERIOD_NS;
                 }
                 let t0 = monotonic_ns();
@@ -507,7 +507,7 @@ pub fn timer_baseline(n: u64, mut each: impl FnMut(u64)) -> LatencyHistogram {
     let mut h = LatencyHistogram::new();
     let mut deadline = monotonic_ns() + PERIOD_NS;
     for i in 0..n {
-        runtime::sleep_until(deadline);
+        node::sleep_until(deadline);
         h.record(monotonic_ns().saturating_sub(deadline));
         deadline += PERIOD_NS;
         each(i);

@@ -4,7 +4,7 @@
 //! # What is measured, from which stamps
 //!
 //! Every figure is a difference of CLOCK_MONOTONIC stamps that the loop
-//! processes write anyway ([`hal::monotonic_ns`], one vDSO read each);
+//! processes write anyway ([`wire::monotonic_ns`], one vDSO read each);
 //! the tool itself reads no clock for them. Matching follows the loop's
 //! sequence rule (a command answers one sensor seq, a currents sample one
 //! readings seq):

@@ -1,25 +1,25 @@
 //! The two transports of the bench side by side: Pliant's own ports
-//! ([`hal::ipc::Sender`] / [`hal::ipc::Receiver`] on services opened with
+//! ([`wire::ipc::Sender`] / [`wire::ipc::Receiver`] on services opened with
 //! Pliant's settings) and a plain iceoryx2 publisher/subscriber plus event
 //! pair with iceoryx2's defaults, carrying the same sample types.
 
 use core::time::Duration;
 use std::time::Instant;
 
-use hal::iceoryx2::port::listener::Listener;
-use hal::iceoryx2::port::notifier::Notifier;
-use hal::iceoryx2::port::publisher::Publisher;
-use hal::iceoryx2::port::subscriber::Subscriber;
-use hal::iceoryx2::prelude::ServiceName;
-use hal::iceoryx2::service::port_factory::{event, publish_subscribe};
-use hal::ipc::{IpcNode, Receiver, Sender, Service};
-use hal::service::{self, Buffer, RobotName};
-use hal::wire::{Sensors, Torques, WireSample};
+use wire::iceoryx2::port::listener::Listener;
+use wire::iceoryx2::port::notifier::Notifier;
+use wire::iceoryx2::port::publisher::Publisher;
+use wire::iceoryx2::port::subscriber::Subscriber;
+use wire::iceoryx2::prelude::ServiceName;
+use wire::iceoryx2::service::port_factory::{event, publish_subscribe};
+use wire::ipc::{IpcNode, Receiver, Sender, Service};
+use wire::service::{self, Buffer, RobotName};
+use wire::{Sensors, Torques, WireSample};
 
 /// Which implementation carries a ping-pong.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Transport {
-    /// `hal::ipc` on Pliant's service settings.
+    /// `wire::ipc` on Pliant's service settings.
     Pliant,
     /// Plain iceoryx2 API, default service settings.
     Raw,
@@ -30,13 +30,13 @@ pub enum Transport {
 pub enum PortsError {
     /// A Pliant port failed to open.
     #[error(transparent)]
-    Port(#[from] hal::ipc::PortError),
+    Port(#[from] wire::ipc::PortError),
     /// A Pliant send failed.
     #[error(transparent)]
-    Send(#[from] hal::ipc::SendError),
+    Send(#[from] wire::ipc::SendError),
     /// A Pliant receive failed.
     #[error(transparent)]
-    Recv(#[from] hal::ipc::RecvError),
+    Recv(#[from] wire::ipc::RecvError),
     /// The raw iceoryx2 side failed.
     #[error("raw iceoryx2 {what} on {service}: {reason}")]
     Raw {
@@ -51,8 +51,8 @@ pub enum PortsError {
 
 /// The Pliant service names of the bench (in a robot namespace of their own).
 pub fn pliant_specs() -> (
-    hal::service::ServiceSpec<Sensors>,
-    hal::service::ServiceSpec<Torques>,
+    wire::service::ServiceSpec<Sensors>,
+    wire::service::ServiceSpec<Torques>,
 ) {
     let robot = RobotName::new("bench").expect("a valid robot name");
     (
@@ -159,8 +159,8 @@ impl<Out: WireSample, In: WireSample> Ports<Out, In> {
     /// Opens the ports: readers first, so that a peer's first write finds them.
     pub fn open(
         node: &IpcNode,
-        out_spec: &hal::service::ServiceSpec<Out>,
-        in_spec: &hal::service::ServiceSpec<In>,
+        out_spec: &wire::service::ServiceSpec<Out>,
+        in_spec: &wire::service::ServiceSpec<In>,
         raw_out: &str,
         raw_in: &str,
     ) -> Result<Self, PortsError> {

@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 
-use hal::wire::{Currents, Readings, Sensors, Status, Torques};
+use wire::{Currents, Readings, Sensors, Status, Torques};
 
 use super::stats::LatencyHistogram;
 

@@ -2,9 +2,9 @@
 
 #![allow(dead_code)]
 
-use hal::wire::{ControlMode as LawMode, Sensors, Torques};
 use model::math::JointVector;
 use model::{Data, Model, gravity};
+use wire::{ControlMode as LawMode, Sensors, Torques};
 
 /// A gravity-compensating controller: tau_c = g(q_s) (+ `extra` on the
 /// last joint), answering each sample.

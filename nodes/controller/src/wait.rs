@@ -1,0 +1,309 @@
+//! How the controller binary waits for sensors.
+//!
+//! Real time (spin-then-block, `--spin-us` S > 0): the HAL ticks on an
+//! absolute grid, so the next sample's publish time is known to within the
+//! HAL's wake-up latency. The loop learns the grid
+//! from the samples' stamps ([`TickGrid`]), sleeps on the event until S/2
+//! before the next expected sample (a precise timeout; an early sample
+//! wakes it) and polls the queue from shared memory, yielding the CPU
+//! between polls, until S/2 after it; a sample outside that window is
+//! waited for on the event as before, so a wrong estimate costs only the
+//! spin. Why: the event wake-up path (a context switch through the
+//! event socket and several listener calls, or a wake-up across CPUs at
+//! about 30 µs on the reference VM) cost more than the whole control law.
+//! After sending a command the loop yields once, so that a HAL spinning for
+//! it on the same CPU takes it before the status is written. Lockstep keeps
+//! the plain event wait (its samples follow no clock).
+
+use std::time::Duration;
+
+use node::TimingMode;
+use wire::Sensors;
+use wire::ipc::{Receiver, RecvError};
+use wire::monotonic_ns;
+
+/// Shortest wait on an event. iceoryx2 0.10 turns a wait below 1 us into a
+/// socket timeout of zero, which blocks forever; this keeps every wait well
+/// above that.
+pub(crate) const MIN_WAIT: Duration = Duration::from_micros(100);
+
+/// The newest sensor sample: take what is queued, otherwise wait once on the
+/// event (at most `wait`, with a timeout that ends on time:
+/// [`Receiver::wait_event`]) and take again. Events are drained before
+/// samples are taken, so no wake-up is lost. `wait` zero (--busy-poll)
+/// only looks: nothing sleeps on the event then, so it is not drained,
+/// which spares the spin a system call per look and the HAL one per send.
+pub(crate) fn next_sensors(
+    rx: &Receiver<Sensors>,
+    wait: Duration,
+) -> Result<Option<Sensors>, RecvError> {
+    if wait.is_zero() {
+        return rx.take_latest();
+    }
+    rx.drain_events()?;
+    if let Some(s) = rx.take_latest()? {
+        return Ok(Some(s));
+    }
+    rx.wait_event(wait.max(MIN_WAIT))?;
+    rx.take_latest()
+}
+
+/// The HAL's real-time tick grid as seen in the sensor stamps: the stamps
+/// of one HAL instance are `T0 + k·period + latency_k` with latency ≥ 0, so
+/// the grid phase is the earliest stamp seen (modulo the period). A stamp
+/// earlier than the grid moves it there at once; the grid moves later by
+/// the smallest latency of each [`TickGrid::BLOCK`] samples (so a stall
+/// that passed for an early sample is forgotten). Integer arithmetic, no
+/// allocation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct TickGrid {
+    /// (HAL instance, period ns) the phase belongs to.
+    source: (u64, u64),
+    /// The grid point (CLOCK_MONOTONIC, ns) the last sample belongs to;
+    /// None before the first sample or without a period.
+    last_tick_ns: Option<u64>,
+    /// Smallest latency (ns) of the samples of the current block.
+    block_min_ns: u64,
+    /// Samples in the current block.
+    block_len: u32,
+}
+
+impl TickGrid {
+    /// Learns from a sample published at `stamp_ns` by HAL `instance`
+    /// ticking every `period_ns` (0: no grid).
+    pub(crate) fn on_sample(&mut self, stamp_ns: u64, period_ns: u64, instance: u64) {
+        if period_ns == 0 {
+            *self = Self::default();
+            return;
+        }
+        let last = match self.last_tick_ns {
+            Some(t) if self.source == (instance, period_ns) => t,
+            // A new HAL (hot swap) or period: a new grid.
+            _ => {
+                *self = Self {
+                    source: (instance, period_ns),
+                    last_tick_ns: Some(stamp_ns),
+                    ..Self::default()
+                };
+                return;
+            }
+        };
+        // Offset of this stamp from the grid, in (-period/2, period/2].
+        let p = i128::from(period_ns);
+        let mut offset = (i128::from(stamp_ns) - i128::from(last)).rem_euclid(p);
+        if offset > p / 2 {
+            offset -= p;
+        }
+        // Earlier than the grid: the grid was learnt from late samples and
+        // moves to this one; later: this sample's latency.
+        if offset <= 0 {
+            self.last_tick_ns = Some(stamp_ns);
+            self.block_len = 0;
+            return;
+        }
+        let latency = offset as u64;
+        self.block_min_ns = if self.block_len == 0 {
+            latency
+        } else {
+            self.block_min_ns.min(latency)
+        };
+        self.block_len += 1;
+        let mut tick = stamp_ns - latency;
+        if self.block_len >= Self::BLOCK {
+            tick += self.block_min_ns;
+            self.block_len = 0;
+        }
+        self.last_tick_ns = Some(tick);
+    }
+
+    /// Samples after which the grid follows their smallest latency.
+    const BLOCK: u32 = 256;
+
+    /// The poll window `(from, until)` (ns) around the next expected
+    /// sample, `spin_ns` long, or None without a grid.
+    pub(crate) fn window(&self, spin_ns: u64) -> Option<(u64, u64)> {
+        let next = self.last_tick_ns? + self.source.1;
+        Some((next.saturating_sub(spin_ns / 2), next + spin_ns / 2))
+    }
+}
+
+/// Waits left to the sleep before a poll window: shorter than this, the
+/// loop polls at once rather than arm a timer.
+const MIN_SLEEP_NS: u64 = 20_000;
+
+/// The spin of spin-then-block: takes a queued sample at once; otherwise
+/// sleeps on the event until `from_ns` (precisely, and woken by a sample
+/// that comes early) and from then polls the queue until `until_ns`,
+/// yielding the CPU between polls. Returns None when no sample came by
+/// `until_ns`; a signal only shortens the sleep (the loop sees it).
+pub(crate) fn spin_sensors(
+    rx: &Receiver<Sensors>,
+    from_ns: u64,
+    until_ns: u64,
+) -> Result<Option<Sensors>, RecvError> {
+    // Notifications of samples taken earlier: drained first, so that the
+    // sleep below waits for a new one (ordering rule: drain, take, sleep).
+    rx.drain_events()?;
+    loop {
+        if let Some(s) = rx.take_latest()? {
+            return Ok(Some(s));
+        }
+        let now = monotonic_ns();
+        if now >= until_ns {
+            return Ok(None);
+        }
+        if from_ns >= now + MIN_SLEEP_NS {
+            match rx.wait_event(Duration::from_nanos(from_ns - now)) {
+                Ok(_) | Err(RecvError::Wait { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// How the loop waits for sensors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct WaitPlan {
+    /// Spin on the queue (--busy-poll).
+    pub(crate) busy_poll: bool,
+    /// Spin-then-block budget per period, ns (0: off; forced 0 with
+    /// busy_poll).
+    pub(crate) spin_ns: u64,
+    /// Real time: poll around the expected sample (see the module docs).
+    pub(crate) realtime: bool,
+}
+
+impl WaitPlan {
+    pub(crate) fn new(busy_poll: bool, spin_us: u64, timing: TimingMode) -> Self {
+        Self {
+            busy_poll,
+            spin_ns: if busy_poll { 0 } else { spin_us * 1_000 },
+            realtime: timing == TimingMode::Realtime,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wire::ipc::Sender;
+    use wire::service::{self, Buffer};
+
+    const P: u64 = 1_000_000;
+
+    #[test]
+    fn tick_grid_learns_the_earliest_phase_and_predicts_the_next_tick() {
+        let mut g = TickGrid::default();
+        assert_eq!(g.window(50_000), None, "no grid before a sample");
+        // HAL grid at 10 ms + k ms; latencies 30, 12, 40 µs, one period
+        // skipped (an overrun) between the second and the third.
+        g.on_sample(10 * P + 30_000, P, 7);
+        assert_eq!(g.window(50_000), Some((11 * P + 5_000, 11 * P + 55_000)));
+        g.on_sample(11 * P + 12_000, P, 7);
+        // Earlier than the learnt grid: the grid moves to it.
+        assert_eq!(g.window(50_000), Some((12 * P - 13_000, 12 * P + 37_000)));
+        g.on_sample(13 * P + 40_000, P, 7);
+        // Later: latency, the grid stays (modulo the period).
+        assert_eq!(g.window(50_000), Some((14 * P - 13_000, 14 * P + 37_000)));
+        // A new HAL instance: a new grid from its first sample.
+        g.on_sample(14 * P + 500_000, P, 8);
+        assert_eq!(g.window(0), Some((15 * P + 500_000, 15 * P + 500_000)));
+        // No period (not ticking): no grid.
+        g.on_sample(16 * P, 0, 8);
+        assert_eq!(g.window(50_000), None);
+    }
+
+    #[test]
+    fn tick_grid_recovers_from_a_stall_taken_for_an_early_sample() {
+        let mut g = TickGrid::default();
+        g.on_sample(P + 10_000, P, 1);
+        // A 960 µs stall looks like a sample 30 µs before the next tick.
+        g.on_sample(2 * P + 970_000, P, 1);
+        assert_eq!(g.window(0), Some((3 * P + 970_000, 3 * P + 970_000)));
+        // The next samples show 30..40 µs of latency on that wrong grid;
+        // after one block the grid follows their smallest latency.
+        for k in 0..TickGrid::BLOCK as u64 {
+            g.on_sample((4 + k) * P + 10_000 + (k % 10) * 1_000, P, 1);
+        }
+        let last = 3 + TickGrid::BLOCK as u64;
+        assert_eq!(
+            g.window(0),
+            Some(((last + 1) * P + 10_000, (last + 1) * P + 10_000))
+        );
+    }
+
+    #[test]
+    fn tick_grid_offsets_wrap_to_the_nearest_tick() {
+        let mut g = TickGrid::default();
+        g.on_sample(5 * P + 20_000, P, 1);
+        // 0.9 periods later than the grid is 0.1 periods before the next
+        // tick: the grid moves earlier, it does not count 900 µs latency.
+        g.on_sample(6 * P + 920_000 - P, P, 1);
+        let (from, until) = g.window(10_000).unwrap();
+        assert_eq!((from, until), (6 * P + 915_000, 6 * P + 925_000));
+    }
+
+    #[test]
+    fn wait_plan_spins_only_without_busy_poll_and_polls_only_in_real_time() {
+        let p = WaitPlan::new(false, 50, TimingMode::Realtime);
+        assert_eq!((p.spin_ns, p.realtime), (50_000, true));
+        assert_eq!(WaitPlan::new(true, 50, TimingMode::Realtime).spin_ns, 0);
+        assert!(!WaitPlan::new(false, 50, TimingMode::Lockstep).realtime);
+        use clap::Parser as _;
+        let cli = crate::Cli::parse_from(["controller"]);
+        assert_eq!(cli.common.spin_us, node::DEFAULT_SPIN_US);
+        assert!(crate::Cli::try_parse_from(["controller", "--spin-us", "1001"]).is_err());
+    }
+
+    /// The spin path (take, sleep to the window, poll with yields) allocates
+    /// nothing, finds a queued sample at once, and gives up at the window's
+    /// end without one.
+    #[test]
+    fn spin_sensors_takes_or_times_out_without_allocating() {
+        // The counting allocator of this test binary is registered (in
+        // main.rs): it sees an allocation.
+        let (seen, _) = alloc_count::count(|| std::hint::black_box(vec![1u8; 8]));
+        assert!(seen > 0, "the counting allocator is not active");
+        let pid = std::process::id();
+        let prefix = format!("pliant_ctlspin_{pid}_");
+        let mut config = wire::ipc::config(None).unwrap();
+        wire::ipc::set_prefix(&mut config, &prefix).unwrap();
+        let robot = service::RobotName::new(&format!("ctlspin-{pid}")).unwrap();
+        {
+            let node = wire::ipc::open_node_with(
+                "spin",
+                &config,
+                wire::iceoryx2::prelude::SignalHandlingMode::Disabled,
+            )
+            .unwrap();
+            let tx = Sender::create(&node, &service::sensors(&robot)).unwrap();
+            let rx = Receiver::create(&node, &service::sensors(&robot), Buffer::Latest).unwrap();
+            let mut s = Sensors::new(7, wire::BackendKind::Sim).unwrap();
+            let mut allocations = 0;
+            for k in 1..=200u64 {
+                s.seq = k;
+                tx.send(&s).unwrap();
+                let now = monotonic_ns();
+                let (n, got) = alloc_count::count(|| spin_sensors(&rx, now + P, now + 2 * P));
+                assert_eq!(got.unwrap().map(|g| g.seq), Some(k), "queued sample {k}");
+                // Nothing queued: sleep 30 µs, poll 30 µs, give up.
+                let now = monotonic_ns();
+                let (m, none) =
+                    alloc_count::count(|| spin_sensors(&rx, now + 30_000, now + 60_000));
+                assert!(none.unwrap().is_none());
+                assert!(
+                    monotonic_ns() >= now + 60_000,
+                    "gave up before the window's end"
+                );
+                if k > 10 {
+                    allocations += n + m;
+                }
+            }
+            assert_eq!(allocations, 0, "the spin path allocated");
+        }
+        // SAFETY: the prefix is this test's own and its node is dropped.
+        unsafe { wire::ipc::remove_global_segment(&config) };
+    }
+}

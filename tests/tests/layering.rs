@@ -1,0 +1,98 @@
+//! The layers hold: `cargo tree` (normal dependencies, the lock file as
+//! committed, no network) of each crate shows nothing from a layer above
+//! it. The wire contract is what every process and every outside client
+//! links, so it must not drag in the Kortex protocol (prost), a command
+//! line parser (clap), an application error type (anyhow) or any other
+//! Pliant crate; the algorithm libraries (model, control law, plant) must
+//! not drag in IPC or their binaries' dependencies.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::Command;
+
+/// The package names in the normal-dependency tree of `package` (itself
+/// included), as `cargo tree` prints them.
+fn tree(package: &str) -> BTreeSet<String> {
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "tree",
+            "--offline",
+            "--locked",
+            "--edges",
+            "normal",
+            "--prefix",
+            "none",
+            "--format",
+            "{p}",
+            "--package",
+            package,
+        ])
+        .current_dir(workspace)
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "cargo tree -p {package} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout)
+        .expect("utf-8")
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(str::to_owned)
+        .collect()
+}
+
+fn assert_none_of(package: &str, forbidden: &[&str]) {
+    let deps = tree(package);
+    assert!(
+        deps.contains(package),
+        "cargo tree -p {package} printed {deps:?}"
+    );
+    let found: Vec<_> = forbidden.iter().filter(|f| deps.contains(**f)).collect();
+    assert!(
+        found.is_empty(),
+        "{package} depends (normal edges) on {found:?}; its tree: {deps:?}"
+    );
+}
+
+const OURS_ABOVE_WIRE: &[&str] = &[
+    "hal",
+    "hal-kortex",
+    "node",
+    "model",
+    "controller",
+    "sim-plant",
+    "tools",
+    "hal-node",
+    "controller-node",
+    "sim-plant-node",
+];
+
+#[test]
+fn wire_links_iceoryx2_and_small_crates_only() {
+    let mut forbidden = vec!["prost", "clap", "anyhow", "nalgebra", "toml"];
+    forbidden.extend_from_slice(OURS_ABOVE_WIRE);
+    assert_none_of("wire", &forbidden);
+    assert!(
+        tree("wire").contains("iceoryx2"),
+        "the contract is built on iceoryx2"
+    );
+}
+
+#[test]
+fn algorithm_libraries_are_free_of_ipc_and_binary_dependencies() {
+    let forbidden = ["iceoryx2", "wire", "hal", "node", "prost", "clap", "anyhow"];
+    for package in ["model", "controller", "sim-plant"] {
+        assert_none_of(package, &forbidden);
+    }
+}
+
+#[test]
+fn hal_does_not_link_the_kortex_backend() {
+    assert_none_of(
+        "hal",
+        &["prost", "hal-kortex", "controller", "sim-plant", "anyhow"],
+    );
+}

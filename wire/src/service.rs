@@ -1,0 +1,363 @@
+//! The service graph in one place: for each sample, its iceoryx2 service
+//! name under `pliant/<robot>/…` and the settings both sides open it with.
+//!
+//! | service | sample | publisher → subscribers | history | max buffer | max pub | max sub |
+//! |---|---|---|---|---|---|---|
+//! | `pliant/<robot>/plant/readings` | [`Readings`] | sim-plant → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/plant/truth` | [`Truth`] | sim-plant → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/hal/currents` | [`Currents`] | hal → sim-plant | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/hal/sensors` | [`Sensors`] | hal → controller | 0 | 256 | 2 | 8 |
+//! | `pliant/<robot>/controller/torques` | [`Torques`] | controller → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
+//! | `pliant/<robot>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<robot>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
+//! | `pliant/<robot>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
+//! | `pliant/<robot>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
+//! | `pliant/<robot>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
+//!
+//! Why these settings:
+//! - Commands (`currents`, `torques`) and measurements keep **no history**: a
+//!   late-joining HAL or plant must never act on a stale command.
+//! - `setpoint` keeps the last one (history 1) so a controller that starts
+//!   while a setpoint publisher is alive gets the current goal.
+//!   iceoryx2 delivers history from the publisher side (on its next send or
+//!   [`Sender::update_connections`](crate::ipc::Sender::update_connections)),
+//!   so a tool that published and exited leaves no history: `pliant set`
+//!   should publish until [`Status::setpoint_seq`] confirms the goal.
+//!   [`Setpoint::stamp_ns`] tells a replayed goal's age.
+//! - **One publisher** on `currents` and `torques`: a second controller (or
+//!   HAL) is refused by iceoryx2 itself, and the first keeps control.
+//!   `sensors` allows two so an old and a new HAL overlap during a hot swap.
+//!   `hal/owner` (one publisher) is the arm's ownership token, held by
+//!   whichever HAL drives it, sim or real: the currents service guards only
+//!   the simulated plant, the token guards every device.
+//! - Safe overflow everywhere: a slow subscriber loses its oldest samples; a
+//!   publisher on the loop never blocks. The service buffer maximum (256) is
+//!   large so a recorder can ask for every sample
+//!   ([`Buffer::All`]); loop readers ask for [`Buffer::Latest`].
+//! - Each pub/sub service has an **event service of the same name** (iceoryx2
+//!   keeps the two apart by messaging pattern) that wakes readers:
+//!   [`event_id::DATA`] after every sample, and publisher join / leave / death
+//!   events so a reader notices a swap or a crash without polling.
+
+use core::marker::PhantomData;
+
+use crate::{
+    Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply, Status,
+    SupervisorRequest, Torques, Truth, Wrench,
+};
+
+/// Event ids used on every event service.
+pub mod event_id {
+    /// A new sample was published on the paired pub/sub service.
+    pub const DATA: usize = 0;
+    /// A publisher (its notifier) joined the service.
+    pub const PUBLISHER_JOINED: usize = 1;
+    /// A publisher left the service cleanly.
+    pub const PUBLISHER_LEFT: usize = 2;
+    /// A publisher's process died (found by dead-node clean-up).
+    pub const PUBLISHER_DEAD: usize = 3;
+}
+
+/// Longest accepted robot name, bytes.
+pub const ROBOT_NAME_MAX_LEN: usize = 64;
+
+/// A validated robot namespace: 1..=64 characters of `A-Z a-z 0-9 _ -`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct RobotName(String);
+
+/// A robot name that cannot be used as a namespace.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RobotNameError {
+    /// Empty, or longer than [`ROBOT_NAME_MAX_LEN`].
+    #[error(
+        "robot name {value:?} has {len} characters: 1..={ROBOT_NAME_MAX_LEN} are accepted (A-Z a-z 0-9 _ -)"
+    )]
+    Length {
+        /// The name given.
+        value: String,
+        /// Its length in bytes.
+        len: usize,
+    },
+    /// Contains a character outside the accepted set.
+    #[error("robot name {value:?} contains {bad:?}: only A-Z a-z 0-9 _ - are accepted")]
+    Character {
+        /// The name given.
+        value: String,
+        /// The first offending character.
+        bad: char,
+    },
+}
+
+impl RobotName {
+    /// Validates a robot name.
+    pub fn new(value: &str) -> Result<Self, RobotNameError> {
+        if value.is_empty() || value.len() > ROBOT_NAME_MAX_LEN {
+            return Err(RobotNameError::Length {
+                value: value.to_owned(),
+                len: value.len(),
+            });
+        }
+        if let Some(bad) = value
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+        {
+            return Err(RobotNameError::Character {
+                value: value.to_owned(),
+                bad,
+            });
+        }
+        Ok(Self(value.to_owned()))
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The namespace prefix of every service of this robot: `pliant/<robot>/`.
+    pub fn prefix(&self) -> String {
+        format!("pliant/{}/", self.0)
+    }
+}
+
+impl core::fmt::Display for RobotName {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl core::str::FromStr for RobotName {
+    type Err = RobotNameError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::new(s)
+    }
+}
+
+/// How many samples a subscriber keeps queued.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Buffer {
+    /// 2 samples: a loop reader that wants the newest measurement or command.
+    Latest,
+    /// The service maximum: a recorder or the latency tool that wants every
+    /// sample (it still loses the oldest when more than this many pile up).
+    All,
+    /// An explicit size, 1..=the service maximum.
+    Exactly(usize),
+}
+
+/// Everything both sides need to open one pub/sub service and its wake-up
+/// event service. Typed by the sample, so a publisher and a subscriber made
+/// from the same spec cannot disagree on the payload.
+#[derive(Debug)]
+pub struct ServiceSpec<T> {
+    /// Service name, `pliant/<robot>/<owner>/<sample>`; the event service has
+    /// the same name.
+    pub name: String,
+    /// Samples a late subscriber receives on connecting.
+    pub history: usize,
+    /// Largest subscriber queue the service supports.
+    pub max_buffer: usize,
+    /// Queue of a [`Buffer::Latest`] subscriber.
+    pub latest_buffer: usize,
+    /// Publishers the service admits at once.
+    pub max_publishers: usize,
+    /// Subscribers the service admits at once.
+    pub max_subscribers: usize,
+    /// Processes (iceoryx2 nodes) that may open it at once.
+    pub max_nodes: usize,
+    /// Who publishes, for messages (`"sim-plant"`, `"hal"`, …).
+    pub publisher_role: &'static str,
+    _sample: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for ServiceSpec<T> {
+    fn clone(&self) -> Self {
+        Self {
+            name: self.name.clone(),
+            _sample: PhantomData,
+            ..*self
+        }
+    }
+}
+
+impl<T> ServiceSpec<T> {
+    /// The same settings under another service name and payload type: for
+    /// benchmarks that must use Pliant's settings on their own services, and
+    /// for tests.
+    pub fn with_name_and_type<U>(&self, name: impl Into<String>) -> ServiceSpec<U> {
+        ServiceSpec {
+            name: name.into(),
+            history: self.history,
+            max_buffer: self.max_buffer,
+            latest_buffer: self.latest_buffer,
+            max_publishers: self.max_publishers,
+            max_subscribers: self.max_subscribers,
+            max_nodes: self.max_nodes,
+            publisher_role: self.publisher_role,
+            _sample: PhantomData,
+        }
+    }
+}
+
+impl<T: crate::WireSample> ServiceSpec<T> {
+    /// The subscriber queue length for `buffer`.
+    pub fn buffer_size(&self, buffer: Buffer) -> usize {
+        match buffer {
+            Buffer::Latest => self.latest_buffer,
+            Buffer::All => self.max_buffer,
+            Buffer::Exactly(n) => n,
+        }
+    }
+
+    /// The untyped description, for listings (`pliant status`).
+    pub fn info(&self) -> ServiceInfo {
+        ServiceInfo {
+            name: self.name.clone(),
+            type_name: T::TYPE_NAME,
+            size: core::mem::size_of::<T>(),
+            publisher_role: self.publisher_role,
+            max_publishers: self.max_publishers,
+            max_subscribers: self.max_subscribers,
+            history: self.history,
+        }
+    }
+}
+
+/// Untyped description of one service.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceInfo {
+    /// Service name.
+    pub name: String,
+    /// Payload type name with layout version.
+    pub type_name: &'static str,
+    /// Payload size, bytes.
+    pub size: usize,
+    /// Who publishes.
+    pub publisher_role: &'static str,
+    /// Publishers admitted.
+    pub max_publishers: usize,
+    /// Subscribers admitted.
+    pub max_subscribers: usize,
+    /// History kept.
+    pub history: usize,
+}
+
+/// Defaults shared by every service; the table in the module doc.
+const MAX_BUFFER: usize = 256;
+const LATEST_BUFFER: usize = 2;
+const MAX_SUBSCRIBERS: usize = 8;
+const MAX_NODES: usize = 20;
+
+fn spec<T>(
+    robot: &RobotName,
+    path: &str,
+    history: usize,
+    max_publishers: usize,
+    publisher_role: &'static str,
+) -> ServiceSpec<T> {
+    ServiceSpec {
+        name: format!("pliant/{}/{}", robot.as_str(), path),
+        history,
+        max_buffer: MAX_BUFFER,
+        latest_buffer: LATEST_BUFFER,
+        max_publishers,
+        max_subscribers: MAX_SUBSCRIBERS,
+        max_nodes: MAX_NODES,
+        publisher_role,
+        _sample: PhantomData,
+    }
+}
+
+/// `pliant/<robot>/plant/readings`: device readings, sim-plant → HAL.
+pub fn readings(robot: &RobotName) -> ServiceSpec<Readings> {
+    spec(robot, "plant/readings", 0, 1, "sim-plant")
+}
+
+/// `pliant/<robot>/plant/truth`: true plant state, sim-plant → tools.
+pub fn truth(robot: &RobotName) -> ServiceSpec<Truth> {
+    spec(robot, "plant/truth", 0, 1, "sim-plant")
+}
+
+/// `pliant/<robot>/hal/currents`: motor currents, HAL → sim-plant. One
+/// publisher: the HAL that holds it drives the arm.
+pub fn currents(robot: &RobotName) -> ServiceSpec<Currents> {
+    spec(robot, "hal/currents", 0, 1, "hal")
+}
+
+/// `pliant/<robot>/hal/sensors`: sensor samples, HAL → controller. Two
+/// publishers so that two HAL instances overlap during a hot swap.
+pub fn sensors(robot: &RobotName) -> ServiceSpec<Sensors> {
+    spec(robot, "hal/sensors", 0, 2, "hal")
+}
+
+/// `pliant/<robot>/controller/torques`: torque commands, controller → HAL.
+/// One publisher: a second controller is refused.
+pub fn torques(robot: &RobotName) -> ServiceSpec<Torques> {
+    spec(robot, "controller/torques", 0, 1, "controller")
+}
+
+/// `pliant/<robot>/controller/status`: controller status, controller → tools.
+pub fn status(robot: &RobotName) -> ServiceSpec<Status> {
+    spec(robot, "controller/status", 0, 1, "controller")
+}
+
+/// `pliant/<robot>/controller/setpoint_reply`: the answer to each setpoint
+/// (accepted, or refused and why), controller → tools. No history: a tool
+/// subscribes before it publishes its setpoint and waits for its own `seq`.
+pub fn setpoint_reply(robot: &RobotName) -> ServiceSpec<SetpointReply> {
+    spec(robot, "controller/setpoint_reply", 0, 1, "controller")
+}
+
+/// `pliant/<robot>/tools/setpoint`: goals, tools → controller (history 1).
+pub fn setpoint(robot: &RobotName) -> ServiceSpec<Setpoint> {
+    spec(robot, "tools/setpoint", 1, 4, "tools")
+}
+
+/// `pliant/<robot>/tools/wrench`: external pushes, tools → sim-plant.
+pub fn wrench(robot: &RobotName) -> ServiceSpec<Wrench> {
+    spec(robot, "tools/wrench", 0, 4, "tools")
+}
+
+/// `pliant/<robot>/hal/control`: requests to a HAL instance (release its
+/// ports for a hot swap), tools → HAL. No history: a HAL that starts later
+/// must never act on an old release. The requester re-publishes until the
+/// HAL has gone.
+pub fn hal_control(robot: &RobotName) -> ServiceSpec<HalControl> {
+    spec(robot, "hal/control", 0, 4, "tools")
+}
+
+/// `pliant/<robot>/hal/owner`: the HAL that drives the arm, hal → tools.
+/// One publisher, whatever the backend: a HAL holds it from before it first
+/// drives the device until after it stopped driving, so two HALs (sim and
+/// sim, sim and kortex, kortex and kortex) never drive one arm at once. A
+/// swapped-in HAL waits for it (`hal --wait-for-port`). History 1: the
+/// one sample names the owner.
+pub fn hal_owner(robot: &RobotName) -> ServiceSpec<HalOwner> {
+    spec(robot, "hal/owner", 1, 1, "hal")
+}
+
+/// `pliant/<robot>/tools/supervisor`: requests to the supervising `pliant
+/// up` (replace the HAL), tools → supervisor. No history, for the same reason.
+pub fn supervisor(robot: &RobotName) -> ServiceSpec<SupervisorRequest> {
+    spec(robot, "tools/supervisor", 0, 4, "tools")
+}
+
+/// Every service of the control loop of a robot, in loop order, for
+/// listings (the request services [`hal_control`] and [`supervisor`] exist
+/// only while a requester or a HAL/supervisor has them open).
+pub fn all(robot: &RobotName) -> Vec<ServiceInfo> {
+    vec![
+        readings(robot).info(),
+        currents(robot).info(),
+        sensors(robot).info(),
+        torques(robot).info(),
+        setpoint(robot).info(),
+        setpoint_reply(robot).info(),
+        status(robot).info(),
+        wrench(robot).info(),
+        truth(robot).info(),
+        hal_owner(robot).info(),
+    ]
+}
