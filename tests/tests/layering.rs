@@ -72,7 +72,8 @@ const OURS_ABOVE_WIRE: &[&str] = &[
 
 #[test]
 fn wire_links_iceoryx2_and_small_crates_only() {
-    let mut forbidden = vec!["prost", "clap", "anyhow", "nalgebra", "toml"];
+    // (toml is not on the list: iceoryx2 itself reads its config file with it.)
+    let mut forbidden = vec!["prost", "clap", "anyhow", "nalgebra", "urdf-rs"];
     forbidden.extend_from_slice(OURS_ABOVE_WIRE);
     assert_none_of("wire", &forbidden);
     assert!(

@@ -498,7 +498,10 @@ fn realtime_device_lost_after_readings_exits_3() {
 #[test]
 fn a_second_hal_for_the_same_robot_is_refused() {
     let env = TestEnv::new("hal_second");
-    let first = HalProcess::spawn(&env, &[]);
+    // The peer sends one reading only: without a long device timeout the
+    // first HAL could count its device lost (exit 3) while a loaded machine
+    // starts the second one.
+    let first = HalProcess::spawn(&env, &["--device-timeout", "600000"]);
     {
         let peer = Peer::new(&env);
         peer.first_sensors(&readings(1)); // the first HAL is up
