@@ -107,10 +107,30 @@ pub enum CommandError {
 
 /// A hardware abstraction: one arm, one current loop.
 ///
-/// Lifecycle: a backend's constructor validates its configuration and
-/// allocates; after that no method allocates. The binary around it owns the
-/// clock (lockstep or real-time ticks), publishes the sensor samples (it
-/// sets `seq`, `stamp_ns` and `period_ns`) and receives the commands.
+/// # Lifecycle
+///
+/// 1. **open**: the backend's constructor (for the `hal` binary: its
+///    [`crate::registry::Backend::open`]) validates the configuration,
+///    reaches the device and allocates everything the loop needs. It does
+///    not drive the arm: a hot-swapped HAL opens while the old one still
+///    drives.
+/// 2. **start** ([`Hal::start`]): called once the HAL owns the arm
+///    ([`crate::owner::ArmOwnership`]); the backend may now command the
+///    device (a Kortex arm enters low-level servoing here).
+/// 3. **per period**: [`Hal::read_sensors`], then exactly one of
+///    [`Hal::write_command`] (a valid answer), [`Hal::hold`] (no valid
+///    answer in time) or [`Hal::safe_state`] (watchdog, before the first
+///    command). These, and [`Hal::identity`], [`Hal::device_seq`] and
+///    [`Hal::stats`], allocate nothing, take no locks and log nothing.
+/// 4. **stop** ([`Hal::stop`]): the backend lets go of the device (a Kortex
+///    arm back in its own position loop); afterwards only the read-only
+///    methods may be called. Dropping the backend must also let go, so that
+///    an error path that never reaches `stop` is safe.
+///
+/// The binary around it owns the clock (lockstep or real-time ticks),
+/// publishes the sensor samples (it sets `seq`, `stamp_ns` and `period_ns`)
+/// and receives the commands. [`crate::conformance`] checks a backend
+/// against this contract.
 pub trait Hal {
     /// Id and backend kind stamped on every sensor sample.
     fn identity(&self) -> HalIdentity;
@@ -121,6 +141,13 @@ pub trait Hal {
     /// Joint count of the arm.
     fn n_joints(&self) -> usize {
         self.actuators().n_joints()
+    }
+
+    /// Starts driving the device; called once, after open and once the arm
+    /// is owned, before the first period. Default: nothing to do (the
+    /// backend drives from its first command).
+    fn start(&mut self) -> Result<(), DeviceError> {
+        Ok(())
     }
 
     /// Waits up to `timeout` for a new device measurement. On `Ok(true)`
@@ -141,18 +168,66 @@ pub trait Hal {
     /// Validates the command (joint count, finite, within the current
     /// limits, answering this instance), converts tau_c to motor currents and
     /// sends them. `arrival_ns` is when the command reached the HAL
-    /// (CLOCK_MONOTONIC). A rejected command is counted and changes nothing.
+    /// (CLOCK_MONOTONIC). A rejected command is counted
+    /// ([`HalStats::count_rejection`]) and changes nothing: the device gets
+    /// nothing, the previous current stays for [`Hal::hold`].
     fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError>;
 
     /// Re-sends the previous current (zero before the first command) because
     /// no valid command came this period; counted as a deadline miss.
     fn hold(&mut self) -> Result<(), DeviceError>;
 
-    /// The safe state: brakes engaged, zero current.
+    /// The safe state: brakes engaged (or the device's own position hold),
+    /// zero current; counted. The next valid command leaves it.
     fn safe_state(&mut self) -> Result<(), DeviceError>;
+
+    /// Lets go of the device at the end of the run (see the lifecycle).
+    /// Default: nothing to do (the device is let go when the backend is
+    /// dropped).
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        Ok(())
+    }
 
     /// Counters since start.
     fn stats(&self) -> HalStats;
+}
+
+/// A borrowed backend is a backend: the loop may borrow the HAL, so that
+/// its owner calls [`Hal::stop`] and reads its counters after the loop.
+impl<T: Hal + ?Sized> Hal for &mut T {
+    fn identity(&self) -> HalIdentity {
+        (**self).identity()
+    }
+    fn actuators(&self) -> &Actuators {
+        (**self).actuators()
+    }
+    fn n_joints(&self) -> usize {
+        (**self).n_joints()
+    }
+    fn start(&mut self) -> Result<(), DeviceError> {
+        (**self).start()
+    }
+    fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError> {
+        (**self).read_sensors(timeout, out)
+    }
+    fn device_seq(&self) -> Option<u64> {
+        (**self).device_seq()
+    }
+    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
+        (**self).write_command(command, arrival_ns)
+    }
+    fn hold(&mut self) -> Result<(), DeviceError> {
+        (**self).hold()
+    }
+    fn safe_state(&mut self) -> Result<(), DeviceError> {
+        (**self).safe_state()
+    }
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        (**self).stop()
+    }
+    fn stats(&self) -> HalStats {
+        (**self).stats()
+    }
 }
 
 /// A fresh HAL instance id: a hash of the process id and both clocks, so two

@@ -24,6 +24,8 @@
 //! - [`Hal`] (in `backend`) and [`sim::SimHal`];
 //! - [`owner`]: the arm-ownership token every driving HAL holds;
 //! - [`runner`]: the HAL loop (lockstep and real time, watchdog);
+//! - [`registry`]: the backend descriptor a `hal` binary registers;
+//! - [`conformance`]: the contract checks any backend can run;
 //! - [`config`]: the HAL's TOML table (actuator constants).
 
 #![warn(missing_docs)]
@@ -31,7 +33,9 @@
 pub mod actuator;
 mod backend;
 pub mod config;
+pub mod conformance;
 pub mod owner;
+pub mod registry;
 pub mod runner;
 pub mod sim;
 

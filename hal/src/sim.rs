@@ -230,3 +230,43 @@ impl Hal for SimHal {
         self.stats
     }
 }
+
+/// The `sim` backend's registration ([`crate::registry::Backend`]): `hal
+/// --backend sim`, lockstep or real time, no options of its own.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimBackend;
+
+impl crate::registry::Backend for SimBackend {
+    type Options = crate::registry::NoOptions;
+    type Hal = SimHal;
+
+    fn name(&self) -> &'static str {
+        "sim"
+    }
+
+    fn about(&self) -> &'static str {
+        "the simulated plant (`sim-plant`) over the readings/currents services"
+    }
+
+    fn kind(&self) -> BackendKind {
+        BackendKind::Sim
+    }
+
+    fn lockstep(&self) -> bool {
+        true
+    }
+
+    fn open(
+        &self,
+        _options: &Self::Options,
+        ctx: &crate::registry::OpenContext<'_>,
+    ) -> Result<SimHal, crate::registry::OpenError> {
+        Ok(SimHal::waiting_for_port(
+            ctx.node,
+            ctx.robot,
+            ctx.actuators.clone(),
+            ctx.instance_id,
+            ctx.port_wait,
+        )?)
+    }
+}
