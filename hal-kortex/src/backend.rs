@@ -643,6 +643,18 @@ impl Hal for KortexHal {
         &self.actuators
     }
 
+    /// [`KortexHal::start_servoing`]: the arm enters low-level servoing.
+    fn start(&mut self) -> Result<(), DeviceError> {
+        self.start_servoing()
+            .map_err(|e| DeviceError::Link(Box::new(e)))
+    }
+
+    /// [`KortexHal::shutdown`]: the arm back in position mode and
+    /// single-level servoing, sessions closed.
+    fn stop(&mut self) -> Result<(), DeviceError> {
+        self.shutdown().map_err(link)
+    }
+
     fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError> {
         if self.stopped {
             return Err(self.lost());

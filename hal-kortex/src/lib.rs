@@ -2,7 +2,8 @@
 //! protobuf messages of the low-level servoing flow, the frame header's bit
 //! fields, the frame codec and the TCP stream framing, unit conversions and
 //! the `Refresh` command builder; the socket clients ([`client`]) and the
-//! `kortex` [`hal::Hal`] backend ([`backend::KortexHal`]).
+//! `kortex` [`hal::Hal`] backend ([`backend::KortexHal`]) and its
+//! registration ([`registry::KortexBackend`]).
 //!
 //! ```
 //! use hal::Actuators;
@@ -99,7 +100,6 @@
 //!   (-π, π] ([`units::position_deg_to_rad_wrapped`]).
 //! - `velocity` is left at 0 in torque/current mode, as the examples do.
 
-pub mod any;
 pub mod backend;
 pub mod client;
 pub mod codec;
@@ -107,13 +107,13 @@ pub mod command;
 pub mod emulator;
 pub mod header;
 pub mod messages;
+pub mod registry;
 pub mod units;
 
 /// The protobuf crate the messages derive from, so that users of these
 /// messages (the emulator, tests) encode with exactly the same version.
 pub use prost;
 
-pub use any::AnyHal;
 pub use backend::{
     DEFAULT_ADDRESS, DEFAULT_TCP_PORT, DEFAULT_UDP_PORT, EffortMode, KortexConfig, KortexHal,
     KortexStartError, LinkStats,
@@ -125,3 +125,4 @@ pub use codec::{
 };
 pub use command::{FRAME_ID_MAX, RefreshBuildError, RefreshBuilder};
 pub use header::{FrameType, HEADER_VERSION, HeaderInfo, MAX_PAYLOAD_LEN, Rpc, rpc};
+pub use registry::{KortexBackend, KortexMode, KortexOptions};

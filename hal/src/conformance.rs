@@ -64,6 +64,11 @@ pub trait Rig {
     /// The iceoryx2 node and robot on which the arm's ownership token lives.
     fn ipc(&self) -> (&IpcNode, &RobotName);
 
+    /// Called right after [`Hal::start`]: what start itself sent the device
+    /// (a Kortex backend's first position-holding refresh) is not one of
+    /// the commands the checks look at, so forget it. Default: nothing.
+    fn started(&mut self) {}
+
     /// After [`Hal::stop`]: checks the device was let go (e.g. a Kortex arm
     /// back in position mode); `Err` says what is wrong. Default: nothing
     /// to observe.
@@ -98,8 +103,11 @@ macro_rules! ensure {
     };
 }
 
+/// A named check.
+pub type Check<R> = (&'static str, fn(&mut R) -> Outcome);
+
 /// Every check, by name, in the order [`check_all`] runs them.
-pub fn checks<R: Rig>() -> Vec<(&'static str, fn(&mut R) -> Outcome)> {
+pub fn checks<R: Rig>() -> Vec<Check<R>> {
     vec![
         ("identity", check_identity::<R>),
         ("read_write", check_read_write::<R>),
@@ -130,6 +138,7 @@ fn started<R: Rig>(rig: &mut R) -> Result<(R::Hal, ArmOwnership, Sensors), Strin
     let owner = ArmOwnership::acquire(node, robot, hal.identity(), Duration::ZERO)
         .map_err(|e| format!("the arm's ownership token was refused to the only HAL: {e}"))?;
     hal.start().map_err(|e| format!("start failed: {e}"))?;
+    rig.started();
     let s = read(&mut hal)?;
     Ok((hal, owner, s))
 }

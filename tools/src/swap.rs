@@ -27,7 +27,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
-use clap::ValueEnum;
+use hal_node::Registered;
 use wire::ipc::{IpcNode, Receiver, Sender};
 use wire::service::{self, Buffer, RobotName};
 use wire::{HalControl, Readings, Sensors, Status, Truth};
@@ -39,43 +39,18 @@ pub const JOIN_FALLBACK: Duration = Duration::from_secs(3);
 /// `--wait-for-port` given to a new HAL, ms.
 pub const WAIT_FOR_PORT_MS: u64 = 10_000;
 
-/// The HAL backends `swap-hal` can start (the `hal --backend` values).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum HalBackend {
-    /// The simulated plant (`sim-plant`).
-    Sim,
-    /// A Kinova Gen3 or `pliant kortex-emulator` over the Kortex protocol
-    /// (`--address`/`--kortex-tcp-port`/`--kortex-udp-port` after `--`;
-    /// without them a supervising real-time `pliant up` supplies its
-    /// emulator's, starting one in front of the plant the first time).
-    Kortex,
+/// The registered backend `name` (one of [`hal_node::BACKENDS`], the
+/// `hal --backend` values); the error names the accepted ones.
+pub fn backend(name: &str) -> Result<&'static dyn Registered> {
+    hal_node::find(hal_node::BACKENDS, name).map_err(anyhow::Error::msg)
 }
 
-impl HalBackend {
-    /// The `hal --backend` value.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Sim => "sim",
-            Self::Kortex => "kortex",
-        }
-    }
-
-    /// Parses a `hal --backend` value.
-    pub fn from_name(name: &str) -> Result<Self> {
-        match name {
-            "sim" => Ok(Self::Sim),
-            "kortex" => Ok(Self::Kortex),
-            other => bail!("unknown HAL backend '{other}' (accepted: sim, kortex)"),
-        }
-    }
-}
-
-/// Arguments that make a new HAL of `backend` wait for the old one's port,
-/// followed by the caller's `extra` backend options.
-pub fn new_hal_args(backend: HalBackend, extra: &[String]) -> Vec<String> {
+/// Arguments that make a new HAL of backend `name` wait for the old one's
+/// port, followed by the caller's `extra` backend options.
+pub fn new_hal_args(name: &str, extra: &[String]) -> Vec<String> {
     let mut v = vec![
         "--backend".to_string(),
-        backend.as_str().to_string(),
+        name.to_string(),
         "--wait-for-port".to_string(),
         WAIT_FOR_PORT_MS.to_string(),
     ];

@@ -60,6 +60,22 @@ pub struct SystemOptions {
     pub extra: Vec<(String, Vec<String>)>,
 }
 
+/// A program given on the command line in place of a Pliant binary (e.g.
+/// `pliant up --hal-cmd`): it must exist and be an executable file; the
+/// error names the flag and the path.
+pub fn check_program(flag: &str, path: &Path) -> Result<PathBuf> {
+    use std::os::unix::fs::PermissionsExt;
+    let meta = std::fs::metadata(path)
+        .with_context(|| format!("{flag} {}: no such program", path.display()))?;
+    if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
+        bail!(
+            "{flag} {}: not an executable file (accepted: a program, e.g. a HAL binary built with hal_node::main)",
+            path.display()
+        );
+    }
+    Ok(std::path::absolute(path)?)
+}
+
 /// The `--ports-file` a `kortex-emulated` plan's emulator writes.
 pub fn ports_file(scratch: &Path) -> PathBuf {
     scratch.join("kortex-ports")

@@ -21,7 +21,7 @@ use wire::service;
 
 use tools::client::RobotArgs;
 use tools::supervise::sibling;
-use tools::swap::{HalBackend, Handover, SwapMonitor, new_hal_args};
+use tools::swap::{Handover, SwapMonitor, backend, new_hal_args};
 
 /// Commands for the new HAL to answer before the swap counts as done.
 const SETTLE_COMMANDS: u64 = 50;
@@ -31,9 +31,11 @@ const SETTLE_COMMANDS: u64 = 50;
 pub struct SwapHalArgs {
     #[command(flatten)]
     robot: RobotArgs,
-    /// Backend of the new HAL.
-    #[arg(long, value_enum)]
-    to: HalBackend,
+    /// Backend of the new HAL: a `hal --backend` value (registered in
+    /// `hal_node::BACKENDS`, or in the supervising `pliant up --hal-cmd`
+    /// program).
+    #[arg(long, value_name = "BACKEND")]
+    to: String,
     /// Timing mode of the running system; used only when swap-hal starts the
     /// HAL itself (a supervising `pliant up` uses its own).
     #[arg(long, value_enum, default_value_t = TimingMode::Lockstep)]
@@ -77,7 +79,7 @@ fn spawn_detached(a: &SwapHalArgs) -> Result<(Child, PathBuf)> {
         .with_context(|| format!("cannot create --log {}", log.display()))?;
     let mut args = a.robot.to_args();
     args.extend(["--timing".to_string(), a.timing.as_str().to_string()]);
-    args.extend(new_hal_args(a.to, &a.hal_args));
+    args.extend(new_hal_args(&a.to, &a.hal_args));
     let mut cmd = Command::new(sibling("hal")?);
     cmd.args(&args)
         .stdin(Stdio::null())
@@ -108,7 +110,7 @@ fn swap(a: SwapHalArgs) -> Result<()> {
         let tx =
             Sender::<SupervisorRequest>::create(&client.node, &service::supervisor(&client.robot))?;
         if tx.subscriber_count() > 0 {
-            let mut req = SupervisorRequest::swap_hal(a.to.as_str(), &a.hal_args, old)?;
+            let mut req = SupervisorRequest::swap_hal(&a.to, &a.hal_args, old)?;
             req.seq = wire::monotonic_ns();
             req.stamp_ns = req.seq;
             tx.send(&req)?;
@@ -116,7 +118,18 @@ fn swap(a: SwapHalArgs) -> Result<()> {
         }
     }
     let supervised = request.is_some();
-    if !supervised && a.to == HalBackend::Kortex && !a.hal_args.iter().any(|x| x == "--address") {
+    if !supervised {
+        // Started here, from the `hal` next to this program: its backends.
+        let b = backend(&a.to)?;
+        if !b.lockstep() && a.timing == TimingMode::Lockstep {
+            bail!(
+                "--to {} with --timing lockstep: the {} backend runs only in real time (accepted: --timing realtime)",
+                a.to,
+                a.to
+            );
+        }
+    }
+    if !supervised && a.to == "kortex" && !a.hal_args.iter().any(|x| x == "--address") {
         bail!(
             "--to kortex without a supervising `pliant up`: give the arm's address after `--` (e.g. `-- --address 192.168.1.10`, or the loopback address and ports of a `pliant kortex-emulator --plant iceoryx2`); a real-time `pliant up` starts the emulator itself"
         );
@@ -131,7 +144,7 @@ fn swap(a: SwapHalArgs) -> Result<()> {
         eprintln!(
             "pliant swap-hal: started hal pid {} detached (backend {}), log {}",
             child.id(),
-            a.to.as_str(),
+            a.to,
             log.display()
         );
         println!("pid={} log={}", child.id(), log.display());

@@ -27,10 +27,10 @@ use wire::{ControlMode, ControllerState};
 
 use tools::client::{Client, RobotArgs};
 use tools::supervise::{Outcome, ProcessSpec, Supervisor, sibling, stop_flag};
-use tools::swap::{HalBackend, Handover, HandoverState, new_hal_args};
+use tools::swap::{Handover, HandoverState, backend, new_hal_args};
 use tools::system::{
-    HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec, kortex_hal_args, plan_for,
-    plant_config, ports_file, wait_for_ports,
+    HalChoice, KORTEX_EMULATOR, SystemOptions, check_program, emulator_spec, kortex_hal_args,
+    plan_for, plant_config, ports_file, wait_for_ports,
 };
 use wire::SupervisorRequest;
 use wire::ipc::Receiver;
@@ -82,6 +82,11 @@ pub struct UpArgs {
     /// sockets). Either can be swapped for the other while running.
     #[arg(long, value_enum, default_value_t = HalChoice::Sim)]
     hal: HalChoice,
+    /// Run this program as the HAL instead of the `hal` next to `pliant`
+    /// (also for swaps): a lab's own HAL binary, `hal_node::main` with its
+    /// backends (its first is the default). Checked before anything starts.
+    #[arg(long, value_name = "PROGRAM")]
+    hal_cmd: Option<PathBuf>,
 }
 
 /// Run `pliant up`.
@@ -114,6 +119,10 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
             "--lockstep with --hal kortex-emulated: the kortex backend runs only in real time (accepted: --realtime or no timing flag)"
         );
     }
+    let hal_cmd = match &a.hal_cmd {
+        Some(p) => Some(check_program("--hal-cmd", p)?),
+        None => None,
+    };
     let timing = if a.realtime || a.hal == HalChoice::KortexEmulated {
         TimingMode::Realtime
     } else {
@@ -130,6 +139,11 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
     };
     let scratch = tempfile::tempdir()?;
     let mut specs = plan_for(&opts, a.hal, scratch.path())?;
+    if let Some(program) = &hal_cmd {
+        for p in specs.iter_mut().filter(|p| p.name == "hal") {
+            p.program = program.clone();
+        }
+    }
     let stop = stop_flag()?;
     // The swap-request port exists before any child: a `swap-hal` that sees
     // the system running always finds its supervisor.
@@ -169,6 +183,11 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let mut hal_args = HalArgs {
+        program: match hal_cmd {
+            Some(p) => p,
+            None => sibling("hal")?,
+        },
+        custom: a.hal_cmd.is_some(),
         base: hal_base_args,
         kortex: kortex_args,
         emulator: emulator_spec(
@@ -234,6 +253,10 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
 
 /// What a swapped-in HAL is started with.
 struct HalArgs {
+    /// The HAL program (`hal`, or `--hal-cmd`).
+    program: PathBuf,
+    /// `--hal-cmd` given: its backends are its own (not checked here).
+    custom: bool,
     /// The HAL's arguments without backend options.
     base: Vec<String>,
     /// `--address`/ports of the running emulator (none yet: not started).
@@ -327,35 +350,38 @@ fn start_swap(
     hal_args: &mut HalArgs,
     hal_id: u64,
 ) -> anyhow::Result<Handover> {
-    let backend = HalBackend::from_name(req.backend_name()?)?;
+    let name = req.backend_name()?.to_string();
+    // A `--hal-cmd` program knows its own backends (and refuses others).
+    if !hal_args.custom {
+        let b = backend(&name)?;
+        if !b.lockstep() && hal_args.timing == TimingMode::Lockstep {
+            anyhow::bail!(
+                "--to {name}: this system runs in lockstep; the {name} backend runs only in real time (start it with `pliant up --realtime`)"
+            );
+        }
+    }
     let mut extra = req.arg_list()?;
     let own_device = extra
         .iter()
         .any(|a| a == "--address" || a == "--kortex-tcp-port");
-    if backend == HalBackend::Kortex {
-        if hal_args.timing == TimingMode::Lockstep {
-            anyhow::bail!(
-                "--to kortex: this system runs in lockstep; the kortex backend runs only in real time (start it with `pliant up --realtime`)"
-            );
-        }
-        if !own_device {
-            let k = match &hal_args.kortex {
-                Some(k) => k.clone(),
-                None => {
-                    // The emulator goes in before the HAL, so that a stop
-                    // signals it after the HAL (which needs it to let go).
-                    sup.add_before("hal", &hal_args.emulator, SETTLE, false)?;
-                    let k = emulator_ports(sup, &hal_args.scratch)?;
-                    wire::log_line!(
-                        "pliant up: started {KORTEX_EMULATOR} in front of the plant ({})",
-                        k.join(" ")
-                    );
-                    hal_args.kortex = Some(k.clone());
-                    k
-                }
-            };
-            extra.extend(k);
-        }
+    // The emulator stands in for a Kortex arm the request names no address of.
+    if name == "kortex" && !own_device {
+        let k = match &hal_args.kortex {
+            Some(k) => k.clone(),
+            None => {
+                // The emulator goes in before the HAL, so that a stop
+                // signals it after the HAL (which needs it to let go).
+                sup.add_before("hal", &hal_args.emulator, SETTLE, false)?;
+                let k = emulator_ports(sup, &hal_args.scratch)?;
+                wire::log_line!(
+                    "pliant up: started {KORTEX_EMULATOR} in front of the plant ({})",
+                    k.join(" ")
+                );
+                hal_args.kortex = Some(k.clone());
+                k
+            }
+        };
+        extra.extend(k);
     }
     let old = if req.old_instance_id != 0 {
         req.old_instance_id
@@ -366,18 +392,17 @@ fn start_swap(
         anyhow::bail!("no HAL instance is known yet (the controller has not reported one)");
     }
     let mut args = hal_args.base.clone();
-    args.extend(new_hal_args(backend, &extra));
+    args.extend(new_hal_args(&name, &extra));
     let spec = ProcessSpec {
         name: "hal".into(),
-        program: sibling("hal")?,
+        program: hal_args.program.clone(),
         args,
     };
     // Before the new HAL starts, so that its joining is seen.
     let h = Handover::new(&client.node, &client.robot, old)?;
     let pid = sup.hand_over("hal", &spec)?;
     wire::log_line!(
-        "pliant up: swap: started hal pid {pid} (backend {}), releasing HAL {old:#018x}",
-        backend.as_str()
+        "pliant up: swap: started hal pid {pid} (backend {name}), releasing HAL {old:#018x}"
     );
     Ok(h)
 }
