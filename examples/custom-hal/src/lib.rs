@@ -38,23 +38,30 @@ pub struct CalibratedSimHal {
 
 impl CalibratedSimHal {
     /// Wraps an opened sim backend; `bias` must have one finite value per
-    /// joint (the error names the field, the value and what is accepted).
+    /// joint ([`check_bias`]).
     pub fn new(sim: SimHal, bias: &[f64]) -> Result<Self, String> {
         let n = sim.n_joints();
-        if bias.len() != n {
-            return Err(format!(
-                "--tau-bias has {} values; accepted: one per joint ({n})",
-                bias.len()
-            ));
-        }
-        if let Some((j, b)) = bias.iter().enumerate().find(|(_, b)| !b.is_finite()) {
-            return Err(format!(
-                "--tau-bias[{j}] = {b} Nm is not finite; accepted: a finite torque"
-            ));
-        }
+        check_bias(n, bias)?;
         let mut b = [0.0; MAX_JOINTS];
         b[..n].copy_from_slice(bias);
         Ok(Self { sim, bias: b })
+    }
+}
+
+/// A bias of one finite torque (Nm) per joint of an `n`-joint arm; the
+/// error names the field, the value and what is accepted.
+pub fn check_bias(n: usize, bias: &[f64]) -> Result<(), String> {
+    if bias.len() != n {
+        return Err(format!(
+            "--tau-bias has {} values; accepted: one per joint ({n})",
+            bias.len()
+        ));
+    }
+    match bias.iter().enumerate().find(|(_, b)| !b.is_finite()) {
+        Some((j, b)) => Err(format!(
+            "--tau-bias[{j}] = {b} Nm is not finite; accepted: a finite torque"
+        )),
+        None => Ok(()),
     }
 }
 
@@ -125,7 +132,7 @@ impl Backend for CalibratedSim {
         let n = ctx.actuators.n_joints();
         let bias = o.tau_bias.clone().unwrap_or_else(|| vec![0.0; n]);
         // Validated before any port is taken.
-        CalibratedSimHal::new_checked(n, &bias)?;
+        check_bias(n, &bias)?;
         let sim = SimHal::waiting_for_port(
             ctx.node,
             ctx.robot,
@@ -134,17 +141,5 @@ impl Backend for CalibratedSim {
             ctx.port_wait,
         )?;
         Ok(CalibratedSimHal::new(sim, &bias)?)
-    }
-}
-
-impl CalibratedSimHal {
-    fn new_checked(n: usize, bias: &[f64]) -> Result<(), String> {
-        if bias.len() != n {
-            return Err(format!(
-                "--tau-bias has {} values; accepted: one per joint ({n})",
-                bias.len()
-            ));
-        }
-        Ok(())
     }
 }
