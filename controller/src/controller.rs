@@ -192,6 +192,16 @@ impl Controller {
     /// `hold` setting says) until [`Controller::set_setpoint`]. Call it on the
     /// first reading and whenever the sensor stream restarts. Allocates nothing.
     pub fn start(&mut self, reading: &Reading<'_>) -> Result<(), StepError> {
+        self.start_holding(reading, self.params.hold)
+    }
+
+    /// [`Controller::start`], holding in the law `hold` says whatever the
+    /// configuration's `hold` (the single-mode laws hold in their own).
+    pub(crate) fn start_holding(
+        &mut self,
+        reading: &Reading<'_>,
+        hold: HoldMode,
+    ) -> Result<(), StepError> {
         self.load(reading)?;
         let ws = &mut self.ws;
         self.state.q_n.copy_from(&ws.q_s);
@@ -212,7 +222,7 @@ impl Controller {
         );
         self.x_d = x_s;
         self.x_f = x_s;
-        self.mode = match self.params.hold {
+        self.mode = match hold {
             HoldMode::Joint => Mode::Joint,
             HoldMode::Task => Mode::Task,
         };

@@ -235,6 +235,17 @@ pub enum SetpointError {
         /// The bound, rad.
         max: Real,
     },
+    /// A setpoint kind the law does not take (a joint-space-only law given a
+    /// task pose, say).
+    #[error("{kind} setpoint refused: the {law} law accepts {accepted} setpoints only")]
+    NotSupported {
+        /// The kind given: `joint` or `task`.
+        kind: &'static str,
+        /// The law's name.
+        law: &'static str,
+        /// The kinds it accepts.
+        accepted: &'static str,
+    },
     /// A quaternion whose norm is not 1.
     #[error(
         "setpoint orientation has norm {norm}; accepted: a unit quaternion (|norm - 1| <= {tolerance})"

@@ -31,6 +31,9 @@
 //! - [`Controller`]: state (q_n, q̇_n, τ_s^f), setpoint, preallocated
 //!   workspace; [`Controller::step`] composes the law. Start and restart
 //!   initialise from the reading and hold where the robot is.
+//! - [`Law`] ([`control_law`]): what a law provides to run as the
+//!   controller process; [`JointSpaceLaw`], [`TaskSpaceLaw`] and
+//!   [`Controller`] (both, switched by the setpoint's kind) implement it.
 //! - [`config`]: [`ControllerConfig`] in TOML (serde), with the embedded Gen3
 //!   defaults [`config::GEN3_TOML`]; [`ControllerConfig::validate`] checks it
 //!   against a model ([`ConfigError`] names field, value and accepted range).
@@ -45,20 +48,24 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod control_law;
 mod controller;
 pub mod extensions;
 mod io;
 pub mod law;
+mod laws;
 mod params;
 
 pub use config::{
     ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, VectorSpec,
 };
+pub use control_law::{Law, LawStatus};
 pub use controller::Controller;
 pub use io::{
     Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
     StepOutput,
 };
+pub use laws::{JointSpaceLaw, TaskSpaceLaw};
 pub use params::{
     ConfigError, LimitPushParams, NullSpaceParams, Params, Reach, SetpointStepParams,
 };

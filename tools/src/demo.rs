@@ -207,6 +207,7 @@ pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
         fifo: None,
         mlock: false,
         extra: Vec::new(),
+        controller_cmd: None,
     };
     let scratch = tempfile::tempdir()?;
     let specs = plan(&opts, scratch.path())?;

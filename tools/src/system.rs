@@ -58,6 +58,57 @@ pub struct SystemOptions {
     pub mlock: bool,
     /// Extra arguments per process (name, args).
     pub extra: Vec<(String, Vec<String>)>,
+    /// The program run as the controller process instead of the
+    /// `controller` binary, with the same arguments (a custom law's binary
+    /// built on `controller_node::run_process`); checked by [`plan_for`].
+    pub controller_cmd: Option<PathBuf>,
+}
+
+/// The executable `--controller-cmd` names: a path, or a bare name looked up
+/// on PATH as a shell would. Errors name the flag, the value and what is
+/// accepted, so a typo stops `pliant up` before any process starts.
+pub fn controller_program(cmd: &Path) -> Result<PathBuf> {
+    use std::os::unix::fs::PermissionsExt;
+    let accepted = "accepted: the path of an executable file, or the name of one on PATH";
+    let bare = cmd.components().count() == 1 && !cmd.as_os_str().to_string_lossy().contains('/');
+    let path = if bare {
+        let on_path = std::env::var_os("PATH")
+            .map(|p| {
+                std::env::split_paths(&p)
+                    .map(|d| d.join(cmd))
+                    .collect::<Vec<_>>()
+            })
+            .unwrap_or_default()
+            .into_iter()
+            .find(|p| p.is_file());
+        match on_path {
+            Some(p) => p,
+            None => bail!(
+                "--controller-cmd {}: no such program on PATH; {accepted}",
+                cmd.display()
+            ),
+        }
+    } else {
+        cmd.to_path_buf()
+    };
+    let meta = std::fs::metadata(&path)
+        .map_err(|e| anyhow::anyhow!("--controller-cmd {}: {e}; {accepted}", path.display()))?;
+    if !meta.is_file() {
+        bail!(
+            "--controller-cmd {}: not a file; {accepted}",
+            path.display()
+        );
+    }
+    let mode = meta.permissions().mode();
+    if mode & 0o111 == 0 {
+        bail!(
+            "--controller-cmd {}: not executable (mode {:o}); {accepted}",
+            path.display(),
+            mode & 0o7777
+        );
+    }
+    // Absolute, so the supervisor's restarts find it wherever they run.
+    Ok(std::fs::canonicalize(&path)?)
 }
 
 /// The `--ports-file` a `kortex-emulated` plan's emulator writes.
@@ -215,9 +266,13 @@ pub fn plan_for(opts: &SystemOptions, hal: HalChoice, scratch: &Path) -> Result<
                 args.extend(extra.iter().cloned());
             }
         }
+        let program = match &opts.controller_cmd {
+            Some(cmd) if name == "controller" => controller_program(cmd)?,
+            _ => sibling(name)?,
+        };
         out.push(ProcessSpec {
             name: name.to_string(),
-            program: sibling(name)?,
+            program,
             args,
         });
     }
@@ -238,5 +293,41 @@ mod tests {
         assert!(e.contains("tcp"), "{e}");
         let e = parse_ports("port=1").unwrap_err().to_string();
         assert!(e.contains("'port=1'"), "{e}");
+    }
+
+    #[test]
+    fn controller_cmd_must_name_an_executable_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("no-such-law");
+        let e = format!("{:#}", controller_program(&missing).unwrap_err());
+        assert!(
+            e.contains("--controller-cmd") && e.contains("no-such-law"),
+            "{e}"
+        );
+        assert!(e.contains("accepted"), "{e}");
+
+        let e = format!("{:#}", controller_program(dir.path()).unwrap_err());
+        assert!(e.contains("not a file"), "{e}");
+
+        let plain = dir.path().join("law.txt");
+        std::fs::write(&plain, "not a program").unwrap();
+        std::fs::set_permissions(&plain, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let e = format!("{:#}", controller_program(&plain).unwrap_err());
+        assert!(e.contains("not executable") && e.contains("644"), "{e}");
+
+        std::fs::set_permissions(&plain, std::fs::Permissions::from_mode(0o755)).unwrap();
+        assert_eq!(
+            controller_program(&plain).unwrap(),
+            std::fs::canonicalize(&plain).unwrap()
+        );
+
+        let e = format!(
+            "{:#}",
+            controller_program(Path::new("pliant-no-such-law-xyz")).unwrap_err()
+        );
+        assert!(e.contains("on PATH"), "{e}");
+        // `sh` is on every PATH this runs on.
+        assert!(controller_program(Path::new("sh")).unwrap().is_absolute());
     }
 }

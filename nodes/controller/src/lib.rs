@@ -1,9 +1,11 @@
 //! The controller process's per-cycle logic, without IPC: the state machine
-//! of issue 6 around a [`Controller`], the conversion between the wire
+//! of issue 6 around any [`controller::Law`] (the `controller` binary runs
+//! the formulation's [`Controller`]), the conversion between the wire
 //! samples of [`wire`] and the law's types, and the command and status
-//! samples it answers with. The `controller` binary moves samples between
-//! iceoryx2 ports and a [`ControlNode`]; tests drive a [`ControlNode`]
-//! directly (no shared memory, deterministic clock).
+//! samples it answers with. [`run_process`] is the whole controller
+//! process (command line, ports, loop) for a law: the `controller` binary
+//! and a custom law's binary are each one call of it. Tests drive a
+//! [`ControlNode`] directly (no shared memory, deterministic clock).
 //!
 //! ```
 //! use controller::{Controller, ControllerConfig};
@@ -30,9 +32,9 @@
 //!
 //! State machine ([`ControllerState`]):
 //! - `WaitingForSensors` → `Running` on the first valid sensor sample:
-//!   [`Controller::start`] from it (q_n = q_s, q̇_n = 0, τ_s^f = τ_s), then the
+//!   [`Law::start`] from it (q_n = q_s, q̇_n = 0, τ_s^f = τ_s), then the
 //!   goal (below), then one step answering that sample.
-//! - `Running`: one [`Controller::step`] and one [`Torques`] per new sensor
+//! - `Running`: one [`Law::step`] and one [`Torques`] per new sensor
 //!   sample (`seq` greater than the last one of the followed HAL instance;
 //!   older ones are stale and ignored). A sample from another HAL instance
 //!   while the stream never broke is a hot swap of the same arm: the node
@@ -48,7 +50,9 @@
 //! - `SensorsLost` → `Running` on a sample from any instance (retired ones
 //!   included): start again from the measurement.
 //! - `Fault` when the law produced a non-finite command from a finite
-//!   reading (unstable gains): terminal, the binary exits with code 3.
+//!   reading (unstable gains) or failed otherwise: terminal, the binary
+//!   exits with code 3. The node checks τ_c itself, so no law can send a
+//!   non-finite command.
 //!
 //! The goal across restarts: the last accepted setpoint is re-applied after
 //! every start, so a hot swap or a sensor outage never changes what the arm
@@ -64,8 +68,13 @@
 
 #![warn(missing_docs)]
 
-use controller::{Controller, Mode, Reading, Setpoint, SetpointError, StepError};
-use model::math::{Isometry3, Real, Vector3};
+pub mod process;
+mod wait;
+
+pub use process::run_process;
+
+use controller::{Controller, Law, Mode, Reading, Setpoint, SetpointError, StepError};
+use model::math::{Isometry3, JointVector, Real, Vector3};
 use model::{Data, forward_kinematics, frame_placement};
 use nalgebra::Quaternion;
 use wire::{
@@ -186,13 +195,16 @@ pub struct NodeStats {
 }
 
 /// The controller process without its ports: state machine, goal, and the
-/// preallocated [`Torques`] and [`Status`] samples it fills. Nothing here
+/// preallocated [`Torques`] and [`Status`] samples it fills, around the law
+/// `L` (by default the formulation's [`Controller`]). Nothing here
 /// allocates per cycle (a refused setpoint builds its error message).
 #[derive(Debug)]
-pub struct ControlNode {
-    ctl: Controller,
+pub struct ControlNode<L: Law = Controller> {
+    ctl: L,
     /// Kinematics at q_n for the status in joint mode.
     fk: Data,
+    /// The joint positions of the status pose (FK's input), rad.
+    q_fk: JointVector,
     n: usize,
     timeout_ns: u64,
     state: ControllerState,
@@ -247,11 +259,10 @@ pub fn setpoint_from_wire(
     })
 }
 
-impl ControlNode {
+impl<L: Law> ControlNode<L> {
     /// Wraps `ctl`; sensors count as lost after `sensor_timeout_periods`
-    /// control periods (Δt of the controller's configuration) without an
-    /// accepted sample.
-    pub fn new(ctl: Controller, sensor_timeout_periods: u32) -> Result<Self, NodeError> {
+    /// control periods ([`Law::dt`]) without an accepted sample.
+    pub fn new(ctl: L, sensor_timeout_periods: u32) -> Result<Self, NodeError> {
         if !(1..=1_000_000).contains(&sensor_timeout_periods) {
             return Err(NodeError::SensorTimeout {
                 value: sensor_timeout_periods,
@@ -262,9 +273,10 @@ impl ControlNode {
         let torques = Torques::new(n, ControlMode::Joint).map_err(|_| too_many())?;
         let status = Status::new(n, ControllerState::WaitingForSensors, ControlMode::Joint)
             .map_err(|_| too_many())?;
-        let dt_ns = (ctl.params().dt * 1e9).round() as u64;
+        let dt_ns = (ctl.dt() * 1e9).round() as u64;
         Ok(Self {
             fk: Data::new(ctl.model()),
+            q_fk: JointVector::zeros(n),
             n,
             timeout_ns: dt_ns.saturating_mul(u64::from(sensor_timeout_periods)),
             state: ControllerState::WaitingForSensors,
@@ -291,8 +303,8 @@ impl ControlNode {
         self.state
     }
 
-    /// The wrapped controller.
-    pub fn controller(&self) -> &Controller {
+    /// The wrapped law.
+    pub fn controller(&self) -> &L {
         &self.ctl
     }
 
@@ -524,9 +536,24 @@ impl ControlNode {
             qd_s: s.qd_s(),
             tau_s: s.tau_s(),
         };
+        let n = self.n;
         let t0 = monotonic_ns();
-        let result = self.ctl.step(&reading).map(|_| ());
+        let result = self.ctl.step(&reading, &mut self.torques.tau_c[..n]);
         let t1 = monotonic_ns();
+        // A law's own check, or this one for a law that has none: a
+        // non-finite command is never sent.
+        let result = result.and_then(|()| {
+            match self.torques.tau_c[..n].iter().position(|x| !x.is_finite()) {
+                Some(index) => {
+                    self.ctl.stop();
+                    Err(StepError::NonFiniteCommand {
+                        index,
+                        value: self.torques.tau_c[index],
+                    })
+                }
+                None => Ok(()),
+            }
+        });
         match result {
             Ok(()) => {}
             Err(StepError::NonFinite { .. } | StepError::WrongLength { .. }) => {
@@ -543,9 +570,8 @@ impl ControlNode {
                 });
             }
         }
-        let out = self.ctl.output();
+        let out = self.ctl.status();
         let compute_ns = t1.saturating_sub(t0);
-        let n = self.n;
         let mode = control_mode(out.mode);
 
         let t = &mut self.torques;
@@ -555,21 +581,28 @@ impl ControlNode {
         t.sensor_stamp_ns = s.stamp_ns;
         t.hal_instance_id = s.hal_instance_id;
         t.mode = mode.code();
-        t.tau_c[..n].copy_from_slice(out.tau_c.as_slice());
 
-        let x_n = match out.mode {
-            Mode::Task => out.x_n,
-            Mode::Joint => {
-                forward_kinematics(self.ctl.model(), &mut self.fk, &out.q_n);
-                frame_placement(self.ctl.model(), &self.fk, self.ctl.params().frame)
+        // LawStatus's defaults: the measurement for a law without a
+        // nominal plant, τ_c for τ_task, no friction estimate.
+        let q_n = out.q_n.unwrap_or(s.q_s());
+        let tau_c = &self.torques.tau_c[..n];
+        let st = &mut self.status;
+        st.q_n[..n].copy_from_slice(q_n);
+        st.qd_n[..n].copy_from_slice(out.qd_n.unwrap_or(s.qd_s()));
+        match out.f {
+            Some(f) => st.f[..n].copy_from_slice(f),
+            None => st.f[..n].fill(0.0),
+        }
+        st.tau_task[..n].copy_from_slice(out.tau_task.unwrap_or(tau_c));
+        st.tau_c[..n].copy_from_slice(tau_c);
+        let x_n = match out.x_n {
+            Some(x_n) => x_n,
+            None => {
+                self.q_fk.copy_from_slice(q_n);
+                forward_kinematics(self.ctl.model(), &mut self.fk, &self.q_fk);
+                frame_placement(self.ctl.model(), &self.fk, self.ctl.task_frame())
             }
         };
-        let st = &mut self.status;
-        st.q_n[..n].copy_from_slice(out.q_n.as_slice());
-        st.qd_n[..n].copy_from_slice(out.qd_n.as_slice());
-        st.f[..n].copy_from_slice(out.f.as_slice());
-        st.tau_task[..n].copy_from_slice(out.tau_task.as_slice());
-        st.tau_c[..n].copy_from_slice(out.tau_c.as_slice());
         set_pose(st, &x_n);
         st.sensor_seq = s.seq;
         st.device_time_ns = s.device_time_ns;

@@ -252,9 +252,9 @@ mod tests {
         assert_eq!(WaitPlan::new(true, 50, TimingMode::Realtime).spin_ns, 0);
         assert!(!WaitPlan::new(false, 50, TimingMode::Lockstep).realtime);
         use clap::Parser as _;
-        let cli = crate::Cli::parse_from(["controller"]);
+        let cli = crate::process::Cli::parse_from(["controller"]);
         assert_eq!(cli.common.spin_us, node::DEFAULT_SPIN_US);
-        assert!(crate::Cli::try_parse_from(["controller", "--spin-us", "1001"]).is_err());
+        assert!(crate::process::Cli::try_parse_from(["controller", "--spin-us", "1001"]).is_err());
     }
 
     /// The spin path (take, sleep to the window, poll with yields) allocates

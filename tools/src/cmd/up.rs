@@ -82,6 +82,12 @@ pub struct UpArgs {
     /// sockets). Either can be swapped for the other while running.
     #[arg(long, value_enum, default_value_t = HalChoice::Sim)]
     hal: HalChoice,
+    /// Run PROGRAM as the controller process instead of the `controller`
+    /// binary, with the same arguments: a custom control law's binary built
+    /// on `controller_node::run_process` (see examples/custom-law). A path,
+    /// or a name on PATH; checked before anything starts.
+    #[arg(long, value_name = "PROGRAM")]
+    controller_cmd: Option<PathBuf>,
 }
 
 /// Run `pliant up`.
@@ -127,6 +133,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         fifo: a.fifo,
         mlock: a.mlock,
         extra: Vec::new(),
+        controller_cmd: a.controller_cmd.clone(),
     };
     let scratch = tempfile::tempdir()?;
     let mut specs = plan_for(&opts, a.hal, scratch.path())?;
@@ -180,13 +187,17 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         timing,
     };
     wire::log_line!(
-        "pliant up: robot '{}', {} mode, HAL {}",
+        "pliant up: robot '{}', {} mode, HAL {}, controller {}",
         a.robot.robot,
         timing.as_str(),
         match a.hal {
             HalChoice::Sim => "sim",
             HalChoice::KortexEmulated => "kortex (emulated Gen3 on loopback)",
-        }
+        },
+        specs
+            .iter()
+            .find(|p| p.name == "controller")
+            .map_or_else(String::new, |p| p.program.display().to_string())
     );
     for (name, pid) in sup.pids() {
         wire::log_line!("  {name:<15} pid {pid}");
