@@ -244,6 +244,13 @@ pub fn main(backends: &[&dyn Registered]) -> ExitCode {
         Ok(code) => code,
         Err(message) => {
             wire::log_line!("hal: {message}");
+            // The node is opened before the backend (which may need it), so
+            // a device that refused us (or any start-up error) may have
+            // created the prefix's global segment: give it back if this HAL
+            // was the prefix's only user (a no-op while any node is alive).
+            if let Ok(config) = args.common.iceoryx2() {
+                wire::ipc::release_prefix(&config);
+            }
             ExitCode::from(1)
         }
     }
