@@ -1,9 +1,21 @@
 //! Pliant's process runtime. What every Pliant process shares at start-up: the common command-line
 //! options (robot namespace, config file, timing mode, iceoryx2 settings,
 //! real-time settings) and the operating-system calls behind the real-time
-//! options, each with a clear message when the system refuses it.
+//! options, each with a clear message when the system refuses it; and the
+//! lifecycle of a process's work ([`Node`]) with the one loop that runs it
+//! ([`run()`]): the plant, the HAL and the controller all run in it.
 
 #![warn(missing_docs)]
+
+pub mod lifecycle;
+pub mod run;
+pub mod stats;
+pub mod watchdog;
+
+pub use lifecycle::{Event, Input, Next, Node, Woke};
+pub use run::{Exit, RunOptions, RunSummary, StopSignal, run};
+pub use stats::CycleStats;
+pub use watchdog::Watchdog;
 
 use std::path::PathBuf;
 

@@ -25,30 +25,33 @@
 //! - Wrenches are taken without blocking on every loop pass; zero duration
 //!   releases the push; an invalid one is counted and ignored (reported once).
 //!
+//! The loop itself is [`node::run()`]: [`Loop`] is the plant's [`Node`].
+//! Why it waits as it does: in lockstep the plant follows the commands and
+//! never wall time (only the re-publication is timed); in real time the
+//! deadline is the plant's own watchdog for a missing command (the brake
+//! timeout builds on it). It spins with --busy-poll and never uses
+//! spin-then-block (`--spin-us` is for the HAL and the controller): it
+//! answers one command per period and has nothing to predict.
+//!
 //! Per pass: no allocation, no lock, no formatting (except the one-time
 //! report of a bad wrench or command).
 
-use core::time::Duration;
-use std::time::Instant;
+use core::convert::Infallible;
 
 use anyhow::anyhow;
 use model::math::Vector6;
-use node::{CommonArgs, TimingMode};
+use node::{CommonArgs, Exit, Input, Next, Node, RunOptions, TimingMode, Woke, is_interrupt};
 use sim_plant::{Command, Plant};
-use wire::ipc::{IpcNode, Receiver, RecvError, Sender};
+use wire::ipc::{Receiver, RecvError, Sender};
 use wire::service::{self, Buffer};
 use wire::{Currents, Readings, Truth, Wrench, monotonic_ns};
 
-use crate::Setup;
 use crate::log::TrueStateLog;
 use crate::samples::{fill_readings, fill_truth};
+use crate::setup::{Setup, start_line};
 
-/// Wall time between re-publications of unchanged readings while idle.
-const REPUBLISH: Duration = Duration::from_millis(10);
-
-/// Longest single wait, so that a termination request is seen promptly
-/// even if the signal does not interrupt the wait.
-const WAIT_SLICE: Duration = Duration::from_millis(10);
+/// Wall time between re-publications of unchanged readings while idle, ns.
+const REPUBLISH_NS: u64 = 10_000_000;
 
 /// How the process ended abnormally.
 pub enum RunError {
@@ -59,8 +62,8 @@ pub enum RunError {
 }
 
 /// Counters reported at stop.
-#[derive(Debug, Default)]
-struct Stats {
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Stats {
     /// Steps with a matching current command.
     steps_commanded: u64,
     /// Steps without one (realtime only).
@@ -85,22 +88,6 @@ struct Ports {
     wrench: Receiver<Wrench>,
 }
 
-/// What a wait for a command ended with.
-enum Wait {
-    /// A command to apply now, and when it was taken from the queue
-    /// (CLOCK_MONOTONIC, ns: [`Readings::currents_taken_ns`]).
-    Command(Currents, u64),
-    /// The deadline passed without one.
-    Deadline,
-    /// SIGINT/SIGTERM.
-    Terminated,
-}
-
-/// True once SIGINT or SIGTERM arrived (iceoryx2's handlers record it).
-fn terminated(node: &IpcNode) -> bool {
-    node.wait(Duration::ZERO).is_err()
-}
-
 /// Open the node and ports, run until SIGINT/SIGTERM, write the log, print
 /// the summary.
 pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
@@ -119,21 +106,29 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
             .map_err(|e| startup(e.into()))?,
     };
     common.apply_realtime().map_err(|e| startup(e.into()))?;
-    wire::log_line!(
-        "{}",
-        crate::start_line(common, &setup.plant, setup.log.as_ref())
-    );
+    wire::log_line!("{}", start_line(common, &setup.plant, setup.log.as_ref()));
 
-    let mut lp = Loop::new(setup, common.timing, common.busy_poll);
-    let result = lp.run(&node, &ports);
+    let mut lp = Loop::new(setup, ports, common.timing);
+    let summary = node::run(&mut lp, &node, &RunOptions::new(common.busy_poll));
+    let result = match summary.outcome {
+        Ok(Exit::Signal) => Ok(()),
+        Ok(Exit::Node(never)) => match never {},
+        Err(e) => Err(e),
+    };
+    let Loop {
+        plant,
+        log,
+        ports,
+        stats: s,
+        ..
+    } = lp;
     drop(ports);
 
-    let log_result = lp.log.as_ref().map(|l| (l.write(), l));
-    let s = &lp.stats;
+    let log_result = log.as_ref().map(|l| (l.write(), l));
     wire::log_line!(
         "sim-plant: stopped at t = {:.3} s after {} steps ({} commanded, {} without command), \
          {} stale and {} refused commands ignored, {} re-publications, {} wrenches ({} refused){}",
-        lp.plant.true_state().t,
+        plant.true_state().t,
         s.steps_commanded + s.steps_idle,
         s.steps_commanded,
         s.steps_idle,
@@ -163,14 +158,16 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Loop state: the plant, the samples it publishes (preallocated) and the
-/// dedupe bookkeeping.
+/// Loop state: the plant, its ports, the samples it publishes
+/// (preallocated) and the dedupe bookkeeping. A [`Node`]: each step takes
+/// the queued commands and steps the plant once for the one that answers
+/// the latest readings, or on the deadline (see the module docs); it waits
+/// on the currents event.
 struct Loop {
     plant: Plant,
     log: Option<TrueStateLog>,
+    ports: Ports,
     timing: TimingMode,
-    busy_poll: bool,
-    period: Duration,
     period_ns: u64,
     readings: Readings,
     truth: Truth,
@@ -182,8 +179,15 @@ struct Loop {
     currents_seq: u64,
     /// When that Currents sample was taken from the queue, ns (0 = none).
     currents_taken_ns: u64,
-    last_step: Instant,
-    last_publish: Instant,
+    /// CLOCK_MONOTONIC of the last step and the last publication, ns.
+    last_step_ns: u64,
+    last_publish_ns: u64,
+    /// The wait for a command ends here (CLOCK_MONOTONIC, ns); set when a
+    /// pass begins.
+    deadline_ns: u64,
+    /// The last step ended a pass (a plant step, a re-publication or a
+    /// refused command): the next one begins a new pass.
+    pass_done: bool,
     stats: Stats,
     /// The last step had no command ([`Readings::UNCOMMANDED`]).
     uncommanded: bool,
@@ -191,30 +195,104 @@ struct Loop {
     reported_bad_command: bool,
 }
 
+impl Node for Loop {
+    type End = Infallible;
+    type Fault = anyhow::Error;
+    type Stats = Stats;
+
+    /// The start state goes out at once (readings seq 1).
+    fn start(&mut self, _now_ns: u64) -> anyhow::Result<()> {
+        self.publish_new()
+    }
+
+    /// One pass of the loop protocol: apply the newest wrench and set the
+    /// deadline when a pass begins; then look at every queued command in
+    /// arrival order (stale ones are counted and skipped) and step once for
+    /// one that answers, or act on the passed deadline, or wait. The
+    /// notifications are drained before the samples are taken, so no
+    /// wake-up is lost.
+    fn step(&mut self, _woke: Woke) -> anyhow::Result<Next<'_, Infallible>> {
+        if self.pass_done {
+            self.pass_done = false;
+            self.poll_wrench()?;
+            self.deadline_ns = match self.timing {
+                TimingMode::Lockstep => self.last_publish_ns + REPUBLISH_NS,
+                // After a commanded step, half a period of grace: the HAL's
+                // next command comes one tick later, give or take its jitter,
+                // and a timeout step that races it (it did in 7 % of the
+                // periods with no grace) steps the plant twice within
+                // microseconds and runs the physics in the middle of the
+                // loop's wake-ups. Without commands, one step per period.
+                TimingMode::Realtime if self.uncommanded => self.last_step_ns + self.period_ns,
+                TimingMode::Realtime => self.last_step_ns + self.period_ns * 3 / 2,
+            };
+        }
+        match self.ports.currents.drain_events() {
+            Ok(_) => {}
+            // A signal: the run loop looks for the stop request.
+            Err(e) if is_interrupt(&e) => return Ok(Next::Again),
+            Err(e) => return Err(e.into()),
+        }
+        loop {
+            match self.ports.currents.take_next() {
+                Ok(Some(c)) if self.accepts(&c) => {
+                    let taken_ns = monotonic_ns();
+                    self.apply(c, taken_ns)?;
+                    self.pass_done = true;
+                    return Ok(Next::Again);
+                }
+                Ok(Some(_)) => self.stats.stale += 1,
+                Ok(None) => break,
+                // A sample that breaks the wire contract is a bad command.
+                Err(RecvError::Malformed { source, .. }) => self.bad_command(source),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        if monotonic_ns() >= self.deadline_ns {
+            self.on_deadline()?;
+            self.pass_done = true;
+            return Ok(Next::Again);
+        }
+        Ok(Next::wait(
+            Input::Event(&self.ports.currents),
+            Some(self.deadline_ns),
+        ))
+    }
+
+    fn wait_failed(&mut self, error: RecvError) -> anyhow::Result<()> {
+        Err(error.into())
+    }
+
+    fn stats(&self) -> Stats {
+        self.stats
+    }
+}
+
 impl Loop {
-    fn new(setup: Setup, timing: TimingMode, busy_poll: bool) -> Self {
+    fn new(setup: Setup, ports: Ports, timing: TimingMode) -> Self {
         let Setup { plant, mut log } = setup;
         let dt = plant.params().control_period;
         let n = plant.nq();
         if let Some(l) = log.as_mut() {
             l.record(plant.true_state());
         }
-        let now = Instant::now();
+        let now = monotonic_ns();
         Self {
             readings: Readings::new(n).expect("joint count checked at start-up"),
             truth: Truth::new(n).expect("joint count checked at start-up"),
             plant,
             log,
+            ports,
             timing,
-            busy_poll,
-            period: Duration::from_secs_f64(dt),
             period_ns: (dt * 1e9).round() as u64,
             latest: 0,
             answered: 0,
             currents_seq: 0,
             currents_taken_ns: 0,
-            last_step: now,
-            last_publish: now,
+            last_step_ns: now,
+            last_publish_ns: now,
+            deadline_ns: now,
+            pass_done: true,
             stats: Stats::default(),
             uncommanded: false,
             reported_bad_wrench: false,
@@ -222,75 +300,59 @@ impl Loop {
         }
     }
 
-    fn run(&mut self, node: &IpcNode, ports: &Ports) -> anyhow::Result<()> {
-        self.publish_new(ports)?;
-        loop {
-            if terminated(node) {
-                return Ok(());
+    /// Step with the command `c`, taken from the queue at `taken_ns`.
+    fn apply(&mut self, c: Currents, taken_ns: u64) -> anyhow::Result<()> {
+        // A wrench sent just before this command acts in this step.
+        self.poll_wrench()?;
+        let cmd = Command {
+            current: c.current(),
+            brake: c.has(Currents::BRAKE),
+        };
+        if let Err(e) = self.plant.step(Some(&cmd)) {
+            self.bad_command(e);
+            return Ok(());
+        }
+        self.answered = c.readings_seq;
+        self.currents_seq = c.seq;
+        self.currents_taken_ns = taken_ns;
+        self.stats.steps_commanded += 1;
+        self.uncommanded = false;
+        self.after_step()
+    }
+
+    /// No command by the deadline. Lockstep: re-publish (a HAL started
+    /// later gets the readings). Realtime: step without a command.
+    fn on_deadline(&mut self) -> anyhow::Result<()> {
+        match self.timing {
+            TimingMode::Lockstep => {
+                self.ports.readings.send(&self.readings)?;
+                self.ports.truth.send(&self.truth)?;
+                self.last_publish_ns = monotonic_ns();
+                self.stats.republished += 1;
             }
-            self.poll_wrench(ports)?;
-            let deadline = match self.timing {
-                TimingMode::Lockstep => self.last_publish + REPUBLISH,
-                // After a commanded step, half a period of grace: the HAL's
-                // next command comes one tick later, give or take its jitter,
-                // and a timeout step that races it (it did in 7 % of the
-                // periods with no grace) steps the plant twice within
-                // microseconds and runs the physics in the middle of the
-                // loop's wake-ups. Without commands, one step per period.
-                TimingMode::Realtime if self.uncommanded => self.last_step + self.period,
-                TimingMode::Realtime => self.last_step + self.period * 3 / 2,
-            };
-            match self.wait_command(node, ports, deadline)? {
-                Wait::Terminated => return Ok(()),
-                Wait::Command(c, taken_ns) => {
-                    // A wrench sent just before this command acts in this step.
-                    self.poll_wrench(ports)?;
-                    let cmd = Command {
-                        current: c.current(),
-                        brake: c.has(Currents::BRAKE),
-                    };
-                    if let Err(e) = self.plant.step(Some(&cmd)) {
-                        self.bad_command(e);
-                        continue;
-                    }
-                    self.answered = c.readings_seq;
-                    self.currents_seq = c.seq;
-                    self.currents_taken_ns = taken_ns;
-                    self.stats.steps_commanded += 1;
-                    self.uncommanded = false;
-                    self.after_step(ports)?;
-                }
-                Wait::Deadline => match self.timing {
-                    TimingMode::Lockstep => {
-                        ports.readings.send(&self.readings)?;
-                        ports.truth.send(&self.truth)?;
-                        self.last_publish = Instant::now();
-                        self.stats.republished += 1;
-                    }
-                    TimingMode::Realtime => {
-                        self.plant
-                            .step(None)
-                            .map_err(|e| anyhow!("step without command: {e}"))?;
-                        self.stats.steps_idle += 1;
-                        self.uncommanded = true;
-                        self.after_step(ports)?;
-                    }
-                },
+            TimingMode::Realtime => {
+                self.plant
+                    .step(None)
+                    .map_err(|e| anyhow!("step without command: {e}"))?;
+                self.stats.steps_idle += 1;
+                self.uncommanded = true;
+                self.after_step()?;
             }
         }
+        Ok(())
     }
 
     /// Log, publish the next readings seq.
-    fn after_step(&mut self, ports: &Ports) -> anyhow::Result<()> {
-        self.last_step = Instant::now();
+    fn after_step(&mut self) -> anyhow::Result<()> {
+        self.last_step_ns = monotonic_ns();
         if let Some(l) = self.log.as_mut() {
             l.record(self.plant.true_state());
         }
-        self.publish_new(ports)
+        self.publish_new()
     }
 
     /// Publish the plant's current readings and truth under the next seq.
-    fn publish_new(&mut self, ports: &Ports) -> anyhow::Result<()> {
+    fn publish_new(&mut self) -> anyhow::Result<()> {
         self.latest += 1;
         fill_readings(
             &self.plant,
@@ -306,73 +368,16 @@ impl Loop {
         };
         self.readings.flags |= uncommanded;
         self.readings.currents_taken_ns = self.currents_taken_ns;
-        ports.readings.send(&self.readings)?;
+        self.ports.readings.send(&self.readings)?;
         fill_truth(&self.plant, self.latest, self.period_ns, &mut self.truth);
         self.truth.flags |= uncommanded;
-        ports.truth.send(&self.truth)?;
-        self.last_publish = Instant::now();
+        self.ports.truth.send(&self.truth)?;
+        self.last_publish_ns = monotonic_ns();
         Ok(())
     }
 
-    /// Does `c` answer readings that no command has answered yet, recently
-    /// enough? Lockstep: exactly the latest. Realtime: the latest, or the one
-    /// before it when no command answered that one (it arrived just after a
-    /// timeout step).
     fn accepts(&self, c: &Currents) -> bool {
-        match self.timing {
-            TimingMode::Lockstep => c.readings_seq == self.latest,
-            TimingMode::Realtime => {
-                c.readings_seq > self.answered
-                    && c.readings_seq <= self.latest
-                    && c.readings_seq + 1 >= self.latest
-            }
-        }
-    }
-
-    /// Wait until a command to apply arrives, `deadline` passes, or a
-    /// termination request arrives. Every queued command is looked at in
-    /// arrival order; stale ones are counted and skipped. Notifications are
-    /// drained before the samples are taken, so no wake-up is lost.
-    fn wait_command(
-        &mut self,
-        node: &IpcNode,
-        ports: &Ports,
-        deadline: Instant,
-    ) -> anyhow::Result<Wait> {
-        loop {
-            match ports.currents.drain_events() {
-                Ok(_) => {}
-                Err(_) if terminated(node) => return Ok(Wait::Terminated),
-                Err(e) => return Err(e.into()),
-            }
-            loop {
-                match ports.currents.take_next() {
-                    Ok(Some(c)) if self.accepts(&c) => {
-                        return Ok(Wait::Command(c, monotonic_ns()));
-                    }
-                    Ok(Some(_)) => self.stats.stale += 1,
-                    Ok(None) => break,
-                    // A sample that breaks the wire contract is a bad command.
-                    Err(RecvError::Malformed { source, .. }) => self.bad_command(source),
-                    Err(e) => return Err(e.into()),
-                }
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(Wait::Deadline);
-            }
-            if self.busy_poll {
-                core::hint::spin_loop();
-                continue;
-            }
-            match ports.currents.wait_event((deadline - now).min(WAIT_SLICE)) {
-                Ok(w) if w.is_empty() && terminated(node) => return Ok(Wait::Terminated),
-                Ok(_) => {}
-                // A signal interrupts the wait with an error: not a fault.
-                Err(_) if terminated(node) => return Ok(Wait::Terminated),
-                Err(e) => return Err(e.into()),
-            }
-        }
+        accepts(self.timing, self.latest, self.answered, c)
     }
 
     /// Count a command the plant cannot apply; say why the first time.
@@ -396,8 +401,8 @@ impl Loop {
     }
 
     /// Apply the newest wrench, if one arrived.
-    fn poll_wrench(&mut self, ports: &Ports) -> anyhow::Result<()> {
-        let w = match ports.wrench.take_latest() {
+    fn poll_wrench(&mut self) -> anyhow::Result<()> {
+        let w = match self.ports.wrench.take_latest() {
             Ok(Some(w)) => w,
             Ok(None) => return Ok(()),
             Err(RecvError::Malformed { source, .. }) => {
@@ -408,7 +413,7 @@ impl Loop {
         };
         // Notifications are drained only when a sample came, so the wrench
         // listener never fills up and the loop pays no system call otherwise.
-        ports.wrench.drain_events()?;
+        self.ports.wrench.drain_events()?;
         let applied = if w.duration_ns == 0 {
             self.plant.release_wrench();
             Ok(())
@@ -433,16 +438,23 @@ impl Loop {
     }
 }
 
+/// Does `c` answer readings that no command has answered yet (`answered`:
+/// the highest seq answered), recently enough (`latest`: the seq of the
+/// latest readings)? Lockstep: exactly the latest. Realtime: the latest, or
+/// the one before it when no command answered that one (it arrived just
+/// after a timeout step).
+fn accepts(timing: TimingMode, latest: u64, answered: u64, c: &Currents) -> bool {
+    match timing {
+        TimingMode::Lockstep => c.readings_seq == latest,
+        TimingMode::Realtime => {
+            c.readings_seq > answered && c.readings_seq <= latest && c.readings_seq + 1 >= latest
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use model::Model;
-    use sim_plant::PlantParams;
-
-    fn lp(timing: TimingMode) -> Loop {
-        let plant = Plant::new(Model::gen3(), PlantParams::gen3()).unwrap();
-        Loop::new(Setup { plant, log: None }, timing, false)
-    }
 
     fn answering(readings_seq: u64) -> Currents {
         Currents {
@@ -453,30 +465,26 @@ mod tests {
 
     #[test]
     fn lockstep_accepts_only_the_latest_readings() {
-        let mut l = lp(TimingMode::Lockstep);
-        l.latest = 5;
-        l.answered = 4;
-        assert!(l.accepts(&answering(5)));
+        let ok = |seq| accepts(TimingMode::Lockstep, 5, 4, &answering(seq));
+        assert!(ok(5));
         for stale in [0, 3, 4, 6] {
-            assert!(!l.accepts(&answering(stale)), "readings_seq {stale}");
+            assert!(!ok(stale), "readings_seq {stale}");
         }
     }
 
     #[test]
     fn realtime_applies_a_late_command_once() {
-        let mut l = lp(TimingMode::Realtime);
         // Readings 4 were answered; 5 came from a timeout step; 6 is the latest.
-        l.latest = 6;
-        l.answered = 4;
-        assert!(l.accepts(&answering(6)));
-        assert!(l.accepts(&answering(5)), "late by one timeout step");
+        let ok = |latest, answered, seq| {
+            accepts(TimingMode::Realtime, latest, answered, &answering(seq))
+        };
+        assert!(ok(6, 4, 6));
+        assert!(ok(6, 4, 5), "late by one timeout step");
         for stale in [0, 4, 7] {
-            assert!(!l.accepts(&answering(stale)), "readings_seq {stale}");
+            assert!(!ok(6, 4, stale), "readings_seq {stale}");
         }
         // Once 5 was applied (giving readings 7), neither 4 nor 5 again.
-        l.answered = 5;
-        l.latest = 7;
-        assert!(!l.accepts(&answering(5)));
-        assert!(l.accepts(&answering(6)) && l.accepts(&answering(7)));
+        assert!(!ok(7, 5, 5));
+        assert!(ok(7, 5, 6) && ok(7, 5, 7));
     }
 }
