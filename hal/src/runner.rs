@@ -1,7 +1,9 @@
-//! The `hal` binary's control loop, generic over the [`Hal`] backend: it owns
-//! the clock (lockstep or real-time ticks), forwards each new device
+//! The `hal` binary's work, generic over the [`Hal`] backend: it owns the
+//! clock (lockstep or real-time ticks), forwards each new device
 //! measurement as a [`Sensors`] sample, applies the command that answers it
-//! and guards the arm with the watchdog.
+//! and guards the arm with the watchdog. [`HalLoop`] is a [`Node`]: the
+//! waiting (on the device, on the command event, on the tick) is
+//! [`node::run()`]'s, the HAL says per step what it waits for.
 //!
 //! Sequence rule (makes lockstep exact): only a *new* device measurement
 //! (a new [`Hal::device_seq`]) becomes a new sensor sample; only a
@@ -35,17 +37,23 @@
 //! 100 µs timeout took 5.5–12 ms on the reference VM), so a late answer
 //! made the HAL oversleep its command window by several periods.
 //!
+//! Why the HAL waits as it does: the device's input is behind the backend
+//! (a readings receiver for sim, a UDP socket for kortex), so the device
+//! wait is the node's own input ([`Node::wait_input`], a timed
+//! [`Hal::read_sensors`]); the command wait is the torques event, with a
+//! deadline in real time and in lockstep once the controller has
+//! answered; real time ticks on an absolute grid ([`Input::Deadline`]).
+//!
 //! Allocation: none per cycle beyond iceoryx2's own; error paths format.
 
 use core::time::Duration;
 
 use crate::backend::{CommandError, DeviceError, Hal, HalStats};
-use node::{DEFAULT_SPIN_US, TimingMode, is_interrupt, sleep_until, stop_requested};
+use node::{
+    DEFAULT_SPIN_US, Exit, Input, Next, Node, RunOptions, TimingMode, Watchdog, Woke, is_interrupt,
+};
 use wire::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
 use wire::{HalControl, Sensors, Torques, monotonic_ns};
-
-/// Longest single blocking wait, so that a stop request is seen within it.
-const SLICE_NS: u64 = 10_000_000;
 
 /// How the loop runs (validated by the binary's CLI).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -146,12 +154,20 @@ enum Poll {
     Nothing,
 }
 
-/// What the wait for the answering command ended with.
-enum Answer {
-    Command(Torques, u64),
-    Timeout,
-    Stop,
-    Released,
+/// Where the loop is in its period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// A period begins: look for a release and the cycle count, then for
+    /// the device's measurement.
+    Top,
+    /// Waiting for a new device measurement; real time: until `window_end`.
+    Device { window_end: Option<u64> },
+    /// The spin of spin-then-block: polling for the answer until `until`.
+    Spin { until: u64, deadline: Option<u64> },
+    /// Sleeping on the command event until `deadline` (None: for ever).
+    Answer { deadline: Option<u64>, waited: bool },
+    /// Real time: waiting for the next tick.
+    Pause,
 }
 
 /// The loop state; see the module docs.
@@ -175,9 +191,9 @@ pub struct HalLoop<'a, H: Hal> {
     /// Consecutive periods without a valid command.
     missing: u32,
     in_safe_state: bool,
-    /// CLOCK_MONOTONIC since when a device measurement is due, ns (0: no
-    /// measurement ever, the device is not expected yet).
-    device_due_since_ns: u64,
+    /// Since when a device measurement is due (disarmed before the first
+    /// measurement: the device is not expected yet).
+    device_watchdog: Watchdog,
     /// A current command went to the device since its latest new
     /// measurement: from then on only a new measurement shows it alive (a
     /// restarted plant re-publishes its start state, unchanged, until it
@@ -187,6 +203,11 @@ pub struct HalLoop<'a, H: Hal> {
     /// Spin-then-block budget per period, ns (0: sleep on the event at once).
     spin_ns: u64,
     stats: LoopStats,
+    phase: Phase,
+    /// Real time: the current tick, CLOCK_MONOTONIC ns.
+    tick_ns: u64,
+    /// The last device poll (of [`Node::wait_input`]).
+    polled: Poll,
 }
 
 impl<'a, H: Hal> HalLoop<'a, H> {
@@ -217,10 +238,13 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             commanded: false,
             missing: 0,
             in_safe_state: false,
-            device_due_since_ns: 0,
+            device_watchdog: Watchdog::new(settings.device_timeout_ns),
             device_commanded: false,
             spin_ns: DEFAULT_SPIN_US * 1_000,
             stats: LoopStats::default(),
+            phase: Phase::Top,
+            tick_ns: 0,
+            polled: Poll::Nothing,
         }
     }
 
@@ -283,24 +307,19 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         }
     }
 
-    /// Runs until a signal, `cycles` periods, or a fault.
+    /// Runs in [`node::run()`] until a signal, `cycles` periods, a release,
+    /// or a fault.
     pub fn run(&mut self) -> Result<LoopEnd, LoopFault> {
-        match self.settings.timing {
-            TimingMode::Lockstep => self.run_lockstep(),
-            TimingMode::Realtime => self.run_realtime(),
+        let stop = self.node;
+        let options = RunOptions::new(self.settings.busy_poll);
+        match node::run(self, stop, &options).outcome? {
+            Exit::Signal => Ok(LoopEnd::Signal),
+            Exit::Node(end) => Ok(end),
         }
     }
 
     fn cycles_done(&self) -> bool {
         self.settings.cycles.is_some_and(|n| self.stats.cycles >= n)
-    }
-
-    fn slice(&self, left_ns: u64) -> Duration {
-        if self.settings.busy_poll {
-            Duration::ZERO
-        } else {
-            Duration::from_nanos(left_ns.min(SLICE_NS))
-        }
     }
 
     /// Reads the device for up to `timeout`; a new measurement becomes the
@@ -322,11 +341,11 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         let seq = self.hal.device_seq();
         if seq == self.forwarded_device_seq {
             if !self.device_commanded {
-                self.device_due_since_ns = taken_ns;
+                self.device_watchdog.feed(taken_ns);
             }
             return Ok(Poll::Repeat);
         }
-        self.device_due_since_ns = taken_ns;
+        self.device_watchdog.feed(taken_ns);
         self.device_commanded = false;
         self.forwarded_device_seq = seq;
         self.sample = self.scratch;
@@ -336,11 +355,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     }
 
     fn check_device(&self) -> Result<(), LoopFault> {
-        if self.device_due_since_ns == 0 {
-            return Ok(());
-        }
-        let silent = monotonic_ns().saturating_sub(self.device_due_since_ns);
-        if silent > self.settings.device_timeout_ns {
+        if let Some(silent) = self.device_watchdog.expired(monotonic_ns()) {
             return Err(LoopFault::DeviceLost {
                 silent_ms: silent / 1_000_000,
                 timeout_ms: self.settings.device_timeout_ns / 1_000_000,
@@ -385,90 +400,17 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         }
     }
 
-    /// The spin of spin-then-block: polls for the answer (and, as every
-    /// wait slice does, for a release) until `until_ns`, yielding the CPU
-    /// between polls (a controller on this CPU runs in the yield). Leaves
-    /// the torques event undrained: the sleep that may follow then returns
-    /// at once and drains it, and meanwhile the controller's notifications
-    /// cost it no system call.
-    fn spin_answer(&mut self, until_ns: u64) -> Result<Option<Answer>, LoopFault> {
-        loop {
-            if self.release_requested() {
-                return Ok(Some(Answer::Released));
-            }
-            if let Some((t, at)) = self.take_answer()? {
-                return Ok(Some(Answer::Command(t, at)));
-            }
-            if monotonic_ns() >= until_ns {
-                return Ok(None);
-            }
-            std::thread::yield_now();
-        }
-    }
-
-    /// Waits for the command answering the current sample until
-    /// `deadline_ns` (None: forever, re-publishing the sample every slice so
-    /// that a controller that starts later gets it, and forwarding a new
-    /// measurement should the device restart). Spins first (see the module
-    /// docs) once the controller has answered.
-    fn wait_answer(&mut self, deadline_ns: Option<u64>) -> Result<Answer, LoopFault> {
-        if self.spin_ns > 0 && self.answered && !self.settings.busy_poll {
-            let until = monotonic_ns().saturating_add(self.spin_ns);
-            let until = deadline_ns.map_or(until, |d| d.min(until));
-            if let Some(answer) = self.spin_answer(until)? {
-                return Ok(answer);
-            }
-        }
-        loop {
-            if stop_requested(self.node) {
-                return Ok(Answer::Stop);
-            }
-            if self.release_requested() {
-                return Ok(Answer::Released);
-            }
-            // Drain before taking (ipc ordering rule).
-            match self.torques_rx.drain_events() {
-                Ok(_) => {}
-                Err(e) if is_interrupt(&e) => {}
-                Err(e) => return Err(e.into()),
-            }
-            if let Some((t, at)) = self.take_answer()? {
-                return Ok(Answer::Command(t, at));
-            }
-            let now = monotonic_ns();
-            let left = match deadline_ns {
-                Some(d) if now >= d => return Ok(Answer::Timeout),
-                Some(d) => d - now,
-                None => SLICE_NS,
-            };
-            let woke = match self.torques_rx.wait_event(self.slice(left)) {
-                Ok(w) => !w.is_empty(),
-                Err(e) if is_interrupt(&e) => true,
-                Err(e) => return Err(e.into()),
-            };
-            if deadline_ns.is_none() && !woke {
-                // Waiting for the first answer: keep the device and a late
-                // controller in the loop.
-                match self.poll_device(Duration::ZERO, monotonic_ns())? {
-                    Poll::New => self.publish_sensors(true)?,
-                    Poll::Repeat | Poll::Nothing => self.publish_sensors(false)?,
-                }
-                self.check_device()?;
-            }
-        }
-    }
-
     /// Ends the period with exactly one current command: the answer if valid,
     /// else the previous current, or the safe state before the first valid
     /// command and once the watchdog has expired.
     fn end_period(&mut self, answer: Option<(Torques, u64)>) -> Result<(), LoopFault> {
         self.stats.cycles += 1;
-        if self.device_due_since_ns != 0 && !self.device_commanded {
+        if self.device_watchdog.armed() && !self.device_commanded {
             // The device answers the first command after its latest
             // measurement: its silence counts from now, and not again from
             // the next commands (in real time one goes every period, so a
             // dead device would never time out).
-            self.device_due_since_ns = self.device_due_since_ns.max(monotonic_ns());
+            self.device_watchdog.feed_no_earlier(monotonic_ns());
             self.device_commanded = true;
         }
         match answer {
@@ -501,102 +443,177 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         Ok(())
     }
 
-    fn run_lockstep(&mut self) -> Result<LoopEnd, LoopFault> {
-        loop {
-            if stop_requested(self.node) {
-                return Ok(LoopEnd::Signal);
-            }
-            if self.release_requested() {
-                return Ok(LoopEnd::Released);
-            }
-            if self.cycles_done() {
-                return Ok(LoopEnd::CyclesDone);
-            }
-            // Phase 1: the device's next measurement (the plant steps only
-            // on our current command, so it answers the last one).
-            let slice = self.slice(SLICE_NS);
-            if self.poll_device(slice, monotonic_ns())? != Poll::New {
-                self.check_device()?;
-                continue;
-            }
-            self.publish_sensors(true)?;
-            // Phase 2: the controller's answer. Before its first answer the
-            // plant must not move, so wait as long as it takes.
-            let deadline = self
-                .answered
-                .then(|| monotonic_ns() + self.settings.lockstep_timeout_ns);
-            match self.wait_answer(deadline)? {
-                Answer::Stop => return Ok(LoopEnd::Signal),
-                Answer::Released => return Ok(LoopEnd::Released),
-                Answer::Command(t, at) => self.end_period(Some((t, at)))?,
-                Answer::Timeout => self.end_period(None)?,
+    /// A new sample went out: wait for its answer. Before the controller's
+    /// first answer in lockstep the plant must not move, so the wait has no
+    /// deadline; once it has answered, the spin comes first (see the
+    /// module docs).
+    fn await_answer(&mut self, deadline: Option<u64>) -> Phase {
+        if self.spin_ns > 0 && self.answered && !self.settings.busy_poll {
+            let until = monotonic_ns().saturating_add(self.spin_ns);
+            let until = deadline.map_or(until, |d| d.min(until));
+            Phase::Spin { until, deadline }
+        } else {
+            Phase::Answer {
+                deadline,
+                waited: false,
             }
         }
     }
 
-    fn run_realtime(&mut self) -> Result<LoopEnd, LoopFault> {
+    /// The period ended with `answer`: lockstep begins the next at once
+    /// (after a look for a stop), real time waits for the next tick.
+    fn finish_period(
+        &mut self,
+        answer: Option<(Torques, u64)>,
+    ) -> Result<Next<'_, LoopEnd>, LoopFault> {
+        self.end_period(answer)?;
+        if self.settings.timing == TimingMode::Lockstep {
+            self.phase = Phase::Top;
+            return Ok(Next::Again);
+        }
         let period = self.settings.period_ns;
-        let mut tick = monotonic_ns() + period;
-        self.pause_until(tick);
+        self.tick_ns += period;
+        let now = monotonic_ns();
+        if now >= self.tick_ns {
+            // Overran: skip to the next tick still ahead (absolute grid).
+            let behind = (now - self.tick_ns) / period + 1;
+            self.stats.overruns += behind;
+            self.tick_ns += behind * period;
+        }
+        self.phase = Phase::Top;
+        Ok(Next::wait(Input::Deadline, Some(self.tick_ns)))
+    }
+}
+
+impl<H: Hal> Node for HalLoop<'_, H> {
+    type End = LoopEnd;
+    type Fault = LoopFault;
+    type Stats = LoopStats;
+
+    /// Real time: the first tick is one period from now.
+    fn start(&mut self, now_ns: u64) -> Result<(), LoopFault> {
+        if self.settings.timing == TimingMode::Realtime {
+            self.tick_ns = now_ns + self.settings.period_ns;
+            self.phase = Phase::Pause;
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, woke: Woke) -> Result<Next<'_, LoopEnd>, LoopFault> {
         loop {
-            if stop_requested(self.node) {
-                return Ok(LoopEnd::Signal);
-            }
-            if self.release_requested() {
-                return Ok(LoopEnd::Released);
-            }
-            if self.cycles_done() {
-                return Ok(LoopEnd::CyclesDone);
-            }
-            let window_end = tick + self.settings.command_window_ns;
-            // The latest measurement; normally already there (the plant
-            // stepped right after our last current command).
-            let fresh = loop {
-                let now = monotonic_ns();
-                let left = window_end.saturating_sub(now);
-                // `now` doubles as the readings' ready stamp: the tick
-                // wait ends here.
-                match self.poll_device(self.slice(left), now)? {
-                    Poll::New => break true,
-                    Poll::Repeat | Poll::Nothing => {
-                        self.check_device()?;
-                        if monotonic_ns() >= window_end {
-                            break false;
+            match self.phase {
+                Phase::Pause => {
+                    self.phase = Phase::Top;
+                    return Ok(Next::wait(Input::Deadline, Some(self.tick_ns)));
+                }
+                Phase::Top => {
+                    if self.release_requested() {
+                        return Ok(Next::Stop(LoopEnd::Released));
+                    }
+                    if self.cycles_done() {
+                        return Ok(Next::Stop(LoopEnd::CyclesDone));
+                    }
+                    // The device's next measurement. Lockstep: the plant
+                    // steps only on our current command, so it answers the
+                    // last one. Real time: normally already there (the
+                    // plant stepped right after our last current command).
+                    let window_end = (self.settings.timing == TimingMode::Realtime)
+                        .then(|| self.tick_ns + self.settings.command_window_ns);
+                    self.phase = Phase::Device { window_end };
+                    self.polled = Poll::Nothing;
+                    return Ok(Next::wait(Input::Own, window_end));
+                }
+                Phase::Device { window_end } => {
+                    if self.polled == Poll::New {
+                        self.publish_sensors(true)?;
+                        let deadline = match window_end {
+                            Some(end) => Some(end),
+                            None => self
+                                .answered
+                                .then(|| monotonic_ns() + self.settings.lockstep_timeout_ns),
+                        };
+                        self.phase = self.await_answer(deadline);
+                        continue;
+                    }
+                    self.check_device()?;
+                    match window_end {
+                        // Lockstep: a new period, after a look for a stop.
+                        None => {
+                            self.phase = Phase::Top;
+                            return Ok(Next::Again);
                         }
+                        Some(end) if monotonic_ns() >= end => return self.finish_period(None),
+                        Some(end) => return Ok(Next::wait(Input::Own, Some(end))),
                     }
                 }
-            };
-            let answer = if fresh {
-                self.publish_sensors(true)?;
-                match self.wait_answer(Some(window_end))? {
-                    Answer::Stop => return Ok(LoopEnd::Signal),
-                    Answer::Released => return Ok(LoopEnd::Released),
-                    Answer::Command(t, at) => Some((t, at)),
-                    Answer::Timeout => None,
+                // Polls for the answer (and, as every wait slice does, for
+                // a release) until `until`, yielding the CPU between polls
+                // (a controller on this CPU runs in the yield). Leaves the
+                // torques event undrained: the sleep that may follow then
+                // returns at once and drains it, and meanwhile the
+                // controller's notifications cost it no system call.
+                Phase::Spin { until, deadline } => {
+                    if self.release_requested() {
+                        return Ok(Next::Stop(LoopEnd::Released));
+                    }
+                    if let Some(answer) = self.take_answer()? {
+                        return self.finish_period(Some(answer));
+                    }
+                    if monotonic_ns() < until {
+                        return Ok(Next::Poll);
+                    }
+                    self.phase = Phase::Answer {
+                        deadline,
+                        waited: false,
+                    };
                 }
-            } else {
-                None
-            };
-            self.end_period(answer)?;
-            tick += period;
-            let now = monotonic_ns();
-            if now >= tick {
-                // Overran: skip to the next tick still ahead (absolute grid).
-                let behind = (now - tick) / period + 1;
-                self.stats.overruns += behind;
-                tick += behind * period;
+                Phase::Answer { deadline, waited } => {
+                    if waited && deadline.is_none() && woke != Woke::Input {
+                        // Waiting for the first answer: keep the device and
+                        // a late controller in the loop.
+                        match self.poll_device(Duration::ZERO, monotonic_ns())? {
+                            Poll::New => self.publish_sensors(true)?,
+                            Poll::Repeat | Poll::Nothing => self.publish_sensors(false)?,
+                        }
+                        self.check_device()?;
+                    }
+                    if self.release_requested() {
+                        return Ok(Next::Stop(LoopEnd::Released));
+                    }
+                    // Drain before taking (ipc ordering rule).
+                    match self.torques_rx.drain_events() {
+                        Ok(_) => {}
+                        Err(e) if is_interrupt(&e) => {}
+                        Err(e) => return Err(e.into()),
+                    }
+                    if let Some(answer) = self.take_answer()? {
+                        return self.finish_period(Some(answer));
+                    }
+                    if deadline.is_some_and(|d| monotonic_ns() >= d) {
+                        return self.finish_period(None);
+                    }
+                    self.phase = Phase::Answer {
+                        deadline,
+                        waited: true,
+                    };
+                    return Ok(Next::wait(Input::Event(&self.torques_rx), deadline));
+                }
             }
-            self.pause_until(tick);
         }
     }
 
-    fn pause_until(&self, deadline_ns: u64) {
-        if self.settings.busy_poll {
-            while monotonic_ns() < deadline_ns {
-                core::hint::spin_loop();
-            }
-        } else {
-            sleep_until(deadline_ns);
-        }
+    /// The device read of the current period, for up to `timeout`; `now`
+    /// doubles as the readings' ready stamp (the loop starts looking here).
+    fn wait_input(&mut self, timeout: Duration) -> Result<bool, LoopFault> {
+        self.polled = self.poll_device(timeout, monotonic_ns())?;
+        Ok(self.polled == Poll::New)
+    }
+
+    fn wait_failed(&mut self, error: RecvError) -> Result<(), LoopFault> {
+        Err(error.into())
+    }
+
+    fn stats(&self) -> LoopStats {
+        HalLoop::stats(self)
     }
 }
