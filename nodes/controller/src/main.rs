@@ -12,21 +12,19 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, ValueEnum};
-use controller::{Controller, ControllerConfig, MatrixSpec};
-use controller_node::{ControlNode, Cycle, NodeFault, NodeStats};
-use model::Model;
-use node::CommonArgs;
-use wire::ipc::{IpcNode, Receiver, RecvError, Sender};
-use wire::monotonic_ns;
-use wire::service::{self, Buffer};
-use wire::{Sensors, Setpoint, SetpointReply, Status, Torques};
+use controller::Controller;
+use controller_node::ControlNode;
+use node::{CommonArgs, Exit, RunOptions};
 
+mod run;
+mod setup;
 mod wait;
-use wait::{MIN_WAIT, TickGrid, WaitPlan, next_sensors, spin_sensors};
+use run::{Fault, Loop, Ports};
+use setup::{effective_config, load_model, start_line, summary};
+use wait::WaitPlan;
 
 /// Pliant's compliant controller process: reads the HAL's sensor samples,
 /// runs the joint- or task-space law with the friction observer, and answers
@@ -62,257 +60,6 @@ enum Switch {
     Off,
 }
 
-/// The ports of the controller process, created on the loop's thread.
-struct Ports {
-    torques: Sender<Torques>,
-    status: Sender<Status>,
-    sensors: Receiver<Sensors>,
-    setpoint: Receiver<Setpoint>,
-    setpoint_reply: Sender<SetpointReply>,
-}
-
-/// Why the loop ended.
-enum Stop {
-    /// SIGINT or SIGTERM.
-    Signal,
-    /// The law failed.
-    Fault(NodeFault),
-    /// iceoryx2 failed (receive or send).
-    Ipc(anyhow::Error),
-}
-
-/// Counts the loop keeps besides the node's.
-#[derive(Default)]
-struct LoopStats {
-    malformed_sensors: u64,
-    malformed_setpoints: u64,
-}
-
-/// Longest single wait while no sensor deadline is near: bounds how late a
-/// termination request or a lost stream is seen.
-const MAX_WAIT: Duration = Duration::from_millis(10);
-
-fn effective_config(cli: &Cli) -> anyhow::Result<ControllerConfig> {
-    let mut config = ControllerConfig::gen3_default();
-    if let Some(path) = &cli.common.config {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("--config {}: cannot read the file", path.display()))?;
-        config = config
-            .merged_with_toml(&text)
-            .with_context(|| format!("--config {}", path.display()))?;
-    }
-    if cli.friction_observer == Switch::Off {
-        config.gains.kl = MatrixSpec::Scalar(0.0);
-    }
-    Ok(config)
-}
-
-fn load_model(cli: &Cli) -> anyhow::Result<Model> {
-    match &cli.urdf {
-        None => Ok(Model::gen3()),
-        Some(path) => {
-            Model::from_urdf_file(path).with_context(|| format!("--urdf {}", path.display()))
-        }
-    }
-}
-
-fn open_ports(node: &IpcNode, robot: &service::RobotName) -> anyhow::Result<Ports> {
-    // Torques first: a second controller for this robot is refused here
-    // (one publisher), before it subscribes to anything.
-    let torques = Sender::create(node, &service::torques(robot))?;
-    let status = Sender::create(node, &service::status(robot))?;
-    let sensors = Receiver::create(node, &service::sensors(robot), Buffer::Latest)?;
-    let setpoint = Receiver::create(node, &service::setpoint(robot), Buffer::Latest)?;
-    let setpoint_reply = Sender::create(node, &service::setpoint_reply(robot))?;
-    Ok(Ports {
-        torques,
-        status,
-        sensors,
-        setpoint,
-        setpoint_reply,
-    })
-}
-
-/// True once SIGINT or SIGTERM arrived (iceoryx2's handlers record them).
-fn termination_requested(node: &IpcNode) -> bool {
-    node.wait(Duration::ZERO).is_err()
-}
-
-/// Takes the newest setpoint, if one arrived, into the node.
-fn take_setpoint(ports: &Ports, cn: &mut ControlNode, ls: &mut LoopStats) -> Result<(), Stop> {
-    match ports.setpoint.take_latest() {
-        Ok(Some(sp)) => {
-            cn.on_setpoint(&sp);
-            // Its wake-up event is not waited on: drain it so the listener
-            // never fills.
-            drain(&ports.setpoint)
-        }
-        Ok(None) => Ok(()),
-        Err(RecvError::Malformed { source, .. }) => {
-            ls.malformed_setpoints += 1;
-            cn.on_malformed_setpoint(source);
-            Ok(())
-        }
-        Err(e) => Err(Stop::Ipc(e.into())),
-    }
-}
-
-fn drain<T: wire::WireSample>(rx: &Receiver<T>) -> Result<(), Stop> {
-    match rx.drain_events() {
-        Ok(_) | Err(RecvError::Wait { .. }) => Ok(()),
-        Err(e) => Err(Stop::Ipc(e.into())),
-    }
-}
-
-/// Publishes the command (if `command`) and the status. With `yield_cpu`
-/// the CPU is offered between the two: a HAL spinning for the command on
-/// this CPU takes it before the status is written (see `--spin-us`).
-fn publish(
-    ports: &Ports,
-    cn: &mut ControlNode,
-    command: bool,
-    yield_cpu: bool,
-) -> Result<(), Stop> {
-    if command {
-        cn.stamp_sent(monotonic_ns());
-        ports
-            .torques
-            .send(cn.torques())
-            .map_err(|e| Stop::Ipc(e.into()))?;
-        if yield_cpu {
-            std::thread::yield_now();
-        }
-    }
-    ports
-        .status
-        .send(cn.status())
-        .map_err(|e| Stop::Ipc(e.into()))?;
-    Ok(())
-}
-
-/// The loop: wait for sensors (on the event, polling around the expected
-/// sample in real time, or spinning with --busy-poll), answer each new
-/// sample, detect a lost stream, stop on a signal. The per-cycle path
-/// allocates nothing beyond iceoryx2's own work per send.
-fn control_loop(
-    node: &IpcNode,
-    ports: &Ports,
-    cn: &mut ControlNode,
-    plan: WaitPlan,
-    ls: &mut LoopStats,
-) -> Stop {
-    let WaitPlan {
-        busy_poll, spin_ns, ..
-    } = plan;
-    let mut grid = TickGrid::default();
-    loop {
-        if termination_requested(node) {
-            return Stop::Signal;
-        }
-        let window = match grid.window(spin_ns) {
-            Some((from, until)) if plan.realtime && spin_ns > 0 && monotonic_ns() < until => {
-                Some((from, until))
-            }
-            _ => None,
-        };
-        let wait = if busy_poll {
-            Duration::ZERO
-        } else {
-            match cn.sensor_deadline_ns() {
-                // Wake just after the deadline so the loss is seen on time.
-                Some(d) => (Duration::from_nanos(d.saturating_sub(monotonic_ns())) + MIN_WAIT)
-                    .min(MAX_WAIT),
-                None => MAX_WAIT,
-            }
-        };
-        let got = match window {
-            Some((from, until)) => spin_sensors(&ports.sensors, from, until),
-            None => next_sensors(&ports.sensors, wait),
-        };
-        let sample = match got {
-            Ok(s) => s,
-            // Interrupted by a signal: the check at the top decides.
-            Err(RecvError::Wait { .. }) => continue,
-            Err(RecvError::Malformed { .. }) => {
-                ls.malformed_sensors += 1;
-                None
-            }
-            Err(e) => return Stop::Ipc(e.into()),
-        };
-        // The take stamp (Torques::sensor_taken_ns), read before the
-        // setpoint queue is looked at so that it is the sensor hop's alone.
-        let taken_ns = if sample.is_some() { monotonic_ns() } else { 0 };
-        if let Err(stop) = take_setpoint(ports, cn, ls) {
-            return stop;
-        }
-        if let Some(s) = &sample {
-            grid.on_sample(s.stamp_ns, s.period_ns, s.hal_instance_id);
-        }
-        let commanded = match sample {
-            Some(s) => match cn.on_sensors(&s, taken_ns) {
-                Ok(Cycle::Command) => true,
-                Ok(Cycle::Ignored(_)) => false,
-                Err(fault) => {
-                    // Tell tools why the commands stopped, then exit.
-                    let _ = publish(ports, cn, false, false);
-                    return Stop::Fault(fault);
-                }
-            },
-            None => false,
-        };
-        let result = if commanded {
-            publish(ports, cn, true, spin_ns > 0)
-        } else {
-            // Samples that are all ignored (a retired HAL) must not hide a
-            // lost stream: check the deadline whenever nothing was answered.
-            match drain(&ports.setpoint) {
-                Ok(()) if cn.on_idle(monotonic_ns()) => publish(ports, cn, false, false),
-                other => other,
-            }
-        };
-        if let Err(stop) = result {
-            return stop;
-        }
-        // After the command: a setpoint's answer never delays the loop's
-        // output. At most one per setpoint taken.
-        if let Some(reply) = cn.take_reply()
-            && let Err(e) = ports.setpoint_reply.send(reply)
-        {
-            return Stop::Ipc(e.into());
-        }
-    }
-}
-
-fn summary(stats: &NodeStats, ls: &LoopStats, cn: &ControlNode) -> String {
-    let mean_us = if stats.commands > 0 {
-        stats.compute_ns_sum as f64 / stats.commands as f64 / 1e3
-    } else {
-        0.0
-    };
-    let mut s = format!(
-        "{} commands, {} starts, {} HAL switches, {} sensor losses; setpoints {} accepted, {} rejected ({} malformed); \
-         step time mean {:.1} us, max {:.1} us; sensor samples ignored: {} stale, {} from retired HALs, {} device lost, {} invalid, {} malformed",
-        stats.commands,
-        stats.starts,
-        stats.hal_switches,
-        stats.sensor_losses,
-        stats.setpoints_accepted,
-        stats.setpoints_rejected,
-        ls.malformed_setpoints,
-        mean_us,
-        stats.compute_ns_max as f64 / 1e3,
-        stats.stale_sensors,
-        stats.retired_sensors,
-        stats.device_lost_sensors,
-        stats.invalid_sensors,
-        ls.malformed_sensors,
-    );
-    if let Some(r) = cn.last_rejection() {
-        s.push_str(&format!("; last rejected setpoint: {r}"));
-    }
-    s
-}
-
 fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     let robot = cli.common.robot_name()?;
     let config = effective_config(cli)?;
@@ -322,51 +69,34 @@ fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
     }
     let model = load_model(cli)?;
     let ctl = Controller::new(&config, model).context("controller configuration")?;
-    let mut cn = ControlNode::new(ctl, cli.sensor_timeout).context("--sensor-timeout")?;
+    let cn = ControlNode::new(ctl, cli.sensor_timeout).context("--sensor-timeout")?;
     let node = cli.common.open_node("controller")?;
-    let ports = open_ports(&node, &robot)?;
+    let ports = Ports::open(&node, &robot)?;
     cli.common.apply_realtime()?;
 
-    let ctl = cn.controller();
-    let frame = &ctl.model().frames()[ctl.params().frame.0].name;
     wire::log_line!(
-        "controller: robot {robot} ({} joints, task frame {frame}), timing {}{}, dt {} ms, friction observer {}, \
-         sensor timeout {} periods ({} ms); waiting for sensors on {}",
-        ctl.model().nq(),
-        cli.common.timing.as_str(),
-        if cli.common.busy_poll {
-            " (busy-poll)"
-        } else {
-            ""
-        },
-        ctl.params().dt * 1e3,
-        if cli.friction_observer == Switch::On {
-            "on"
-        } else {
-            "off"
-        },
-        cli.sensor_timeout,
-        cn.sensor_timeout_ns() as f64 / 1e6,
-        ports.sensors.service_name(),
+        "{}",
+        start_line(cli, &cn, &robot, ports.sensors.service_name())
     );
 
-    let mut ls = LoopStats::default();
     let plan = WaitPlan::new(cli.common.busy_poll, cli.common.spin_us, cli.common.timing);
-    let stop = control_loop(&node, &ports, &mut cn, plan, &mut ls);
-    let text = summary(cn.stats(), &ls, &cn);
+    let mut lp = Loop::new(ports, cn, plan);
+    let outcome = node::run(&mut lp, &node, &RunOptions::new(cli.common.busy_poll)).outcome;
+    let text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
     // Ports before the node: release the torque service cleanly.
-    drop(ports);
+    drop(lp);
     drop(node);
-    Ok(match stop {
-        Stop::Signal => {
+    Ok(match outcome {
+        Ok(Exit::Signal) => {
             wire::log_line!("controller: stopped on request: {text}");
             ExitCode::SUCCESS
         }
-        Stop::Fault(fault) => {
+        Ok(Exit::Node(never)) => match never {},
+        Err(Fault::Law(fault)) => {
             wire::log_line!("controller: stopped by a fault: {fault}; {text}");
             ExitCode::from(3)
         }
-        Stop::Ipc(e) => {
+        Err(Fault::Ipc(e)) => {
             wire::log_line!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
             ExitCode::from(3)
         }
@@ -388,9 +118,7 @@ fn main() -> ExitCode {
 mod tests {
     use super::*;
     use clap::CommandFactory;
-
-    #[global_allocator]
-    static GLOBAL: alloc_count::Counting = alloc_count::Counting;
+    use controller::{ControllerConfig, MatrixSpec};
 
     #[test]
     fn cli_definition_is_consistent() {

@@ -1,9 +1,11 @@
-//! How the controller binary waits for sensors.
+//! How the controller binary waits for sensors (the waits themselves are
+//! [`node::run()`]'s; `run` says which).
 //!
 //! Real time (spin-then-block, `--spin-us` S > 0): the HAL ticks on an
 //! absolute grid, so the next sample's publish time is known to within the
 //! HAL's wake-up latency. The loop learns the grid
-//! from the samples' stamps ([`TickGrid`]), sleeps on the event until S/2
+//! from the samples' stamps ([`TickGrid`]), and the run loop's poll window
+//! sleeps on the event until S/2
 //! before the next expected sample (a precise timeout; an early sample
 //! wakes it) and polls the queue from shared memory, yielding the CPU
 //! between polls, until S/2 after it; a sample outside that window is
@@ -18,35 +20,11 @@
 use std::time::Duration;
 
 use node::TimingMode;
-use wire::Sensors;
-use wire::ipc::{Receiver, RecvError};
-use wire::monotonic_ns;
 
 /// Shortest wait on an event. iceoryx2 0.10 turns a wait below 1 us into a
 /// socket timeout of zero, which blocks forever; this keeps every wait well
 /// above that.
 pub(crate) const MIN_WAIT: Duration = Duration::from_micros(100);
-
-/// The newest sensor sample: take what is queued, otherwise wait once on the
-/// event (at most `wait`, with a timeout that ends on time:
-/// [`Receiver::wait_event`]) and take again. Events are drained before
-/// samples are taken, so no wake-up is lost. `wait` zero (--busy-poll)
-/// only looks: nothing sleeps on the event then, so it is not drained,
-/// which spares the spin a system call per look and the HAL one per send.
-pub(crate) fn next_sensors(
-    rx: &Receiver<Sensors>,
-    wait: Duration,
-) -> Result<Option<Sensors>, RecvError> {
-    if wait.is_zero() {
-        return rx.take_latest();
-    }
-    rx.drain_events()?;
-    if let Some(s) = rx.take_latest()? {
-        return Ok(Some(s));
-    }
-    rx.wait_event(wait.max(MIN_WAIT))?;
-    rx.take_latest()
-}
 
 /// The HAL's real-time tick grid as seen in the sensor stamps: the stamps
 /// of one HAL instance are `T0 + k·period + latency_k` with latency ≥ 0, so
@@ -127,42 +105,6 @@ impl TickGrid {
     }
 }
 
-/// Waits left to the sleep before a poll window: shorter than this, the
-/// loop polls at once rather than arm a timer.
-const MIN_SLEEP_NS: u64 = 20_000;
-
-/// The spin of spin-then-block: takes a queued sample at once; otherwise
-/// sleeps on the event until `from_ns` (precisely, and woken by a sample
-/// that comes early) and from then polls the queue until `until_ns`,
-/// yielding the CPU between polls. Returns None when no sample came by
-/// `until_ns`; a signal only shortens the sleep (the loop sees it).
-pub(crate) fn spin_sensors(
-    rx: &Receiver<Sensors>,
-    from_ns: u64,
-    until_ns: u64,
-) -> Result<Option<Sensors>, RecvError> {
-    // Notifications of samples taken earlier: drained first, so that the
-    // sleep below waits for a new one (ordering rule: drain, take, sleep).
-    rx.drain_events()?;
-    loop {
-        if let Some(s) = rx.take_latest()? {
-            return Ok(Some(s));
-        }
-        let now = monotonic_ns();
-        if now >= until_ns {
-            return Ok(None);
-        }
-        if from_ns >= now + MIN_SLEEP_NS {
-            match rx.wait_event(Duration::from_nanos(from_ns - now)) {
-                Ok(_) | Err(RecvError::Wait { .. }) => {}
-                Err(e) => return Err(e),
-            }
-        } else {
-            std::thread::yield_now();
-        }
-    }
-}
-
 /// How the loop waits for sensors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct WaitPlan {
@@ -188,8 +130,6 @@ impl WaitPlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wire::ipc::Sender;
-    use wire::service::{self, Buffer};
 
     const P: u64 = 1_000_000;
 
@@ -255,55 +195,5 @@ mod tests {
         let cli = crate::Cli::parse_from(["controller"]);
         assert_eq!(cli.common.spin_us, node::DEFAULT_SPIN_US);
         assert!(crate::Cli::try_parse_from(["controller", "--spin-us", "1001"]).is_err());
-    }
-
-    /// The spin path (take, sleep to the window, poll with yields) allocates
-    /// nothing, finds a queued sample at once, and gives up at the window's
-    /// end without one.
-    #[test]
-    fn spin_sensors_takes_or_times_out_without_allocating() {
-        // The counting allocator of this test binary is registered (in
-        // main.rs): it sees an allocation.
-        let (seen, _) = alloc_count::count(|| std::hint::black_box(vec![1u8; 8]));
-        assert!(seen > 0, "the counting allocator is not active");
-        let pid = std::process::id();
-        let prefix = format!("pliant_ctlspin_{pid}_");
-        let mut config = wire::ipc::config(None).unwrap();
-        wire::ipc::set_prefix(&mut config, &prefix).unwrap();
-        let robot = service::RobotName::new(&format!("ctlspin-{pid}")).unwrap();
-        {
-            let node = wire::ipc::open_node_with(
-                "spin",
-                &config,
-                wire::iceoryx2::prelude::SignalHandlingMode::Disabled,
-            )
-            .unwrap();
-            let tx = Sender::create(&node, &service::sensors(&robot)).unwrap();
-            let rx = Receiver::create(&node, &service::sensors(&robot), Buffer::Latest).unwrap();
-            let mut s = Sensors::new(7, wire::BackendKind::Sim).unwrap();
-            let mut allocations = 0;
-            for k in 1..=200u64 {
-                s.seq = k;
-                tx.send(&s).unwrap();
-                let now = monotonic_ns();
-                let (n, got) = alloc_count::count(|| spin_sensors(&rx, now + P, now + 2 * P));
-                assert_eq!(got.unwrap().map(|g| g.seq), Some(k), "queued sample {k}");
-                // Nothing queued: sleep 30 µs, poll 30 µs, give up.
-                let now = monotonic_ns();
-                let (m, none) =
-                    alloc_count::count(|| spin_sensors(&rx, now + 30_000, now + 60_000));
-                assert!(none.unwrap().is_none());
-                assert!(
-                    monotonic_ns() >= now + 60_000,
-                    "gave up before the window's end"
-                );
-                if k > 10 {
-                    allocations += n + m;
-                }
-            }
-            assert_eq!(allocations, 0, "the spin path allocated");
-        }
-        // SAFETY: the prefix is this test's own and its node is dropped.
-        unsafe { wire::ipc::remove_global_segment(&config) };
     }
 }
