@@ -15,7 +15,9 @@
 use core::convert::Infallible;
 use std::time::Duration;
 
-use controller_node::{ControlNode, Cycle, NodeFault};
+use controller::Law;
+
+use crate::{ControlNode, Cycle, NodeFault};
 use node::{Input, Next, Node, Woke};
 use wire::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
 use wire::monotonic_ns;
@@ -97,17 +99,17 @@ enum Wait {
 }
 
 /// The loop state: ports, the control node, the tick grid.
-pub(crate) struct Loop {
+pub(crate) struct Loop<L: Law> {
     pub(crate) ports: Ports,
-    pub(crate) cn: ControlNode,
+    pub(crate) cn: ControlNode<L>,
     plan: WaitPlan,
     grid: TickGrid,
     wait: Wait,
     pub(crate) ls: LoopStats,
 }
 
-impl Loop {
-    pub(crate) fn new(ports: Ports, cn: ControlNode, plan: WaitPlan) -> Self {
+impl<L: Law> Loop<L> {
+    pub(crate) fn new(ports: Ports, cn: ControlNode<L>, plan: WaitPlan) -> Self {
         Self {
             ports,
             cn,
@@ -244,7 +246,7 @@ fn drain<T: wire::WireSample>(rx: &Receiver<T>) -> Result<(), Fault> {
     }
 }
 
-impl Node for Loop {
+impl<L: Law> Node for Loop<L> {
     type End = Infallible;
     type Fault = Fault;
     type Stats = LoopStats;
