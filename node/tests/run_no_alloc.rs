@@ -154,3 +154,124 @@ fn a_stop_signal_ends_the_loop_and_the_node_is_stopped() {
     assert!(n.stopped);
     assert!(n.step < 100, "stopped late: {} steps", n.step);
 }
+
+/// Takes samples from a real iceoryx2 receiver, alternating event waits and
+/// spin-then-block poll windows; stops at `last`.
+struct Taker<'a> {
+    rx: &'a wire::ipc::Receiver<wire::Sensors>,
+    last: u64,
+    seen: u64,
+    taken: u64,
+    round: u64,
+    give_up_ns: u64,
+}
+
+impl Node for Taker<'_> {
+    type End = u64;
+    type Fault = RecvError;
+    type Stats = u64;
+
+    fn start(&mut self, _now_ns: u64) -> Result<(), RecvError> {
+        Ok(())
+    }
+
+    fn step(&mut self, _woke: Woke) -> Result<Next<'_, u64>, RecvError> {
+        if let Some(s) = self.rx.take_latest()? {
+            self.seen = s.seq;
+            self.taken += 1;
+            self.round += 1;
+            return Ok(Next::Again);
+        }
+        let now = monotonic_ns();
+        if self.seen >= self.last || now > self.give_up_ns {
+            return Ok(Next::Stop(self.seen));
+        }
+        Ok(if self.round.is_multiple_of(2) {
+            Next::wait(Input::Event(self.rx), Some(now + 2_000_000))
+        } else {
+            Next::Wait {
+                on: Input::Event(self.rx),
+                until_ns: Some(now + 2_000_000),
+                poll: Some((now + 100_000, now + 400_000)),
+            }
+        })
+    }
+
+    fn wait_failed(&mut self, error: RecvError) -> Result<(), RecvError> {
+        Err(error)
+    }
+
+    fn stats(&self) -> u64 {
+        self.taken
+    }
+}
+
+fn disabled() -> wire::iceoryx2::prelude::SignalHandlingMode {
+    wire::iceoryx2::prelude::SignalHandlingMode::Disabled
+}
+
+/// The run loop over a real iceoryx2 event (a publisher thread sends every
+/// 300 µs) allocates nothing once warm, in event waits and poll windows.
+#[test]
+fn the_run_loop_on_a_real_event_allocates_nothing() {
+    use wire::ipc::{self, Receiver, Sender};
+    use wire::service::{self, Buffer};
+
+    let pid = std::process::id();
+    let prefix = format!("pliant_noderun_{pid}_");
+    let mut config = ipc::config(None).unwrap();
+    ipc::set_prefix(&mut config, &prefix).unwrap();
+    let robot = service::RobotName::new(&format!("noderun-{pid}")).unwrap();
+    const LAST: u64 = 400;
+    {
+        let node = ipc::open_node_with("taker", &config, disabled()).unwrap();
+        let rx = Receiver::create(&node, &service::sensors(&robot), Buffer::Latest).unwrap();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+        let (cfg, rb) = (config.clone(), robot.clone());
+        let publisher = std::thread::spawn(move || {
+            let node = ipc::open_node_with("sender", &cfg, disabled()).unwrap();
+            let tx = Sender::create(&node, &service::sensors(&rb)).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut s = wire::Sensors::new(7, wire::BackendKind::Sim).unwrap();
+            for k in 1..=LAST {
+                s.seq = k;
+                tx.send(&s).unwrap();
+                std::thread::sleep(Duration::from_micros(300));
+            }
+        });
+        ready_rx.recv().unwrap();
+        let never = StopAfter {
+            looks: Cell::new(0),
+            after: u64::MAX,
+        };
+        let give_up_ns = monotonic_ns() + 30_000_000_000;
+        // Warm-up: the first samples (iceoryx2 connects lazily).
+        let mut warm = Taker {
+            rx: &rx,
+            last: 20,
+            seen: 0,
+            taken: 0,
+            round: 0,
+            give_up_ns,
+        };
+        let _ = run(&mut warm, &never, &RunOptions::new(false));
+        let mut t = Taker { last: LAST, ..warm };
+        let (allocations, summary) =
+            alloc_count::count(|| run(&mut t, &never, &RunOptions::new(false)));
+        publisher.join().unwrap();
+        assert!(
+            matches!(summary.outcome, Ok(Exit::Node(LAST))),
+            "{:?}",
+            summary.outcome.map_err(|e| e.to_string())
+        );
+        assert!(t.taken > 50, "took {} samples", t.taken);
+        assert!(
+            summary.cycles.waits > 0 && summary.cycles.polls > 0,
+            "{:?}",
+            summary.cycles
+        );
+        assert_eq!(allocations, 0, "the run loop allocated");
+    }
+    // SAFETY: the prefix is this test's own and its nodes are dropped.
+    unsafe { wire::ipc::remove_global_segment(&config) };
+}
