@@ -69,6 +69,7 @@
 #![warn(missing_docs)]
 
 pub mod process;
+mod run;
 mod wait;
 
 pub use process::run_process;
