@@ -7,15 +7,13 @@
 //! cases. Samples are mutated as bytes, so a field added to a sample later is
 //! fuzzed too without changing this file.
 
-mod common;
-
 use std::cell::{Cell, RefCell};
 
-use common::TestEnv;
 use hal::sim::SimHal;
 use hal::{Actuators, CommandError, CommandRejected, Hal, HalStats};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use test_support::Namespace;
 use wire::ipc::{self, Receiver, RecvError, Sender};
 use wire::service::{self, Buffer};
 use wire::*;
@@ -384,7 +382,7 @@ fn setpoints_with_random_fields_are_validated_or_refused_by_field() {
 /// name and the reason, and keeps receiving afterwards.
 #[test]
 fn receivers_refuse_malformed_samples_and_keep_receiving() {
-    let env = TestEnv::new("fuzzwire");
+    let env = Namespace::new("fuzzwire");
     {
         let node = ipc::open_node("fuzz-wire", &env.config).unwrap();
         fn through<T: WireSample + PartialEq>(
@@ -431,7 +429,7 @@ fn receivers_refuse_malformed_samples_and_keep_receiving() {
             );
             assert!(ok.get() > 0 && bad.get() > 0, "{}", T::TYPE_NAME);
         }
-        let r = &env.robot;
+        let r = &env.robot_name();
         through(
             &node,
             &service::sensors(r),
@@ -451,7 +449,7 @@ fn receivers_refuse_malformed_samples_and_keep_receiving() {
         let w = Wrench::new("base_link", [0.0; 3], [0.0; 3], 0).unwrap();
         through(&node, &service::wrench(r), w, 26);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// The rejection counters are the only part of the HAL's statistics a
@@ -472,16 +470,20 @@ fn without_rejections(mut s: HalStats) -> HalStats {
 #[test]
 fn sim_hal_refuses_bad_commands_without_changing_state() {
     const ID: u64 = 0x5EED;
-    let env = TestEnv::new("fuzzhal");
+    let env = Namespace::new("fuzzhal");
     {
         let node = ipc::open_node("fuzz-hal", &env.config).unwrap();
         let plant = ipc::open_node("fuzz-plant", &env.config).unwrap();
         let act = Actuators::gen3();
-        let hal =
-            RefCell::new(SimHal::with_instance_id(&node, &env.robot, act.clone(), ID).unwrap());
-        let currents_rx =
-            Receiver::<Currents>::create(&plant, &service::currents(&env.robot), Buffer::All)
-                .unwrap();
+        let hal = RefCell::new(
+            SimHal::with_instance_id(&node, &env.robot_name(), act.clone(), ID).unwrap(),
+        );
+        let currents_rx = Receiver::<Currents>::create(
+            &plant,
+            &service::currents(&env.robot_name()),
+            Buffer::All,
+        )
+        .unwrap();
         let mut seed = Torques::new(7, ControlMode::Joint).unwrap();
         seed.hal_instance_id = ID;
         seed.sensor_seq = 1;
@@ -542,7 +544,7 @@ fn sim_hal_refuses_bad_commands_without_changing_state() {
             bad.get()
         );
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// A command refusal names what is wrong with the values it quotes.

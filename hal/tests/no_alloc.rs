@@ -4,14 +4,12 @@
 //! per loaned sample (one 48-byte `Rc` for the sample's shared state in
 //! `SampleMutUninit::new`, freed on send), nothing on top from Pliant.
 
-mod common;
-
 use std::cell::Cell;
 use std::time::Duration;
 
-use common::TestEnv;
 use hal::sim::SimHal;
 use hal::{Actuators, Hal};
+use test_support::Namespace;
 use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ControlMode, Currents, Readings, Sensors, Torques};
@@ -38,18 +36,25 @@ fn take_count() -> u64 {
 
 #[test]
 fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
-    let env = TestEnv::new("noalloc");
+    let env = Namespace::new("noalloc");
     {
         let node = ipc::open_node("loop", &env.config).unwrap();
-        let mut hal = SimHal::with_instance_id(&node, &env.robot, Actuators::gen3(), 9).unwrap();
-        let readings_tx = Sender::create(&node, &service::readings(&env.robot)).unwrap();
-        let currents_rx =
-            Receiver::<Currents>::create(&node, &service::currents(&env.robot), Buffer::Latest)
-                .unwrap();
-        let sensors_tx = Sender::create(&node, &service::sensors(&env.robot)).unwrap();
-        let sensors_rx =
-            Receiver::<Sensors>::create(&node, &service::sensors(&env.robot), Buffer::Latest)
-                .unwrap();
+        let mut hal =
+            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 9).unwrap();
+        let readings_tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
+        let currents_rx = Receiver::<Currents>::create(
+            &node,
+            &service::currents(&env.robot_name()),
+            Buffer::Latest,
+        )
+        .unwrap();
+        let sensors_tx = Sender::create(&node, &service::sensors(&env.robot_name())).unwrap();
+        let sensors_rx = Receiver::<Sensors>::create(
+            &node,
+            &service::sensors(&env.robot_name()),
+            Buffer::Latest,
+        )
+        .unwrap();
         let mut readings = Readings::new(7).unwrap();
         let mut sensors = Sensors::default();
         let mut torques = Torques::new(7, ControlMode::Joint).unwrap();
@@ -112,5 +117,5 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             "{send_allocs} allocations in {sends} sends: more than iceoryx2's one per loan"
         );
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }

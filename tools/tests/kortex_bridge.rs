@@ -11,10 +11,7 @@
 //! `--plant iceoryx2`.
 
 use std::net::{IpAddr, Ipv4Addr};
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::process::Command;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -24,10 +21,9 @@ use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStat
 use hal_kortex::{KortexConfig, KortexHal};
 use model::math::JointVector;
 use model::{Data, Model, gravity};
-use wire::iceoryx2::config::Config;
-use wire::iceoryx2::prelude::SignalHandlingMode;
-use wire::ipc::{self, IpcNode, Receiver};
-use wire::service::{self, Buffer, RobotName};
+use test_support::{ChildGuard, Namespace, bin};
+use wire::ipc::{IpcNode, Receiver};
+use wire::service::{self, Buffer};
 use wire::{ControlMode as LawMode, Readings, Sensors, Torques, Truth};
 
 const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
@@ -35,7 +31,6 @@ const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
 const READ_TIMEOUT: Duration = Duration::from_secs(2);
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
 
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
 /// One realtime plant at a time: the machine may have two cores only.
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -43,142 +38,28 @@ fn serial() -> MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// `target/<profile>/sim-plant`, found from this test executable
-/// (`target/<profile>/deps/<test>`): `CARGO_BIN_EXE_*` covers only the
-/// package's own binaries.
-fn sim_plant_bin() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let p = exe.parent().unwrap().parent().unwrap().join("sim-plant");
-    assert!(
-        p.exists(),
-        "{} not built: run `cargo test --workspace` or `cargo build -p sim-plant` first",
-        p.display()
-    );
-    p
+/// The test's node in `ns`.
+fn node(ns: &Namespace) -> IpcNode {
+    ns.node("kortex-bridge-test")
 }
 
-/// A robot namespace and iceoryx2 prefix of this test only; its files in
-/// /dev/shm and /tmp/iceoryx2 are removed on drop (declare it first, so
-/// that it drops after every node of the test).
-struct Namespace {
-    robot: String,
-    prefix: String,
-    config: Config,
-}
-
-impl Namespace {
-    fn new(tag: &str) -> Self {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let id = format!("{}_{n}", std::process::id());
-        let prefix = format!("kb{id}_");
-        let mut config = ipc::config(None).unwrap();
-        ipc::set_prefix(&mut config, &prefix).unwrap();
-        Self {
-            robot: format!("kb{id}_{tag}"),
-            prefix,
-            config,
-        }
-    }
-
-    fn robot_name(&self) -> RobotName {
-        RobotName::new(&self.robot).unwrap()
-    }
-
-    fn node(&self) -> IpcNode {
-        ipc::open_node_with(
-            "kortex-bridge-test",
-            &self.config,
-            SignalHandlingMode::Disabled,
-        )
-        .unwrap()
-    }
-
-    /// Files whose name starts with the prefix.
-    fn leftovers(&self) -> Vec<PathBuf> {
-        fn collect(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-            let Ok(rd) = std::fs::read_dir(dir) else {
-                return;
-            };
-            for e in rd.flatten() {
-                let p = e.path();
-                if p.is_dir() {
-                    collect(&p, prefix, out);
-                } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                    out.push(p);
-                }
-            }
-        }
-        let mut out = Vec::new();
-        collect(Path::new("/dev/shm"), &self.prefix, &mut out);
-        collect(Path::new("/tmp/iceoryx2"), &self.prefix, &mut out);
-        out
-    }
-}
-
-impl Drop for Namespace {
-    fn drop(&mut self) {
-        // The prefix is this test's own and every node of it (the test's,
-        // the emulator's, the plant's) is gone by now.
-        ipc::release_prefix(&self.config);
-        for p in self.leftovers() {
-            let _ = std::fs::remove_file(p);
-        }
-    }
-}
-
-/// The real `sim-plant` in realtime in `ns`; SIGTERM then SIGKILL on drop,
-/// and killed by the kernel if the test process dies (PR_SET_PDEATHSIG).
-struct PlantGuard {
-    child: Option<Child>,
-    stderr: PathBuf,
-    _dir: tempfile::TempDir,
-}
+/// The real `sim-plant` in realtime in `ns`, guarded (stopped on drop,
+/// killed by the kernel if the test process dies).
+struct PlantGuard(ChildGuard);
 
 impl PlantGuard {
     fn spawn(ns: &Namespace) -> Self {
-        let dir = tempfile::tempdir().unwrap();
-        let stderr = dir.path().join("sim-plant.err");
-        let mut cmd = Command::new(sim_plant_bin());
-        cmd.args(["--robot", &ns.robot, "--iceoryx2-prefix", &ns.prefix])
+        let mut cmd = Command::new(bin("sim-plant"));
+        cmd.args(ns.process_args())
             .args(["--timing", "realtime"])
-            .env_remove("PLIANT_IOX2_PREFIX")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&stderr).unwrap());
-        // SAFETY: prctl is async-signal-safe; called between fork and exec.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-                Ok(())
-            });
-        }
-        let child = cmd.spawn().expect("sim-plant starts");
-        Self {
-            child: Some(child),
-            stderr,
-            _dir: dir,
-        }
+            .env_remove("PLIANT_IOX2_PREFIX");
+        Self(ChildGuard::start("sim-plant", cmd, None))
     }
 
     /// SIGTERM, up to 3 s grace, SIGKILL; reaped. Returns its stderr.
     fn stop(&mut self) -> String {
-        if let Some(mut c) = self.child.take() {
-            // SAFETY: kill(2) on our own child's pid.
-            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
-            let end = Instant::now() + Duration::from_secs(3);
-            while c.try_wait().ok().flatten().is_none() && Instant::now() < end {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-}
-
-impl Drop for PlantGuard {
-    fn drop(&mut self) {
-        self.stop();
+        self.0.stop();
+        self.0.stderr_text()
     }
 }
 
@@ -256,7 +137,7 @@ fn backend_holds_and_sags_the_running_plants_arm() {
     let mut plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
     assert_eq!(emu.n_joints(), 7, "joint count from the plant's readings");
-    let node = ns.node();
+    let node = node(&ns);
     let truth = Receiver::<Truth>::create(&node, &service::truth(&ns.robot_name()), Buffer::Latest)
         .unwrap();
     let readings =
@@ -343,7 +224,7 @@ fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
     let ns = Namespace::new("swap");
     let _plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
-    let node = ns.node();
+    let node = node(&ns);
     let robot = ns.robot_name();
     let mut hal = kortex(&emu);
     run(&mut hal, 50, |_, tau| tau.fill(0.0));
@@ -358,7 +239,7 @@ fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
         matches!(
             taken,
             Err(hal::sim::SimHalError::Port(
-                ipc::PortError::PublisherTaken { .. }
+                wire::ipc::PortError::PublisherTaken { .. }
             ))
         ),
         "{taken:?}"
@@ -391,7 +272,7 @@ fn connection_timeout_releases_the_port_without_a_refresh() {
     let ns = Namespace::new("watchdog");
     let _plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
-    let node = ns.node();
+    let node = node(&ns);
     let robot = ns.robot_name();
     let mut cfg = kortex_config(&emu);
     cfg.session.connection_inactivity_timeout_ms = 100;
@@ -426,7 +307,7 @@ fn busy_port_is_counted_and_taken_once_free() {
     let _serial = serial();
     let ns = Namespace::new("busy");
     let _plant = PlantGuard::spawn(&ns);
-    let node = ns.node();
+    let node = node(&ns);
     let robot = ns.robot_name();
     // Bridge start-up refuses torque constants for another joint count.
     let mut six = bridge(&ns);

@@ -5,17 +5,15 @@
 //!
 //! Needs the workspace's binaries (`cargo test --workspace` builds them).
 
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::process::{Command, Output};
+use std::time::Duration;
 
 use serde_json::Value;
+use test_support::{
+    ChildGuard, Namespace, assert_clean_prefix, bin, leftovers, run_command_with_timeout,
+};
 
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
-
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
 /// The bench spins on both cores in busy-poll mode: the tests of this file
 /// run one at a time so that it does not starve the measured system.
@@ -25,121 +23,11 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A robot name and iceoryx2 prefix no other test shares.
-fn namespace(tag: &str) -> (String, String) {
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let id = format!("{}_{n}", std::process::id());
-    (format!("lat{id}_{tag}"), format!("plat{id}_"))
-}
-
-/// Gives `prefix` back when the test ends, failing or not (hold it before
-/// the test's children, so it drops after them).
-fn owned(prefix: &str) -> wire::ipc::PrefixGuard {
-    let mut cfg = wire::ipc::config(None).unwrap();
-    wire::ipc::set_prefix(&mut cfg, prefix).unwrap();
-    wire::ipc::PrefixGuard::new(&cfg)
-}
-
-fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
-    fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, prefix, out);
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                out.push(p);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(Path::new("/dev/shm"), prefix, &mut out);
-    walk(Path::new("/tmp/iceoryx2"), prefix, &mut out);
-    out
-}
-
-/// Only iceoryx2's global management segment (which outlives the last
-/// node by design) may be left; it is removed and the tree checked empty.
-fn assert_clean(prefix: &str) {
-    let left: Vec<_> = files_with_prefix(prefix)
-        .into_iter()
-        .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
-        .collect();
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    let mut cfg = wire::ipc::config(None).unwrap();
-    wire::ipc::set_prefix(&mut cfg, prefix).unwrap();
-    // SAFETY: every process of this prefix has exited (checked by the caller).
-    unsafe { wire::ipc::remove_global_segment(&cfg) };
-    assert!(files_with_prefix(prefix).is_empty());
-}
-
-/// A child that the kernel kills if the test dies, stopped on drop.
-struct Guard(Option<Child>);
-
-impl Guard {
-    fn spawn(cmd: &mut Command) -> Guard {
-        // SAFETY: prctl is async-signal-safe; runs between fork and exec.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-                Ok(())
-            });
-        }
-        Guard(Some(cmd.spawn().expect("spawn")))
-    }
-
-    /// SIGINT, then wait up to 20 s (SIGKILL after); the exit status.
-    fn stop(&mut self) -> Option<std::process::ExitStatus> {
-        let mut c = self.0.take()?;
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGINT) };
-        let end = Instant::now() + Duration::from_secs(20);
-        while Instant::now() < end {
-            if let Ok(Some(s)) = c.try_wait() {
-                return Some(s);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = c.kill();
-        c.wait().ok()
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        self.stop();
-    }
-}
-
 /// Runs `pliant args` with `prefix`, killed after 300 s.
 fn pliant(args: &[&str], prefix: &str) -> Output {
-    let dir = tempfile::tempdir().unwrap();
-    let (out, err) = (dir.path().join("out"), dir.path().join("err"));
-    let mut g = Guard::spawn(
-        Command::new(PLIANT)
-            .args(args)
-            .env("PLIANT_IOX2_PREFIX", prefix)
-            .stdin(Stdio::null())
-            .stdout(std::fs::File::create(&out).unwrap())
-            .stderr(std::fs::File::create(&err).unwrap()),
-    );
-    let c = g.0.as_mut().unwrap();
-    let end = Instant::now() + Duration::from_secs(300);
-    let status = loop {
-        if let Ok(Some(s)) = c.try_wait() {
-            break s;
-        }
-        assert!(Instant::now() < end, "pliant {args:?} hung");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    g.0 = None;
-    Output {
-        status,
-        stdout: std::fs::read(&out).unwrap(),
-        stderr: std::fs::read(&err).unwrap(),
-    }
+    let mut cmd = Command::new(PLIANT);
+    cmd.args(args).env("PLIANT_IOX2_PREFIX", prefix);
+    run_command_with_timeout(cmd, Duration::from_secs(300))
 }
 
 fn text(b: &[u8]) -> String {
@@ -186,14 +74,11 @@ fn check_summary(name: &str, s: &Value, positive: bool) -> u64 {
     u(s, "count")
 }
 
+/// The three process binaries `pliant up` starts (panics naming the build
+/// command when one is absent).
 fn binaries_built() {
-    let dir = Path::new(PLIANT).parent().unwrap();
     for b in ["sim-plant", "hal", "controller"] {
-        assert!(
-            dir.join(b).exists(),
-            "{} not built: run `cargo test --workspace` or `cargo build --workspace` first",
-            dir.join(b).display()
-        );
+        bin(b);
     }
 }
 
@@ -201,18 +86,14 @@ fn binaries_built() {
 fn measures_a_running_lockstep_system() {
     let _serial = serial();
     binaries_built();
-    let (robot, prefix) = namespace("up");
-    let _owned = owned(&prefix);
+    let ns = Namespace::new("up");
+    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
     let dir = tempfile::tempdir().unwrap();
-    let up_err = dir.path().join("up.err");
-    let mut up = Guard::spawn(
-        Command::new(PLIANT)
-            .args(["up", "--lockstep", "--quiet", "--robot", &robot])
-            .env("PLIANT_IOX2_PREFIX", &prefix)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&up_err).unwrap()),
-    );
+    let mut cmd = Command::new(PLIANT);
+    cmd.args(["up", "--lockstep", "--quiet", "--robot", &robot])
+        .env("PLIANT_IOX2_PREFIX", &prefix);
+    let mut up = ChildGuard::start("up", cmd, Some(dir.path()))
+        .stop_with(libc::SIGINT, Duration::from_secs(20));
     let json = dir.path().join("lat.json");
     let plot = dir.path().join("lat.svg");
     let args = [
@@ -246,7 +127,7 @@ fn measures_a_running_lockstep_system() {
         out.status.success(),
         "pliant latency failed: {}\npliant up: {}",
         text(&out.stderr),
-        std::fs::read_to_string(&up_err).unwrap_or_default()
+        up.stderr_text()
     );
     let stdout = text(&out.stdout);
     for row in [
@@ -416,14 +297,14 @@ fn measures_a_running_lockstep_system() {
 
     let status = up.stop().expect("pliant up status");
     assert!(status.success(), "pliant up: {status}");
-    assert_clean(&prefix);
+    assert_clean_prefix(&prefix);
 }
 
 #[test]
 fn says_so_when_nothing_runs() {
     let _serial = serial();
-    let (robot, prefix) = namespace("none");
-    let _owned = owned(&prefix);
+    let ns = Namespace::new("none");
+    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
     let out = pliant(&["latency", "--robot", &robot, "--duration", "1"], &prefix);
     assert!(!out.status.success());
     let err = text(&out.stderr);
@@ -436,7 +317,7 @@ fn says_so_when_nothing_runs() {
         "{}",
         text(&bad.stderr)
     );
-    assert_clean(&prefix);
+    assert_clean_prefix(&prefix);
 }
 
 #[test]
@@ -482,9 +363,5 @@ fn bench_prints_the_ratio_and_cleans_up() {
     assert_eq!(r["leftover_files"].as_array().unwrap().len(), 0);
     let prefix = r["iceoryx2_prefix"].as_str().unwrap();
     assert!(prefix.starts_with("plbench"));
-    assert!(
-        files_with_prefix(prefix).is_empty(),
-        "{:?}",
-        files_with_prefix(prefix)
-    );
+    assert!(leftovers(prefix).is_empty(), "{:?}", leftovers(prefix));
 }

@@ -1,12 +1,10 @@
 //! Real iceoryx2 tests, in-process: type-name/layout mismatch refused,
 //! publish/subscribe with event wake-up, single-publisher services, clean-up.
 
-mod common;
-
 use std::sync::mpsc;
 use std::time::Duration;
 
-use common::TestEnv;
+use test_support::Namespace;
 use wire::iceoryx2::prelude::ZeroCopySend;
 use wire::ipc::{self, PortError, Receiver, Sender};
 use wire::service::{self, Buffer, ServiceSpec};
@@ -67,13 +65,14 @@ probe!(SensorsV1, "pliant/Sensors/v1");
 
 /// A spec for a probe service under the test's robot namespace, with the
 /// settings of the sensors service.
-fn probe_spec<T: WireSample>(env: &TestEnv) -> ServiceSpec<T> {
-    service::sensors(&env.robot).with_name_and_type(format!("pliant/{}/test/probe", env.robot))
+fn probe_spec<T: WireSample>(env: &Namespace) -> ServiceSpec<T> {
+    service::sensors(&env.robot_name())
+        .with_name_and_type(format!("pliant/{}/test/probe", env.robot_name()))
 }
 
 #[test]
 fn layout_version_mismatch_is_refused() {
-    let env = TestEnv::new("mismatch");
+    let env = Namespace::new("mismatch");
     {
         assert_eq!(size_of::<ProbeV1>(), size_of::<ProbeV2>());
         let node_a = ipc::open_node("builder-a", &env.config).unwrap();
@@ -101,19 +100,19 @@ fn layout_version_mismatch_is_refused() {
             Err(PortError::IncompatibleType { .. })
         ));
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// A process built before `pliant/Sensors/v2` and one of this build refuse
 /// each other's sensors service, whichever created it.
 #[test]
 fn the_previous_sensors_layout_is_refused_both_ways() {
-    let env = TestEnv::new("sensorsv1");
+    let env = Namespace::new("sensorsv1");
     {
         assert_eq!(size_of::<SensorsV1>(), 480);
         assert_ne!(size_of::<Sensors>(), 480);
         let node = ipc::open_node("v1-v2", &env.config).unwrap();
-        let sensors = service::sensors(&env.robot);
+        let sensors = service::sensors(&env.robot_name());
         let _tx = Sender::create(&node, &sensors).unwrap();
         let old: ServiceSpec<SensorsV1> = sensors.with_name_and_type(sensors.name.clone());
         match Receiver::create(&node, &old, Buffer::Latest).err() {
@@ -133,15 +132,15 @@ fn the_previous_sensors_layout_is_refused_both_ways() {
             other => panic!("expected IncompatibleType, got {other:?}"),
         }
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn sample_of_other_size_under_same_name_is_refused() {
-    let env = TestEnv::new("othersize");
+    let env = Namespace::new("othersize");
     {
         let node = ipc::open_node("sizes", &env.config).unwrap();
-        let sensors = service::sensors(&env.robot);
+        let sensors = service::sensors(&env.robot_name());
         let _tx = Sender::create(&node, &sensors).unwrap();
         // A Torques reader pointed at the sensors service name.
         let wrong: ServiceSpec<Torques> = sensors.with_name_and_type(sensors.name.clone());
@@ -150,16 +149,16 @@ fn sample_of_other_size_under_same_name_is_refused() {
             Err(PortError::IncompatibleType { .. })
         ));
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn publish_subscribe_round_trip_wakes_the_reader() {
-    let env = TestEnv::new("roundtrip");
+    let env = Namespace::new("roundtrip");
     {
         let (ready_tx, ready_rx) = mpsc::channel();
         let config = env.config.clone();
-        let robot = env.robot.clone();
+        let robot = env.robot_name();
         // The reader lives on its own thread with its own node: ports stay on
         // the thread that made them.
         let reader = std::thread::spawn(move || {
@@ -182,7 +181,7 @@ fn publish_subscribe_round_trip_wakes_the_reader() {
             )
         });
         let node = ipc::open_node("writer", &env.config).unwrap();
-        let tx = Sender::create(&node, &service::sensors(&env.robot)).unwrap();
+        let tx = Sender::create(&node, &service::sensors(&env.robot_name())).unwrap();
         ready_rx.recv().unwrap();
         let mut s = Sensors::new(7, BackendKind::Sim).unwrap();
         s.seq = 1;
@@ -199,15 +198,15 @@ fn publish_subscribe_round_trip_wakes_the_reader() {
         assert_eq!(got.backend().unwrap(), BackendKind::Sim);
         assert!(nothing_more.is_none(), "a single sample was sent");
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn take_latest_keeps_newest_and_counts_skipped() {
-    let env = TestEnv::new("latest");
+    let env = Namespace::new("latest");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::torques(&env.robot);
+        let spec = service::torques(&env.robot_name());
         let rx = Receiver::create(&node, &spec, Buffer::Exactly(8)).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         for seq in 1..=3 {
@@ -223,16 +222,16 @@ fn take_latest_keeps_newest_and_counts_skipped() {
         // Nothing pending now: a short wait times out with no sample.
         assert!(rx.recv_timeout(Duration::from_millis(2)).unwrap().is_none());
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn second_publisher_on_a_command_service_is_refused() {
-    let env = TestEnv::new("onepub");
+    let env = Namespace::new("onepub");
     {
         let first = ipc::open_node("controller-1", &env.config).unwrap();
         let second = ipc::open_node("controller-2", &env.config).unwrap();
-        let spec = service::torques(&env.robot);
+        let spec = service::torques(&env.robot_name());
         let _tx = Sender::create(&first, &spec).unwrap();
         let err = Sender::create(&second, &spec).expect_err("second controller must be refused");
         assert!(
@@ -245,7 +244,7 @@ fn second_publisher_on_a_command_service_is_refused() {
             "{msg}"
         );
         // Sensors admit two publishers (hot swap overlap), not three.
-        let s = service::sensors(&env.robot);
+        let s = service::sensors(&env.robot_name());
         let _a = Sender::create(&first, &s).unwrap();
         let _b = Sender::create(&second, &s).unwrap();
         assert!(matches!(
@@ -253,15 +252,15 @@ fn second_publisher_on_a_command_service_is_refused() {
             Err(PortError::PublisherTaken { max: 2, .. })
         ));
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn publisher_leaving_wakes_the_reader() {
-    let env = TestEnv::new("leave");
+    let env = Namespace::new("leave");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::sensors(&env.robot);
+        let spec = service::sensors(&env.robot_name());
         let rx = Receiver::create(&node, &spec, Buffer::Latest).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         let joined = rx.drain_events().unwrap();
@@ -270,12 +269,12 @@ fn publisher_leaving_wakes_the_reader() {
         let left = rx.wait_event(Duration::from_secs(10)).unwrap();
         assert_eq!(left.left, 1, "{left:?}");
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn explicit_config_and_dead_node_cleanup_run() {
-    let env = TestEnv::new("cleanup");
+    let env = Namespace::new("cleanup");
     {
         let node = ipc::open_node("cleaner", &env.config).unwrap();
         // No process of this test's prefix died: nothing to clean, nothing failed.
@@ -287,16 +286,16 @@ fn explicit_config_and_dead_node_cleanup_run() {
         );
         assert!(ipc::config(Some(std::path::Path::new("/nonexistent/iceoryx2.toml"))).is_err());
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn waitset_wakes_on_a_sample_and_draining_stops_the_wake() {
     use wire::iceoryx2::prelude::{CallbackProgression, WaitSetBuilder};
-    let env = TestEnv::new("waitset");
+    let env = Namespace::new("waitset");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::setpoint(&env.robot);
+        let spec = service::setpoint(&env.robot_name());
         let rx = Receiver::create(&node, &spec, Buffer::Latest).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         rx.drain_events().unwrap(); // the "publisher joined" event
@@ -338,15 +337,15 @@ fn waitset_wakes_on_a_sample_and_draining_stops_the_wake() {
             "an undrained listener would wake the WaitSet at once"
         );
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn setpoint_history_reaches_a_late_subscriber() {
-    let env = TestEnv::new("history");
+    let env = Namespace::new("history");
     {
         let tools = ipc::open_node("pliant-set", &env.config).unwrap();
-        let spec = service::setpoint(&env.robot);
+        let spec = service::setpoint(&env.robot_name());
         let tx = Sender::create(&tools, &spec).unwrap();
         let mut sp = wire::Setpoint::joint(&[0.1; 7], None).unwrap();
         sp.seq = 1;
@@ -364,14 +363,14 @@ fn setpoint_history_reaches_a_late_subscriber() {
             .expect("history of 1 replays the last setpoint");
         assert_eq!(got, sp);
         // Commands keep no history: a late HAL never sees an old command.
-        let torques = service::torques(&env.robot);
+        let torques = service::torques(&env.robot_name());
         let ctl = Sender::create(&controller, &torques).unwrap();
         ctl.send(&Torques::new(7, wire::ControlMode::Joint).unwrap())
             .unwrap();
         let late = Receiver::create(&tools, &torques, Buffer::Latest).unwrap();
         assert!(late.take_latest().unwrap().is_none());
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 fn thread_cpu_ns() -> u64 {
@@ -390,12 +389,16 @@ fn thread_cpu_ns() -> u64 {
 /// ends is the latency tool's business.)
 #[test]
 fn wait_event_sleeps_until_the_timeout_or_a_notification() {
-    let env = TestEnv::new("precise");
+    let env = Namespace::new("precise");
     {
         let node = ipc::open_node("precise", &env.config).unwrap();
-        let tx = Sender::create(&node, &service::torques(&env.robot)).unwrap();
-        let rx = Receiver::<Torques>::create(&node, &service::torques(&env.robot), Buffer::Latest)
-            .unwrap();
+        let tx = Sender::create(&node, &service::torques(&env.robot_name())).unwrap();
+        let rx = Receiver::<Torques>::create(
+            &node,
+            &service::torques(&env.robot_name()),
+            Buffer::Latest,
+        )
+        .unwrap();
         let _ = rx.drain_events().unwrap();
         let timeout = Duration::from_millis(20);
         let (t0, c0) = (wire::monotonic_ns(), thread_cpu_ns());
@@ -421,7 +424,7 @@ fn wait_event_sleeps_until_the_timeout_or_a_notification() {
         assert!(rx.wait_event(timeout).unwrap().is_empty());
         assert!(wire::monotonic_ns() - t0 >= 20_000_000);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// A process killed while iceoryx2 removed a service, between its dynamic
@@ -432,7 +435,7 @@ fn wait_event_sleeps_until_the_timeout_or_a_notification() {
 /// removed, its user gone without removing the rest. Opening repairs it.
 #[test]
 fn a_service_left_half_removed_is_repaired_on_open() {
-    let env = TestEnv::new("halfremoved");
+    let env = Namespace::new("halfremoved");
     {
         let spec = probe_spec::<ProbeV1>(&env);
         let killed = ipc::open_node("killed", &env.config).unwrap();
@@ -452,7 +455,7 @@ fn a_service_left_half_removed_is_repaired_on_open() {
         let dynamic: Vec<_> = env
             .leftovers()
             .into_iter()
-            .filter(|f| !before.contains(f) && f.ends_with(".dynamic"))
+            .filter(|f| !before.contains(f) && f.to_string_lossy().ends_with(".dynamic"))
             .collect();
         assert_eq!(dynamic.len(), 1, "{dynamic:?}");
         std::fs::remove_file(&dynamic[0]).unwrap();
@@ -485,5 +488,5 @@ fn a_service_left_half_removed_is_repaired_on_open() {
             }
         }
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }

@@ -7,17 +7,14 @@
 //! commanded: q_s = q0, q̇_s = 0, τ_s = the last τ_c. Waits use a watchdog
 //! (a bound on how long to wait), never a timing assertion.
 
-use std::io::Read;
-use std::path::Path;
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 use controller::{Controller, ControllerConfig, Reading};
 use model::{Data, Model, gravity};
-use wire::iceoryx2::config::Config;
-use wire::iceoryx2::prelude::SignalHandlingMode;
-use wire::ipc::{self, IpcNode, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use test_support::{ChildGuard, Namespace};
+use wire::ipc::{IpcNode, Receiver, Sender};
+use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, ControllerState, Sensors, Setpoint, Status, Torques};
 
 /// A pose of the Gen3 inside every joint's limits.
@@ -26,119 +23,26 @@ const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 /// Longest wait for anything the controller should do promptly.
 const WATCHDOG: Duration = Duration::from_secs(10);
 
-/// One test's private iceoryx2 world.
-struct Env {
-    config: Config,
-    robot: RobotName,
-    prefix: String,
-    /// Gives the prefix back when the test ends, failing or not (the env is
-    /// declared before the test's nodes and children, so it drops after them).
-    _owned: ipc::PrefixGuard,
+/// A controller process in `env`, stopped and reaped if a test ends early.
+fn spawn(env: &Namespace, extra: &[&str]) -> Proc {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_controller"));
+    cmd.args(env.process_args())
+        .args(extra)
+        .env_remove("PLIANT_IOX2_PREFIX");
+    Proc(ChildGuard::start("controller", cmd, None))
 }
 
-impl Env {
-    fn new(test: &str) -> Self {
-        let pid = std::process::id();
-        let prefix = format!("pliant_ctl_{test}_{pid}_");
-        let mut config = ipc::config(None).unwrap();
-        ipc::set_prefix(&mut config, &prefix).unwrap();
-        let robot = RobotName::new(&format!("ctl-{test}-{pid}")).unwrap();
-        Self {
-            _owned: ipc::PrefixGuard::new(&config),
-            config,
-            robot,
-            prefix,
-        }
-    }
-
-    fn node(&self, name: &str) -> IpcNode {
-        // The test harness keeps its own signal handling.
-        ipc::open_node_with(name, &self.config, SignalHandlingMode::Disabled).unwrap()
-    }
-
-    fn spawn(&self, extra: &[&str]) -> Proc {
-        let child = Command::new(env!("CARGO_BIN_EXE_controller"))
-            .args([
-                "--robot",
-                self.robot.as_str(),
-                "--iceoryx2-prefix",
-                &self.prefix,
-            ])
-            .args(extra)
-            .env_remove("PLIANT_IOX2_PREFIX")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start the controller binary");
-        Proc { child: Some(child) }
-    }
-
-    /// Call once every process and node of the test is gone.
-    fn assert_clean(&self) {
-        // SAFETY: the prefix is unique to this test, whose nodes are all gone.
-        let existed = unsafe { ipc::remove_global_segment(&self.config) };
-        assert!(
-            existed,
-            "no iceoryx2 node was created under {}",
-            self.prefix
-        );
-        let mut left = Vec::new();
-        scan(Path::new("/dev/shm"), &self.prefix, &mut left);
-        scan(Path::new("/tmp/iceoryx2"), &self.prefix, &mut left);
-        assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    }
-}
-
-fn scan(dir: &Path, prefix: &str, found: &mut Vec<String>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let path = e.path();
-        if e.file_name().to_string_lossy().starts_with(prefix) {
-            found.push(path.display().to_string());
-        } else if path.is_dir() {
-            scan(&path, prefix, found);
-        }
-    }
-}
-
-/// A controller process, killed (SIGKILL) and reaped if a test ends early.
-struct Proc {
-    child: Option<Child>,
-}
+/// A controller process.
+struct Proc(ChildGuard);
 
 impl Proc {
     fn signal(&self, sig: i32) {
-        let pid = self.child.as_ref().unwrap().id() as i32;
-        // SAFETY: plain syscall on our own child's pid (not yet reaped).
-        assert_eq!(unsafe { libc::kill(pid, sig) }, 0);
+        assert!(self.0.signal(sig), "kill(controller, {sig})");
     }
 
     /// Waits (watchdog) for the exit; returns the status and all of stderr.
     fn wait(&mut self) -> (ExitStatus, String) {
-        let mut child = self.child.take().unwrap();
-        let start = Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            if start.elapsed() > WATCHDOG {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("controller did not exit within the watchdog");
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        };
-        let mut err = String::new();
-        child
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
-        (status, err)
+        self.0.wait_exit(WATCHDOG)
     }
 
     fn stop(&mut self, sig: i32) -> String {
@@ -147,15 +51,6 @@ impl Proc {
         assert_eq!(status.code(), Some(0), "stderr: {err}");
         assert!(err.contains("controller: stopped on request"), "{err}");
         err
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 
@@ -171,7 +66,7 @@ struct FakeHal {
 }
 
 impl FakeHal {
-    fn new(env: &Env, id: u64) -> Self {
+    fn new(env: &Namespace, id: u64) -> Self {
         let node = env.node("fake-hal");
         let mut sample = Sensors::new(7, BackendKind::Sim).unwrap();
         sample.hal_instance_id = id;
@@ -179,10 +74,12 @@ impl FakeHal {
         sample.q_s_mut().copy_from_slice(&Q0);
         sample.tau_s_mut().copy_from_slice(gravity_q0().as_slice());
         Self {
-            sensors: Sender::create(&node, &service::sensors(&env.robot)).unwrap(),
-            torques: Receiver::create(&node, &service::torques(&env.robot), Buffer::All).unwrap(),
-            status: Receiver::create(&node, &service::status(&env.robot), Buffer::All).unwrap(),
-            setpoint: Sender::create(&node, &service::setpoint(&env.robot)).unwrap(),
+            sensors: Sender::create(&node, &service::sensors(&env.robot_name())).unwrap(),
+            torques: Receiver::create(&node, &service::torques(&env.robot_name()), Buffer::All)
+                .unwrap(),
+            status: Receiver::create(&node, &service::status(&env.robot_name()), Buffer::All)
+                .unwrap(),
+            setpoint: Sender::create(&node, &service::setpoint(&env.robot_name())).unwrap(),
             sample,
             _node: node,
         }
@@ -303,9 +200,9 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn answers_each_sensor_sample_with_the_law_and_stops_on_sigterm() {
-    let env = Env::new("answer");
+    let env = Namespace::new("answer");
     {
-        let mut ctl = env.spawn(&[]);
+        let mut ctl = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x1111);
         let first = hal.connect();
         // The first command is the law's first step from this reading, bit for bit.
@@ -353,7 +250,7 @@ fn answers_each_sensor_sample_with_the_law_and_stops_on_sigterm() {
             "{err}"
         );
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// tau_task of eq. (2) from the previous step's nominal state.
@@ -370,9 +267,9 @@ fn joint_tau_task(law: &Controller, prev: &Status, q_d: &[f64]) -> Vec<f64> {
 
 #[test]
 fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
-    let env = Env::new("setpoint");
+    let env = Namespace::new("setpoint");
     {
-        let mut ctl = env.spawn(&[]);
+        let mut ctl = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x2222);
         hal.connect();
         let mut goal = Q0;
@@ -423,17 +320,17 @@ fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
 
         ctl.stop(libc::SIGINT);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn a_second_controller_is_refused_and_the_first_keeps_control() {
-    let env = Env::new("second");
+    let env = Namespace::new("second");
     {
-        let mut first = env.spawn(&[]);
+        let mut first = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x3333);
         hal.connect();
-        let mut second = env.spawn(&[]);
+        let mut second = spawn(&env, &[]);
         let (status, err) = second.wait();
         assert_eq!(status.code(), Some(1), "stderr: {err}");
         assert!(
@@ -446,14 +343,14 @@ fn a_second_controller_is_refused_and_the_first_keeps_control() {
         }
         first.stop(libc::SIGTERM);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn lost_sensors_stop_commands_and_a_new_hal_reinitialises_without_a_jump() {
-    let env = Env::new("lost");
+    let env = Namespace::new("lost");
     {
-        let mut ctl = env.spawn(&["--sensor-timeout", "20"]);
+        let mut ctl = spawn(&env, &["--sensor-timeout", "20"]);
         let mut hal = FakeHal::new(&env, 0x4444);
         hal.connect();
         // Let the nominal state settle on the motionless arm.
@@ -532,24 +429,24 @@ fn lost_sensors_stop_commands_and_a_new_hal_reinitialises_without_a_jump() {
 
         ctl.stop(libc::SIGTERM);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn bad_configuration_exits_1_naming_the_field() {
-    let env = Env::new("badcfg");
+    let env = Namespace::new("badcfg");
     let dir = std::env::temp_dir().join(format!("pliant-ctl-cfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("bad.toml");
     std::fs::write(&file, "alpha = 1.5\n").unwrap();
-    let mut p = env.spawn(&["--config", file.to_str().unwrap()]);
+    let mut p = spawn(&env, &["--config", file.to_str().unwrap()]);
     let (status, err) = p.wait();
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(
         err.contains("alpha = 1.5") && err.contains("0 <= alpha < 1"),
         "{err}"
     );
-    let mut p = env.spawn(&["--sensor-timeout", "0"]);
+    let mut p = spawn(&env, &["--sensor-timeout", "0"]);
     let (status, err) = p.wait();
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("sensor timeout = 0"), "{err}");

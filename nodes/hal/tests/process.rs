@@ -3,16 +3,12 @@
 //! publishes Torques) over the project's own services. Every test has its
 //! own robot name and iceoryx2 prefix and checks that nothing is left.
 
-mod common;
-
-use std::io::Read;
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-use common::TestEnv;
 use hal::Actuators;
-use wire::iceoryx2::prelude::SignalHandlingMode;
-use wire::ipc::{self, IpcNode, Receiver, Sender};
+use test_support::{ChildGuard, Namespace};
+use wire::ipc::{IpcNode, Receiver, Sender};
 use wire::monotonic_ns;
 use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
@@ -21,76 +17,29 @@ use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
 /// binary works (so no test asserts on wall-clock time).
 const PATIENCE: Duration = Duration::from_secs(20);
 
-/// The `hal` child process; killed and reaped if the test fails.
-struct HalProcess {
-    child: Option<Child>,
-}
+/// The `hal` child process; stopped and reaped if the test fails.
+struct HalProcess(ChildGuard);
 
 impl HalProcess {
-    fn spawn(env: &TestEnv, args: &[&str]) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_hal"))
-            .args([
-                "--robot",
-                env.robot.as_str(),
-                "--iceoryx2-prefix",
-                &env.prefix,
-            ])
+    fn spawn(env: &Namespace, args: &[&str]) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_hal"));
+        cmd.args(env.process_args())
             .args(args)
-            .env_remove("PLIANT_IOX2_PREFIX")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("hal binary starts");
-        Self { child: Some(child) }
-    }
-
-    fn pid(&self) -> i32 {
-        self.child.as_ref().expect("running").id() as i32
+            .env_remove("PLIANT_IOX2_PREFIX");
+        Self(ChildGuard::start("hal", cmd, None))
     }
 
     fn terminate(&self) {
-        // SAFETY: plain syscall on our own child's pid.
-        assert_eq!(unsafe { libc::kill(self.pid(), libc::SIGTERM) }, 0);
+        assert!(self.0.signal(libc::SIGTERM), "kill(hal, SIGTERM)");
     }
 
     fn is_running(&mut self) -> bool {
-        let child = self.child.as_mut().expect("running");
-        child.try_wait().expect("try_wait").is_none()
+        self.0.is_running()
     }
 
     /// Waits for the exit; returns the status and everything it printed.
     fn wait(mut self) -> (ExitStatus, String) {
-        let mut child = self.child.take().expect("running");
-        let deadline = Instant::now() + PATIENCE;
-        let status = loop {
-            if let Some(s) = child.try_wait().expect("try_wait") {
-                break s;
-            }
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("hal did not exit within {PATIENCE:?}");
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        };
-        let mut stderr = String::new();
-        child
-            .stderr
-            .take()
-            .expect("piped")
-            .read_to_string(&mut stderr)
-            .expect("stderr readable");
-        (status, stderr)
-    }
-}
-
-impl Drop for HalProcess {
-    fn drop(&mut self) {
-        if let Some(mut child) = self.child.take() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
+        self.0.wait_exit(PATIENCE)
     }
 }
 
@@ -104,16 +53,19 @@ struct Peer {
 }
 
 impl Peer {
-    fn new(env: &TestEnv) -> Self {
-        let node = ipc::open_node_with("peer", &env.config, SignalHandlingMode::Disabled)
-            .expect("test node");
+    fn new(env: &Namespace) -> Self {
+        let node = env.node("peer");
         Self {
-            readings_tx: Sender::create(&node, &service::readings(&env.robot)).unwrap(),
-            currents_rx: Receiver::create(&node, &service::currents(&env.robot), Buffer::All)
+            readings_tx: Sender::create(&node, &service::readings(&env.robot_name())).unwrap(),
+            currents_rx: Receiver::create(
+                &node,
+                &service::currents(&env.robot_name()),
+                Buffer::All,
+            )
+            .unwrap(),
+            sensors_rx: Receiver::create(&node, &service::sensors(&env.robot_name()), Buffer::All)
                 .unwrap(),
-            sensors_rx: Receiver::create(&node, &service::sensors(&env.robot), Buffer::All)
-                .unwrap(),
-            torques_tx: Sender::create(&node, &service::torques(&env.robot)).unwrap(),
+            torques_tx: Sender::create(&node, &service::torques(&env.robot_name())).unwrap(),
             _node: node,
         }
     }
@@ -197,7 +149,7 @@ const TAU_B: [f64; 7] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
 #[test]
 fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_stop() {
-    let env = TestEnv::new("hal_lockstep");
+    let env = Namespace::new("hal_lockstep");
     let hal = HalProcess::spawn(&env, &["--cycles", "4", "--lockstep-timeout", "60000"]);
     {
         let peer = Peer::new(&env);
@@ -271,12 +223,12 @@ fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_st
         // Exactly one current command per period, nothing after the stop.
         assert_eq!(peer.currents_rx.take_next().unwrap(), None);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn lockstep_watchdog_brakes_after_n_periods_and_releases_on_commands_sigterm_stops() {
-    let env = TestEnv::new("hal_watchdog");
+    let env = Namespace::new("hal_watchdog");
     let hal = HalProcess::spawn(&env, &["--watchdog", "3", "--lockstep-timeout", "150"]);
     {
         let peer = Peer::new(&env);
@@ -323,13 +275,13 @@ fn lockstep_watchdog_brakes_after_n_periods_and_releases_on_commands_sigterm_sto
             "{stderr}"
         );
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn realtime_safe_state_until_commands_then_watchdog_brakes_after_n_periods() {
     const WATCHDOG: usize = 4;
-    let env = TestEnv::new("hal_realtime");
+    let env = Namespace::new("hal_realtime");
     let hal = HalProcess::spawn(
         &env,
         &[
@@ -406,12 +358,12 @@ fn realtime_safe_state_until_commands_then_watchdog_brakes_after_n_periods() {
         assert!(stderr.contains("stop requested"), "{stderr}");
         assert!(stderr.contains("safe-state entries"), "{stderr}");
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn device_lost_after_readings_exits_3_and_commands_nothing() {
-    let env = TestEnv::new("hal_devlost");
+    let env = Namespace::new("hal_devlost");
     let mut hal = HalProcess::spawn(&env, &["--device-timeout", "100"]);
     {
         let peer = Peer::new(&env);
@@ -428,7 +380,7 @@ fn device_lost_after_readings_exits_3_and_commands_nothing() {
         assert!(stderr.contains("device lost"), "{stderr}");
         assert_eq!(peer.currents_rx.take_next().unwrap(), None);
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// A device that re-publishes its last measurement unchanged (as sim-plant
@@ -438,7 +390,7 @@ fn device_lost_after_readings_exits_3_and_commands_nothing() {
 /// its repeats for ever).
 #[test]
 fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
-    let env = TestEnv::new("hal_repeats");
+    let env = Namespace::new("hal_repeats");
     let mut hal = HalProcess::spawn(&env, &["--device-timeout", "100"]);
     {
         let peer = Peer::new(&env);
@@ -463,7 +415,7 @@ fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
         assert_eq!(status.code(), Some(3), "stderr: {stderr}");
         assert!(stderr.contains("device lost"), "{stderr}");
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 /// Real time: the HAL commands every period whatever the device does, so
@@ -471,7 +423,7 @@ fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
 /// after its first measurement is lost.
 #[test]
 fn realtime_device_lost_after_readings_exits_3() {
-    let env = TestEnv::new("hal_rtlost");
+    let env = Namespace::new("hal_rtlost");
     let hal = HalProcess::spawn(
         &env,
         &[
@@ -492,12 +444,12 @@ fn realtime_device_lost_after_readings_exits_3() {
         assert_eq!(status.code(), Some(3), "stderr: {stderr}");
         assert!(stderr.contains("device lost"), "{stderr}");
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn a_second_hal_for_the_same_robot_is_refused() {
-    let env = TestEnv::new("hal_second");
+    let env = Namespace::new("hal_second");
     let first = HalProcess::spawn(&env, &[]);
     {
         let peer = Peer::new(&env);
@@ -508,12 +460,12 @@ fn a_second_hal_for_the_same_robot_is_refused() {
         first.terminate();
         assert_eq!(first.wait().0.code(), Some(0));
     }
-    env.assert_clean();
+    env.assert_used_and_clean();
 }
 
 #[test]
 fn bad_options_exit_1_naming_the_value() {
-    let env = TestEnv::new("hal_cli");
+    let env = Namespace::new("hal_cli");
     for (args, needle) in [
         (&["--period-us", "0"][..], "--period-us"),
         (&["--command-window", "1.5"][..], "--command-window 1.5"),

@@ -6,11 +6,10 @@
 //! watchdog (a panic after a generous time), never a timing assertion.
 
 use core::time::Duration;
-use std::io::Read;
-use std::path::Path;
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus};
 use std::time::Instant;
 
+use test_support::{ChildGuard, Namespace};
 use wire::iceoryx2::config::Config;
 use wire::ipc::{self, IpcNode, Receiver, Sender};
 use wire::service::{self, Buffer, RobotName};
@@ -24,69 +23,28 @@ const WATCHDOG: Duration = Duration::from_secs(20);
 #[allow(clippy::approx_constant)]
 const Q0: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
 
-/// The child process; killed (SIGKILL) and reaped if the test fails first.
-struct Plant {
-    child: Option<Child>,
-}
+/// The child process; stopped and reaped if the test fails first.
+struct Plant(ChildGuard);
 
 impl Plant {
-    fn start(prefix: &str, robot: &str, extra: &[&str]) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_sim-plant"))
-            .args(["--robot", robot, "--iceoryx2-prefix", prefix])
+    fn start(ns: &Namespace, robot: &str, extra: &[&str]) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sim-plant"));
+        cmd.args(["--robot", robot, "--iceoryx2-prefix", &ns.prefix])
             .args(extra)
-            .env_remove("PLIANT_IOX2_PREFIX")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start sim-plant");
-        Self { child: Some(child) }
+            .env_remove("PLIANT_IOX2_PREFIX");
+        Self(ChildGuard::start("sim-plant", cmd, None))
+    }
+
+    /// Waits (watchdog) for the exit; returns status and stderr.
+    fn wait(&mut self) -> (ExitStatus, String) {
+        self.0.wait_exit(WATCHDOG)
     }
 
     /// SIGTERM, then wait (watchdog) for the exit; returns status and stderr.
     fn terminate(mut self) -> (ExitStatus, String) {
-        let mut child = self.child.take().expect("running");
-        // SAFETY: plain syscall on our own child's pid.
-        let rc = unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        assert_eq!(rc, 0, "kill(SIGTERM)");
-        let status = wait_exit(&mut child);
-        let mut err = String::new();
-        child
-            .stderr
-            .take()
-            .expect("piped")
-            .read_to_string(&mut err)
-            .expect("read stderr");
-        (status, err)
+        assert!(self.0.signal(libc::SIGTERM), "kill(SIGTERM)");
+        self.wait()
     }
-}
-
-impl Drop for Plant {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn wait_exit(child: &mut Child) -> ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            return s;
-        }
-        assert!(start.elapsed() < WATCHDOG, "sim-plant did not exit");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// A per-test iceoryx2 prefix and config.
-fn config(tag: &str) -> (String, Config) {
-    let prefix = format!("sp{}{tag}_", std::process::id());
-    let mut cfg = ipc::config(None).unwrap();
-    ipc::set_prefix(&mut cfg, &prefix).unwrap();
-    (prefix, cfg)
 }
 
 /// The next sample satisfying `pred`, in arrival order (watchdog).
@@ -106,39 +64,6 @@ fn next<T: WireSample>(rx: &Receiver<T>, mut pred: impl FnMut(&T) -> bool) -> T 
         );
         rx.wait_event(Duration::from_millis(50)).unwrap();
     }
-}
-
-/// Files under `dir` (recursively) whose name starts with `prefix`.
-fn files_with_prefix(dir: &Path, prefix: &str, out: &mut Vec<String>) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with(prefix) {
-            out.push(e.path().display().to_string());
-        }
-        if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
-            files_with_prefix(&e.path(), prefix, out);
-        }
-    }
-}
-
-/// After every node of `prefix` is gone: only the global management segment
-/// may remain; remove it and check that nothing is left.
-fn assert_no_shm_left(prefix: &str, cfg: &Config) {
-    let mut left = Vec::new();
-    files_with_prefix(Path::new("/dev/shm"), prefix, &mut left);
-    files_with_prefix(Path::new("/tmp/iceoryx2"), prefix, &mut left);
-    left.retain(|f| !f.ends_with(".global_mgmt"));
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    // SAFETY: the plant has exited and this test's node is dropped; no other
-    // process uses this test's prefix.
-    unsafe { ipc::remove_global_segment(cfg) };
-    let mut left = Vec::new();
-    files_with_prefix(Path::new("/dev/shm"), prefix, &mut left);
-    files_with_prefix(Path::new("/tmp/iceoryx2"), prefix, &mut left);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
 }
 
 /// The test's side of the services.
@@ -176,18 +101,12 @@ fn command(seq: u64, readings_seq: u64) -> Currents {
 
 #[test]
 fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
-    let (prefix, cfg) = config("ls");
-    // Gives the prefix back when the test ends, failing or not.
-    let _owned = ipc::PrefixGuard::new(&cfg);
-    let robot = format!("sp-ls-{}", std::process::id());
+    let ns = Namespace::new("ls");
+    let robot = ns.robot.clone();
     let log = tempfile::NamedTempFile::new().unwrap();
     let log_path = log.path().to_str().unwrap().to_owned();
-    let plant = Plant::start(
-        &prefix,
-        &robot,
-        &["--log", &log_path, "--log-cycles", "100"],
-    );
-    let peer = Peer::open(&cfg, &robot);
+    let plant = Plant::start(&ns, &robot, &["--log", &log_path, "--log-cycles", "100"]);
+    let peer = Peer::open(&ns.config, &robot);
 
     // The start state arrives (re-published while idle, so joining late is
     // fine): seq 1, braked, at rest at q0 with the springs carrying gravity.
@@ -265,17 +184,15 @@ fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
     assert!(rows[0].starts_with("0,0,0.26,3.14,-2.27,"), "{}", rows[0]);
 
     drop(peer);
-    assert_no_shm_left(&prefix, &cfg);
+    ns.assert_clean();
 }
 
 #[test]
 fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
-    let (prefix, cfg) = config("rt");
-    // Gives the prefix back when the test ends, failing or not.
-    let _owned = ipc::PrefixGuard::new(&cfg);
-    let robot = format!("sp-rt-{}", std::process::id());
-    let plant = Plant::start(&prefix, &robot, &["--timing", "realtime"]);
-    let peer = Peer::open(&cfg, &robot);
+    let ns = Namespace::new("rt");
+    let robot = ns.robot.clone();
+    let plant = Plant::start(&ns, &robot, &["--timing", "realtime"]);
+    let peer = Peer::open(&ns.config, &robot);
 
     // Physics runs on its own, one period per missing command, braked and
     // holding still.
@@ -293,16 +210,8 @@ fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
     }
 
     // A second plant for the same robot cannot publish readings.
-    let mut second = Plant::start(&prefix, &robot, &["--timing", "realtime"]);
-    let mut child = second.child.take().unwrap();
-    let status = wait_exit(&mut child);
-    let mut err = String::new();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let mut second = Plant::start(&ns, &robot, &["--timing", "realtime"]);
+    let (status, err) = second.wait();
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(err.contains("another sim-plant"), "{err}");
 
@@ -310,13 +219,12 @@ fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
     assert_eq!(status.code(), Some(0), "stderr:\n{stderr}");
     assert!(stderr.contains("0 commanded"), "{stderr}");
     drop(peer);
-    assert_no_shm_left(&prefix, &cfg);
+    ns.assert_clean();
 }
 
 #[test]
 fn bad_start_options_exit_1_naming_the_field() {
-    let (prefix, cfg) = config("bad");
-    let _owned = ipc::PrefixGuard::new(&cfg);
+    let ns = Namespace::new("bad");
     for (args, needle) in [
         (vec!["--q0", "0,0"], "--q0 has 2 entries"),
         (vec!["--q0", "0,2.9,0,0,0,0,0"], "--q0[1]"),
@@ -326,16 +234,8 @@ fn bad_start_options_exit_1_naming_the_field() {
         ),
         (vec!["--config", "/nonexistent/plant.toml"], "--config"),
     ] {
-        let mut p = Plant::start(&prefix, "sp-bad", &args);
-        let mut child = p.child.take().unwrap();
-        let status = wait_exit(&mut child);
-        let mut err = String::new();
-        child
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
+        let mut p = Plant::start(&ns, "sp-bad", &args);
+        let (status, err) = p.wait();
         assert_eq!(status.code(), Some(1), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
     }
@@ -347,12 +247,10 @@ fn bad_start_options_exit_1_naming_the_field() {
 #[test]
 #[ignore]
 fn lockstep_round_trip_figure() {
-    let (prefix, cfg) = config("rate");
-    // Gives the prefix back when the test ends, failing or not.
-    let _owned = ipc::PrefixGuard::new(&cfg);
-    let robot = format!("sp-rate-{}", std::process::id());
-    let plant = Plant::start(&prefix, &robot, &[]);
-    let peer = Peer::open(&cfg, &robot);
+    let ns = Namespace::new("rate");
+    let robot = ns.robot.clone();
+    let plant = Plant::start(&ns, &robot, &[]);
+    let peer = Peer::open(&ns.config, &robot);
     let mut latest = next(&peer.readings, |_| true).seq;
     let steps = 5000;
     let start = Instant::now();
@@ -365,5 +263,5 @@ fn lockstep_round_trip_figure() {
     let (status, _) = plant.terminate();
     assert_eq!(status.code(), Some(0));
     drop(peer);
-    assert_no_shm_left(&prefix, &cfg);
+    ns.assert_clean();
 }
