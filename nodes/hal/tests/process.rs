@@ -458,7 +458,8 @@ fn a_second_hal_for_the_same_robot_is_refused() {
         assert_eq!(status.code(), Some(1), "stderr: {stderr}");
         assert!(stderr.contains("another hal is running"), "{stderr}");
         first.terminate();
-        assert_eq!(first.wait().0.code(), Some(0));
+        let (status, stderr) = first.wait();
+        assert_eq!(status.code(), Some(0), "first hal: {stderr}");
     }
     env.assert_used_and_clean();
 }
