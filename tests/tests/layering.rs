@@ -96,3 +96,21 @@ fn hal_does_not_link_the_kortex_backend() {
         &["prost", "hal-kortex", "controller", "sim-plant", "anyhow"],
     );
 }
+
+#[test]
+fn examples_link_the_wire_contract_only_and_test_support_stays_a_dev_dependency() {
+    let mut forbidden = vec!["clap", "anyhow", "prost", "test-support"];
+    forbidden.extend_from_slice(OURS_ABOVE_WIRE);
+    for package in ["raw-subscriber", "hot-swap"] {
+        assert_none_of(package, &forbidden);
+        assert!(
+            tree(package).contains("wire"),
+            "{package} uses the contract"
+        );
+    }
+    // Every crate can take the harness as a dev-dependency: it sits on wire.
+    assert_none_of("test-support", OURS_ABOVE_WIRE);
+    for package in OURS_ABOVE_WIRE.iter().chain(&["wire"]) {
+        assert_none_of(package, &["test-support"]);
+    }
+}

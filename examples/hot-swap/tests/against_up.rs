@@ -78,7 +78,8 @@ fn swaps_the_hal_under_a_running_controller() {
         .expect("pliant up stops on SIGINT");
     assert!(s.success(), "{s}: {}", up.stderr_text());
     drop(up);
-    ns.assert_used_and_clean();
+    // pliant up gives the prefix back itself on exit: only check.
+    ns.assert_clean();
 }
 
 #[test]

@@ -71,7 +71,8 @@ fn prints_status_samples_of_a_running_system() {
         .expect("pliant up stops on SIGINT");
     assert!(s.success(), "{s}: {}", up.stderr_text());
     drop(up);
-    ns.assert_used_and_clean();
+    // pliant up gives the prefix back itself on exit: only check.
+    ns.assert_clean();
 }
 
 #[test]
