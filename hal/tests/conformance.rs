@@ -3,17 +3,15 @@
 //! deliberately broken wrappers of it, one per check, to show that each
 //! check fails when the contract is broken.
 
-mod common;
-
 use std::any::Any;
 use std::cell::RefCell;
 use std::time::Duration;
 
-use common::TestEnv;
 use hal::conformance::{self, Applied, Rig, StandInPlant};
 use hal::registry::OpenError;
 use hal::sim::SimHal;
 use hal::{Actuators, CommandError, DeviceError, Hal, HalIdentity, HalStats};
+use test_support::Namespace as TestEnv;
 use wire::ipc::{self, IpcNode};
 use wire::service::RobotName;
 use wire::{BackendKind, Sensors, Torques};
@@ -22,6 +20,7 @@ const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.5];
 
 struct SimRig {
     env: TestEnv,
+    robot: RobotName,
     node: IpcNode,
     plant: StandInPlant,
     defect: Option<Defect>,
@@ -31,10 +30,11 @@ impl SimRig {
     fn new(env: TestEnv, defect: Option<Defect>) -> Self {
         let node = ipc::open_node("hal-under-test", &env.config).unwrap();
         let gen3 = Actuators::gen3();
-        let plant =
-            StandInPlant::new(&env.config, &env.robot, &Q0, gen3.torque_constant()).unwrap();
+        let robot = env.robot_name();
+        let plant = StandInPlant::new(&env.config, &robot, &Q0, gen3.torque_constant()).unwrap();
         Self {
             env,
+            robot,
             node,
             plant,
             defect,
@@ -46,7 +46,7 @@ impl Rig for SimRig {
     type Hal = Mutant;
 
     fn open(&mut self) -> Result<Mutant, OpenError> {
-        let hal = SimHal::new(&self.node, &self.env.robot, Actuators::gen3())?;
+        let hal = SimHal::new(&self.node, &self.robot, Actuators::gen3())?;
         // Measurements keep no history: a new HAL gets the next one.
         self.plant.publish()?;
         Ok(Mutant {
@@ -64,7 +64,7 @@ impl Rig for SimRig {
     }
 
     fn ipc(&self) -> (&IpcNode, &RobotName) {
-        (&self.node, &self.env.robot)
+        (&self.node, &self.robot)
     }
 }
 
@@ -190,7 +190,7 @@ fn the_sim_backend_passes_the_conformance_suite() {
         let SimRig { env, .. } = rig;
         env
     };
-    prefix_check.assert_clean();
+    prefix_check.assert_used_and_clean();
 }
 
 #[test]
@@ -222,6 +222,6 @@ fn each_check_fails_on_a_backend_that_breaks_its_rule() {
             let SimRig { env, .. } = rig;
             env
         };
-        env.assert_clean();
+        env.assert_used_and_clean();
     }
 }
