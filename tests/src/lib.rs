@@ -106,6 +106,14 @@ impl System {
             {
                 a.extend(args(&["--lockstep-timeout", "10000"]));
             }
+            // Likewise the device: a plant descheduled for the default
+            // 100 ms made the HAL count it lost (exit 3) mid-test.
+            if name == "hal"
+                && timing == "lockstep"
+                && !more.iter().any(|m| m == "--device-timeout")
+            {
+                a.extend(args(&["--device-timeout", "10000"]));
+            }
             a.extend(more.iter().cloned());
             children.push(ChildGuard::spawn(name, &bin(name), &a, dir.path()));
         }

@@ -7,8 +7,8 @@
 use std::time::{Duration, Instant};
 
 use tests::{
-    ChildGuard, Namespace, System, args, assert_clean, bin, field, run_with_timeout, swap_hal,
-    wait_handovers,
+    ChildGuard, Extra, Namespace, System, args, assert_clean, bin, field, run_with_timeout,
+    swap_hal, wait_handovers,
 };
 use wire::{ControllerState, Readings, Status, Truth};
 
@@ -388,7 +388,14 @@ fn killed_hal_makes_the_controller_wait_and_a_new_hal_resumes() {
 
 #[test]
 fn killed_plant_makes_the_hal_report_device_lost_and_a_restart_works() {
-    let mut sys = System::start("killplant", &Default::default());
+    // The default device timeout: the System raises it for load only.
+    let mut sys = System::start(
+        "killplant",
+        &Extra {
+            hal: args(&["--device-timeout", "100"]),
+            ..Default::default()
+        },
+    );
     sys.wait_running();
     sys.advance(0.1);
     kill9(&mut sys, "sim-plant");
