@@ -1,7 +1,7 @@
 //! One full controller step on the Gen3 (`cargo bench -p controller`).
 //! Goals on this machine kind: joint_step <= 1 µs, task_step <= 2 µs.
 
-use controller::{Controller, ControllerConfig, Reading, Setpoint};
+use controller::{Controller, ControllerConfig, Law, Reading, Setpoint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use model::Model;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -32,7 +32,11 @@ fn task_setpoint(c: &mut Controller) {
 }
 
 fn bench(cr: &mut Criterion) {
-    let defaults = ControllerConfig::gen3_default();
+    // No setpoint step bound: the benches' targets are farther than it from
+    // the reading; the bound is checked in set_setpoint, not in a step.
+    let defaults = ControllerConfig::gen3_default()
+        .merged_with_toml("[setpoint_step]\nenabled = false\n")
+        .unwrap();
     let extended = defaults
         .merged_with_toml(
             "[torque_rate_limit]\nenabled = true\n[null_space]\nenabled = true\nstiffness = 5.0\n\
@@ -61,6 +65,31 @@ fn bench(cr: &mut Criterion) {
     task_setpoint(&mut c);
     g.bench_function("task_step", |b| {
         b.iter(|| c.step(black_box(&reading)).unwrap().tau_c[0])
+    });
+
+    // The same steps through the Law trait, as the controller process runs
+    // them (τ_c copied into the caller's buffer).
+    let mut tau_c = [0.0; 7];
+    let mut c = started(&defaults);
+    c.set_setpoint(&Setpoint::Joint {
+        q_d: &q_d,
+        qd_d: None,
+    })
+    .unwrap();
+    g.bench_function("joint_step_law", |b| {
+        b.iter(|| {
+            Law::step(&mut c, black_box(&reading), &mut tau_c).unwrap();
+            tau_c[0]
+        })
+    });
+
+    let mut c = started(&defaults);
+    task_setpoint(&mut c);
+    g.bench_function("task_step_law", |b| {
+        b.iter(|| {
+            Law::step(&mut c, black_box(&reading), &mut tau_c).unwrap();
+            tau_c[0]
+        })
     });
 
     let mut c = started(&extended);

@@ -26,7 +26,10 @@ struct Workspace {
     tau_prev: JointVector,
 }
 
-/// The joint- and task-space compliant controller for one robot.
+/// The joint- and task-space compliant controller for one robot: the
+/// formulation's [`crate::JointSpaceLaw`] and [`crate::TaskSpaceLaw`] in
+/// one, the setpoint's kind choosing the law (as the running system
+/// switches), and the [`crate::Law`] the `controller` binary runs.
 ///
 /// Lifecycle: [`Controller::new`] validates and allocates; [`Controller::start`]
 /// initialises the nominal state from a reading and holds; [`Controller::step`]
