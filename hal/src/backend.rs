@@ -233,13 +233,10 @@ impl<T: Hal + ?Sized> Hal for &mut T {
 /// A fresh HAL instance id: a hash of the process id and both clocks, so two
 /// starts (even of the same pid after a reboot) differ. Never 0.
 pub fn new_instance_id() -> u64 {
-    let mut rt = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid out-pointer; CLOCK_REALTIME always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut rt) };
-    let realtime = (rt.tv_sec as u64).wrapping_mul(1_000_000_000) ^ rt.tv_nsec as u64;
+    // A clock before 1970 is no error here: any value seeds the hash.
+    let realtime = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
     let seed = realtime ^ wire::monotonic_ns().rotate_left(17) ^ (std::process::id() as u64) << 40;
     // splitmix64 finaliser: spreads the bits so ids look unrelated.
     let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);

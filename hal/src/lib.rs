@@ -28,6 +28,7 @@
 //! - [`conformance`]: the contract checks any backend can run;
 //! - [`config`]: the HAL's TOML table (actuator constants).
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod actuator;

@@ -265,11 +265,12 @@ fn the_run_loop_on_a_real_event_allocates_nothing() {
             summary.outcome.map_err(|e| e.to_string())
         );
         assert!(t.taken > 50, "took {} samples", t.taken);
-        assert!(
-            summary.cycles.waits > 0 && summary.cycles.polls > 0,
-            "{:?}",
-            summary.cycles
-        );
+        // Whether a poll window is reached before the event depends on the
+        // machine's load (seen 0 polls at load 13): the poll path is proven
+        // allocation-free deterministically by the test node above; here
+        // the event waits must have happened.
+        println!("{:?}", summary.cycles);
+        assert!(summary.cycles.waits > 0, "{:?}", summary.cycles);
         assert_eq!(allocations, 0, "the run loop allocated");
     }
     // SAFETY: the prefix is this test's own and its nodes are dropped.

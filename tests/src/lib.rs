@@ -3,6 +3,8 @@
 //! workspace's harness (`test-support`: binaries, guarded children, one
 //! namespace and prefix per test, leftover check), re-exported here.
 
+#![forbid(unsafe_code)]
+
 pub mod readme;
 
 use std::time::{Duration, Instant};

@@ -3,6 +3,8 @@
 //! watchdog, hot swap) is the `hal` binary's. Its first backend is the
 //! default, so `pliant up --hal-cmd custom-hal` runs `calibrated-sim`.
 
+#![forbid(unsafe_code)]
+
 fn main() -> std::process::ExitCode {
     hal_node::main(&[&custom_hal::CalibratedSim, &hal::sim::SimBackend])
 }

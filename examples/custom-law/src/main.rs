@@ -2,6 +2,8 @@
 //! instead of the formulation's law. Start a system with it:
 //! `pliant up --controller-cmd target/release/custom-law`.
 
+#![forbid(unsafe_code)]
+
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -66,6 +66,7 @@
 //! its value and accepted range), which the binary publishes for the tool
 //! that sent it. A refused setpoint changes nothing: the goal stays.
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod process;

@@ -2,6 +2,8 @@
 //! joint or task space by the setpoint's kind) as its own process; the
 //! process itself is [`controller_node::run_process`].
 
+#![forbid(unsafe_code)]
+
 use controller::Controller;
 use std::process::ExitCode;
 

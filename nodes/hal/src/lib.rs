@@ -20,6 +20,7 @@
 //! ports. A kortex HAL opens its sessions first and starts servoing only once
 //! it owns the arm; the old one has put the arm back in position mode by then.
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 use std::process::ExitCode;

@@ -7,6 +7,8 @@
 //! [`run`]. Exit codes: 0 clean stop (SIGINT/SIGTERM), 1 start-up or
 //! configuration error, 3 runtime fault (an iceoryx2 port failed).
 
+#![forbid(unsafe_code)]
+
 mod log;
 mod run;
 mod samples;
