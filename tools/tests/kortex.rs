@@ -12,6 +12,8 @@ use hal_kortex::messages::{ControlMode, ServoingMode};
 use hal_kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
 use wire::{ControlMode as LawMode, Sensors, Torques};
 
+// The kortex tests' gravity-compensating answerer: one file, in hal-kortex.
+#[path = "../../hal-kortex/tests/common/mod.rs"]
 mod common;
 use common::GravityComp;
 

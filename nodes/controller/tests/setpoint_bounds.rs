@@ -5,6 +5,8 @@
 //! the bound, the value and the accepted range; the node answers it on its
 //! setpoint reply.
 
+// The controller library's test robots (pendulum, planar arm): one file.
+#[path = "../../../controller/tests/common/mod.rs"]
 mod common;
 
 use common::{PENDULUM_URDF, PLANAR2_URDF};
