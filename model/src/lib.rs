@@ -38,7 +38,7 @@ mod package;
 mod urdf;
 
 pub use algorithm::aba::aba;
-pub use algorithm::crba::crba;
+pub use algorithm::crba::{crba, crba_and_nonlinear_effects};
 pub use algorithm::gravity::gravity;
 pub use algorithm::jacobian::{ReferenceFrame, frame_jacobian};
 pub use algorithm::kinematics::{forward_kinematics, frame_placement};

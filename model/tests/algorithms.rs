@@ -6,8 +6,8 @@ mod common;
 use common::*;
 use model::math::{Jacobian, JointVector, Real};
 use model::{
-    Data, Model, ReferenceFrame, aba, crba, forward_kinematics, frame_jacobian, frame_placement,
-    gravity, nonlinear_effects, rnea,
+    Data, Model, ReferenceFrame, aba, crba, crba_and_nonlinear_effects, forward_kinematics,
+    frame_jacobian, frame_placement, gravity, nonlinear_effects, rnea,
 };
 
 /// Every model the consistency tests run on: the Gen3, random 3- and 6-joint
@@ -181,6 +181,26 @@ fn gravity_is_the_gradient_of_potential_energy_and_rnea_at_rest() {
                 (tau - &g).abs().max() < 1e-12,
                 "{name}: gravity differs from RNEA at rest"
             );
+        }
+    }
+}
+
+#[test]
+fn the_combined_call_equals_crba_and_nonlinear_effects_bit_for_bit() {
+    for (name, m) in models() {
+        let n = m.nq();
+        let mut d = Data::new(&m);
+        let mut r = rng(11);
+        for _ in 0..10 {
+            let q = random_vector(&mut r, n, 1.5);
+            let qd = random_vector(&mut r, n, 2.0);
+            let mm = crba(&m, &mut d, &q).clone();
+            let nle = nonlinear_effects(&m, &mut d, &q, &qd).clone();
+            // A different state in between, so stale data cannot pass.
+            crba(&m, &mut d, &qd);
+            let (m2, nle2) = crba_and_nonlinear_effects(&m, &mut d, &q, &qd);
+            assert_eq!(&mm, m2, "{name}: M differs");
+            assert_eq!(&nle, nle2, "{name}: bias differs");
         }
     }
 }

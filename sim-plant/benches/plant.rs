@@ -6,8 +6,9 @@
 //! time, i.e. ≥ 100 000 steps/s (each step simulates 1 ms).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use model::Model;
-use sim_plant::{Command, Plant, PlantParams};
+use model::math::JointVector;
+use model::{Data, Model, gravity};
+use sim_plant::{Command, Integrator, Plant, PlantParams};
 use std::hint::black_box;
 
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -31,8 +32,12 @@ fn plant(edit: impl FnOnce(&mut PlantParams)) -> Plant {
     plant
 }
 
-fn bench(c: &mut Criterion, name: &str, mut plant: Plant) {
-    let current = [0.1; 7];
+fn bench(c: &mut Criterion, name: &str, plant: Plant) {
+    bench_with(c, name, plant, [0.1; 7]);
+}
+
+/// Step `plant` with `current` (A) held, from the home pose at rest.
+fn bench_with(c: &mut Criterion, name: &str, mut plant: Plant, current: [f64; 7]) {
     let mut g = c.benchmark_group("plant_step");
     g.throughput(Throughput::Elements(1));
     let mut k = 0u64;
@@ -53,6 +58,12 @@ fn bench(c: &mut Criterion, name: &str, mut plant: Plant) {
         })
     });
     g.finish();
+    if plant.link_evaluations() > 0 {
+        println!(
+            "{name}: {:.2} link evaluations per period",
+            plant.link_evaluations() as f64 / k.max(1) as f64
+        );
+    }
 }
 
 fn benches(c: &mut Criterion) {
@@ -75,9 +86,39 @@ fn benches(c: &mut Criterion) {
         "rigid_frictionless_rotor_inertia_1khz_crba",
         plant(rigid),
     );
-    bench(c, "elastic_full_10khz_substeps", plant(|_| {}));
+    // The reference scheme, ABA in every substep (the ids keep their names
+    // from before the multi-rate scheme existed).
+    let aba = |p: &mut PlantParams| p.integrator = Integrator::AbaPerSubstep;
+    bench(c, "elastic_full_10khz_substeps", plant(aba));
     // The fewest substeps the stability check accepts for the Gen3 (8 kHz).
-    bench(c, "elastic_full_8khz_substeps", plant(|p| p.substeps = 8));
+    bench(
+        c,
+        "elastic_full_8khz_substeps",
+        plant(|p| {
+            aba(p);
+            p.substeps = 8;
+        }),
+    );
+    // The default: link dynamics once per period, springs in 10 substeps.
+    // With 0.1 A the arm falls (up to several rad/s), so some periods take
+    // more than one evaluation.
+    bench(c, "elastic_multi_rate_10khz_substeps", plant(|_| {}));
+    // The same arm held by a gravity current, as under a controller: one
+    // evaluation per period. Both schemes, for the ratio.
+    let held = plant(|_| {});
+    let mut data = Data::new(held.model());
+    let g = gravity(
+        held.model(),
+        &mut data,
+        &JointVector::from_column_slice(&Q0),
+    )
+    .clone();
+    let mut hold = [0.0; 7];
+    for (i, j) in held.params().joint.iter().enumerate() {
+        hold[i] = g[i] / j.torque_constant;
+    }
+    bench_with(c, "elastic_multi_rate_held_10khz_substeps", held, hold);
+    bench_with(c, "elastic_full_held_10khz_substeps", plant(aba), hold);
 }
 
 criterion_group!(plant_benches, benches);

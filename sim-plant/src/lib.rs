@@ -33,7 +33,11 @@
 //!
 //! # Integration
 //! Semi-implicit Euler with `substeps` per control period (Gen3: 10 → 0.1 ms,
-//! 10 kHz), see [`integrate`]. `Plant::new` computes the
+//! 10 kHz), see [`integrate`]. By default ([`Integrator::MultiRate`]) the
+//! link's rigid-body dynamics (M(q), C(q, q̇) q̇ + g(q)) are evaluated once
+//! per control period and the stiff springs, motors and friction are
+//! substepped against them; [`Integrator::AbaPerSubstep`] runs ABA in every
+//! substep and is the reference it is tested against. `Plant::new` computes the
 //! fastest natural frequency ω_max of the linearised plant at q = 0 (link
 //! inertias M(q), rotor inertias B, joint and end-stop stiffnesses) and
 //! refuses a substep with ω_max h > [`MAX_OMEGA_H`] (semi-implicit Euler is
@@ -58,8 +62,8 @@ mod stability;
 pub use energy::Energy;
 pub use friction::{Friction, FrictionParams, karnopp, slip};
 pub use params::{
-    BrakeParams, DEFAULTS_TOML, JointParams, LimitParams, ParamsError, PlantParams, SensorParams,
-    Switches,
+    BrakeParams, DEFAULTS_TOML, Integrator, JointParams, LimitParams, ParamsError, PlantParams,
+    SensorParams, Switches,
 };
 pub use plant::{
     Command, MAX_OMEGA_H, Plant, PlantError, Readings, StateError, StepError, TrueState,

@@ -6,6 +6,8 @@
 //! ```toml
 //! control_period = 0.001   # s, one Plant::step
 //! substeps = 10            # integration steps per control period
+//! integrator = "multi_rate" # or "aba_per_substep" (the reference)
+//! multi_rate_max_motion = 1.0e-3 # rad between link evaluations (multi-rate)
 //! seed = 0                 # sensor-noise RNG seed
 //! [switches]               # validation switches, all false for the full model
 //! rigid = false
@@ -123,6 +125,27 @@ pub struct Switches {
     pub no_limits: bool,
 }
 
+/// The elastic plant's integration scheme ([`crate::integrate`]).
+///
+/// Both advance the stiff spring–motor coupling, the friction and the end
+/// stops in `substeps` semi-implicit Euler substeps; they differ in how often
+/// the link's rigid-body dynamics are evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Integrator {
+    /// Multi-rate: the link inertia M(q) (factored once) and the bias
+    /// C(q, q̇) q̇ + g(q) are evaluated once per control period, at the state
+    /// predicted for the middle of the period; each substep solves with them.
+    /// About 4× cheaper than [`Integrator::AbaPerSubstep`] on the Gen3; its
+    /// error against it is bounded in `tests/tests/plant_accuracy.rs`.
+    #[default]
+    MultiRate,
+    /// Articulated-body algorithm in every substep: the rigid-body dynamics at
+    /// the substep's own state. The reference the multi-rate scheme is
+    /// checked against (the only scheme before issue 18).
+    AbaPerSubstep,
+}
+
 /// Brake settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -161,6 +184,14 @@ pub struct PlantParams {
     pub control_period: f64,
     /// Integration substeps per control period.
     pub substeps: u32,
+    /// How the elastic plant's link side is integrated (rigid mode ignores
+    /// it: it has one scheme).
+    pub integrator: Integrator,
+    /// Multi-rate: the most the fastest joint may move, rad, between two
+    /// evaluations of the link dynamics; a period whose start speed would
+    /// move it further is split into as many evaluations as that takes (at
+    /// most one per substep).
+    pub multi_rate_max_motion: f64,
     /// Seed of the sensor-noise RNG.
     pub seed: u64,
     /// Validation switches.
@@ -315,6 +346,12 @@ impl PlantParams {
             p.control_period,
             p.control_period > 0.0,
             "> 0 s",
+        )?;
+        check(
+            || "multi_rate_max_motion".into(),
+            p.multi_rate_max_motion,
+            p.multi_rate_max_motion > 0.0,
+            "> 0 rad",
         )?;
         if p.substeps == 0 {
             return Err(ParamsError::OutOfRange {
@@ -545,6 +582,31 @@ mod tests {
         let mut p = PlantParams::gen3();
         p.joint[3].name = "elbow".into();
         assert!(p.validate(&m).unwrap_err().to_string().contains("'elbow'"));
+    }
+
+    #[test]
+    fn the_integrator_is_named_and_its_motion_bound_checked() {
+        let m = Model::gen3();
+        let base = PlantParams::gen3();
+        assert_eq!(base.integrator, Integrator::MultiRate);
+        let p = base
+            .merged_with_toml("integrator = \"aba_per_substep\"\n")
+            .unwrap();
+        assert_eq!(p.integrator, Integrator::AbaPerSubstep);
+        let e = base
+            .merged_with_toml("integrator = \"rk4\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("rk4") && e.contains("multi_rate") && e.contains("aba_per_substep"),
+            "{e}"
+        );
+        let mut p = base.clone();
+        p.multi_rate_max_motion = 0.0;
+        assert_eq!(
+            p.validate(&m).unwrap_err().to_string(),
+            "plant parameter multi_rate_max_motion = 0: accepted > 0 rad"
+        );
     }
 
     #[test]

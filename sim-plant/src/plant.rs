@@ -161,6 +161,24 @@ pub(crate) struct Workspace {
     pub qdd: JointVector,
     /// Per joint: stuck in the last substep (rigid mode).
     pub stuck: Vec<bool>,
+    /// Multi-rate: M(q_m)⁻¹ of the chunk, 1/(kg·m²).
+    pub m_inv: JointMatrix,
+    /// Multi-rate: L⁻¹ of M(q_m) = L Lᵀ (scratch).
+    pub l_inv: JointMatrix,
+    /// Multi-rate: C(q, q̇) q̇ + g(q) at the predicted mid-period state, Nm.
+    pub bias: JointVector,
+    /// Multi-rate: Jᵀ F_ext at the predicted mid-period state, Nm.
+    pub jt_f_period: JointVector,
+    /// Multi-rate: predicted mid-period link position, rad.
+    pub q_mid: JointVector,
+    /// Multi-rate: predicted mid-period link velocity, rad/s.
+    pub qd_mid: JointVector,
+    /// Link velocity at the start of the period, rad/s.
+    pub qd_start: JointVector,
+    /// Multi-rate: link velocity at the start of the chunk, rad/s.
+    pub qd_chunk: JointVector,
+    /// Mean link acceleration over the last period, rad/s² (0 after a reset).
+    pub qdd_mean: JointVector,
 }
 
 /// The simulated elastic-joint arm. See the crate docs for the model.
@@ -188,6 +206,9 @@ pub struct Plant {
     /// so that t does not accumulate rounding).
     pub(crate) periods: u64,
     pub(crate) wrench: Option<ActiveWrench>,
+    /// Evaluations of the link dynamics by the multi-rate scheme since
+    /// construction (not reset).
+    pub(crate) link_evaluations: u64,
 }
 
 impl Plant {
@@ -276,6 +297,15 @@ impl Plant {
             tau_f: z(),
             qdd: z(),
             stuck: vec![false; n],
+            m_inv: JointMatrix::zeros(n, n),
+            l_inv: JointMatrix::zeros(n, n),
+            bias: z(),
+            jt_f_period: z(),
+            q_mid: z(),
+            qd_mid: z(),
+            qd_start: z(),
+            qd_chunk: z(),
+            qdd_mean: z(),
         };
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
         let data = Data::new(&model);
@@ -297,6 +327,7 @@ impl Plant {
             missed_periods: 0,
             periods: 0,
             wrench: None,
+            link_evaluations: 0,
         };
         plant.update_readings();
         Ok(plant)
@@ -368,6 +399,7 @@ impl Plant {
         self.wrench = None;
         self.ws.tau_f.fill(0.0);
         self.ws.qdd.fill(0.0);
+        self.ws.qdd_mean.fill(0.0);
         self.update_tau_j();
         self.update_readings();
         Ok(())
@@ -457,6 +489,15 @@ impl Plant {
         self.periods
     }
 
+    /// How many times the multi-rate scheme has evaluated the link dynamics
+    /// (M(q) and C(q, q̇) q̇ + g(q)) since construction: one per control
+    /// period while the fastest joint moves less than
+    /// `multi_rate_max_motion` per period, more when it moves faster. Zero
+    /// for the other schemes.
+    pub fn link_evaluations(&self) -> u64 {
+        self.link_evaluations
+    }
+
     /// Motor-side friction torque τ_f of the last substep, Nm (0 while braked).
     pub fn friction_torque(&self) -> &JointVector {
         &self.ws.tau_f
@@ -511,9 +552,7 @@ impl Plant {
             self.readings.current[i] = flowing;
             self.ws.tau_m[i] = j.torque_constant * flowing;
         }
-        for _ in 0..self.params.substeps {
-            self.substep(braked);
-        }
+        self.integrate_period(braked);
         self.periods += 1;
         self.state.t = self.periods as f64 * self.params.control_period;
         self.update_tau_j();

@@ -10,8 +10,9 @@ static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn step_allocates_nothing_in_any_mode() {
-    let modes: [fn(&mut PlantParams); 4] = [
+    let modes: [fn(&mut PlantParams); 5] = [
         |_| {},
+        |p| p.integrator = sim_plant::Integrator::AbaPerSubstep,
         |p| p.switches.rigid = true,
         |p| {
             p.switches.rigid = true;
@@ -47,5 +48,11 @@ fn step_allocates_nothing_in_any_mode() {
         });
         assert_eq!(allocations, 0, "step allocated {allocations} times");
         assert!(plant.true_state().t > 0.29);
+        if plant.params().integrator == sim_plant::Integrator::MultiRate
+            && !plant.params().switches.rigid
+        {
+            // 9 A on joint 7 spins it fast: split periods ran too.
+            assert!(plant.link_evaluations() > 300);
+        }
     }
 }

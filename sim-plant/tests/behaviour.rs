@@ -379,3 +379,49 @@ fn construction_errors_name_the_problem() {
         "{e}"
     );
 }
+
+#[test]
+fn the_multi_rate_scheme_splits_a_period_only_when_the_arm_moves_fast() {
+    use sim_plant::Integrator;
+    // Held by its gravity current: one evaluation per period.
+    let mut plant = gen3(|_| {});
+    plant.reset_at_rest(&POSE).unwrap();
+    let mut data = model::Data::new(plant.model());
+    let g = model::gravity(
+        plant.model(),
+        &mut data,
+        &model::math::JointVector::from_column_slice(&POSE),
+    )
+    .clone();
+    let hold: Vec<f64> = (0..7)
+        .map(|i| g[i] / plant.params().joint[i].torque_constant)
+        .collect();
+    for _ in 0..100 {
+        step(&mut plant, &hold);
+    }
+    assert_eq!(plant.link_evaluations(), 100);
+    // Joint 1 at 3.5 rad/s moves 3.5 mrad in the period: with the default
+    // 1 mrad bound that takes four evaluations.
+    let before = plant.link_evaluations();
+    let s = plant.true_state().clone();
+    let mut qd = s.qd.clone();
+    qd[0] = 3.5;
+    let mut theta_dot = s.theta_dot.clone();
+    theta_dot[0] = 3.5;
+    plant
+        .set_state(
+            s.q.as_slice(),
+            qd.as_slice(),
+            s.theta.as_slice(),
+            theta_dot.as_slice(),
+        )
+        .unwrap();
+    step(&mut plant, &hold);
+    assert_eq!(plant.params().multi_rate_max_motion, 1e-3);
+    assert_eq!(plant.link_evaluations() - before, 4);
+    // The reference scheme never evaluates that way.
+    let mut reference = gen3(|p| p.integrator = Integrator::AbaPerSubstep);
+    reference.reset_at_rest(&POSE).unwrap();
+    step(&mut reference, &hold);
+    assert_eq!(reference.link_evaluations(), 0);
+}
