@@ -31,6 +31,12 @@
 //! shared memory without a system call. Lockstep results do not depend on
 //! it (only how the HAL waits changes, not what it applies).
 //!
+//! In lockstep the HAL also spins for the plant's readings after each
+//! current command (the plant answers in a few µs): with the controller
+//! and the plant spinning for their inputs too, no process sleeps in a
+//! period that goes as fast as the work allows. The spins yield the CPU, so
+//! three spinning processes on two CPUs still leave the one at work a CPU.
+//!
 //! Timeouts: every wait on the command event ends on time
 //! ([`Receiver::wait_event`]): iceoryx2 0.10's own timed wait is a socket
 //! receive timeout, which Linux rounds up to whole scheduler ticks (a
@@ -184,6 +190,9 @@ enum Phase {
     Top,
     /// Waiting for a new device measurement; real time: until `window_end`.
     Device { window_end: Option<u64> },
+    /// Lockstep spin-then-block for the device's measurement: polling it
+    /// until `until`, since `since` (ns, the readings' ready stamp).
+    DeviceSpin { until: u64, since: u64 },
     /// The spin of spin-then-block: polling for the answer until `until`.
     Spin { until: u64, deadline: Option<u64> },
     /// Sleeping on the command event until `deadline` (None: for ever).
@@ -506,7 +515,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     /// deadline; once it has answered, the spin comes first (see the
     /// module docs).
     fn await_answer(&mut self, deadline: Option<u64>) -> Phase {
-        if self.spin_ns > 0 && self.answered && !self.settings.busy_poll {
+        if self.spins() && self.answered {
             let until = monotonic_ns().saturating_add(self.spin_ns);
             let until = deadline.map_or(until, |d| d.min(until));
             Phase::Spin { until, deadline }
@@ -516,6 +525,12 @@ impl<'a, H: Hal> HalLoop<'a, H> {
                 waited: false,
             }
         }
+    }
+
+    /// Spin-then-block is on (a budget, and no --busy-poll, which spins
+    /// anyway).
+    fn spins(&self) -> bool {
+        self.spin_ns > 0 && !self.settings.busy_poll
     }
 
     /// The period ended with `answer`: lockstep begins the next at once
@@ -577,9 +592,37 @@ impl<H: Hal> Node for HalLoop<'_, H> {
                     // plant stepped right after our last current command).
                     let window_end = (self.settings.timing == TimingMode::Realtime)
                         .then(|| self.tick_ns + self.settings.command_window_ns);
+                    if window_end.is_none() && self.spins() && self.stats.cycles > 0 {
+                        // Lockstep: the plant is stepping on the command
+                        // just sent; its answer takes a few µs, a wake-up
+                        // from sleep more than that (module docs).
+                        let since = monotonic_ns();
+                        self.phase = Phase::DeviceSpin {
+                            until: since.saturating_add(self.spin_ns),
+                            since,
+                        };
+                        continue;
+                    }
                     self.phase = Phase::Device { window_end };
                     self.polled = Poll::Nothing;
                     return Ok(Next::wait(Input::Own, window_end));
+                }
+                // Polls the device (no system call: the readings queue is
+                // shared memory, and its event stays undrained, so the
+                // plant's notifications cost it none either) until `until`,
+                // yielding between polls, then waits as without the spin.
+                Phase::DeviceSpin { until, since } => {
+                    self.polled = self.poll_device(Duration::ZERO, since)?;
+                    if self.polled == Poll::New {
+                        self.phase = Phase::Device { window_end: None };
+                        continue;
+                    }
+                    if monotonic_ns() < until {
+                        return Ok(Next::Poll);
+                    }
+                    self.phase = Phase::Device { window_end: None };
+                    self.polled = Poll::Nothing;
+                    return Ok(Next::wait(Input::Own, None));
                 }
                 Phase::Device { window_end } => {
                     if self.polled == Poll::New {

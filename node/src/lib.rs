@@ -84,14 +84,16 @@ pub struct CommonArgs {
     /// Lock all memory (mlockall) so the loop never page-faults.
     #[arg(long)]
     pub mlock: bool,
-    /// Spin-then-block budget per control period, µs (0..=1000; 0 = always
-    /// sleep on the iceoryx2 event). The HAL, having published a sensor
-    /// sample, polls for the answering command for up to this long before
-    /// it sleeps on the event; the controller (real time) sleeps until
-    /// shortly before the next expected sensor sample and polls for it
-    /// within a window of this length. Polls yield the CPU in between
-    /// (`sched_yield`), so processes sharing one CPU still run; outside the
-    /// window everything sleeps. Ignored with --busy-poll and by sim-plant.
+    /// Spin-then-block budget per wait, µs (0..=1000; 0 = always sleep on
+    /// the iceoryx2 event). The HAL, having published a sensor sample, polls
+    /// for the answering command for up to this long before it sleeps on
+    /// the event (in lockstep also for the plant's readings after a current
+    /// command); the controller polls for the next sensor sample, in real
+    /// time within a window of this length around its expected arrival, in
+    /// lockstep from its command on; the plant (lockstep only) polls for the
+    /// next current command after each reading. Polls yield the CPU in
+    /// between (`sched_yield`), so processes sharing one CPU still run;
+    /// outside the window everything sleeps. Ignored with --busy-poll.
     /// Also read from `PLIANT_SPIN_US`, which the processes `pliant up`
     /// starts inherit.
     #[arg(

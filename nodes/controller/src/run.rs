@@ -256,7 +256,8 @@ impl<L: Law> Loop<L> {
     }
 
     /// How this cycle waits: a poll window around the expected sample in
-    /// real time, else one event wait up to the sensor deadline.
+    /// real time, one from now on in lockstep, else one event wait up to the
+    /// sensor deadline.
     fn begin(&self) -> Wait {
         let WaitPlan {
             busy_poll, spin_ns, ..
@@ -267,6 +268,16 @@ impl<L: Law> Loop<L> {
             && monotonic_ns() < until
         {
             return Wait::Window { from, until };
+        }
+        if !self.plan.realtime && spin_ns > 0 {
+            // Lockstep: the next sample follows as soon as the HAL and the
+            // plant have answered this command, a few µs of work each;
+            // polling for it from now on beats a wake-up (wait.rs docs).
+            let now = monotonic_ns();
+            return Wait::Window {
+                from: now,
+                until: now.saturating_add(spin_ns),
+            };
         }
         if busy_poll {
             return Wait::Look;

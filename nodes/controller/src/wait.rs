@@ -14,8 +14,15 @@
 //! event socket and several listener calls, or a wake-up across CPUs at
 //! about 30 µs on the reference VM) cost more than the whole control law.
 //! After sending a command the loop yields once, so that a HAL spinning for
-//! it on the same CPU takes it before the status is written. Lockstep keeps
-//! the plain event wait (its samples follow no clock).
+//! it on the same CPU takes it before the status is written.
+//!
+//! Lockstep (spin-then-block from the command on): the next sample follows
+//! no clock but comes as soon as the HAL and the plant have answered the
+//! command just sent, a few µs of work each, so the loop polls for it for
+//! up to S right away and sleeps on the event only after that. With the
+//! HAL and the plant doing the same, a lockstep period costs three hand-offs
+//! through shared memory instead of four wake-ups (issue 18: 13.6 k →
+//! 36–44 k periods per second on the reference VM).
 
 use std::time::Duration;
 

@@ -29,9 +29,12 @@
 //! Why it waits as it does: in lockstep the plant follows the commands and
 //! never wall time (only the re-publication is timed); in real time the
 //! deadline is the plant's own watchdog for a missing command (the brake
-//! timeout builds on it). It spins with --busy-poll and never uses
-//! spin-then-block (`--spin-us` is for the HAL and the controller): it
-//! answers one command per period and has nothing to predict.
+//! timeout builds on it). It spins with --busy-poll. In lockstep it
+//! spins-then-blocks (`--spin-us`, polls yielding the CPU): the next command
+//! follows each published reading after a few µs of HAL and controller
+//! work, sooner than a wake-up from sleep (≈ 13–18 µs on the reference VM).
+//! The spin leaves the currents event undrained, so neither side pays a
+//! system call for it; the first wait after the spin drains it.
 //!
 //! Per pass: no allocation, no lock, no formatting (except the one-time
 //! report of a bad wrench or command).
@@ -109,7 +112,12 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
     common.apply_realtime().map_err(|e| startup(e.into()))?;
     wire::log_line!("{}", start_line(common, &setup.plant, setup.log.as_ref()));
 
-    let mut lp = Loop::new(setup, ports, common.timing);
+    let spin_ns = if common.timing == TimingMode::Lockstep && !common.busy_poll {
+        common.spin_us * 1_000
+    } else {
+        0
+    };
+    let mut lp = Loop::new(setup, ports, common.timing, spin_ns);
     let summary = node::run(&mut lp, &node, &RunOptions::new(common.busy_poll));
     let result = match summary.outcome {
         Ok(Exit::Signal) => Ok(()),
@@ -165,6 +173,11 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
 /// the latest readings, or on the deadline (see the module docs); it waits
 /// on the currents event.
 struct Loop {
+    /// Lockstep spin-then-block budget after each published reading, ns
+    /// (0: off).
+    spin_ns: u64,
+    /// The current spin ends here (CLOCK_MONOTONIC ns; 0: none).
+    spin_until: u64,
     plant: Plant,
     log: Option<TrueStateLog>,
     ports: Ports,
@@ -232,12 +245,20 @@ impl Node for Loop {
                 TimingMode::Realtime if self.uncommanded => self.last_step_ns + self.period_ns,
                 TimingMode::Realtime => self.last_step_ns + self.period_ns * 3 / 2,
             };
+            if self.spin_ns > 0 {
+                self.spin_until = monotonic_ns().saturating_add(self.spin_ns);
+            }
         }
-        match self.ports.currents.drain_events() {
-            Ok(_) => {}
-            // A signal: the run loop looks for the stop request.
-            Err(e) if is_interrupt(&e) => return Ok(Next::Again),
-            Err(e) => return Err(e.into()),
+        // Within the spin only the queue is looked at; a sleep follows a
+        // drain, so no wake-up is lost.
+        let spinning = self.spin_until > 0 && monotonic_ns() < self.spin_until;
+        if !spinning {
+            match self.ports.currents.drain_events() {
+                Ok(_) => {}
+                // A signal: the run loop looks for the stop request.
+                Err(e) if is_interrupt(&e) => return Ok(Next::Again),
+                Err(e) => return Err(e.into()),
+            }
         }
         loop {
             match self.ports.currents.take_next() {
@@ -259,6 +280,9 @@ impl Node for Loop {
             self.pass_done = true;
             return Ok(Next::Again);
         }
+        if spinning {
+            return Ok(Next::Poll);
+        }
         Ok(Next::wait(
             Input::Event(&self.ports.currents),
             Some(self.deadline_ns),
@@ -275,7 +299,7 @@ impl Node for Loop {
 }
 
 impl Loop {
-    fn new(setup: Setup, ports: Ports, timing: TimingMode) -> Self {
+    fn new(setup: Setup, ports: Ports, timing: TimingMode, spin_ns: u64) -> Self {
         let Setup {
             plant,
             mut log,
@@ -288,6 +312,8 @@ impl Loop {
         }
         let now = monotonic_ns();
         Self {
+            spin_ns,
+            spin_until: 0,
             readings: Readings::new(n).expect("joint count checked at start-up"),
             truth: Truth::new(n).expect("joint count checked at start-up"),
             plant,
