@@ -2,6 +2,7 @@
 
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod client;
 pub mod compare;
 pub mod config;

@@ -61,7 +61,21 @@ pub struct Session {
     pub trace: Vec<Trace>,
     /// The joint goal the trace records (NaN: none or a task goal), rad.
     pub goal: Vec<f64>,
+    /// Every truth sample seen, in order ([`SessionOptions::keep_all`]).
+    pub all_truth: Option<Vec<Truth>>,
+    /// Every status sample seen, in order ([`SessionOptions::keep_all`]).
+    pub all_status: Option<Vec<Status>>,
     n: usize,
+}
+
+/// What a [`Session`] keeps and where its processes write.
+#[derive(Debug, Clone, Default)]
+pub struct SessionOptions {
+    /// Keep every truth and status sample ([`Session::all_truth`],
+    /// [`Session::all_status`]): about 1.6 kB per control period.
+    pub keep_all: bool,
+    /// Append the processes' stdout and stderr to this file (None: inherited).
+    pub log: Option<std::path::PathBuf>,
 }
 
 impl Session {
@@ -73,12 +87,31 @@ impl Session {
         n: usize,
         scratch: &std::path::Path,
     ) -> Result<Session> {
+        Self::start_with(opts, robot, n, scratch, &SessionOptions::default())
+    }
+
+    /// [`Session::start`] with `extra`: every sample kept, the processes'
+    /// output to a file.
+    pub fn start_with(
+        opts: &SystemOptions,
+        robot: &RobotArgs,
+        n: usize,
+        scratch: &std::path::Path,
+        extra: &SessionOptions,
+    ) -> Result<Session> {
         let specs = plan(opts, scratch)?;
-        let sup = Supervisor::start(&specs, Duration::from_millis(150), true)?;
+        // Subscribed before any process exists: the first period the plant
+        // publishes is seen too, so a lockstep run's samples are all there.
         let client = robot.connect("pliant-session")?;
         let truth = Receiver::create(&client.node, &service::truth(&client.robot), Buffer::All)?;
         let status = Receiver::create(&client.node, &service::status(&client.robot), Buffer::All)?;
         let wrench = Sender::create(&client.node, &service::wrench(&client.robot))?;
+        let sup = Supervisor::start_logged(
+            &specs,
+            Duration::from_millis(150),
+            true,
+            extra.log.as_deref(),
+        )?;
         let mut s = Session {
             sup,
             specs,
@@ -91,6 +124,8 @@ impl Session {
             compute_ns: Vec::new(),
             trace: Vec::new(),
             goal: vec![f64::NAN; n],
+            all_truth: extra.keep_all.then(Vec::new),
+            all_status: extra.keep_all.then(Vec::new),
             n,
         };
         s.wait_status("the system", Duration::from_secs(30))?;
@@ -125,6 +160,9 @@ impl Session {
         }
         while let Some(s) = self.status.take_next()? {
             self.compute_ns.push(s.compute_ns);
+            if let Some(all) = &mut self.all_status {
+                all.push(s);
+            }
             self.last_status = Some(s);
         }
         while let Some(s) = self.truth.take_next()? {
@@ -139,6 +177,9 @@ impl Session {
                     q_d: self.goal.clone(),
                     tau_c,
                 });
+            }
+            if let Some(all) = &mut self.all_truth {
+                all.push(s);
             }
             self.last_truth = Some(s);
         }

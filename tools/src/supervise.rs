@@ -43,6 +43,8 @@ pub struct Supervisor {
     grace: Duration,
     /// Processes restarted so far (with `restart`).
     pub restarts: u32,
+    /// File every child's stdout and stderr are appended to (None: inherited).
+    log: Option<PathBuf>,
 }
 
 /// The directory holding the `pliant` executable, where the sibling binaries
@@ -83,12 +85,25 @@ impl Supervisor {
         settle: Duration,
         quiet: bool,
     ) -> anyhow::Result<Supervisor> {
+        Self::start_logged(plan, settle, quiet, None)
+    }
+
+    /// [`Supervisor::start`], every child's stdout and stderr appended to
+    /// `log` when given (restarts and replacements too): several systems
+    /// run side by side (`pliant sim batch`) keep their output apart.
+    pub fn start_logged(
+        plan: &[ProcessSpec],
+        settle: Duration,
+        quiet: bool,
+        log: Option<&Path>,
+    ) -> anyhow::Result<Supervisor> {
         let mut s = Supervisor {
             children: Vec::new(),
             retiring: Vec::new(),
             specs: Vec::new(),
             grace: Duration::from_secs(3),
             restarts: 0,
+            log: log.map(Path::to_path_buf),
         };
         for p in plan {
             s.add(p, settle, quiet)?;
@@ -100,7 +115,7 @@ impl Supervisor {
     /// and fail if it exited meanwhile: for plans whose later arguments
     /// depend on an earlier process (the emulator's ports).
     pub fn add(&mut self, p: &ProcessSpec, settle: Duration, quiet: bool) -> anyhow::Result<()> {
-        let child = spawn(p, quiet)?;
+        let child = spawn(p, quiet, self.log.as_deref())?;
         self.children.push((p.name.clone(), child));
         self.specs.push(p.clone());
         std::thread::sleep(settle);
@@ -120,7 +135,7 @@ impl Supervisor {
         settle: Duration,
         quiet: bool,
     ) -> anyhow::Result<()> {
-        let child = spawn(p, quiet)?;
+        let child = spawn(p, quiet, self.log.as_deref())?;
         let at = self
             .children
             .iter()
@@ -193,7 +208,7 @@ impl Supervisor {
                         .cloned()
                         .expect("every child has a spec");
                     wire::log_line!("pliant: {name} exited ({status}); restarting it");
-                    let child = spawn(&spec, false)?;
+                    let child = spawn(&spec, false, self.log.as_deref())?;
                     if let Some(slot) = self.children.iter_mut().find(|(n, _)| *n == name) {
                         slot.1 = child;
                     }
@@ -216,7 +231,7 @@ impl Supervisor {
         };
         let (_, mut old) = self.children.remove(pos);
         stop_child(&mut old, self.grace);
-        let child = spawn(spec, true)?;
+        let child = spawn(spec, true, self.log.as_deref())?;
         self.children.insert(pos, (name.to_string(), child));
         if let Some(s) = self.specs.iter_mut().find(|p| p.name == name) {
             *s = spec.clone();
@@ -232,7 +247,7 @@ impl Supervisor {
         let Some(pos) = self.children.iter().position(|(n, _)| n == name) else {
             anyhow::bail!("no process '{name}' to hand over from");
         };
-        let child = spawn(spec, false)?;
+        let child = spawn(spec, false, self.log.as_deref())?;
         let pid = child.id();
         let old = std::mem::replace(&mut self.children[pos].1, child);
         self.retiring.push((name.to_string(), old));
@@ -301,11 +316,22 @@ fn stop_child(child: &mut Child, grace: Duration) {
     let _ = child.wait();
 }
 
-fn spawn(p: &ProcessSpec, quiet: bool) -> anyhow::Result<Child> {
+fn spawn(p: &ProcessSpec, quiet: bool, log: Option<&Path>) -> anyhow::Result<Child> {
     let mut cmd = Command::new(&p.program);
     cmd.args(&p.args).stdin(Stdio::null());
     if quiet {
         cmd.stdout(Stdio::null());
+    }
+    if let Some(path) = log {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| anyhow::anyhow!("cannot open the log {}: {e}", path.display()))?;
+        if !quiet {
+            cmd.stdout(file.try_clone()?);
+        }
+        cmd.stderr(file);
     }
     cmd.spawn()
         .map_err(|e| anyhow::anyhow!("cannot start {} ({}): {e}", p.name, p.program.display()))

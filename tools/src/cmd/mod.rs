@@ -13,6 +13,7 @@ pub mod replay;
 pub mod robot;
 pub mod set;
 pub mod sim;
+pub mod sim_batch;
 pub mod status;
 pub mod swap_hal;
 pub mod up;

@@ -1,4 +1,5 @@
-//! `pliant sim`: the simulated plant without IPC.
+//! `pliant sim`: the simulated plant without IPC (`run`), and batches of
+//! whole lockstep systems (`batch`, [`super::sim_batch`]).
 //!
 //! `pliant sim run --duration S` runs the Gen3 plant alone (lockstep, no HAL)
 //! and writes a CSV with one row per control period (1 ms), taken after each
@@ -27,6 +28,11 @@ use std::process::ExitCode;
 pub enum SimCommand {
     /// Run the plant alone and write its true state as CSV, one row per period.
     Run(RunArgs),
+    /// Sweep gains: configuration variants x plant seeds, each run a whole
+    /// lockstep system (sim-plant, hal, controller) in its own namespace,
+    /// `--jobs` at once, through the demo's phases; one CSV per run and a
+    /// summary table (summary.csv, summary.json).
+    Batch(super::sim_batch::BatchArgs),
 }
 
 /// `pliant sim run` arguments.
@@ -70,7 +76,10 @@ pub struct RunArgs {
 
 /// Run a sim subcommand.
 pub fn run(c: SimCommand) -> ExitCode {
-    let SimCommand::Run(args) = c;
+    let args = match c {
+        SimCommand::Run(args) => args,
+        SimCommand::Batch(args) => return super::sim_batch::run(args),
+    };
     let result = match &args.out {
         Some(path) => std::fs::File::create(path)
             .with_context(|| format!("cannot create --out {}", path.display()))

@@ -1,0 +1,424 @@
+//! `pliant sim batch`: configuration variants × plant seeds, each run a
+//! whole lockstep system (sim-plant, hal, controller) of its own, as many
+//! at once as `--jobs` says; one CSV per run and a summary.
+//!
+//! - [`plan`] checks everything before any process starts: every variant
+//!   over the package (and `--config`) with every seed, through the loader
+//!   a system file goes through ([`crate::config::load_str_over`]), the
+//!   namespaces and prefixes of every run, the output folder.
+//! - [`run`] runs the plan: a run is the scheduled demo scenario of
+//!   [`scenario`] in namespace `<ns>-<k>` under iceoryx2 prefix
+//!   `<prefix>r<k>_` (k = the run's index), so runs never see each other;
+//!   the prefix is given back when the run ends, however it ends.
+//! - In lockstep with scheduled inputs a run is deterministic: the same
+//!   variant and seed give the same CSV, bit for bit. Not covered: a HAL
+//!   that gave up waiting for the controller (its 100 ms lockstep answer
+//!   timeout, on an overloaded machine) held the previous current for a
+//!   period; the run's `hal_misses` counts those periods (0 = reproducible).
+
+pub mod scenario;
+pub mod variant;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use model::Model;
+use node::TimingMode;
+use wire::ipc::{PrefixGuard, Receiver};
+use wire::service::{self, Buffer, RobotName};
+
+use crate::client::RobotArgs;
+use crate::config::SystemConfig;
+use crate::session::{Session, SessionOptions, lockstep_patience};
+use crate::system::SystemOptions;
+use scenario::{END_NS, Log, Metric, Scenario};
+use variant::Variant;
+
+/// Starts of one run at most (see [`RunResult::attempts`]).
+pub const MAX_ATTEMPTS: u32 = 3;
+
+/// What `pliant sim batch` was asked for.
+#[derive(Debug, Clone)]
+pub struct BatchOptions {
+    /// Robot, base namespace, iceoryx2 settings (the prefix as a base).
+    pub robot: RobotArgs,
+    /// System file every variant goes over (over the package).
+    pub config: Option<PathBuf>,
+    /// The variants (checked: names unique, at least one).
+    pub variants: Vec<Variant>,
+    /// Plant seeds (`plant.seed`), each run for every variant.
+    pub seeds: Vec<u64>,
+    /// Runs at once (>= 1).
+    pub jobs: usize,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// One run of the plan.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// Index in the plan (names its namespace and prefix).
+    pub index: usize,
+    /// Variant name.
+    pub variant: String,
+    /// Plant seed.
+    pub seed: u64,
+    /// The whole configuration, validated.
+    pub system: SystemConfig,
+    /// Its namespace and prefix.
+    pub robot: RobotArgs,
+    /// Its CSV.
+    pub csv: PathBuf,
+    /// Its processes' output.
+    pub log: PathBuf,
+}
+
+/// A checked batch.
+pub struct Plan {
+    /// The runs, variant-major.
+    pub runs: Vec<Run>,
+    /// Runs at once.
+    pub jobs: usize,
+    /// Output folder (created).
+    pub out: PathBuf,
+    model: Model,
+    scenario: Scenario,
+}
+
+/// What one run gave.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunResult {
+    /// Variant name.
+    pub variant: String,
+    /// Plant seed.
+    pub seed: u64,
+    /// The figures (empty when the run failed).
+    pub metrics: Vec<Metric>,
+    /// Why the run failed, if it did.
+    pub error: Option<String>,
+    /// Simulated time, s.
+    pub sim_s: f64,
+    /// Wall-clock time of the run (start to stop), s.
+    pub wall_s: f64,
+    /// Control periods simulated per wall-clock second.
+    pub cycles_per_s: f64,
+    /// Periods the HAL held the previous current (controller late); 0 =
+    /// bit-reproducible.
+    pub hal_misses: u64,
+    /// Times the run was started: a run whose samples the batch lost
+    /// ([`scenario::SamplesLost`]) is run again, up to [`MAX_ATTEMPTS`].
+    pub attempts: u32,
+    /// The run's CSV.
+    pub csv: PathBuf,
+}
+
+impl RunResult {
+    /// No error, every metric within its bounds.
+    pub fn ok(&self) -> bool {
+        self.error.is_none() && self.metrics.iter().all(Metric::ok)
+    }
+
+    /// Names of the metrics that missed their bounds.
+    pub fn missed(&self) -> Vec<&'static str> {
+        self.metrics
+            .iter()
+            .filter(|m| !m.ok())
+            .map(|m| m.name)
+            .collect()
+    }
+}
+
+/// Checks `opts` whole; nothing is started. Errors name the flag, the value
+/// and what is accepted.
+pub fn plan(opts: &BatchOptions) -> Result<Plan> {
+    if opts.jobs == 0 {
+        bail!("--jobs 0: accepted 1 or more runs at once");
+    }
+    if opts.variants.is_empty() || opts.seeds.is_empty() {
+        bail!("a batch needs at least one variant and one seed");
+    }
+    let pkg = opts.robot.package()?;
+    let model = crate::config::package_model(&pkg)?;
+    let base = match &opts.config {
+        Some(p) => {
+            crate::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
+        }
+        None => crate::config::package_config(&pkg, &model)?,
+    };
+    let scenario = Scenario::new(&model, &pkg.robot.home, &pkg.demo)?;
+    let ns_base = opts.robot.robot_name()?;
+    let prefix_base = opts
+        .robot
+        .iceoryx2_prefix
+        .clone()
+        .unwrap_or_else(|| format!("pbatch{}_", std::process::id()));
+    let mut runs = Vec::new();
+    for v in &opts.variants {
+        for &seed in &opts.seeds {
+            let mut doc = v.overrides.clone();
+            let plant = doc
+                .entry("plant")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(t) = plant {
+                t.insert("seed".into(), toml::Value::Integer(seed as i64));
+            }
+            let text = toml::to_string(&doc)?;
+            let system = crate::config::load_str_over(&text, "", &model, &base).map_err(|e| {
+                anyhow::anyhow!(
+                    "--variant {}:{} (seed {seed}): {}",
+                    v.name,
+                    v.assignments.join(","),
+                    e.message
+                )
+            })?;
+            let index = runs.len();
+            let ns = format!("{}-{index}", ns_base.as_str());
+            RobotName::new(&ns).map_err(|e| {
+                anyhow::anyhow!(
+                    "--ns {}: run {index}'s namespace {ns:?}: {e}",
+                    ns_base.as_str()
+                )
+            })?;
+            let robot = RobotArgs {
+                robot: opts.robot.robot.clone(),
+                ns: Some(ns),
+                iceoryx2_config: opts.robot.iceoryx2_config.clone(),
+                iceoryx2_prefix: Some(format!("{prefix_base}r{index}_")),
+            };
+            robot.iceoryx2().with_context(|| {
+                format!("--iceoryx2-prefix {prefix_base}: run {index}'s prefix")
+            })?;
+            let stem = format!("{}-seed{seed}", v.name);
+            runs.push(Run {
+                index,
+                variant: v.name.clone(),
+                seed,
+                system,
+                robot,
+                csv: opts.out.join(format!("{stem}.csv")),
+                log: opts.out.join(format!("{stem}.log")),
+            });
+        }
+    }
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("--out {}: cannot create the folder", opts.out.display()))?;
+    Ok(Plan {
+        jobs: opts.jobs.min(runs.len()),
+        runs,
+        out: opts.out.clone(),
+        model,
+        scenario,
+    })
+}
+
+/// Runs every run of `plan`, `plan.jobs` at once, each in a thread driving
+/// its own system; `done` is told of each run as it ends. Results in plan
+/// order.
+pub fn run(plan: &Plan, done: impl Fn(&RunResult) + Sync) -> Vec<RunResult> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; plan.runs.len()]);
+    std::thread::scope(|s| {
+        for _ in 0..plan.jobs {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(r) = plan.runs.get(i) else { break };
+                    let result = run_one(plan, r);
+                    done(&result);
+                    results.lock().expect("no run panicked")[i] = Some(result);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .expect("no run panicked")
+        .into_iter()
+        .map(|r| r.expect("every run ran"))
+        .collect()
+}
+
+fn run_one(plan: &Plan, r: &Run) -> RunResult {
+    let wall = Instant::now();
+    let mut result = RunResult {
+        variant: r.variant.clone(),
+        seed: r.seed,
+        metrics: Vec::new(),
+        error: None,
+        sim_s: 0.0,
+        wall_s: 0.0,
+        cycles_per_s: 0.0,
+        hal_misses: 0,
+        attempts: 0,
+        csv: r.csv.clone(),
+    };
+    let outcome = (|| -> Result<()> {
+        let (log, misses, sim_s) = loop {
+            result.attempts += 1;
+            let attempt = (|| {
+                // Gives the run's prefix back once its processes and nodes
+                // are gone (declared first: dropped last), however it ends.
+                let _owned = PrefixGuard::new(&r.robot.iceoryx2()?);
+                drive(plan, r)
+            })();
+            match attempt {
+                Err(e) if e.is::<scenario::SamplesLost>() && result.attempts < MAX_ATTEMPTS => {
+                    continue;
+                }
+                other => break other?,
+            }
+        };
+        result.wall_s = wall.elapsed().as_secs_f64();
+        result.sim_s = sim_s;
+        result.hal_misses = misses;
+        // Over the whole wall time, a repeated attempt's included.
+        result.cycles_per_s = log.truth.len() as f64 / result.wall_s;
+        result.metrics = scenario::metrics(&plan.model, &r.system, &plan.scenario, &log)?;
+        std::fs::write(
+            &r.csv,
+            scenario::trace_csv(plan.model.nq(), &plan.scenario, &log),
+        )
+        .with_context(|| format!("cannot write {}", r.csv.display()))?;
+        Ok(())
+    })();
+    if result.wall_s == 0.0 {
+        result.wall_s = wall.elapsed().as_secs_f64();
+    }
+    if let Err(e) = outcome {
+        result.error = Some(format!("{e:#} (process output: {})", r.log.display()));
+    }
+    result
+}
+
+/// Starts the run's system, runs the scenario to its end, stops it:
+/// the samples, the HAL's missed periods, the simulated seconds.
+fn drive(plan: &Plan, r: &Run) -> Result<(Log, u64, f64)> {
+    let scratch = tempfile::tempdir()?;
+    let dir = scratch.path();
+    let system_file = dir.join("system.toml");
+    std::fs::write(&system_file, toml::to_string(&r.system.to_table())?)?;
+    let setpoints = dir.join("setpoints.jsonl");
+    std::fs::write(
+        &setpoints,
+        wire::schedule::to_lines(&plan.scenario.setpoints),
+    )?;
+    let wrenches = dir.join("wrenches.jsonl");
+    std::fs::write(&wrenches, wire::schedule::to_lines(&plan.scenario.wrenches))?;
+    let _ = std::fs::remove_file(&r.log);
+    let mut extra = lockstep_patience();
+    let path = |p: &Path| p.display().to_string();
+    extra.push((
+        "controller".into(),
+        vec!["--setpoints".into(), path(&setpoints)],
+    ));
+    extra.push((
+        "sim-plant".into(),
+        vec!["--wrenches".into(), path(&wrenches)],
+    ));
+    let opts = SystemOptions {
+        robot: r.robot.clone(),
+        timing: TimingMode::Lockstep,
+        config: Some(system_file),
+        law: None,
+        pin: None,
+        fifo: None,
+        mlock: false,
+        extra,
+        controller_cmd: None,
+    };
+    let session_opts = SessionOptions {
+        keep_all: true,
+        log: Some(r.log.clone()),
+    };
+    let n = plan.model.nq();
+    let mut s = Session::start_with(&opts, &r.robot, n, dir, &session_opts)?;
+    let client = r.robot.connect("pliant-batch")?;
+    let sensors = Receiver::create(
+        &client.node,
+        &service::sensors(&client.robot),
+        Buffer::Latest,
+    )?;
+    let end = END_NS as f64 * 1e-9;
+    // One period past the end, so the last figures' period is in.
+    let period = r.system.plant.control_period;
+    while s.t() < end + period {
+        s.advance((end + period - s.t()).max(period))?;
+    }
+    let misses = wait_sensors(&sensors)?;
+    let sim_s = s.t();
+    s.stop();
+    let dt_ns = (period * 1e9).round() as u64;
+    let log = Log::new(
+        dt_ns,
+        s.all_truth.as_deref().unwrap_or_default(),
+        s.all_status.as_deref().unwrap_or_default(),
+    )?;
+    Ok((log, misses, sim_s))
+}
+
+/// The HAL's count of periods without the controller's answer in time,
+/// from its newest sensor sample.
+fn wait_sensors(sensors: &Receiver<wire::Sensors>) -> Result<u64> {
+    let end = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let Some(s) = sensors.take_latest()? {
+            return Ok(s.deadline_misses);
+        }
+        if Instant::now() > end {
+            bail!("no sensor sample from the HAL within 5 s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The summary as CSV: `variant,seed`, each metric as `<name>_<unit>`
+/// (`<name>` for a ratio), then `ok` (true/false), `missed` (the metrics
+/// that missed, `;`-separated, or the error), `sim_s`, `wall_s`,
+/// `cycles_per_s`, `hal_misses`, `attempts`, `csv`.
+pub fn summary_csv(results: &[RunResult]) -> String {
+    let mut s = String::from("variant,seed");
+    for (name, unit, _) in scenario::METRICS {
+        s.push(',');
+        s.push_str(&column(name, unit));
+    }
+    s.push_str(",ok,missed,sim_s,wall_s,cycles_per_s,hal_misses,attempts,csv\n");
+    for r in results {
+        s.push_str(&format!("{},{}", r.variant, r.seed));
+        for (name, _, _) in scenario::METRICS {
+            match r.metrics.iter().find(|m| m.name == name) {
+                Some(m) => s.push_str(&format!(",{:e}", m.value)),
+                None => s.push(','),
+            }
+        }
+        let missed = match &r.error {
+            Some(e) => format!("error: {e}").replace([',', '\n'], ";"),
+            None => r.missed().join(";"),
+        };
+        s.push_str(&format!(
+            ",{},{missed},{:.3},{:.3},{:.0},{},{},{}\n",
+            r.ok(),
+            r.sim_s,
+            r.wall_s,
+            r.cycles_per_s,
+            r.hal_misses,
+            r.attempts,
+            r.csv
+                .file_name()
+                .map(|f| f.to_string_lossy())
+                .unwrap_or_default()
+        ));
+    }
+    s
+}
+
+/// Column name of a metric: `<name>_<unit>`, or `<name>` for a ratio.
+pub fn column(name: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name}_{unit}")
+    }
+}
