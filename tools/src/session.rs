@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use wire::ipc::{Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{Setpoint, Status, Truth, Wrench};
@@ -106,12 +106,14 @@ impl Session {
         let truth = Receiver::create(&client.node, &service::truth(&client.robot), Buffer::All)?;
         let status = Receiver::create(&client.node, &service::status(&client.robot), Buffer::All)?;
         let wrench = Sender::create(&client.node, &service::wrench(&client.robot))?;
-        let sup = Supervisor::start_logged(
-            &specs,
-            Duration::from_millis(150),
-            true,
-            extra.log.as_deref(),
-        )?;
+        // Each process gets 150 ms to create its services before the next
+        // opens them; not the last (the controller): the loop runs as soon
+        // as it answers, and a session asleep then would lose the first
+        // periods from its queue.
+        let (last, head) = specs.split_last().context("an empty plan")?;
+        let settle = Duration::from_millis(150);
+        let mut sup = Supervisor::start_logged(head, settle, true, extra.log.as_deref())?;
+        sup.add(last, Duration::ZERO, true)?;
         let mut s = Session {
             sup,
             specs,

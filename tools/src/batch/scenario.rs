@@ -256,6 +256,14 @@ impl Log {
         }
         let first = t.first().map(|s| s.device_time_ns).unwrap_or(u64::MAX);
         let last = t.last().map(|s| s.device_time_ns).unwrap_or(0);
+        if first > 0 && first != u64::MAX {
+            // The plant's first period is at device time 0.
+            return Err(SamplesLost {
+                from_ns: 0,
+                to_ns: first,
+            }
+            .into());
+        }
         if first > HOLD_FROM_NS || last < END_NS {
             bail!(
                 "the truth samples cover device times {first}..{last} ns: accepted a run covering {HOLD_FROM_NS}..{END_NS}"
@@ -403,7 +411,7 @@ pub fn metrics(model: &Model, cfg: &SystemConfig, sc: &Scenario, log: &Log) -> R
 }
 
 /// A run's trace as CSV: one row per [`TRACE_EVERY_NS`] of device time
-/// where the controller answered: `t_s`, `q_<i>_rad` (true link
+/// up to [`END_NS`] where the controller answered: `t_s`, `q_<i>_rad` (true link
 /// positions), `q_d_<i>_rad` (the joint goal in force, NaN: none or a pose
 /// goal), `tau_c_<i>_Nm` (commanded joint torque), i = 1..n. Floats in
 /// shortest round-trip form, so equal runs give equal files.
@@ -423,7 +431,9 @@ pub fn trace_csv(n: usize, sc: &Scenario, log: &Log) -> String {
     for t in log
         .truth
         .iter()
-        .filter(|t| t.device_time_ns % TRACE_EVERY_NS == 0)
+        // The run goes on a little past its end while it is stopped: how
+        // far is the wall clock's business, not the scenario's.
+        .filter(|t| t.device_time_ns % TRACE_EVERY_NS == 0 && t.device_time_ns <= END_NS)
     {
         let Some(st) = log.status.get(&t.device_time_ns) else {
             continue;
@@ -436,4 +446,63 @@ pub fn trace_csv(n: usize, sc: &Scenario, log: &Log) -> String {
         s.push('\n');
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn truths(times_ms: impl Iterator<Item = u64>) -> Vec<Truth> {
+        times_ms
+            .map(|t| {
+                let mut s = Truth::new(7).unwrap();
+                s.device_time_ns = t * MS;
+                s
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_whole_log_is_taken_and_re_publications_dropped() {
+        let end = END_NS / MS;
+        let mut t = truths(0..=end);
+        // The plant re-publishes a period while it waits: the same time again.
+        t.insert(1, t[0]);
+        let log = Log::new(MS, &t, &[]).unwrap();
+        assert_eq!(log.truth.len() as u64, end + 1);
+        assert_eq!(log.truth_at(STEP_AT_NS).unwrap().device_time_ns, STEP_AT_NS);
+        assert!(log.truth_at(END_NS + MS).is_err());
+        assert!(log.truth_at(STEP_AT_NS + 1).is_err());
+    }
+
+    #[test]
+    fn a_hole_or_a_late_start_is_samples_lost() {
+        let end = END_NS / MS;
+        let holed = truths((0..=end).filter(|t| !(500..800).contains(t)));
+        let e = Log::new(MS, &holed, &[]).err().unwrap();
+        let lost = e.downcast_ref::<SamplesLost>().expect("SamplesLost");
+        assert_eq!((lost.from_ns, lost.to_ns), (499 * MS, 800 * MS));
+        let late = truths(300..=end);
+        let e = Log::new(MS, &late, &[]).err().unwrap();
+        assert!(e.is::<SamplesLost>(), "{e}");
+        let short = truths(0..end);
+        let e = Log::new(MS, &short, &[]).err().unwrap();
+        assert!(!e.is::<SamplesLost>() && e.to_string().contains("accepted a run covering"));
+    }
+
+    #[test]
+    fn metric_bounds_and_nan() {
+        let m = |value, min, max| Metric {
+            name: "x",
+            unit: "",
+            value,
+            min,
+            max,
+        };
+        assert!(m(0.5, Some(0.0), Some(1.0)).ok());
+        assert!(!m(1.5, None, Some(1.0)).ok());
+        assert!(!m(-0.5, Some(0.0), None).ok());
+        assert!(m(3.0, None, Some(f64::INFINITY)).ok());
+        assert!(!m(f64::NAN, None, None).ok());
+    }
 }
