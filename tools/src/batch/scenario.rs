@@ -349,10 +349,10 @@ pub fn metrics(model: &Model, cfg: &SystemConfig, sc: &Scenario, log: &Log) -> R
         &mut jac,
     );
     let (mut b_lin, mut b_ang) = (0.0, 0.0);
-    for j in 0..n {
+    for (j, bj) in b.iter().enumerate() {
         let c = jac.column(j);
-        b_lin += Vector3::new(c[0], c[1], c[2]).norm() * b[j];
-        b_ang += Vector3::new(c[3], c[4], c[5]).norm() * b[j];
+        b_lin += Vector3::new(c[0], c[1], c[2]).norm() * bj;
+        b_ang += Vector3::new(c[3], c[4], c[5]).norm() * bj;
     }
     let e_pos = (x.translation.vector - sc.p_d).norm();
     let e_rot = (x.rotation * sc.r_d.inverse()).angle();

@@ -15,7 +15,7 @@ use tools::client::RobotArgs;
 pub struct BatchArgs {
     #[command(flatten)]
     robot: RobotArgs,
-    /// System configuration file (tables [controller], [plant], [hal],
+    /// System configuration file (tables `[controller]`, `[plant]`, `[hal]`,
     /// partial) that every variant goes over, over the robot package's.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
