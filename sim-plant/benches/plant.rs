@@ -1,9 +1,14 @@
 //! Plant steps per second on the Gen3 (one step = one 1 ms control period).
 //!
-//! `cargo bench -p sim-plant`. Goals (issue 4): rigid + frictionless at one
-//! substep per period ≥ 285 000 steps/s (MuJoCo 4.0.1, Euler 1 ms, on this
-//! machine kind); the full elastic model with its 10 substeps ≥ 100× real
-//! time, i.e. ≥ 100 000 steps/s (each step simulates 1 ms).
+//! `cargo bench -p sim-plant`; `sim-plant/benches/vs-mujoco` runs it between
+//! two timings of MuJoCo's rigid 1 ms step of the same arm and prints the
+//! ratios. Goals: rigid + frictionless at one substep per period ≥ 285 000
+//! steps/s (issue 4: MuJoCo 4.0.1, Euler 1 ms, on this machine kind); one
+//! elastic period (10 substeps) no dearer than MuJoCo's rigid step (issue
+//! 18: `elastic_multi_rate_held_10khz_substeps`, the arm held as under a
+//! controller). The `elastic_full_*` ids are the reference scheme (ABA in
+//! every substep), kept under their names from before the multi-rate
+//! scheme.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use model::math::JointVector;

@@ -72,8 +72,13 @@ pub struct Session {
 #[derive(Debug, Clone, Default)]
 pub struct SessionOptions {
     /// Keep every truth and status sample ([`Session::all_truth`],
-    /// [`Session::all_status`]): about 1.6 kB per control period.
+    /// [`Session::all_status`]): about 1.7 kB per control period.
     pub keep_all: bool,
+    /// With `keep_all`: room for this many samples of each, reserved at
+    /// start. A vector that grows copies itself at every power of two, and
+    /// at 16 384 periods (two 13–15 MB copies) that stalled the session
+    /// longer than the subscribers' 256 samples last in lockstep.
+    pub reserve: usize,
     /// Append the processes' stdout and stderr to this file (None: inherited).
     pub log: Option<std::path::PathBuf>,
 }
@@ -126,8 +131,8 @@ impl Session {
             compute_ns: Vec::new(),
             trace: Vec::new(),
             goal: vec![f64::NAN; n],
-            all_truth: extra.keep_all.then(Vec::new),
-            all_status: extra.keep_all.then(Vec::new),
+            all_truth: extra.keep_all.then(|| Vec::with_capacity(extra.reserve)),
+            all_status: extra.keep_all.then(|| Vec::with_capacity(extra.reserve)),
             n,
         };
         s.wait_status("the system", Duration::from_secs(30))?;

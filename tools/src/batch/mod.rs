@@ -329,8 +329,11 @@ fn drive(plan: &Plan, r: &Run) -> Result<(Log, u64, f64)> {
         extra,
         controller_cmd: None,
     };
+    let period = r.system.plant.control_period;
     let session_opts = SessionOptions {
         keep_all: true,
+        // The whole run and its stop, with room to spare.
+        reserve: (END_NS as f64 * 1e-9 / period) as usize + 2_000,
         log: Some(r.log.clone()),
     };
     let n = plan.model.nq();
@@ -343,7 +346,6 @@ fn drive(plan: &Plan, r: &Run) -> Result<(Log, u64, f64)> {
     )?;
     let end = END_NS as f64 * 1e-9;
     // One period past the end, so the last figures' period is in.
-    let period = r.system.plant.control_period;
     while s.t() < end + period {
         s.advance((end + period - s.t()).max(period))?;
     }

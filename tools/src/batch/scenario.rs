@@ -209,13 +209,13 @@ impl Scenario {
     }
 }
 
-/// The batch read a run's truth samples too slowly (the subscriber's queue,
-/// 256 periods, overflowed while its thread waited for a CPU): the log has
-/// a hole, the run is incomplete. The run is deterministic, so running it
+/// The batch read a run's truth or status samples too slowly (the
+/// subscriber's queue, 256 periods, overflowed while its thread waited for
+/// a CPU): the log has a hole, the run is incomplete. The run is deterministic, so running it
 /// again gives the same result.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error(
-    "truth samples lost between device times {from_ns} and {to_ns} ns (the batch read them too slowly): the run is incomplete"
+    "truth or status samples lost between device times {from_ns} and {to_ns} ns (the batch read them too slowly): the run is incomplete"
 )]
 pub struct SamplesLost {
     /// The last sample before the hole, ns of device time.
@@ -269,8 +269,22 @@ impl Log {
                 "the truth samples cover device times {first}..{last} ns: accepted a run covering {HOLD_FROM_NS}..{END_NS}"
             );
         }
+        // The controller numbers its status samples: a gap in `seq` is a
+        // sample the session lost (its queue overflowed), which would drop
+        // that period's row from the CSV.
         let mut st = std::collections::BTreeMap::new();
+        let mut prev: Option<&Status> = None;
         for s in status {
+            if let Some(p) = prev
+                && s.seq > p.seq + 1
+            {
+                return Err(SamplesLost {
+                    from_ns: p.device_time_ns,
+                    to_ns: s.device_time_ns,
+                }
+                .into());
+            }
+            prev = Some(s);
             st.entry(s.device_time_ns).or_insert(*s);
         }
         Ok(Log {
@@ -473,6 +487,28 @@ mod tests {
         assert_eq!(log.truth_at(STEP_AT_NS).unwrap().device_time_ns, STEP_AT_NS);
         assert!(log.truth_at(END_NS + MS).is_err());
         assert!(log.truth_at(STEP_AT_NS + 1).is_err());
+    }
+
+    #[test]
+    fn a_gap_in_the_status_numbers_is_samples_lost() {
+        let end = END_NS / MS;
+        let t = truths(0..=end);
+        let status = |seqs: &[u64]| -> Vec<Status> {
+            seqs.iter()
+                .map(|&k| {
+                    let mut s =
+                        Status::new(7, wire::ControllerState::Running, wire::ControlMode::Joint)
+                            .unwrap();
+                    s.seq = k;
+                    s.device_time_ns = k * MS;
+                    s
+                })
+                .collect()
+        };
+        assert!(Log::new(MS, &t, &status(&[1, 2, 3, 4])).is_ok());
+        let e = Log::new(MS, &t, &status(&[1, 2, 5, 6])).err().unwrap();
+        let lost = e.downcast_ref::<SamplesLost>().expect("SamplesLost");
+        assert_eq!((lost.from_ns, lost.to_ns), (2 * MS, 5 * MS));
     }
 
     #[test]
