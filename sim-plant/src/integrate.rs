@@ -50,7 +50,8 @@
 //!   the springs see the same M, evaluated up to half a period away.
 //!   Measured against the reference with the Gen3 under the demo's
 //!   compliant controller, joint step and push (`tests/tests/plant_accuracy.rs`):
-//!   1.1e-6 rad of link position over 2 s; the 10 s free-fall energy test of
+//!   8.0e-7 rad of link position over 2 s (1.09 evaluations per period);
+//!   the 10 s free-fall energy test of
 //!   `tests/energy.rs` (joints at 6–16 rad/s) gives a drift of −3.1e-3 J and
 //!   a ripple of 1.8e-2 J on 36.5 J, the reference −3.4e-3 J and 1.7e-2 J.
 //! - [`Integrator::AbaPerSubstep`]: the articulated-body algorithm at every
@@ -194,25 +195,27 @@ impl Plant {
         let n = self.model.nq();
         let s = &mut self.state;
         let ws = &mut self.ws;
+        // Equal-length slices: the loop runs without bounds checks.
+        let (ks, ds) = (&self.ks[..n], &self.ds[..n]);
+        let (q, qd) = (&s.q.as_slice()[..n], &s.qd.as_slice()[..n]);
+        let (th, thd) = (&s.theta.as_slice()[..n], &s.theta_dot.as_slice()[..n]);
+        let (jt_f, bias) = (&ws.jt_f.as_slice()[..n], &ws.bias.as_slice()[..n]);
+        let stops = &self.stops[..n];
+        let tau_j_out = &mut s.tau_j.as_mut_slice()[..n];
+        let rhs = &mut ws.rhs.as_mut_slice()[..n];
+        let limits = &self.params.limits;
         for i in 0..n {
-            let j = &self.params.joint[i];
-            let tau_j =
-                j.stiffness * (s.theta[i] - s.q[i]) + j.damping * (s.theta_dot[i] - s.qd[i]);
-            s.tau_j[i] = tau_j;
-            ws.rhs[i] = tau_j
-                + ws.jt_f[i]
-                + stop_torque(s.q[i], s.qd[i], self.stops[i], &self.params.limits)
-                - ws.bias[i];
+            let tau_j = ks[i] * (th[i] - q[i]) + ds[i] * (thd[i] - qd[i]);
+            tau_j_out[i] = tau_j;
+            rhs[i] = tau_j + jt_f[i] + stop_torque(q[i], qd[i], stops[i], limits) - bias[i];
         }
-        // q̈ = M⁻¹ rhs as a sum of columns (column-major M⁻¹): each column
-        // is a contiguous axpy the compiler vectorises.
+        // q̈ = M⁻¹ rhs: M⁻¹ is symmetric, so row i is column i, contiguous
+        // in the column-major storage; one dot product per joint keeps each
+        // sum in a register.
         let m_inv = ws.m_inv.as_slice();
-        let qdd = ws.qdd.as_mut_slice();
-        qdd.fill(0.0);
-        for (col, &r) in m_inv.chunks_exact(n).zip(ws.rhs.iter()) {
-            for (a, &m) in qdd.iter_mut().zip(col) {
-                *a += m * r;
-            }
+        let qdd = &mut ws.qdd.as_mut_slice()[..n];
+        for (a, col) in qdd.iter_mut().zip(m_inv.chunks_exact(n)) {
+            *a = col.iter().zip(rhs.iter()).map(|(m, r)| m * r).sum();
         }
         self.motor_substep(braked);
         self.advance_positions();
@@ -251,26 +254,33 @@ impl Plant {
         let h = self.h;
         let s = &mut self.state;
         let ws = &mut self.ws;
+        let tau_f = &mut ws.tau_f.as_mut_slice()[..n];
+        let thd = &mut s.theta_dot.as_mut_slice()[..n];
+        if braked {
+            thd.fill(0.0);
+            tau_f.fill(0.0);
+            return;
+        }
+        let tau_m = &ws.tau_m.as_slice()[..n];
+        let tau_j = &s.tau_j.as_slice()[..n];
+        let b = &self.b.as_slice()[..n];
+        if self.params.switches.frictionless {
+            tau_f.fill(0.0);
+            for i in 0..n {
+                thd[i] += h * (tau_m[i] - tau_j[i]) / b[i];
+            }
+            return;
+        }
+        let friction = &self.friction[..n];
         for i in 0..n {
-            if braked {
-                s.theta_dot[i] = 0.0;
-                ws.tau_f[i] = 0.0;
-                continue;
-            }
-            let net = ws.tau_m[i] - s.tau_j[i];
-            let v = s.theta_dot[i];
-            let b = self.b[i];
-            if self.params.switches.frictionless {
-                ws.tau_f[i] = 0.0;
-                s.theta_dot[i] = v + h * net / b;
-                continue;
-            }
-            let f = karnopp(v, net, &self.friction[i]);
-            ws.tau_f[i] = f.tau;
-            s.theta_dot[i] = if f.stuck {
+            let net = tau_m[i] - tau_j[i];
+            let v = thd[i];
+            let f = karnopp(v, net, &friction[i]);
+            tau_f[i] = f.tau;
+            thd[i] = if f.stuck {
                 0.0
             } else {
-                settle(v, v + h * (net - f.tau) / b)
+                settle(v, v + h * (net - f.tau) / b[i])
             };
         }
     }
@@ -279,11 +289,16 @@ impl Plant {
     fn advance_positions(&mut self) {
         let h = self.h;
         let s = &mut self.state;
-        let ws = &self.ws;
-        for i in 0..s.q.len() {
-            s.qd[i] += h * ws.qdd[i];
-            s.q[i] += h * s.qd[i];
-            s.theta[i] += h * s.theta_dot[i];
+        let n = s.q.len();
+        let qdd = &self.ws.qdd.as_slice()[..n];
+        let thd = &s.theta_dot.as_slice()[..n];
+        let qd = &mut s.qd.as_mut_slice()[..n];
+        let q = &mut s.q.as_mut_slice()[..n];
+        let th = &mut s.theta.as_mut_slice()[..n];
+        for i in 0..n {
+            qd[i] += h * qdd[i];
+            q[i] += h * qd[i];
+            th[i] += h * thd[i];
         }
     }
 

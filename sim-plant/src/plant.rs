@@ -192,6 +192,10 @@ pub struct Plant {
     pub(crate) stops: Vec<(f64, f64)>,
     /// Rotor inertia in use (0 with `no_rotor_inertia`), kg·m².
     pub(crate) b: JointVector,
+    /// Per joint, for the substeps' hot loops (contiguous, no struct
+    /// strides): Ks (Nm/rad), Ds (Nm·s/rad).
+    pub(crate) ks: Vec<f64>,
+    pub(crate) ds: Vec<f64>,
     pub(crate) h: f64,
     pub(crate) timeout_periods: u64,
     pub(crate) rng: ChaCha8Rng,
@@ -309,7 +313,11 @@ impl Plant {
         };
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
         let data = Data::new(&model);
+        let ks = params.joint.iter().map(|j| j.stiffness).collect();
+        let ds = params.joint.iter().map(|j| j.damping).collect();
         let mut plant = Self {
+            ks,
+            ds,
             model,
             params,
             data,
