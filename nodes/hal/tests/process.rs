@@ -91,6 +91,20 @@ impl Peer {
         next(&self.sensors_rx)
     }
 
+    /// The next sensor sample newer than seq `after`: while it waits for its
+    /// first answer, the HAL re-publishes its sample on every idle wait
+    /// slice (10 ms), so a test thread that was off the CPU for that long
+    /// finds a repeat of `after` queued first.
+    fn sensors_after(&self, after: u64) -> Sensors {
+        loop {
+            let s = next(&self.sensors_rx);
+            if s.seq > after {
+                return s;
+            }
+            assert_eq!(s.seq, after, "a sample older than {after}");
+        }
+    }
+
     fn next_currents(&self) -> Currents {
         next(&self.currents_rx)
     }
@@ -186,7 +200,7 @@ fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_st
 
         // Period 2: a NaN torque is rejected, the previous current held.
         peer.readings_tx.send(&readings(2)).unwrap();
-        let s2 = peer.next_sensors();
+        let s2 = peer.sensors_after(1);
         assert_eq!(s2.seq, 2);
         let mut nan = TAU_A;
         nan[3] = f64::NAN;
@@ -197,7 +211,7 @@ fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_st
 
         // Period 3: the rejection is reported; a valid command drives again.
         peer.readings_tx.send(&readings(3)).unwrap();
-        let s3 = peer.next_sensors();
+        let s3 = peer.sensors_after(2);
         assert_eq!(s3.seq, 3);
         assert_eq!(s3.commands_rejected, 1);
         assert_eq!(s3.last_command_sensor_seq, 1);
@@ -209,7 +223,7 @@ fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_st
 
         // Period 4, the last of --cycles 4.
         peer.readings_tx.send(&readings(4)).unwrap();
-        let s4 = peer.next_sensors();
+        let s4 = peer.sensors_after(3);
         peer.answer(&s4, &TAU_A);
         assert_eq!(peer.next_currents().readings_seq, 4);
 
@@ -240,7 +254,7 @@ fn lockstep_watchdog_brakes_after_n_periods_and_releases_on_commands_sigterm_sto
         let mut flags = Vec::new();
         for k in 2..=4 {
             peer.readings_tx.send(&readings(k)).unwrap();
-            let s = peer.next_sensors();
+            let s = peer.sensors_after(k - 1);
             assert_eq!(s.seq, k);
             assert!(!s.has(Sensors::SAFE_STATE));
             let c = peer.next_currents();
