@@ -21,7 +21,9 @@
 //! log times and field values, bit for bit. Left out of the comparison are
 //! the fields that are wall-clock readings by design, listed in
 //! [`WALL_CLOCK_FIELDS`] (CLOCK_MONOTONIC stamps, the controller's compute
-//! time, the HAL's per-start instance id).
+//! time, the HAL's per-start instance id), and the status numbers
+//! ([`WALL_CLOCK_CHANNEL_FIELDS`]: they count the idle statuses before the
+//! first sensor sample too).
 //!
 //! Refused: a recording not made in lockstep; one whose controller had
 //! taken a setpoint before the window (its state at the start depends on an
@@ -59,6 +61,13 @@ pub const WALL_CLOCK_FIELDS: &[&str] = &[
     "compute_ns",
     "hal_instance_id",
 ];
+
+/// Fields that depend on wall time on one channel only: (service path,
+/// field). The controller numbers every status it publishes, also the idle
+/// ones it sends while it waits for its first sensor sample, and how many
+/// of those come before the loop starts depends on how fast the processes
+/// start (in lockstep too).
+pub const WALL_CLOCK_CHANNEL_FIELDS: &[(&str, &str)] = &[("controller/status", "seq")];
 
 /// The loop channels compared, by service path under the namespace.
 pub const COMPARED: &[&str] = &[
@@ -332,11 +341,15 @@ fn replay_args(p: &ProcessInfo) -> Vec<String> {
     out
 }
 
-/// Strips the wall-clock fields; the rest, as canonical JSON text.
-fn deterministic(data: &[u8]) -> Result<String> {
+/// Strips the wall-clock fields of a message on service `svc`; the rest,
+/// as canonical JSON text.
+fn deterministic(svc: &str, data: &[u8]) -> Result<String> {
     let mut v: Value = serde_json::from_slice(data)?;
     if let Some(o) = v.as_object_mut() {
         for f in WALL_CLOCK_FIELDS {
+            o.remove(*f);
+        }
+        for (_, f) in WALL_CLOCK_CHANNEL_FIELDS.iter().filter(|(c, _)| *c == svc) {
             o.remove(*f);
         }
     }
@@ -364,7 +377,7 @@ fn compare(
             .collect();
         let mut equal = 0;
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-            let (dx, dy) = (deterministic(&x.data)?, deterministic(&y.data)?);
+            let (dx, dy) = (deterministic(svc, &x.data)?, deterministic(svc, &y.data)?);
             if x.log_time == y.log_time && dx == dy {
                 equal += 1;
             } else if first.is_none() {
@@ -542,8 +555,15 @@ mod tests {
         let a = br#"{"seq":3,"stamp_ns":17,"q":{"j1":-0.0},"compute_ns":5}"#;
         let b = br#"{"seq":3,"stamp_ns":99,"q":{"j1":-0.0},"compute_ns":6}"#;
         let c = br#"{"seq":3,"stamp_ns":99,"q":{"j1":0.0},"compute_ns":6}"#;
-        assert_eq!(deterministic(a).unwrap(), deterministic(b).unwrap());
+        let t = "plant/truth";
+        assert_eq!(deterministic(t, a).unwrap(), deterministic(t, b).unwrap());
         // -0.0 and 0.0 differ bit for bit.
-        assert_ne!(deterministic(b).unwrap(), deterministic(c).unwrap());
+        assert_ne!(deterministic(t, b).unwrap(), deterministic(t, c).unwrap());
+        // The status numbers count idle publications: not compared there,
+        // but everywhere else.
+        let d = br#"{"seq":4,"stamp_ns":99,"q":{"j1":-0.0},"compute_ns":6}"#;
+        assert_ne!(deterministic(t, b).unwrap(), deterministic(t, d).unwrap());
+        let st = "controller/status";
+        assert_eq!(deterministic(st, b).unwrap(), deterministic(st, d).unwrap());
     }
 }
