@@ -78,8 +78,6 @@ impl Plant {
     /// Advance the state by one control period with the motor torque in
     /// `ws.tau_m`. `braked`: the brakes hold the motors.
     pub(crate) fn integrate_period(&mut self, braked: bool) {
-        let n = self.model.nq();
-        self.ws.qd_start.copy_from(&self.state.qd);
         let substeps = self.params.substeps;
         if self.params.switches.rigid {
             for _ in 0..substeps {
@@ -95,12 +93,6 @@ impl Plant {
                     }
                 }
                 Integrator::MultiRate => self.period_multi_rate(braked),
-            }
-        }
-        if self.params.switches.rigid || self.params.integrator == Integrator::AbaPerSubstep {
-            let dt = self.params.control_period;
-            for i in 0..n {
-                self.ws.qdd_mean[i] = (self.state.qd[i] - self.ws.qd_start[i]) / dt;
             }
         }
     }

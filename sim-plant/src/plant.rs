@@ -173,11 +173,10 @@ pub(crate) struct Workspace {
     pub q_mid: JointVector,
     /// Multi-rate: predicted mid-period link velocity, rad/s.
     pub qd_mid: JointVector,
-    /// Link velocity at the start of the period, rad/s.
-    pub qd_start: JointVector,
     /// Multi-rate: link velocity at the start of the chunk, rad/s.
     pub qd_chunk: JointVector,
-    /// Mean link acceleration over the last period, rad/s² (0 after a reset).
+    /// Multi-rate: mean link acceleration over the last chunk, rad/s² (0
+    /// after a reset).
     pub qdd_mean: JointVector,
 }
 
@@ -307,7 +306,6 @@ impl Plant {
             jt_f_period: z(),
             q_mid: z(),
             qd_mid: z(),
-            qd_start: z(),
             qd_chunk: z(),
             qdd_mean: z(),
         };
