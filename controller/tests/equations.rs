@@ -1,6 +1,6 @@
 //! Each equation against numbers computed by hand, on one- and two-joint robots.
 
-mod common;
+use crate::common;
 
 use common::{PENDULUM_URDF, PLANAR2_URDF, assert_close, plain_config};
 use controller::law;

@@ -1,6 +1,6 @@
 //! Each extension through the controller: its effect when on, and its default.
 
-mod common;
+use crate::common;
 
 use common::{PLANAR2_URDF, gen3_pure, plain_config};
 use controller::{Controller, ControllerConfig, Reading, Setpoint};

@@ -1,7 +1,7 @@
 //! Whole steps on the Gen3 against a plain dense re-derivation written here,
 //! and the law's limiting cases (K_l = 0, rest, start and restart).
 
-mod common;
+use crate::common;
 
 use common::{assert_close, gen3_pure};
 use controller::{Controller, ControllerConfig, Mode, Reading, Setpoint};

@@ -6,7 +6,7 @@
 //! the torque change per period, does the same on a 6-DOF UR5e (a rigid
 //! loop), and allocates nothing per step or setpoint.
 
-mod common;
+use crate::common;
 
 use controller::{
     AnyLaw, AnyLawError, CartesianImpedanceLaw, ControllerConfig, DEFAULT_MAX_TORQUE_RATE,
@@ -17,8 +17,6 @@ use model::{Data, Model, crba, forward_kinematics, frame_placement, nonlinear_ef
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use sim_plant::{Command, Plant, PlantParams};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 fn home() -> Vec<f64> {
     robots::Package::gen3().robot.home.clone()

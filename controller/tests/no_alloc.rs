@@ -8,8 +8,6 @@ use controller::{Controller, ControllerConfig, Reading, Setpoint};
 use model::Model;
 use nalgebra::{UnitQuaternion, Vector3};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 const ALL_EXTENSIONS: &str = "[torque_rate_limit]\nenabled = true\n[null_space]\nenabled = true\nstiffness = 5.0\n\
     [setpoint_filter]\nenabled = true\n[joint_limit_push]\nenabled = true\n";

@@ -1,7 +1,7 @@
 //! Every validation error: configuration, setpoint and reading. Each names
 //! the field and the value; a rejected setpoint leaves the previous one.
 
-mod common;
+use crate::common;
 
 use common::gen3_pure;
 use controller::{

@@ -12,8 +12,6 @@ use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
 use hal_kortex::{KortexConfig, KortexHal};
 use wire::{ControlMode, Sensors, Torques};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn kortex_cycle_allocates_nothing() {

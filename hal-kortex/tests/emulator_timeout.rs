@@ -15,7 +15,7 @@ use hal_kortex::messages::{
 use hal_kortex::{KortexConfig, KortexHal, SessionSettings, TcpClient, UdpLink, rpc};
 use wire::Sensors;
 
-mod common;
+use crate::common;
 use common::GravityComp;
 
 const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);

@@ -10,8 +10,6 @@ use hal_kortex::{
     encode_tcp_frame, rpc,
 };
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Everything one side of the link keeps between cycles.
 struct Link {

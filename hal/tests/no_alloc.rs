@@ -14,8 +14,6 @@ use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ControlMode, Currents, Readings, Sensors, Torques};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 thread_local! {
     /// Allocations counted since the last `take_count`.

@@ -1,7 +1,7 @@
 //! The algorithms checked against each other, against finite differences and
 //! against hand-derived numbers, on the Gen3 and on random chains.
 
-mod common;
+use crate::common;
 
 use common::*;
 use model::math::{Jacobian, JointVector, Real};

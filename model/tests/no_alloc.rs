@@ -6,8 +6,6 @@ use model::{
     gravity, nonlinear_effects, rnea,
 };
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn algorithms_do_not_allocate() {

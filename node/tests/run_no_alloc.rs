@@ -9,8 +9,6 @@ use node::{Event, Exit, Input, Next, Node, RunOptions, StopSignal, Woke, run};
 use wire::ipc::RecvError;
 use wire::monotonic_ns;
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// An event that fires on every other wait.
 struct Flicker(Cell<u64>);

@@ -5,8 +5,6 @@
 //! writer still holds the spare ring). The files the writer thread writes
 //! meanwhile are read back.
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 use alloc_count::count;
 use recording::black_box::{BlackBox, Context, FaultKind, Period};

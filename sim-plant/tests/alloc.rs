@@ -5,8 +5,6 @@ use model::Model;
 use model::math::Vector6;
 use sim_plant::{Command, Plant, PlantParams};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn step_allocates_nothing_in_any_mode() {

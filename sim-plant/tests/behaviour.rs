@@ -1,7 +1,7 @@
 //! Stiction, the rigid switch, sensors, brakes, end stops, wrenches,
 //! determinism.
 
-mod common;
+use crate::common;
 use common::{POSE, gen3, gen3_no_gravity, step};
 use model::math::{JointVector, Vector6};
 use model::{Data, Model, crba, nonlinear_effects};

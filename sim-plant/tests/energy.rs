@@ -1,6 +1,6 @@
 //! Energy bookkeeping of the elastic plant.
 
-mod common;
+use crate::common;
 use common::{POSE, gen3, step};
 use sim_plant::Integrator;
 

@@ -25,7 +25,7 @@
 //!   `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
-//! - Two `cargo` commands are known: `cargo build --release --workspace`
+//! - Two `cargo` commands are known: `cargo build --release`
 //!   is the build `cargo test` has just made (the test checks its binaries
 //!   are there), and `cargo test --workspace --locked` would run this test
 //!   again, so it is only checked to be the command `.ci/run` runs; the
@@ -407,7 +407,7 @@ fn run_simple(sh: &mut Shell, words: &[String], log: &mut String) -> Result<(), 
 /// The two cargo commands the README shows (see the module docs).
 fn known_cargo(line: &str) -> Result<(), String> {
     match line {
-        "cargo build --release --workspace" => {
+        "cargo build --release" => {
             for b in BINARIES {
                 resolve(b)?;
             }

@@ -10,8 +10,6 @@ use model::math::{JointVector, UnitQuaternion, Vector3};
 use model::{Data, Model, gravity};
 use wire::{BackendKind, Sensors};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 const Q0: [f64; 7] = [0.0, 0.26, 0.5, -2.27, 0.0, 0.96, 1.57];
 const ZERO: [f64; 7] = [0.0; 7];

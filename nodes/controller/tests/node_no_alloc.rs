@@ -19,8 +19,6 @@ use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer, RobotName};
 use wire::{BackendKind, ControllerState, Sensors, Setpoint, Status, Torques};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 use alloc_count::count;
 

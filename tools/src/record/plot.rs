@@ -168,12 +168,29 @@ pub fn svg(title: &str, panels: &[SignalPanel]) -> Result<String> {
 /// the text is rasterised with the embedded font
 /// ([`crate::plot::register_fonts`]), so no font library is needed.
 pub fn png(title: &str, panels: &[SignalPanel], path: &Path) -> Result<()> {
+    let (w, h) = size(panels);
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
     draw(
-        BitMapBackend::new(path, size(panels)).into_drawing_area(),
+        BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area(),
         title,
         panels,
     )
-    .with_context(|| format!("cannot write {}", path.display()))
+    .with_context(|| format!("cannot draw {}", path.display()))?;
+    write_png(path, &rgb, (w, h)).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes 8-bit RGB pixels as a PNG file with the `png` encoder (plotters'
+/// own file output would link the whole `image` crate, JPEG decoder
+/// included, for this one call).
+fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<()> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut encoder = ::png::Encoder::new(file, w, h);
+    encoder.set_color(::png::ColorType::Rgb);
+    encoder.set_depth(::png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
+    Ok(())
 }
 
 fn draw_panel<DB: DrawingBackend>(

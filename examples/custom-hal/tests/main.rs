@@ -1,0 +1,5 @@
+//! The integration tests of this crate, one test binary: each file of
+//! `tests/` is a module (one binary links once instead of once per file).
+
+mod conformance;
+mod up;

@@ -1,0 +1,4 @@
+//! The integration tests of this crate, one test binary: each file of
+//! `tests/` is a module (one binary links once instead of once per file).
+
+mod process;

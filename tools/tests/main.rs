@@ -1,0 +1,10 @@
+//! The integration tests of this crate, one test binary: each file of
+//! `tests/` is a module (one binary links once instead of once per file).
+
+mod config;
+mod config_props;
+mod kortex;
+mod kortex_bridge;
+mod latency;
+mod model_cli;
+mod robot_package;
