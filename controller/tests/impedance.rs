@@ -17,7 +17,6 @@ use model::{Data, Model, crba, forward_kinematics, frame_placement, nonlinear_ef
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use sim_plant::{Command, Plant, PlantParams};
 
-
 fn home() -> Vec<f64> {
     robots::Package::gen3().robot.home.clone()
 }

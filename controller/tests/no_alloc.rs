@@ -8,7 +8,6 @@ use controller::{Controller, ControllerConfig, Reading, Setpoint};
 use model::Model;
 use nalgebra::{UnitQuaternion, Vector3};
 
-
 const ALL_EXTENSIONS: &str = "[torque_rate_limit]\nenabled = true\n[null_space]\nenabled = true\nstiffness = 5.0\n\
     [setpoint_filter]\nenabled = true\n[joint_limit_push]\nenabled = true\n";
 

@@ -12,7 +12,6 @@ use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
 use hal_kortex::{KortexConfig, KortexHal};
 use wire::{ControlMode, Sensors, Torques};
 
-
 #[test]
 fn kortex_cycle_allocates_nothing() {
     let emu = Emulator::start(EmulatorConfig {

@@ -6,9 +6,9 @@
 #[global_allocator]
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
-mod common;
 mod codec;
 mod command;
+mod common;
 mod conformance;
 mod emulator_no_alloc;
 mod emulator_timeout;

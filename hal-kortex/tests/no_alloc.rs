@@ -10,7 +10,6 @@ use hal_kortex::{
     encode_tcp_frame, rpc,
 };
 
-
 /// Everything one side of the link keeps between cycles.
 struct Link {
     builder: RefreshBuilder,

@@ -14,7 +14,6 @@ use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ControlMode, Currents, Readings, Sensors, Torques};
 
-
 thread_local! {
     /// Allocations counted since the last `take_count`.
     static PENDING: Cell<u64> = const { Cell::new(0) };

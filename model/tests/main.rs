@@ -6,8 +6,8 @@
 #[global_allocator]
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
-mod common;
 mod algorithms;
+mod common;
 mod errors;
 mod fuzz_urdf;
 mod no_alloc;

@@ -6,7 +6,6 @@ use model::{
     gravity, nonlinear_effects, rnea,
 };
 
-
 #[test]
 fn algorithms_do_not_allocate() {
     let m = Model::gen3();

@@ -9,7 +9,6 @@ use node::{Event, Exit, Input, Next, Node, RunOptions, StopSignal, Woke, run};
 use wire::ipc::RecvError;
 use wire::monotonic_ns;
 
-
 /// An event that fires on every other wait.
 struct Flicker(Cell<u64>);
 

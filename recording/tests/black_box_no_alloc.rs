@@ -5,7 +5,6 @@
 //! writer still holds the spare ring). The files the writer thread writes
 //! meanwhile are read back.
 
-
 use alloc_count::count;
 use recording::black_box::{BlackBox, Context, FaultKind, Period};
 use wire::service::RobotName;

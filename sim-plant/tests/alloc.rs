@@ -5,7 +5,6 @@ use model::Model;
 use model::math::Vector6;
 use sim_plant::{Command, Plant, PlantParams};
 
-
 #[test]
 fn step_allocates_nothing_in_any_mode() {
     let modes: [fn(&mut PlantParams); 5] = [

@@ -6,7 +6,7 @@
 #[global_allocator]
 static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
-mod common;
 mod alloc;
 mod behaviour;
+mod common;
 mod energy;

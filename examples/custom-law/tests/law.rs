@@ -10,7 +10,6 @@ use model::math::{JointVector, UnitQuaternion, Vector3};
 use model::{Data, Model, gravity};
 use wire::{BackendKind, Sensors};
 
-
 const Q0: [f64; 7] = [0.0, 0.26, 0.5, -2.27, 0.0, 0.96, 1.57];
 const ZERO: [f64; 7] = [0.0; 7];
 

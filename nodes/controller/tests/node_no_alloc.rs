@@ -19,7 +19,6 @@ use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer, RobotName};
 use wire::{BackendKind, ControllerState, Sensors, Setpoint, Status, Torques};
 
-
 use alloc_count::count;
 
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
