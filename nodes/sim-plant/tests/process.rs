@@ -242,7 +242,7 @@ fn bad_start_options_exit_1_naming_the_field() {
 }
 
 /// Figure, not a check: lockstep round trip (command → step → readings)
-/// with the test process as the HAL. `cargo test -p sim-plant --test process
+/// with the test process as the HAL. `cargo test -p sim-plant-node process
 /// -- --ignored --nocapture lockstep_round_trip`
 #[test]
 #[ignore]
