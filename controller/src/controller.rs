@@ -2,12 +2,12 @@
 //! preallocated workspace; [`Controller::step`] composes the law.
 
 use crate::config::{ControllerConfig, HoldMode};
+use crate::equations;
 use crate::extensions;
 use crate::io::{
     Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
     StepOutput,
 };
-use crate::law;
 use crate::params::{ConfigError, Params, SetpointStepParams};
 use crate::trajectory::{JointTrajectory, TaskTrajectory};
 use model::math::{Isometry3, Jacobian, JointVector, Real, Vector3, Vector6};
@@ -394,7 +394,7 @@ impl Controller {
         // The rate limit starts from the gravity-compensated hold.
         ws.tau_prev
             .copy_from(gravity(&self.model, &mut self.data_s, &ws.q_s));
-        let x_s = law::x_n(
+        let x_s = equations::x_n(
             &self.model,
             &mut self.data_n,
             self.params.frame,
@@ -509,7 +509,7 @@ impl Controller {
                     p,
                     bound,
                     || {
-                        law::x_n(
+                        equations::x_n(
                             &self.model,
                             &mut self.data_n,
                             p.frame,
@@ -522,7 +522,7 @@ impl Controller {
                 )?;
                 if self.mode != Mode::Task || !self.traj_active {
                     let ws = &mut self.ws;
-                    let x_n = law::x_n(
+                    let x_n = equations::x_n(
                         &self.model,
                         &mut self.data_n,
                         p.frame,
@@ -573,7 +573,7 @@ impl Controller {
         let (st, ws, out) = (&mut self.state, &mut self.ws, &mut self.out);
 
         // (1)
-        law::tau_s_f(p.alpha, &ws.tau_s, &mut st.tau_s_f);
+        equations::tau_s_f(p.alpha, &ws.tau_s, &mut st.tau_s_f);
         out.g
             .copy_from(gravity(&self.model, &mut self.data_s, &ws.q_s));
 
@@ -594,7 +594,7 @@ impl Controller {
                     self.qd_f.copy_from(&self.qd_d);
                 }
                 extensions::shortest_path(&p.shortest_path, &st.q_n, &self.q_f, &mut out.q_d);
-                law::tau_task_joint(
+                equations::tau_task_joint(
                     &p.kp,
                     &p.kd,
                     &p.ks_inv,
@@ -621,9 +621,10 @@ impl Controller {
                     self.x_f = self.x_d;
                 }
                 out.x_d = self.x_f;
-                out.x_n = law::x_n(&self.model, &mut self.data_n, p.frame, &st.q_n, &mut ws.j_n);
-                out.x_e = law::x_e(&out.x_n, &out.x_d);
-                law::tau_task_task(
+                out.x_n =
+                    equations::x_n(&self.model, &mut self.data_n, p.frame, &st.q_n, &mut ws.j_n);
+                out.x_e = equations::x_e(&out.x_n, &out.x_d);
+                equations::tau_task_task(
                     &ws.j_n,
                     &p.ktp,
                     &p.ktd,
@@ -661,21 +662,21 @@ impl Controller {
         out.tau_task += &out.tau_ext;
 
         // (3)–(5)
-        law::qdd_n(
+        equations::qdd_n(
             &p.kr_inv,
             &out.tau_task,
             &st.tau_s_f,
             &mut ws.e1,
             &mut out.qdd_n,
         );
-        law::qd_n(p.dt, &out.qdd_n, &mut st.qd_n);
-        law::q_n(p.dt, &st.qd_n, &mut st.q_n);
+        equations::qd_n(p.dt, &out.qdd_n, &mut st.qd_n);
+        equations::q_n(p.dt, &st.qd_n, &mut st.q_n);
         // (6), (7)
-        law::f(
+        equations::f(
             &p.kr, &p.kl, &p.klp, &st.qd_n, &ws.qd_s, &st.q_n, &ws.q_s, &mut ws.e1, &mut ws.e2,
             &mut out.f,
         );
-        law::tau_c(&out.tau_task, &out.f, &mut out.tau_c);
+        equations::tau_c(&out.tau_task, &out.f, &mut out.tau_c);
 
         out.rate_limited = match &p.torque_step_limit {
             Some(max_step) => extensions::torque_rate_limit(max_step, &ws.tau_prev, &mut out.tau_c),

@@ -16,7 +16,7 @@
 //! nominal state does not depend on τ_c, so saturation cannot wind it up.
 //! Nothing here allocates.
 
-use crate::law::rotation_vector;
+use crate::equations::rotation_vector;
 use model::math::{Isometry3, Jacobian, JointVector, Matrix6, Real, UnitQuaternion, Vector6};
 use std::f64::consts::TAU;
 

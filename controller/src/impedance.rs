@@ -27,10 +27,10 @@
 //! the friction observer). Without `[null_space]` a redundant arm's
 //! self-motion is undamped by the law, as in the formulation's task-space law.
 //!
-//! The task error x_e is the formulation's ([`law::x_e`]: position
+//! The task error x_e is the formulation's ([`equations::x_e`]: position
 //! difference and rotation vector, world axes), so K_tp means the same
 //! stiffness in both laws (franka_ros's quaternion-vector error would halve
-//! the rotational one; see [`crate::law`]).
+//! the rotational one; see [`crate::equations`]).
 //!
 //! Setpoint checks are the formulation's ([`crate::Controller::set_setpoint`]):
 //! length, finite, joint limits, velocity limits, unit quaternion, reach and,
@@ -41,9 +41,9 @@
 use crate::config::ControllerConfig;
 use crate::control_law::{Law, LawStatus};
 use crate::controller::{check_joint, check_task};
+use crate::equations;
 use crate::extensions;
 use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError};
-use crate::law;
 use crate::params::{ConfigError, Params};
 use model::math::{Isometry3, Jacobian, JointVector, Real};
 use model::{Data, FrameId, Model, gravity};
@@ -332,7 +332,7 @@ impl Law for JointImpedanceLaw {
 /// `cartesian_impedance_example_controller` and CRISP:
 /// τ_c = Jᵀ (−K_tp x_e − K_td J q̇_s) + Nᵀ (−k_ns (q_s − q_posture) − d_ns q̇_s) + g(q_s)
 /// (Nm), x_e = (p − p_d, log(R R_dᵀ)) of the task frame at q_s (m, rad,
-/// world axes; [`law::x_e`]), J its world-aligned Jacobian at q_s, the null-
+/// world axes; [`equations::x_e`]), J its world-aligned Jacobian at q_s, the null-
 /// space term only with `[null_space]` enabled; then the torque-rate limit
 /// |τ_c(t) − τ_c(t−1)| ≤ Δτ_max (`[torque_rate_limit] max_rate` Δt when
 /// enabled, else [`DEFAULT_MAX_TORQUE_RATE`] Δt) and `[torque_limit]`.
@@ -443,7 +443,7 @@ impl CartesianImpedanceLaw {
 
     /// FK and J of the task frame, then g, at `self.q_s`.
     fn kinematics(&mut self) {
-        self.x_s = law::x_n(
+        self.x_s = equations::x_n(
             &self.model,
             &mut self.data,
             self.params.frame,
@@ -533,9 +533,9 @@ impl Law for CartesianImpedanceLaw {
             Some(beta) => extensions::filter_x_d(beta, &self.x_d, &mut self.x_f),
             None => self.x_f = self.x_d,
         }
-        let x_e = law::x_e(&self.x_s, &self.x_f);
+        let x_e = equations::x_e(&self.x_s, &self.x_f);
         // The formulation's eq. (2.1') at the measured state.
-        law::tau_task_task(
+        equations::tau_task_task(
             &self.j,
             &p.ktp,
             &p.ktd,

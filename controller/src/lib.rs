@@ -26,7 +26,7 @@
 //! ```
 //!
 //! Where things are:
-//! - [`law`]: the equations, one small pure function each, named for its
+//! - [`equations`]: the equations, one small pure function each, named for its
 //!   quantity, and the task-space error (rotation vector, documented there).
 //! - [`Controller`]: state (q_n, q̇_n, τ_s^f), setpoint, preallocated
 //!   workspace; [`Controller::step`] composes the law. Start and restart
@@ -57,10 +57,10 @@ mod any_law;
 pub mod config;
 pub mod control_law;
 mod controller;
+pub mod equations;
 pub mod extensions;
 pub mod impedance;
 mod io;
-pub mod law;
 mod laws;
 mod params;
 pub mod trajectory;

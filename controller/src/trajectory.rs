@@ -21,7 +21,7 @@
 //! - [`TaskTrajectory`]: the task frame's origin on the straight line from
 //!   start to goal, its orientation on the slerp from start to goal
 //!   (R(s) = exp(s r) R_0 with r = log(R_goal R_0ᵀ), the rotation vector of
-//!   [`crate::law::rotation_vector`], angle ≤ π), one T for both.
+//!   [`crate::equations::rotation_vector`], angle ≤ π), one T for both.
 //!
 //! # A new goal while moving
 //!
@@ -53,8 +53,8 @@
 //!
 //! Construction allocates; planning and sampling allocate nothing.
 
+use crate::equations::rotation_vector;
 use crate::extensions::wrap_to_pi;
-use crate::law::rotation_vector;
 use model::math::{Isometry3, JointVector, Real, UnitQuaternion, Vector3};
 
 /// Peak of ṡ over τ ∈ [0, 1] (at τ = ½), dimensionless: a move of Δ in T

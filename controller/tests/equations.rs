@@ -3,7 +3,7 @@
 mod common;
 
 use common::{PENDULUM_URDF, PLANAR2_URDF, assert_close, plain_config};
-use controller::law;
+use controller::equations;
 use controller::{Controller, Reading, Setpoint};
 use model::math::{
     Isometry3, Jacobian, JointMatrix, JointVector, Matrix6, UnitQuaternion, Vector3, Vector6,
@@ -26,7 +26,7 @@ fn m1(x: f64) -> JointMatrix {
 fn eq1_filtered_torque() {
     // 0.8 * 1.0 + 0.2 * 2.0 = 1.2
     let mut tau_s_f = v(&[1.0, -1.0]);
-    law::tau_s_f(0.8, &v(&[2.0, 4.0]), &mut tau_s_f);
+    equations::tau_s_f(0.8, &v(&[2.0, 4.0]), &mut tau_s_f);
     assert_close("tau_s_f", tau_s_f.as_slice(), &[1.2, 0.0], 1e-15);
 }
 
@@ -36,7 +36,7 @@ fn eq2_joint_task_torque_one_joint() {
     // -20 e - 2 * 0.2 + g = -1.04905 - 0.4 - 9.81 = -11.25905
     let mut e = v(&[0.0]);
     let mut tau = v(&[0.0]);
-    law::tau_task_joint(
+    equations::tau_task_joint(
         &m1(20.0),
         &m1(2.0),
         &m1(1.0 / 4000.0),
@@ -58,7 +58,7 @@ fn eq2_joint_task_torque_full_matrices() {
     let (kp, kd) = (m2([[2.0, 1.0], [1.0, 3.0]]), m2([[1.0, 0.5], [0.5, 1.0]]));
     let ks_inv = m2([[0.01, 0.0], [0.0, 0.02]]);
     let (mut e, mut tau) = (v(&[0.0, 0.0]), v(&[0.0, 0.0]));
-    law::tau_task_joint(
+    equations::tau_task_joint(
         &kp,
         &kd,
         &ks_inv,
@@ -78,11 +78,11 @@ fn eq3_to_eq5_nominal_motor_plant() {
     // Kr⁻¹ = (1/3) [[2, -1], [-1, 2]]; τ_task - τ_s^f = (9, 5) -> q̈_n = (13/3, 1/3)
     let kr_inv = m2([[2.0 / 3.0, -1.0 / 3.0], [-1.0 / 3.0, 2.0 / 3.0]]);
     let (mut e, mut qdd) = (v(&[0.0, 0.0]), v(&[0.0, 0.0]));
-    law::qdd_n(&kr_inv, &v(&[9.4, 5.2]), &v(&[0.4, 0.2]), &mut e, &mut qdd);
+    equations::qdd_n(&kr_inv, &v(&[9.4, 5.2]), &v(&[0.4, 0.2]), &mut e, &mut qdd);
     assert_close("qdd_n", qdd.as_slice(), &[13.0 / 3.0, 1.0 / 3.0], 1e-12);
     // (4): 1 + 13/3 * 0.01 ; -1 + 1/3 * 0.01
     let mut qd = v(&[1.0, -1.0]);
-    law::qd_n(0.01, &qdd, &mut qd);
+    equations::qd_n(0.01, &qdd, &mut qd);
     assert_close(
         "qd_n",
         qd.as_slice(),
@@ -91,7 +91,7 @@ fn eq3_to_eq5_nominal_motor_plant() {
     );
     // (5) uses the new velocity: 0.1 + qd * 0.01
     let mut q = v(&[0.1, 0.2]);
-    law::q_n(0.01, &qd, &mut q);
+    equations::q_n(0.01, &qd, &mut q);
     assert_close(
         "q_n",
         q.as_slice(),
@@ -113,7 +113,7 @@ fn eq6_friction_full_matrices() {
         m2([[0.0, 1.0], [1.0, 0.0]]),
     );
     let (mut e1, mut e2, mut f) = (v(&[0.0; 2]), v(&[0.0; 2]), v(&[0.0; 2]));
-    law::f(
+    equations::f(
         &kr,
         &kl,
         &klp,
@@ -131,7 +131,7 @@ fn eq6_friction_full_matrices() {
 #[test]
 fn eq7_command() {
     let mut tau_c = v(&[0.0, 0.0]);
-    law::tau_c(&v(&[1.5, -2.0]), &v(&[0.25, 0.5]), &mut tau_c);
+    equations::tau_c(&v(&[1.5, -2.0]), &v(&[0.25, 0.5]), &mut tau_c);
     assert_eq!(tau_c.as_slice(), &[1.75, -1.5]);
 }
 
@@ -201,7 +201,7 @@ fn eq2prime_pose_and_jacobian_of_the_planar_arm() {
     let model = planar();
     let mut data = Data::new(&model);
     let mut j = Jacobian::zeros(2);
-    let x = law::x_n(
+    let x = equations::x_n(
         &model,
         &mut data,
         model.end_frame(),
@@ -242,7 +242,7 @@ fn task_error_and_eq2_1prime_hand_numbers() {
     let model = planar();
     let mut data = Data::new(&model);
     let mut j = Jacobian::zeros(2);
-    let x_n = law::x_n(
+    let x_n = equations::x_n(
         &model,
         &mut data,
         model.end_frame(),
@@ -253,7 +253,7 @@ fn task_error_and_eq2_1prime_hand_numbers() {
         Translation3::new(1.1, 1.0, 0.0),
         UnitQuaternion::from_euler_angles(0.0, 0.0, FRAC_PI_2 - 0.1),
     );
-    let x_e = law::x_e(&x_n, &x_d);
+    let x_e = equations::x_e(&x_n, &x_d);
     assert_close(
         "x_e",
         x_e.as_slice(),
@@ -263,7 +263,7 @@ fn task_error_and_eq2_1prime_hand_numbers() {
     let ktp = Matrix6::from_diagonal(&Vector6::new(200.0, 200.0, 200.0, 100.0, 100.0, 100.0));
     let ktd = Matrix6::from_diagonal(&Vector6::new(40.0, 40.0, 40.0, 20.0, 20.0, 20.0));
     let mut tau = v(&[0.0, 0.0]);
-    law::tau_task_task(
+    equations::tau_task_task(
         &j,
         &ktp,
         &ktd,
@@ -307,18 +307,18 @@ fn rotation_vector_is_the_log_map_and_twice_the_quaternion_vector_at_small_angle
     let axis = Vector3::new(1.0, -2.0, 0.5).normalize();
     for theta in [1e-9, 1e-3, 0.5, 2.0, 3.1] {
         let q = UnitQuaternion::from_scaled_axis(axis * theta);
-        let r = law::rotation_vector(&q);
+        let r = equations::rotation_vector(&q);
         assert!(
             (r - axis * theta).norm() <= 1e-12 * theta.max(1.0),
             "θ = {theta}: {r}"
         );
         // The same rotation as -q gives the same vector.
-        let r2 = law::rotation_vector(&UnitQuaternion::new_unchecked(-q.into_inner()));
+        let r2 = equations::rotation_vector(&UnitQuaternion::new_unchecked(-q.into_inner()));
         assert!((r2 - r).norm() < 1e-12);
     }
     // franka_ros-style quaternion-vector error: sin(θ/2) axis, half the rotation vector.
     let theta = 1e-3;
     let q = UnitQuaternion::from_scaled_axis(axis * theta);
-    let ratio = law::rotation_vector(&q).norm() / q.imag().norm();
+    let ratio = equations::rotation_vector(&q).norm() / q.imag().norm();
     assert!((ratio - 2.0).abs() < 1e-6, "{ratio}");
 }

@@ -267,7 +267,7 @@ fn null_space_term_makes_no_task_wrench() {
     let m = Model::gen3();
     let mut d = model::Data::new(&m);
     let mut j = model::math::Jacobian::zeros(7);
-    controller::law::x_n(
+    controller::equations::x_n(
         &m,
         &mut d,
         m.end_frame(),

@@ -8,7 +8,7 @@ use controller::trajectory::{
 };
 use controller::{
     ConfigError, Controller, ControllerConfig, Reading, Setpoint, SetpointError, TrajectorySwitch,
-    law,
+    equations,
 };
 use model::math::{Isometry3, JointVector, UnitQuaternion, Vector3};
 use model::{Data, Model, crba, nonlinear_effects};
@@ -382,7 +382,7 @@ fn run(config: &ControllerConfig, setpoint: impl Fn(&Isometry3) -> Target, secon
     let frame = ctl.params().frame;
     let mut data = Data::new(&model);
     let mut j = model::math::Jacobian::zeros(model.nq());
-    let x0 = law::x_n(&model, &mut data, frame, &arm.q, &mut j);
+    let x0 = equations::x_n(&model, &mut data, frame, &arm.q, &mut j);
     let mut tau_prev = ctl.step(&arm.reading()).unwrap().tau_c.clone();
     let (mut max_torque_step, mut max_lag) = (0.0f64, 0.0f64);
     let steps = (seconds / DT) as usize;
@@ -411,7 +411,7 @@ fn run(config: &ControllerConfig, setpoint: impl Fn(&Isometry3) -> Target, secon
         tau_prev = tau_c;
         arm.step(&tau_prev);
     }
-    let x_end = law::x_n(&model, &mut data, frame, &arm.q, &mut j);
+    let x_end = equations::x_n(&model, &mut data, frame, &arm.q, &mut j);
     Run {
         max_torque_step,
         max_lag,
@@ -507,7 +507,7 @@ fn the_gen3_follows_a_far_task_setpoint_smoothly() {
     let model = Model::gen3();
     let frame = model.end_frame();
     let mut j = model::math::Jacobian::zeros(7);
-    let x0 = law::x_n(&model, &mut Data::new(&model), frame, &jv(&HOME), &mut j);
+    let x0 = equations::x_n(&model, &mut Data::new(&model), frame, &jv(&HOME), &mut j);
     let Target::Task(goal) = far(&x0) else {
         unreachable!()
     };
