@@ -31,7 +31,7 @@
 //! - [`Controller`]: state (q_n, q̇_n, τ_s^f), setpoint, preallocated
 //!   workspace; [`Controller::step`] composes the law. Start and restart
 //!   initialise from the reading and hold where the robot is.
-//! - [`Law`] ([`control_law`]): what a law provides to run as the
+//! - [`Law`] ([`law`]): what a law provides to run as the
 //!   controller process; [`JointSpaceLaw`], [`TaskSpaceLaw`] and
 //!   [`Controller`] (both, switched by the setpoint's kind) implement it.
 //! - [`impedance`]: two baseline laws on the measured state for comparison,
@@ -55,12 +55,12 @@
 
 mod any_law;
 pub mod config;
-pub mod control_law;
 mod controller;
 pub mod equations;
 pub mod extensions;
 pub mod impedance;
 mod io;
+pub mod law;
 mod laws;
 mod params;
 pub mod trajectory;
@@ -70,7 +70,6 @@ pub use config::{
     ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, TrajectoryConfig,
     TrajectorySwitch, VectorSpec,
 };
-pub use control_law::{Law, LawStatus};
 pub use controller::Controller;
 pub use impedance::{
     CARTESIAN_IMPEDANCE, CartesianImpedanceLaw, DEFAULT_MAX_TORQUE_RATE, JOINT_IMPEDANCE,
@@ -80,6 +79,7 @@ pub use io::{
     Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
     StepOutput,
 };
+pub use law::{Law, LawStatus};
 pub use laws::{JointSpaceLaw, TaskSpaceLaw};
 pub use params::{
     ConfigError, LimitPushParams, NullSpaceParams, Params, Reach, SetpointStepParams,
