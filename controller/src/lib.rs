@@ -53,35 +53,32 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-mod any_law;
 pub mod config;
-mod controller;
 pub mod equations;
 pub mod extensions;
-pub mod impedance;
 mod io;
 pub mod law;
-mod laws;
+pub mod laws;
 mod params;
+mod registry;
 pub mod trajectory;
 
-pub use any_law::{AnyLaw, AnyLawError, COMPLIANT, LAW_NAMES};
 pub use config::{
     ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, TrajectoryConfig,
     TrajectorySwitch, VectorSpec,
-};
-pub use controller::Controller;
-pub use impedance::{
-    CARTESIAN_IMPEDANCE, CartesianImpedanceLaw, DEFAULT_MAX_TORQUE_RATE, JOINT_IMPEDANCE,
-    JointImpedanceLaw,
 };
 pub use io::{
     Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
     StepOutput,
 };
 pub use law::{Law, LawStatus};
-pub use laws::{JointSpaceLaw, TaskSpaceLaw};
+pub use laws::impedance::{
+    CARTESIAN_IMPEDANCE, CartesianImpedanceLaw, DEFAULT_MAX_TORQUE_RATE, JOINT_IMPEDANCE,
+    JointImpedanceLaw,
+};
+pub use laws::{Controller, JointSpaceLaw, TaskSpaceLaw};
 pub use params::{
     ConfigError, LimitPushParams, NullSpaceParams, Params, Reach, SetpointStepParams,
     TrajectoryParams,
 };
+pub use registry::{AnyLaw, AnyLawError, COMPLIANT, LAW_NAMES};

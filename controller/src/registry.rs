@@ -2,12 +2,12 @@
 //! controller binary's `--law`).
 
 use crate::config::ControllerConfig;
-use crate::controller::Controller;
-use crate::impedance::{
-    CARTESIAN_IMPEDANCE, CartesianImpedanceLaw, JOINT_IMPEDANCE, JointImpedanceLaw,
-};
 use crate::io::{Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
+use crate::laws::Controller;
+use crate::laws::impedance::{
+    CARTESIAN_IMPEDANCE, CartesianImpedanceLaw, JOINT_IMPEDANCE, JointImpedanceLaw,
+};
 use crate::params::ConfigError;
 use model::math::Real;
 use model::{FrameId, Model};

@@ -39,11 +39,11 @@
 //! `new` except a refused setpoint's error message.
 
 use crate::config::ControllerConfig;
-use crate::controller::{check_joint, check_task};
 use crate::equations;
 use crate::extensions;
 use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
+use crate::laws::compliant::{check_joint, check_task};
 use crate::params::{ConfigError, Params};
 use model::math::{Isometry3, Jacobian, JointVector, Real};
 use model::{Data, FrameId, Model, gravity};

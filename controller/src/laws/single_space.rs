@@ -5,9 +5,9 @@
 //! [`Controller`]'s in that mode).
 
 use crate::config::{ControllerConfig, HoldMode};
-use crate::controller::Controller;
 use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError, StepOutput};
 use crate::law::{Law, LawStatus};
+use crate::laws::Controller;
 use crate::params::ConfigError;
 use model::math::Real;
 use model::{FrameId, Model};
