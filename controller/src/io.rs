@@ -95,6 +95,32 @@ pub struct StepOutput {
     pub rate_limited: usize,
 }
 
+impl StepOutput {
+    /// The output before any step, for `n` joints: every vector zero, every
+    /// pose the identity, joint mode.
+    pub(crate) fn zeros(n: usize) -> Self {
+        let z = || JointVector::zeros(n);
+        Self {
+            tau_c: z(),
+            tau_task: z(),
+            tau_ext: z(),
+            f: z(),
+            q_n: z(),
+            qd_n: z(),
+            qdd_n: z(),
+            tau_s_f: z(),
+            g: z(),
+            q_d: z(),
+            x_n: Isometry3::identity(),
+            x_d: Isometry3::identity(),
+            x_e: Vector6::zeros(),
+            mode: Mode::Joint,
+            torque_limited: 0,
+            rate_limited: 0,
+        }
+    }
+}
+
 /// Errors of [`crate::Controller::step`] and [`crate::Controller::start`].
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum StepError {

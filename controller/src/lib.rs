@@ -53,6 +53,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+mod checks;
 pub mod config;
 pub mod equations;
 pub mod extensions;

@@ -1,18 +1,20 @@
-//! The controller: validated parameters, nominal state, setpoint and a
-//! preallocated workspace; [`Controller::step`] composes the law.
+//! The formulation's compliant law, [`Controller`]: validated parameters,
+//! nominal state, setpoint and a preallocated workspace;
+//! [`Controller::step`] composes the equations ([`crate::equations`]) and
+//! the extensions. Joint and task space in one, the setpoint's kind
+//! choosing; the [`Law`] the `controller` binary runs by default.
 
+use crate::checks::{check_joint, check_reading, check_task};
 use crate::config::{ControllerConfig, HoldMode};
 use crate::equations;
 use crate::extensions;
-use crate::io::{
-    Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
-    StepOutput,
-};
-use crate::params::{ConfigError, Params, SetpointStepParams};
+use crate::io::{Mode, NominalState, Reading, Setpoint, SetpointError, StepError, StepOutput};
+use crate::law::{Law, LawStatus};
+use crate::params::{ConfigError, Params};
 use crate::trajectory::{JointTrajectory, TaskTrajectory};
 use model::math::{Isometry3, Jacobian, JointVector, Real, Vector3, Vector6};
-use model::{Data, Model, gravity};
-use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use model::{Data, FrameId, Model, gravity};
+use nalgebra::Quaternion;
 
 /// Preallocated buffers of one step.
 #[derive(Debug, Clone)]
@@ -74,195 +76,6 @@ pub struct Controller {
     out: StepOutput,
 }
 
-fn check_slice<E>(
-    v: &[Real],
-    n: usize,
-    field: &'static str,
-    len_err: fn(&'static str, usize, usize) -> E,
-    nan_err: fn(&'static str, usize, Real) -> E,
-) -> Result<(), E> {
-    if v.len() != n {
-        return Err(len_err(field, v.len(), n));
-    }
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(nan_err(field, i, v[i])),
-        None => Ok(()),
-    }
-}
-
-fn reading_len(field: &'static str, got: usize, expected: usize) -> StepError {
-    StepError::WrongLength {
-        field,
-        got,
-        expected,
-    }
-}
-fn reading_nan(field: &'static str, index: usize, value: Real) -> StepError {
-    StepError::NonFinite {
-        field,
-        index,
-        value,
-    }
-}
-fn setpoint_len(field: &'static str, got: usize, expected: usize) -> SetpointError {
-    SetpointError::WrongLength {
-        field,
-        got,
-        expected,
-    }
-}
-fn setpoint_nan(field: &'static str, index: usize, value: Real) -> SetpointError {
-    SetpointError::NonFinite {
-        field,
-        index,
-        value,
-    }
-}
-
-fn outside(
-    model: &Model,
-    field: &'static str,
-    index: usize,
-    value: Real,
-    lower: Real,
-    upper: Real,
-) -> SetpointError {
-    SetpointError::OutsideLimits {
-        field,
-        index,
-        joint: model.joints()[index].name.clone(),
-        value,
-        lower,
-        upper,
-    }
-}
-
-/// A joint setpoint's checks (every law's): lengths, finite, within the
-/// joint limits (q_d) and URDF velocity limits (q̇_d), and the
-/// `step_bound` (`[setpoint_step]`, `None` while the law interpolates) measured from `q_from` (rad; the way the law
-/// will go: the shortest one for a continuous joint with shortest_path on).
-pub(crate) fn check_joint(
-    model: &Model,
-    p: &Params,
-    step_bound: Option<&SetpointStepParams>,
-    q_from: &JointVector,
-    q_d: &[Real],
-    qd_d: Option<&[Real]>,
-) -> Result<(), SetpointError> {
-    let n = model.nq();
-    check_slice(q_d, n, "q_d", setpoint_len, setpoint_nan)?;
-    for (i, &v) in q_d.iter().enumerate() {
-        if v < p.lower[i] || v > p.upper[i] {
-            return Err(outside(model, "q_d", i, v, p.lower[i], p.upper[i]));
-        }
-    }
-    if let Some(qd_d) = qd_d {
-        check_slice(qd_d, n, "qd_d", setpoint_len, setpoint_nan)?;
-        for (i, &v) in qd_d.iter().enumerate() {
-            let vmax = p.velocity[i];
-            // A URDF without a velocity limit gives 0: no bound.
-            if vmax > 0.0 && v.abs() > vmax {
-                return Err(outside(model, "qd_d", i, v, -vmax, vmax));
-            }
-        }
-    }
-    if let Some(bound) = step_bound {
-        for (i, &v) in q_d.iter().enumerate() {
-            let from = q_from[i];
-            let step = if p.shortest_path[i] {
-                extensions::wrap_to_pi(v - from)
-            } else {
-                v - from
-            };
-            if step.abs() > bound.max_joint {
-                return Err(SetpointError::JointStep {
-                    index: i,
-                    value: v,
-                    from,
-                    step,
-                    max: bound.max_joint,
-                });
-            }
-        }
-    }
-    Ok(())
-}
-
-/// A task setpoint's checks (every law's): finite, unit quaternion, within
-/// the reach, and `step_bound` (`[setpoint_step]`) measured from `x_from()`
-/// (called only when that bound is on: it may cost a forward kinematics).
-/// Returns x_d.
-pub(crate) fn check_task(
-    p: &Params,
-    step_bound: Option<&SetpointStepParams>,
-    x_from: impl FnOnce() -> Isometry3,
-    position: Vector3,
-    orientation: Quaternion<Real>,
-) -> Result<Isometry3, SetpointError> {
-    for (i, &v) in position.iter().enumerate() {
-        if !v.is_finite() {
-            return Err(SetpointError::NonFinite {
-                field: "position",
-                index: i,
-                value: v,
-            });
-        }
-    }
-    let wijk = [orientation.w, orientation.i, orientation.j, orientation.k];
-    for (i, &v) in wijk.iter().enumerate() {
-        if !v.is_finite() {
-            return Err(SetpointError::NonFinite {
-                field: "orientation",
-                index: i,
-                value: v,
-            });
-        }
-    }
-    let norm = orientation.norm();
-    if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-        return Err(SetpointError::NonUnitQuaternion {
-            norm,
-            tolerance: QUATERNION_NORM_TOLERANCE,
-        });
-    }
-    let reach = &p.reach;
-    let distance = (position - reach.center).norm();
-    if distance > reach.radius {
-        return Err(SetpointError::OutOfReach {
-            x: position.x,
-            y: position.y,
-            z: position.z,
-            distance,
-            cx: reach.center.x,
-            cy: reach.center.y,
-            cz: reach.center.z,
-            reach: reach.radius,
-        });
-    }
-    let rotation = UnitQuaternion::new_normalize(orientation);
-    if let Some(bound) = step_bound {
-        let x_from = x_from();
-        let step = (position - x_from.translation.vector).norm();
-        if step > bound.max_position {
-            return Err(SetpointError::PositionStep {
-                step,
-                max: bound.max_position,
-            });
-        }
-        let step = x_from.rotation.angle_to(&rotation);
-        if step > bound.max_rotation {
-            return Err(SetpointError::RotationStep {
-                step,
-                max: bound.max_rotation,
-            });
-        }
-    }
-    Ok(Isometry3::from_parts(
-        Translation3::from(position),
-        rotation,
-    ))
-}
-
 impl Controller {
     /// Validate `config` against `model` and allocate every buffer.
     pub fn new(config: &ControllerConfig, model: Model) -> Result<Self, ConfigError> {
@@ -279,24 +92,6 @@ impl Controller {
             .as_ref()
             .map(|t| TaskTrajectory::new(t.task));
         let z = || JointVector::zeros(n);
-        let out = StepOutput {
-            tau_c: z(),
-            tau_task: z(),
-            tau_ext: z(),
-            f: z(),
-            q_n: z(),
-            qd_n: z(),
-            qdd_n: z(),
-            tau_s_f: z(),
-            g: z(),
-            q_d: z(),
-            x_n: Isometry3::identity(),
-            x_d: Isometry3::identity(),
-            x_e: Vector6::zeros(),
-            mode: Mode::Joint,
-            torque_limited: 0,
-            rate_limited: 0,
-        };
         Ok(Self {
             data_s: Data::new(&model),
             data_n: Data::new(&model),
@@ -327,7 +122,7 @@ impl Controller {
                 j_n: Jacobian::zeros(n),
                 tau_prev: z(),
             },
-            out,
+            out: StepOutput::zeros(n),
             params,
             model,
         })
@@ -471,90 +266,105 @@ impl Controller {
         if !self.running {
             return Err(SetpointError::NotRunning);
         }
-        let p = &self.params;
         match *setpoint {
-            Setpoint::Joint { q_d, qd_d } => {
-                let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
-                check_joint(&self.model, p, bound, &self.state.q_n, q_d, qd_d)?;
-                if self.mode != Mode::Joint || !self.traj_active {
-                    // Filter and trajectory restart from where the nominal
-                    // arm is (a trajectory that was not followed holds an
-                    // old point).
-                    if self.mode != Mode::Joint {
-                        self.q_f.copy_from(&self.state.q_n);
-                    }
-                    if let Some(t) = &mut self.traj_q {
-                        t.hold(&self.state.q_n);
-                    }
-                }
-                if let Some(t) = &mut self.traj_q
-                    && self.interpolate
-                {
-                    t.retarget(q_d, &p.shortest_path);
-                }
-                self.traj_active = self.interpolate;
-                self.q_d.copy_from_slice(q_d);
-                match qd_d {
-                    Some(v) => self.qd_d.copy_from_slice(v),
-                    None => self.qd_d.fill(0.0),
-                }
-                self.mode = Mode::Joint;
-            }
+            Setpoint::Joint { q_d, qd_d } => self.set_joint_setpoint(q_d, qd_d),
             Setpoint::Task {
                 position,
                 orientation,
-            } => {
-                let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
-                let x_d = check_task(
-                    p,
-                    bound,
-                    || {
-                        equations::x_n(
-                            &self.model,
-                            &mut self.data_n,
-                            p.frame,
-                            &self.state.q_n,
-                            &mut self.ws.j_n,
-                        )
-                    },
-                    position,
-                    orientation,
-                )?;
-                if self.mode != Mode::Task || !self.traj_active {
-                    let ws = &mut self.ws;
-                    let x_n = equations::x_n(
-                        &self.model,
-                        &mut self.data_n,
-                        p.frame,
-                        &self.state.q_n,
-                        &mut ws.j_n,
-                    );
-                    if self.mode != Mode::Task {
-                        self.x_f = x_n;
-                    }
-                    if let Some(t) = &mut self.traj_x {
-                        t.hold(&x_n);
-                    }
-                }
-                self.x_d = x_d;
-                if let Some(t) = &mut self.traj_x
-                    && self.interpolate
-                {
-                    t.retarget(&self.x_d);
-                }
-                self.traj_active = self.interpolate;
-                self.mode = Mode::Task;
+            } => self.set_task_setpoint(position, orientation),
+        }
+    }
+
+    /// [`Controller::set_setpoint`] for q_d (rad) and q̇_d (rad/s; `None`:
+    /// zero): the joint-space law from now on.
+    fn set_joint_setpoint(
+        &mut self,
+        q_d: &[Real],
+        qd_d: Option<&[Real]>,
+    ) -> Result<(), SetpointError> {
+        let p = &self.params;
+        let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
+        check_joint(&self.model, p, bound, &self.state.q_n, q_d, qd_d)?;
+        if self.mode != Mode::Joint || !self.traj_active {
+            // Filter and trajectory restart from where the nominal
+            // arm is (a trajectory that was not followed holds an
+            // old point).
+            if self.mode != Mode::Joint {
+                self.q_f.copy_from(&self.state.q_n);
+            }
+            if let Some(t) = &mut self.traj_q {
+                t.hold(&self.state.q_n);
             }
         }
+        if let Some(t) = &mut self.traj_q
+            && self.interpolate
+        {
+            t.retarget(q_d, &p.shortest_path);
+        }
+        self.traj_active = self.interpolate;
+        self.q_d.copy_from_slice(q_d);
+        match qd_d {
+            Some(v) => self.qd_d.copy_from_slice(v),
+            None => self.qd_d.fill(0.0),
+        }
+        self.mode = Mode::Joint;
+        Ok(())
+    }
+
+    /// [`Controller::set_setpoint`] for x_d (position, m; orientation, a
+    /// unit quaternion; world frame): the task-space law from now on.
+    fn set_task_setpoint(
+        &mut self,
+        position: Vector3,
+        orientation: Quaternion<Real>,
+    ) -> Result<(), SetpointError> {
+        let p = &self.params;
+        let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
+        let x_d = check_task(
+            p,
+            bound,
+            || {
+                equations::x_n(
+                    &self.model,
+                    &mut self.data_n,
+                    p.frame,
+                    &self.state.q_n,
+                    &mut self.ws.j_n,
+                )
+            },
+            position,
+            orientation,
+        )?;
+        if self.mode != Mode::Task || !self.traj_active {
+            let ws = &mut self.ws;
+            let x_n = equations::x_n(
+                &self.model,
+                &mut self.data_n,
+                p.frame,
+                &self.state.q_n,
+                &mut ws.j_n,
+            );
+            if self.mode != Mode::Task {
+                self.x_f = x_n;
+            }
+            if let Some(t) = &mut self.traj_x {
+                t.hold(&x_n);
+            }
+        }
+        self.x_d = x_d;
+        if let Some(t) = &mut self.traj_x
+            && self.interpolate
+        {
+            t.retarget(&self.x_d);
+        }
+        self.traj_active = self.interpolate;
+        self.mode = Mode::Task;
         Ok(())
     }
 
     /// Copy a reading into the workspace after checking it.
     fn load(&mut self, r: &Reading<'_>) -> Result<(), StepError> {
-        let n = self.model.nq();
-        check_slice(r.q_s, n, "q_s", reading_len, reading_nan)?;
-        check_slice(r.qd_s, n, "qd_s", reading_len, reading_nan)?;
-        check_slice(r.tau_s, n, "tau_s", reading_len, reading_nan)?;
+        check_reading(self.model.nq(), r)?;
         self.ws.q_s.copy_from_slice(r.q_s);
         self.ws.qd_s.copy_from_slice(r.qd_s);
         self.ws.tau_s.copy_from_slice(r.tau_s);
@@ -569,86 +379,21 @@ impl Controller {
             return Err(StepError::NotRunning);
         }
         self.load(reading)?;
-        let p = &self.params;
-        let (st, ws, out) = (&mut self.state, &mut self.ws, &mut self.out);
 
         // (1)
-        equations::tau_s_f(p.alpha, &ws.tau_s, &mut st.tau_s_f);
-        out.g
-            .copy_from(gravity(&self.model, &mut self.data_s, &ws.q_s));
+        equations::tau_s_f(self.params.alpha, &self.ws.tau_s, &mut self.state.tau_s_f);
+        self.out
+            .g
+            .copy_from(gravity(&self.model, &mut self.data_s, &self.ws.q_s));
 
         // (2) or (2') and (2.1'), from q_n(t), q̇_n(t).
-        out.tau_ext.fill(0.0);
+        self.out.tau_ext.fill(0.0);
         match self.mode {
-            Mode::Joint => {
-                if let Some(t) = self.traj_q.as_mut().filter(|_| self.traj_active) {
-                    // The trajectory's point and velocity replace q_d, q̇_d.
-                    t.sample(&mut self.q_f, &mut self.qd_f);
-                    t.advance(p.dt);
-                } else {
-                    if let Some(beta) = p.setpoint_filter_beta {
-                        extensions::filter_q_d(beta, &p.shortest_path, &self.q_d, &mut self.q_f);
-                    } else {
-                        self.q_f.copy_from(&self.q_d);
-                    }
-                    self.qd_f.copy_from(&self.qd_d);
-                }
-                extensions::shortest_path(&p.shortest_path, &st.q_n, &self.q_f, &mut out.q_d);
-                equations::tau_task_joint(
-                    &p.kp,
-                    &p.kd,
-                    &p.ks_inv,
-                    &st.q_n,
-                    &st.qd_n,
-                    &out.q_d,
-                    &self.qd_f,
-                    &out.g,
-                    &mut ws.e1,
-                    &mut out.tau_task,
-                );
-                out.x_n = Isometry3::identity();
-                out.x_e = Vector6::zeros();
-            }
-            Mode::Task => {
-                if let Some(t) = self.traj_x.as_mut().filter(|_| self.traj_active) {
-                    // (2.1') damps J q̇_n against zero: the trajectory's
-                    // velocity has no place in it, only its pose.
-                    self.x_f = t.pose();
-                    t.advance(p.dt);
-                } else if let Some(beta) = p.setpoint_filter_beta {
-                    extensions::filter_x_d(beta, &self.x_d, &mut self.x_f);
-                } else {
-                    self.x_f = self.x_d;
-                }
-                out.x_d = self.x_f;
-                out.x_n =
-                    equations::x_n(&self.model, &mut self.data_n, p.frame, &st.q_n, &mut ws.j_n);
-                out.x_e = equations::x_e(&out.x_n, &out.x_d);
-                equations::tau_task_task(
-                    &ws.j_n,
-                    &p.ktp,
-                    &p.ktd,
-                    &out.x_e,
-                    &st.qd_n,
-                    &out.g,
-                    &mut out.tau_task,
-                );
-                if let Some(ns) = &p.null_space {
-                    extensions::null_space_torque(
-                        &ws.j_n,
-                        ns.lambda,
-                        &ns.stiffness,
-                        &ns.damping,
-                        &p.shortest_path,
-                        &self.posture,
-                        &st.q_n,
-                        &st.qd_n,
-                        &mut ws.e1,
-                        &mut out.tau_ext,
-                    );
-                }
-            }
+            Mode::Joint => self.tau_task_in_joint_space(),
+            Mode::Task => self.tau_task_in_task_space(),
         }
+        let p = &self.params;
+        let (st, ws, out) = (&mut self.state, &mut self.ws, &mut self.out);
         if let Some(lp) = &p.joint_limit_push {
             extensions::joint_limit_push(
                 lp.margin,
@@ -699,5 +444,140 @@ impl Controller {
         out.tau_s_f.copy_from(&st.tau_s_f);
         out.mode = self.mode;
         Ok(&self.out)
+    }
+
+    /// Eq. (2) into τ_task: the joint target is the trajectory's point and
+    /// velocity, else q_d (filtered, when the setpoint filter is on) and
+    /// q̇_d, aimed along the shortest path.
+    fn tau_task_in_joint_space(&mut self) {
+        let p = &self.params;
+        let (st, ws, out) = (&self.state, &mut self.ws, &mut self.out);
+        if let Some(t) = self.traj_q.as_mut().filter(|_| self.traj_active) {
+            // The trajectory's point and velocity replace q_d, q̇_d.
+            t.sample(&mut self.q_f, &mut self.qd_f);
+            t.advance(p.dt);
+        } else {
+            if let Some(beta) = p.setpoint_filter_beta {
+                extensions::filter_q_d(beta, &p.shortest_path, &self.q_d, &mut self.q_f);
+            } else {
+                self.q_f.copy_from(&self.q_d);
+            }
+            self.qd_f.copy_from(&self.qd_d);
+        }
+        extensions::shortest_path(&p.shortest_path, &st.q_n, &self.q_f, &mut out.q_d);
+        equations::tau_task_joint(
+            &p.kp,
+            &p.kd,
+            &p.ks_inv,
+            &st.q_n,
+            &st.qd_n,
+            &out.q_d,
+            &self.qd_f,
+            &out.g,
+            &mut ws.e1,
+            &mut out.tau_task,
+        );
+        out.x_n = Isometry3::identity();
+        out.x_e = Vector6::zeros();
+    }
+
+    /// Eqs. (2') and (2.1') into τ_task: x_n = FK(q_n) and the error to the
+    /// task target (the trajectory's pose, else x_d, filtered when the
+    /// setpoint filter is on); the null-space term into τ_ext.
+    fn tau_task_in_task_space(&mut self) {
+        let p = &self.params;
+        let (st, ws, out) = (&self.state, &mut self.ws, &mut self.out);
+        if let Some(t) = self.traj_x.as_mut().filter(|_| self.traj_active) {
+            // (2.1') damps J q̇_n against zero: the trajectory's
+            // velocity has no place in it, only its pose.
+            self.x_f = t.pose();
+            t.advance(p.dt);
+        } else if let Some(beta) = p.setpoint_filter_beta {
+            extensions::filter_x_d(beta, &self.x_d, &mut self.x_f);
+        } else {
+            self.x_f = self.x_d;
+        }
+        out.x_d = self.x_f;
+        out.x_n = equations::x_n(&self.model, &mut self.data_n, p.frame, &st.q_n, &mut ws.j_n);
+        out.x_e = equations::x_e(&out.x_n, &out.x_d);
+        equations::tau_task_task(
+            &ws.j_n,
+            &p.ktp,
+            &p.ktd,
+            &out.x_e,
+            &st.qd_n,
+            &out.g,
+            &mut out.tau_task,
+        );
+        if let Some(ns) = &p.null_space {
+            extensions::null_space_torque(
+                &ws.j_n,
+                ns.lambda,
+                &ns.stiffness,
+                &ns.damping,
+                &p.shortest_path,
+                &self.posture,
+                &st.q_n,
+                &st.qd_n,
+                &mut ws.e1,
+                &mut out.tau_ext,
+            );
+        }
+    }
+}
+
+impl Law for Controller {
+    fn name(&self) -> &str {
+        "compliant (joint and task space)"
+    }
+
+    fn model(&self) -> &Model {
+        Controller::model(self)
+    }
+
+    fn dt(&self) -> Real {
+        self.params().dt
+    }
+
+    fn task_frame(&self) -> FrameId {
+        self.params().frame
+    }
+
+    fn start(&mut self, reading: &Reading<'_>) -> Result<(), StepError> {
+        Controller::start(self, reading)
+    }
+
+    fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
+        Controller::set_setpoint(self, setpoint)
+    }
+
+    /// [`Controller::step`]; τ_c is copied into `tau_c` (length n).
+    fn step(&mut self, reading: &Reading<'_>, tau_c: &mut [Real]) -> Result<(), StepError> {
+        let out = Controller::step(self, reading)?;
+        tau_c.copy_from_slice(out.tau_c.as_slice());
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        Controller::stop(self);
+    }
+
+    /// The nominal state, τ_task and f of the last step; x_n in task mode
+    /// (in joint mode the node computes FK(q_n), which the step skips).
+    fn status(&self) -> LawStatus<'_> {
+        status_of(self.output())
+    }
+}
+
+/// What the status sample shows of a step of the formulation's law (and of
+/// the single-space laws, which run the same step).
+pub(crate) fn status_of(out: &StepOutput) -> LawStatus<'_> {
+    LawStatus {
+        mode: out.mode,
+        q_n: Some(out.q_n.as_slice()),
+        qd_n: Some(out.qd_n.as_slice()),
+        tau_task: Some(out.tau_task.as_slice()),
+        f: Some(out.f.as_slice()),
+        x_n: (out.mode == Mode::Task).then_some(out.x_n),
     }
 }

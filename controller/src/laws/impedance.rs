@@ -38,12 +38,12 @@
 //! the measured state of the last reading. Nothing here allocates after
 //! `new` except a refused setpoint's error message.
 
+use crate::checks::{check_joint, check_reading, check_task, setpoint_kind};
 use crate::config::ControllerConfig;
 use crate::equations;
 use crate::extensions;
 use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
-use crate::laws::compliant::{check_joint, check_task};
 use crate::params::{ConfigError, Params};
 use model::math::{Isometry3, Jacobian, JointVector, Real};
 use model::{Data, FrameId, Model, gravity};
@@ -58,39 +58,17 @@ pub const JOINT_IMPEDANCE: &str = "joint-impedance";
 /// The cartesian-impedance law's name (`--law`, logs).
 pub const CARTESIAN_IMPEDANCE: &str = "cartesian-impedance";
 
-/// Check a reading (lengths n, finite) and copy q_s, q̇_s into the buffers.
+/// Check a reading ([`check_reading`]) and copy q_s, q̇_s into the buffers.
 fn load(
     n: usize,
     r: &Reading<'_>,
     q_s: &mut JointVector,
     qd_s: &mut JointVector,
 ) -> Result<(), StepError> {
-    for (field, v) in [("q_s", r.q_s), ("qd_s", r.qd_s), ("tau_s", r.tau_s)] {
-        if v.len() != n {
-            return Err(StepError::WrongLength {
-                field,
-                got: v.len(),
-                expected: n,
-            });
-        }
-        if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-            return Err(StepError::NonFinite {
-                field,
-                index,
-                value: v[index],
-            });
-        }
-    }
+    check_reading(n, r)?;
     q_s.copy_from_slice(r.q_s);
     qd_s.copy_from_slice(r.qd_s);
     Ok(())
-}
-
-fn kind(setpoint: &Setpoint<'_>) -> &'static str {
-    match setpoint {
-        Setpoint::Joint { .. } => "joint",
-        Setpoint::Task { .. } => "task",
-    }
 }
 
 /// τ_c from τ_task: the rate limit (when `max_step` is given, Nm per
@@ -254,7 +232,7 @@ impl Law for JointImpedanceLaw {
     fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
         let Setpoint::Joint { q_d, qd_d } = *setpoint else {
             return Err(SetpointError::NotSupported {
-                kind: kind(setpoint),
+                kind: setpoint_kind(setpoint),
                 law: JOINT_IMPEDANCE,
                 accepted: "joint",
             });
@@ -504,7 +482,7 @@ impl Law for CartesianImpedanceLaw {
         } = *setpoint
         else {
             return Err(SetpointError::NotSupported {
-                kind: kind(setpoint),
+                kind: setpoint_kind(setpoint),
                 law: CARTESIAN_IMPEDANCE,
                 accepted: "task",
             });

@@ -1,78 +1,17 @@
-//! The formulation's laws as [`Law`]s: [`Controller`] (joint and task
-//! space, switched by the setpoint's kind), and the single-mode
-//! [`JointSpaceLaw`] and [`TaskSpaceLaw`] that share its friction observer
-//! and nominal plant (they run the very same step, so their numbers are
-//! [`Controller`]'s in that mode).
+//! The formulation's law held to one space: [`JointSpaceLaw`] and
+//! [`TaskSpaceLaw`] share [`Controller`]'s friction observer and nominal
+//! plant (they run the very same step, so their numbers are
+//! [`Controller`]'s in that mode) and refuse the other kind of setpoint.
 
+use crate::checks::setpoint_kind;
 use crate::config::{ControllerConfig, HoldMode};
-use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError, StepOutput};
+use crate::io::{Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
 use crate::laws::Controller;
+use crate::laws::compliant::status_of;
 use crate::params::ConfigError;
 use model::math::Real;
 use model::{FrameId, Model};
-
-impl Law for Controller {
-    fn name(&self) -> &str {
-        "compliant (joint and task space)"
-    }
-
-    fn model(&self) -> &Model {
-        Controller::model(self)
-    }
-
-    fn dt(&self) -> Real {
-        self.params().dt
-    }
-
-    fn task_frame(&self) -> FrameId {
-        self.params().frame
-    }
-
-    fn start(&mut self, reading: &Reading<'_>) -> Result<(), StepError> {
-        Controller::start(self, reading)
-    }
-
-    fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
-        Controller::set_setpoint(self, setpoint)
-    }
-
-    /// [`Controller::step`]; τ_c is copied into `tau_c` (length n).
-    fn step(&mut self, reading: &Reading<'_>, tau_c: &mut [Real]) -> Result<(), StepError> {
-        let out = Controller::step(self, reading)?;
-        tau_c.copy_from_slice(out.tau_c.as_slice());
-        Ok(())
-    }
-
-    fn stop(&mut self) {
-        Controller::stop(self);
-    }
-
-    /// The nominal state, τ_task and f of the last step; x_n in task mode
-    /// (in joint mode the node computes FK(q_n), which the step skips).
-    fn status(&self) -> LawStatus<'_> {
-        status_of(self.output())
-    }
-}
-
-fn status_of(out: &StepOutput) -> LawStatus<'_> {
-    LawStatus {
-        mode: out.mode,
-        q_n: Some(out.q_n.as_slice()),
-        qd_n: Some(out.qd_n.as_slice()),
-        tau_task: Some(out.tau_task.as_slice()),
-        f: Some(out.f.as_slice()),
-        x_n: (out.mode == Mode::Task).then_some(out.x_n),
-    }
-}
-
-/// The kind of a setpoint, for [`SetpointError::NotSupported`].
-fn kind(setpoint: &Setpoint<'_>) -> &'static str {
-    match setpoint {
-        Setpoint::Joint { .. } => "joint",
-        Setpoint::Task { .. } => "task",
-    }
-}
 
 macro_rules! single_mode_law {
     (
@@ -127,7 +66,7 @@ macro_rules! single_mode_law {
             fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
                 if !matches!(setpoint, Setpoint::$mode { .. }) {
                     return Err(SetpointError::NotSupported {
-                        kind: kind(setpoint),
+                        kind: setpoint_kind(setpoint),
                         law: $law_name,
                         accepted: $accepted,
                     });
