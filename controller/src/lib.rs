@@ -25,27 +25,39 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! Where things are:
-//! - [`equations`]: the equations, one small pure function each, named for its
-//!   quantity, and the task-space error (rotation vector, documented there).
-//! - [`Controller`]: state (q_n, q̇_n, τ_s^f), setpoint, preallocated
-//!   workspace; [`Controller::step`] composes the law. Start and restart
-//!   initialise from the reading and hold where the robot is.
-//! - [`Law`] ([`law`]): what a law provides to run as the
-//!   controller process; [`JointSpaceLaw`], [`TaskSpaceLaw`] and
-//!   [`Controller`] (both, switched by the setpoint's kind) implement it.
-//! - [`impedance`]: two baseline laws on the measured state for comparison,
-//!   [`JointImpedanceLaw`] (PD plus gravity) and [`CartesianImpedanceLaw`]
-//!   (franka_ros-style task-space impedance); [`AnyLaw`] picks one of the
-//!   built-in laws by name ([`LAW_NAMES`]).
-//! - [`config`]: [`ControllerConfig`] in TOML (serde), with the embedded Gen3
-//!   defaults [`config::DEFAULTS_TOML`] under a robot package's `[controller]`; [`ControllerConfig::validate`] checks it
-//!   against a model ([`ConfigError`] names field, value and accepted range).
-//! - [`extensions`]: torque limit (on by default), torque-rate limit,
-//!   null-space term, setpoint filter, shortest path for continuous joints
-//!   (on by default), joint-limit push; each documented with its default.
-//! - [`trajectory`]: minimum-jerk setpoint trajectories (`[trajectory]`,
-//!   off by default; the node turns it on for real hardware).
+//! Where things are (one file each):
+//! - [`equations`] (`equations.rs`): the formulation's equations (1)–(7),
+//!   (2') and (2.1'), one small pure function each, named for its quantity,
+//!   and the task-space error (rotation vector, documented there).
+//! - [`Law`] ([`law`], `law.rs`): the trait a law implements to run as the
+//!   controller process, and [`LawStatus`], what its status sample shows.
+//! - [`laws`] (`laws/`): the built-in laws. [`Controller`]
+//!   (`laws/compliant.rs`): the formulation's law, state (q_n, q̇_n, τ_s^f),
+//!   setpoint, preallocated workspace, [`Controller::step`] composing the
+//!   equations, joint and task space switched by the setpoint's kind;
+//!   [`JointSpaceLaw`] and [`TaskSpaceLaw`] (`laws/single_space.rs`): the
+//!   same law held to one space; [`JointImpedanceLaw`] (PD plus gravity) and
+//!   [`CartesianImpedanceLaw`] (franka_ros-style task-space impedance)
+//!   (`laws/impedance.rs`): baselines on the measured state for comparison.
+//! - [`AnyLaw`] (`registry.rs`): the built-in laws by name ([`LAW_NAMES`],
+//!   the controller binary's `controller.law`).
+//! - `checks.rs`: the checks of readings and setpoints every law makes
+//!   (errors name the field, the value and the accepted range).
+//! - [`config`] (`config.rs`): [`ControllerConfig`] as written in TOML
+//!   (serde), with the embedded defaults [`config::DEFAULTS_TOML`] under a
+//!   robot package's `[controller]`.
+//! - [`Params`] (`params.rs`): the configuration validated against a
+//!   model, the matrices the law uses; `validate.rs`:
+//!   [`ControllerConfig::validate`], table by table ([`ConfigError`] names
+//!   field, value and accepted range).
+//! - [`Reading`], [`Setpoint`], [`StepOutput`] and the step's errors
+//!   (`io.rs`): what goes in and out of a step.
+//! - [`extensions`] (`extensions.rs`): torque limit (on by default),
+//!   torque-rate limit, null-space term, setpoint filter, shortest path for
+//!   continuous joints (on by default), joint-limit push; each documented
+//!   with its default.
+//! - [`trajectory`] (`trajectory.rs`): minimum-jerk setpoint trajectories
+//!   (`[trajectory]`, "auto" by default: on for real hardware).
 //!
 //! Units are SI: rad, rad/s, Nm (m, N for prismatic joints), s. Cartesian
 //! quantities are in the world frame (the URDF root).
@@ -63,6 +75,7 @@ pub mod laws;
 mod params;
 mod registry;
 pub mod trajectory;
+mod validate;
 
 pub use config::{
     ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, TrajectoryConfig,
