@@ -27,8 +27,25 @@ impl Model {
     /// `demo.joint_step` have one entry per driven joint, and home and
     /// home + step lie inside the joint limits.
     pub fn from_package(pkg: &Package) -> Result<Model, PackageError> {
+        let mut model = Self::from_package_urdf(pkg)?;
+        model.set_package_end_frame(pkg)?;
+        if let Some(p) = &pkg.robot.payload
+            && p.mass > 0.0
+        {
+            let frame = model.frames()[model.end_frame().0].name.clone();
+            model
+                .add_point_mass(&frame, p.mass, Vector3::new(p.com[0], p.com[1], p.com[2]))
+                .map_err(|e| pkg.error("robot.payload", format!("robot.payload: {e}")))?;
+        }
+        model.check_package_joint_lists(pkg)?;
+        Ok(model)
+    }
+
+    /// The package's URDF with its locked joints fixed: at least one joint
+    /// left to drive.
+    fn from_package_urdf(pkg: &Package) -> Result<Model, PackageError> {
         let locked = pkg.locked();
-        let mut model = Model::from_urdf_str_locked(&pkg.urdf, &locked).map_err(|e| match e {
+        let model = Model::from_urdf_str_locked(&pkg.urdf, &locked).map_err(|e| match e {
             crate::ModelError::Locked { ref joint, .. } => pkg.error(
                 &format!("robot.locked.{joint}"),
                 format!("robot.locked.{joint}: {e}"),
@@ -55,23 +72,30 @@ impl Model {
                 ),
             });
         }
+        Ok(model)
+    }
+
+    /// `robot.end_frame` as the end frame; without it the URDF's own (the
+    /// deepest frame on the last moving body), which needs the driven joints
+    /// to form one chain (a branching arm must name its end frame).
+    fn set_package_end_frame(&mut self, pkg: &Package) -> Result<(), PackageError> {
         match &pkg.robot.end_frame {
-            Some(name) => model.set_end_frame(name).map_err(|e| {
+            Some(name) => self.set_end_frame(name).map_err(|e| {
                 pkg.error(
                     "robot.end_frame",
                     format!("robot.end_frame = {name:?}: {e}"),
                 )
             })?,
             None => {
-                if let Some(at) = model.branch() {
+                if let Some(at) = self.branch() {
                     return Err(pkg.error(
                         "robot.end_frame",
                         format!(
                             "robot.end_frame is not given and the driven joints branch below '{at}' ({}): accepted a link name in robot.end_frame, or the other branches' joints in robot.locked",
-                            model
+                            self
                                 .joints()
                                 .iter()
-                                .filter(|j| model.body_names()[j.parent_body] == at)
+                                .filter(|j| self.body_names()[j.parent_body] == at)
                                 .map(|j| j.name.as_str())
                                 .collect::<Vec<_>>()
                                 .join(", ")
@@ -80,18 +104,15 @@ impl Model {
                 }
             }
         }
-        if let Some(p) = &pkg.robot.payload
-            && p.mass > 0.0
-        {
-            let frame = model.frames()[model.end_frame().0].name.clone();
-            model
-                .add_point_mass(&frame, p.mass, Vector3::new(p.com[0], p.com[1], p.com[2]))
-                .map_err(|e| pkg.error("robot.payload", format!("robot.payload: {e}")))?;
-        }
-        let n = model.nq();
+        Ok(())
+    }
+
+    /// `robot.home` and `demo.joint_step`: one entry per driven joint, and
+    /// home and home + step inside the joint limits.
+    fn check_package_joint_lists(&self, pkg: &Package) -> Result<(), PackageError> {
+        let n = self.nq();
         let names = || {
-            model
-                .joints()
+            self.joints()
                 .iter()
                 .map(|j| j.name.as_str())
                 .collect::<Vec<_>>()
@@ -112,7 +133,7 @@ impl Model {
                 ));
             }
         }
-        for (i, j) in model.joints().iter().enumerate() {
+        for (i, j) in self.joints().iter().enumerate() {
             let home = pkg.robot.home[i];
             let to = home + pkg.demo.joint_step[i];
             if home < j.lower || home > j.upper {
@@ -134,7 +155,7 @@ impl Model {
                 ));
             }
         }
-        Ok(model)
+        Ok(())
     }
 
     /// Make the frame `name` the end frame.

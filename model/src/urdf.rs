@@ -278,61 +278,8 @@ fn build_with(robot: &urdf_rs::Robot, locked: &[(String, Real)]) -> Result<Model
         .enumerate()
         .map(|(i, l)| (l.name.as_str(), i))
         .collect();
-    if robot.links.is_empty() {
-        return Err(ModelError::Structure("the robot has no links".into()));
-    }
-    if link_index.len() != robot.links.len() {
-        let dup = duplicate(robot.links.iter().map(|l| l.name.as_str()));
-        return Err(ModelError::Structure(format!(
-            "two links are named '{}'",
-            dup.unwrap_or_default()
-        )));
-    }
-    if let Some(dup) = duplicate(robot.joints.iter().map(|j| j.name.as_str())) {
-        return Err(ModelError::Structure(format!(
-            "two joints are named '{dup}'"
-        )));
-    }
-    let mut has_parent = vec![false; robot.links.len()];
-    let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
-    for (ji, j) in robot.joints.iter().enumerate() {
-        let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
-            ModelError::Structure(format!(
-                "joint '{}' names parent link '{}', which does not exist",
-                j.name, j.parent.link
-            ))
-        })?;
-        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
-            ModelError::Structure(format!(
-                "joint '{}' names child link '{}', which does not exist",
-                j.name, j.child.link
-            ))
-        })?;
-        if has_parent[c] {
-            return Err(ModelError::Structure(format!(
-                "link '{}' is the child of two joints",
-                j.child.link
-            )));
-        }
-        has_parent[c] = true;
-        children[p].push(ji);
-    }
-    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| !has_parent[i]).collect();
-    let root = match roots.as_slice() {
-        [r] => *r,
-        [] => {
-            return Err(ModelError::Structure(
-                "no root link (the joints form a loop)".into(),
-            ));
-        }
-        many => {
-            let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
-            return Err(ModelError::Structure(format!(
-                "more than one root link: {}",
-                names.join(", ")
-            )));
-        }
-    };
+    check_names(robot, &link_index)?;
+    let (children, root) = link_tree(robot, &link_index)?;
 
     let mut model = Model {
         name: robot.name.clone(),
@@ -391,6 +338,79 @@ fn build_with(robot: &urdf_rs::Robot, locked: &[(String, Real)]) -> Result<Model
             .unwrap_or(0),
     );
     Ok(model)
+}
+
+/// Links exist, and no two links or two joints share a name.
+fn check_names(
+    robot: &urdf_rs::Robot,
+    link_index: &HashMap<&str, usize>,
+) -> Result<(), ModelError> {
+    if robot.links.is_empty() {
+        return Err(ModelError::Structure("the robot has no links".into()));
+    }
+    if link_index.len() != robot.links.len() {
+        let dup = duplicate(robot.links.iter().map(|l| l.name.as_str()));
+        return Err(ModelError::Structure(format!(
+            "two links are named '{}'",
+            dup.unwrap_or_default()
+        )));
+    }
+    if let Some(dup) = duplicate(robot.joints.iter().map(|j| j.name.as_str())) {
+        return Err(ModelError::Structure(format!(
+            "two joints are named '{dup}'"
+        )));
+    }
+    Ok(())
+}
+
+/// Each link's child joints (indices into `robot.joints`) and the one root
+/// link: every joint names existing links, no link has two parents, and
+/// exactly one link has none.
+fn link_tree(
+    robot: &urdf_rs::Robot,
+    link_index: &HashMap<&str, usize>,
+) -> Result<(Vec<Vec<usize>>, usize), ModelError> {
+    let mut has_parent = vec![false; robot.links.len()];
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+    for (ji, j) in robot.joints.iter().enumerate() {
+        let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
+            ModelError::Structure(format!(
+                "joint '{}' names parent link '{}', which does not exist",
+                j.name, j.parent.link
+            ))
+        })?;
+        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
+            ModelError::Structure(format!(
+                "joint '{}' names child link '{}', which does not exist",
+                j.name, j.child.link
+            ))
+        })?;
+        if has_parent[c] {
+            return Err(ModelError::Structure(format!(
+                "link '{}' is the child of two joints",
+                j.child.link
+            )));
+        }
+        has_parent[c] = true;
+        children[p].push(ji);
+    }
+    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| !has_parent[i]).collect();
+    let root = match roots.as_slice() {
+        [r] => *r,
+        [] => {
+            return Err(ModelError::Structure(
+                "no root link (the joints form a loop)".into(),
+            ));
+        }
+        many => {
+            let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
+            return Err(ModelError::Structure(format!(
+                "more than one root link: {}",
+                names.join(", ")
+            )));
+        }
+    };
+    Ok((children, root))
 }
 
 /// A name that occurs twice, if any.
