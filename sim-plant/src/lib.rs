@@ -53,20 +53,20 @@
 #![warn(missing_docs)]
 
 pub mod energy;
+mod error;
 pub mod friction;
 pub mod integrate;
 pub mod params;
 mod plant;
 mod stability;
+mod validate;
 
 pub use energy::Energy;
+pub use error::{PlantError, StateError, StepError, WrenchError};
 pub use friction::{Friction, FrictionParams, karnopp, slip};
 pub use params::{
     BrakeParams, DEFAULTS_TOML, Integrator, JointParams, LimitParams, ParamsError, PlantParams,
     SensorParams, Switches,
 };
-pub use plant::{
-    Command, MAX_OMEGA_H, Plant, PlantError, Readings, StateError, StepError, TrueState,
-    WrenchError, quantise,
-};
+pub use plant::{Command, MAX_OMEGA_H, Plant, Readings, TrueState, quantise};
 pub use stability::max_natural_frequency;

@@ -1,15 +1,16 @@
 //! The plant: construction, commands, brakes, wrenches, readings.
 //!
-//! The integration itself is in [`crate::integrate`].
+//! The integration itself is in [`crate::integrate`]; the errors in
+//! `error.rs`.
 
+use crate::error::{PlantError, StateError, StepError, WrenchError};
 use crate::friction::FrictionParams;
-use crate::params::{ParamsError, PlantParams};
+use crate::params::PlantParams;
 use crate::stability::max_natural_frequency;
 use model::math::{Jacobian, JointMatrix, JointVector, Vector6};
-use model::{Data, FrameId, Model, ModelError, gravity};
+use model::{Data, FrameId, Model, gravity};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use thiserror::Error;
 
 /// Largest accepted ω_max · h of the fastest mode for the semi-implicit Euler
 /// integrator (its undamped stability limit is 2; the margin covers the
@@ -59,75 +60,6 @@ pub struct Readings {
     pub saturated: Vec<bool>,
     /// Brakes engaged during this period.
     pub brake_engaged: bool,
-}
-
-/// `Plant::new` failed.
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum PlantError {
-    /// A parameter outside its range.
-    #[error(transparent)]
-    Params(#[from] ParamsError),
-    /// The substep is too long for the stiffest mode.
-    #[error(
-        "substep {substep} s is too long: the fastest mode has omega_max = {omega_max:.1} rad/s, \
-         accepted omega_max * h <= {MAX_OMEGA_H}, i.e. substeps >= {min_substeps}"
-    )]
-    SubstepTooLong {
-        /// h = control_period / substeps, s.
-        substep: f64,
-        /// Fastest natural frequency, rad/s.
-        omega_max: f64,
-        /// Fewest substeps per control period that pass.
-        min_substeps: u64,
-    },
-}
-
-/// `Plant::step` refused the command (the plant did not advance).
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum StepError {
-    /// The current vector has the wrong length.
-    #[error("current command has {given} entries, the plant has {expected} joints")]
-    WrongLength {
-        /// Entries given.
-        given: usize,
-        /// Joints.
-        expected: usize,
-    },
-    /// A current that is NaN or infinite.
-    #[error("current command joint {joint} = {value} A: accepted finite")]
-    NonFiniteCurrent {
-        /// Joint index (0-based).
-        joint: usize,
-        /// Value as given, A.
-        value: f64,
-    },
-}
-
-/// Setting the state failed.
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum StateError {
-    /// A vector of the wrong length or with a non-finite entry.
-    #[error(transparent)]
-    Vector(#[from] ModelError),
-}
-
-/// Applying an external wrench failed.
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum WrenchError {
-    /// No frame of that name.
-    #[error(transparent)]
-    UnknownFrame(#[from] ModelError),
-    /// A non-finite wrench component.
-    #[error("wrench component {index} = {value}: accepted finite (N for 0..3, Nm for 3..6)")]
-    NonFinite {
-        /// Component index.
-        index: usize,
-        /// Value as given.
-        value: f64,
-    },
-    /// A duration that is not positive and finite.
-    #[error("wrench duration = {0} s: accepted finite and > 0")]
-    BadDuration(f64),
 }
 
 /// An external wrench being applied.
@@ -214,6 +146,83 @@ pub struct Plant {
     pub(crate) link_evaluations: u64,
 }
 
+impl TrueState {
+    /// At rest at q = θ = 0, t = 0, for `n` joints.
+    fn at_rest(n: usize) -> Self {
+        let z = || JointVector::zeros(n);
+        Self {
+            t: 0.0,
+            q: z(),
+            qd: z(),
+            theta: z(),
+            theta_dot: z(),
+            tau_j: z(),
+        }
+    }
+}
+
+impl Readings {
+    /// All zero, brakes released, for `n` joints.
+    fn zeros(n: usize) -> Self {
+        let z = || JointVector::zeros(n);
+        Self {
+            t: 0.0,
+            theta: z(),
+            theta_dot: z(),
+            tau_s: z(),
+            current: z(),
+            saturated: vec![false; n],
+            brake_engaged: false,
+        }
+    }
+}
+
+impl Workspace {
+    /// Zeroed scratch for `n` joints.
+    fn new(n: usize) -> Self {
+        let z = || JointVector::zeros(n);
+        Self {
+            tau_link: z(),
+            tau_m: z(),
+            jt_f: z(),
+            jac: Jacobian::zeros(n),
+            mass: JointMatrix::zeros(n, n),
+            rhs: z(),
+            tau_f: z(),
+            qdd: z(),
+            stuck: vec![false; n],
+            m_inv: JointMatrix::zeros(n, n),
+            l_inv: JointMatrix::zeros(n, n),
+            bias: z(),
+            jt_f_period: z(),
+            q_mid: z(),
+            qd_mid: z(),
+            qd_chunk: z(),
+            qdd_mean: z(),
+        }
+    }
+}
+
+/// The end-stop positions (lower, upper) of each joint, rad: `limits.margin`
+/// beyond its finite URDF limits; ±inf for a continuous joint or with
+/// `switches.no_limits`.
+fn end_stops(model: &Model, params: &PlantParams) -> Vec<(f64, f64)> {
+    model
+        .joints()
+        .iter()
+        .map(|j| {
+            if params.switches.no_limits || !j.lower.is_finite() || !j.upper.is_finite() {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            } else {
+                (
+                    j.lower - params.limits.margin,
+                    j.upper + params.limits.margin,
+                )
+            }
+        })
+        .collect()
+}
+
 impl Plant {
     /// Validate `params` against `model`, check the substep against the
     /// stiffest mode at q = 0, and allocate everything. The plant starts at
@@ -223,20 +232,7 @@ impl Plant {
         let n = model.nq();
         let h = params.substep();
         let sw = params.switches;
-        let stops = model
-            .joints()
-            .iter()
-            .map(|j| {
-                if sw.no_limits || !j.lower.is_finite() || !j.upper.is_finite() {
-                    (f64::NEG_INFINITY, f64::INFINITY)
-                } else {
-                    (
-                        j.lower - params.limits.margin,
-                        j.upper + params.limits.margin,
-                    )
-                }
-            })
-            .collect::<Vec<_>>();
+        let stops = end_stops(&model, &params);
         let b = JointVector::from_iterator(
             n,
             params.joint.iter().map(|j| {
@@ -272,43 +268,6 @@ impl Plant {
         let timeout_periods = ((params.brake.timeout / params.control_period) - 1e-9)
             .ceil()
             .max(1.0) as u64;
-        let z = || JointVector::zeros(n);
-        let state = TrueState {
-            t: 0.0,
-            q: z(),
-            qd: z(),
-            theta: z(),
-            theta_dot: z(),
-            tau_j: z(),
-        };
-        let readings = Readings {
-            t: 0.0,
-            theta: z(),
-            theta_dot: z(),
-            tau_s: z(),
-            current: z(),
-            saturated: vec![false; n],
-            brake_engaged: false,
-        };
-        let ws = Workspace {
-            tau_link: z(),
-            tau_m: z(),
-            jt_f: z(),
-            jac: Jacobian::zeros(n),
-            mass: JointMatrix::zeros(n, n),
-            rhs: z(),
-            tau_f: z(),
-            qdd: z(),
-            stuck: vec![false; n],
-            m_inv: JointMatrix::zeros(n, n),
-            l_inv: JointMatrix::zeros(n, n),
-            bias: z(),
-            jt_f_period: z(),
-            q_mid: z(),
-            qd_mid: z(),
-            qd_chunk: z(),
-            qdd_mean: z(),
-        };
         let rng = ChaCha8Rng::seed_from_u64(params.seed);
         let data = Data::new(&model);
         let ks = params.joint.iter().map(|j| j.stiffness).collect();
@@ -325,10 +284,10 @@ impl Plant {
             h,
             timeout_periods,
             rng,
-            state,
-            readings,
-            ws,
-            current_cmd: z(),
+            state: TrueState::at_rest(n),
+            readings: Readings::zeros(n),
+            ws: Workspace::new(n),
+            current_cmd: JointVector::zeros(n),
             brake_request: false,
             missed_periods: 0,
             periods: 0,
