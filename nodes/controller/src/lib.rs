@@ -73,6 +73,14 @@
 //! command's period-to-period step stays within the normal one; the old
 //! law comes back in a [`LawOutcome`] with the [`HandoverReport`]. The
 //! process's live-configuration thread builds the laws (`live`).
+//!
+//! Where things are: `state_machine.rs` (which sample is answered, starts,
+//! hot swap, sensors lost, the step), `setpoint.rs` (the goal, setpoints
+//! kept for the next start, replies), `status.rs` (the torque and status
+//! samples), `handover.rs` (live law handover and its blend), `live.rs`
+//! (the live-configuration thread), `process.rs` ([`run_process`]: command
+//! line, set-up, exit), `run.rs` (the loop between the ports and the node),
+//! `wait.rs` (waiting for sensors).
 
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]

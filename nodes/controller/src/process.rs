@@ -157,27 +157,7 @@ where
         // A custom law's binary: the live configuration names what it runs.
         config.law = ctl.name().to_string();
     }
-    let period_ns = (ctl.dt() * 1e9).round() as u64;
-    let black_box_periods = cli
-        .black_box
-        .periods(period_ns)
-        .map_err(anyhow::Error::msg)?;
-    let black_box = if black_box_periods == 0 {
-        BlackBox::disabled()
-    } else {
-        BlackBox::new(
-            black_box_periods,
-            black_box::Context {
-                role: "controller".into(),
-                robot: cli.common.robot.clone(),
-                ns: robot.clone(),
-                joints: model.joints().iter().map(|j| j.name.clone()).collect(),
-                period_ns,
-                timing: cli.common.timing.as_str().into(),
-                dir: cli.black_box.dir(robot.as_str()),
-            },
-        )?
-    };
+    let black_box = open_black_box(cli, &model, ctl.dt())?;
     let cn = ControlNode::new(ctl, cli.sensor_timeout).context("--sensor-timeout")?;
     let node = cli.common.open_node("controller")?;
     let ports = Ports::open(&node, &robot)?;
@@ -202,30 +182,7 @@ where
         .context("--live configuration")?;
     // After the second thread exists: --pin and --fifo are the loop's.
     cli.common.apply_realtime()?;
-
-    let ctl = cn.controller();
-    let frame = &ctl.model().frames()[ctl.task_frame().0].name;
-    wire::log_line!(
-        "controller: law {}, robot {robot} ({} joints, task frame {frame}), timing {}{}, dt {} ms, friction observer {}, \
-         sensor timeout {} periods ({} ms); waiting for sensors on {}",
-        ctl.name(),
-        ctl.model().nq(),
-        cli.common.timing.as_str(),
-        if cli.common.busy_poll {
-            " (busy-poll)"
-        } else {
-            ""
-        },
-        ctl.dt() * 1e3,
-        if cli.friction_observer == Switch::On {
-            "on"
-        } else {
-            "off"
-        },
-        cli.sensor_timeout,
-        cn.sensor_timeout_ns() as f64 / 1e6,
-        ports.sensors.service_name(),
-    );
+    log_start(cli, &robot, &cn, &ports);
 
     let plan = WaitPlan::new(cli.common.busy_poll, cli.common.spin_us, cli.common.timing);
     let mut lp = Loop::new(ports, cn, loop_lanes, plan, black_box, schedule);
@@ -264,6 +221,60 @@ where
             ExitCode::from(3)
         }
     })
+}
+
+/// The black box of the last `--black-box-seconds` of control periods of
+/// `dt` s (disabled at 0).
+fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox> {
+    let robot = cli.common.robot_name()?;
+    let period_ns = (dt * 1e9).round() as u64;
+    let black_box_periods = cli
+        .black_box
+        .periods(period_ns)
+        .map_err(anyhow::Error::msg)?;
+    if black_box_periods == 0 {
+        return Ok(BlackBox::disabled());
+    }
+    Ok(BlackBox::new(
+        black_box_periods,
+        black_box::Context {
+            role: "controller".into(),
+            robot: cli.common.robot.clone(),
+            ns: robot.clone(),
+            joints: model.joints().iter().map(|j| j.name.clone()).collect(),
+            period_ns,
+            timing: cli.common.timing.as_str().into(),
+            dir: cli.black_box.dir(robot.as_str()),
+        },
+    )?)
+}
+
+/// The start-up line: law, robot, timing, period, observer, timeout and
+/// the sensor service waited on.
+fn log_start<L: Law>(cli: &Cli, robot: impl std::fmt::Display, cn: &ControlNode<L>, ports: &Ports) {
+    let ctl = cn.controller();
+    let frame = &ctl.model().frames()[ctl.task_frame().0].name;
+    wire::log_line!(
+        "controller: law {}, robot {robot} ({} joints, task frame {frame}), timing {}{}, dt {} ms, friction observer {}, \
+         sensor timeout {} periods ({} ms); waiting for sensors on {}",
+        ctl.name(),
+        ctl.model().nq(),
+        cli.common.timing.as_str(),
+        if cli.common.busy_poll {
+            " (busy-poll)"
+        } else {
+            ""
+        },
+        ctl.dt() * 1e3,
+        if cli.friction_observer == Switch::On {
+            "on"
+        } else {
+            "off"
+        },
+        cli.sensor_timeout,
+        cn.sensor_timeout_ns() as f64 / 1e6,
+        ports.sensors.service_name(),
+    );
 }
 
 /// The whole controller process around the law `make` builds from the
