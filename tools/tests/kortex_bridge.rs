@@ -12,7 +12,6 @@
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::process::Command;
-use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use hal::sim::SimHal;
@@ -31,11 +30,10 @@ const LOOPBACK: IpAddr = IpAddr::V4(Ipv4Addr::LOCALHOST);
 const READ_TIMEOUT: Duration = Duration::from_secs(2);
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
 
-/// One realtime plant at a time: the machine may have two cores only.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+/// One realtime plant at a time, and nothing else beside it: the machine
+/// may have two cores only.
+fn serial() -> std::sync::RwLockWriteGuard<'static, ()> {
+    test_support::exclusive()
 }
 
 /// The test's node in `ns`.

@@ -15,12 +15,10 @@ use test_support::{
 
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
 
-/// The bench spins on both cores in busy-poll mode: the tests of this file
-/// run one at a time so that it does not starve the measured system.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+/// The bench spins on both cores in busy-poll mode, and the measured
+/// systems run in real time: each test has the machine to itself.
+fn serial() -> std::sync::RwLockWriteGuard<'static, ()> {
+    test_support::exclusive()
 }
 
 /// Runs `pliant args` with `prefix`, killed after 300 s.
