@@ -14,12 +14,12 @@ use hal_kortex::messages::{ControlMode, ServoingMode};
 use hal_kortex::{KortexConfig, KortexHal};
 use wire::BackendKind;
 use wire::ipc::{self, IpcNode};
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 struct KortexRig {
     emu: Emulator,
     node: IpcNode,
-    robot: RobotName,
+    robot: Namespace,
     k_t: Vec<f64>,
     /// Refreshes of the emulator's log already reported.
     seen: usize,
@@ -77,7 +77,7 @@ impl Rig for KortexRig {
         BackendKind::Real
     }
 
-    fn ipc(&self) -> (&IpcNode, &RobotName) {
+    fn ipc(&self) -> (&IpcNode, &Namespace) {
         (&self.node, &self.robot)
     }
 
@@ -130,7 +130,7 @@ fn the_kortex_backend_passes_the_conformance_suite_on_its_emulator() {
         let mut rig = KortexRig {
             emu,
             node: ipc::open_node("hal-under-test", &config).unwrap(),
-            robot: RobotName::new(&format!("confkortex-{pid}")).unwrap(),
+            robot: Namespace::new(&format!("confkortex-{pid}")).unwrap(),
             k_t: Actuators::gen3().torque_constant().to_vec(),
             seen: 0,
         };

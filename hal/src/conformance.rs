@@ -26,7 +26,7 @@ use crate::backend::{CommandError, Hal, HalIdentity};
 use crate::owner::ArmOwnership;
 use crate::registry::OpenError;
 use wire::ipc::{IpcNode, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
 
 /// Bound on every wait for the device (a hang guard, not a timing goal).
@@ -62,7 +62,7 @@ pub trait Rig {
     fn kind(&self) -> BackendKind;
 
     /// The iceoryx2 node and robot on which the arm's ownership token lives.
-    fn ipc(&self) -> (&IpcNode, &RobotName);
+    fn ipc(&self) -> (&IpcNode, &Namespace);
 
     /// Called right after [`Hal::start`]: what start itself sent the device
     /// (a Kortex backend's first position-holding refresh) is not one of
@@ -544,7 +544,7 @@ impl StandInPlant {
     /// per joint, Nm/A, turns currents back into torques).
     pub fn new(
         config: &wire::iceoryx2::config::Config,
-        robot: &RobotName,
+        robot: &Namespace,
         q: &[f64],
         torque_constant: &[f64],
     ) -> Result<Self, OpenError> {

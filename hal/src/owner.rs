@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use crate::backend::HalIdentity;
 use wire::ipc::{self, IpcNode, PortError, SendError, Sender};
-use wire::service::{self, RobotName};
+use wire::service::{self, Namespace};
 use wire::{HalOwner, monotonic_ns};
 
 /// Pause between attempts while another HAL holds the token.
@@ -49,7 +49,7 @@ impl ArmOwnership {
     /// one [`HalOwner`] sample.
     pub fn acquire(
         node: &IpcNode,
-        robot: &RobotName,
+        robot: &Namespace,
         identity: HalIdentity,
         wait: Duration,
     ) -> Result<Self, OwnershipError> {

@@ -18,7 +18,7 @@ use crate::backend::Hal;
 use node::TimingMode;
 use wire::BackendKind;
 use wire::ipc::IpcNode;
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 /// Why a backend could not open, in words naming what was wrong.
 pub type OpenError = Box<dyn std::error::Error + Send + Sync>;
@@ -29,7 +29,7 @@ pub struct OpenContext<'a> {
     /// The process's iceoryx2 node (for backends whose device is on it).
     pub node: &'a IpcNode,
     /// The robot (service namespace) the HAL serves.
-    pub robot: &'a RobotName,
+    pub robot: &'a Namespace,
     /// The arm's actuator constants (config file and command line merged).
     pub actuators: Actuators,
     /// This HAL's instance id: the backend stamps it ([`crate::HalIdentity`]).

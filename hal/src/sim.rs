@@ -7,7 +7,7 @@ use core::time::Duration;
 use crate::actuator::{Actuators, CommandRejected, torque_to_current};
 use crate::backend::{CommandError, DeviceError, Hal, HalIdentity, HalStats, new_instance_id};
 use wire::ipc::{IpcNode, PortError, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{BackendKind, Currents, Readings, Sensors, Torques, monotonic_ns};
 
 /// The HAL backend that drives the simulated plant.
@@ -44,7 +44,7 @@ impl SimHal {
     /// on `node`, with a fresh instance id. Call on the loop's thread.
     pub fn new(
         node: &IpcNode,
-        robot: &RobotName,
+        robot: &Namespace,
         actuators: Actuators,
     ) -> Result<Self, SimHalError> {
         Self::with_instance_id(node, robot, actuators, new_instance_id())
@@ -53,7 +53,7 @@ impl SimHal {
     /// [`SimHal::new`] with a given instance id (tests, reproducible runs).
     pub fn with_instance_id(
         node: &IpcNode,
-        robot: &RobotName,
+        robot: &Namespace,
         actuators: Actuators,
         instance_id: u64,
     ) -> Result<Self, SimHalError> {
@@ -67,7 +67,7 @@ impl SimHal {
     /// tries, so a killed predecessor's port is freed too.
     pub fn waiting_for_port(
         node: &IpcNode,
-        robot: &RobotName,
+        robot: &Namespace,
         actuators: Actuators,
         instance_id: u64,
         wait: Duration,

@@ -11,16 +11,16 @@ use hal::conformance::{self, Applied, Rig, StandInPlant};
 use hal::registry::OpenError;
 use hal::sim::SimHal;
 use hal::{Actuators, CommandError, DeviceError, Hal, HalIdentity, HalStats};
-use test_support::Namespace as TestEnv;
+use test_support::TestNamespace as TestEnv;
 use wire::ipc::{self, IpcNode};
-use wire::service::RobotName;
+use wire::service::Namespace;
 use wire::{BackendKind, Sensors, Torques};
 
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.5];
 
 struct SimRig {
     env: TestEnv,
-    robot: RobotName,
+    robot: Namespace,
     node: IpcNode,
     plant: StandInPlant,
     defect: Option<Defect>,
@@ -30,7 +30,7 @@ impl SimRig {
     fn new(env: TestEnv, defect: Option<Defect>) -> Self {
         let node = ipc::open_node("hal-under-test", &env.config).unwrap();
         let gen3 = Actuators::gen3();
-        let robot = env.robot_name();
+        let robot = env.namespace();
         let plant = StandInPlant::new(&env.config, &robot, &Q0, gen3.torque_constant()).unwrap();
         Self {
             env,
@@ -63,7 +63,7 @@ impl Rig for SimRig {
         BackendKind::Sim
     }
 
-    fn ipc(&self) -> (&IpcNode, &RobotName) {
+    fn ipc(&self) -> (&IpcNode, &Namespace) {
         (&self.node, &self.robot)
     }
 }

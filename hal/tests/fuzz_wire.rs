@@ -13,7 +13,7 @@ use hal::sim::SimHal;
 use hal::{Actuators, CommandError, CommandRejected, Hal, HalStats};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-use test_support::Namespace;
+use test_support::TestNamespace;
 use wire::ipc::{self, Receiver, RecvError, Sender};
 use wire::service::{self, Buffer};
 use wire::*;
@@ -382,7 +382,7 @@ fn setpoints_with_random_fields_are_validated_or_refused_by_field() {
 /// name and the reason, and keeps receiving afterwards.
 #[test]
 fn receivers_refuse_malformed_samples_and_keep_receiving() {
-    let env = Namespace::new("fuzzwire");
+    let env = TestNamespace::new("fuzzwire");
     {
         let node = ipc::open_node("fuzz-wire", &env.config).unwrap();
         fn through<T: WireSample + PartialEq>(
@@ -429,7 +429,7 @@ fn receivers_refuse_malformed_samples_and_keep_receiving() {
             );
             assert!(ok.get() > 0 && bad.get() > 0, "{}", T::TYPE_NAME);
         }
-        let r = &env.robot_name();
+        let r = &env.namespace();
         through(
             &node,
             &service::sensors(r),
@@ -470,20 +470,17 @@ fn without_rejections(mut s: HalStats) -> HalStats {
 #[test]
 fn sim_hal_refuses_bad_commands_without_changing_state() {
     const ID: u64 = 0x5EED;
-    let env = Namespace::new("fuzzhal");
+    let env = TestNamespace::new("fuzzhal");
     {
         let node = ipc::open_node("fuzz-hal", &env.config).unwrap();
         let plant = ipc::open_node("fuzz-plant", &env.config).unwrap();
         let act = Actuators::gen3();
         let hal = RefCell::new(
-            SimHal::with_instance_id(&node, &env.robot_name(), act.clone(), ID).unwrap(),
+            SimHal::with_instance_id(&node, &env.namespace(), act.clone(), ID).unwrap(),
         );
-        let currents_rx = Receiver::<Currents>::create(
-            &plant,
-            &service::currents(&env.robot_name()),
-            Buffer::All,
-        )
-        .unwrap();
+        let currents_rx =
+            Receiver::<Currents>::create(&plant, &service::currents(&env.namespace()), Buffer::All)
+                .unwrap();
         let mut seed = Torques::new(7, ControlMode::Joint).unwrap();
         seed.hal_instance_id = ID;
         seed.sensor_seq = 1;

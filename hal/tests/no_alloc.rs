@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use hal::sim::SimHal;
 use hal::{Actuators, Hal};
-use test_support::Namespace;
+use test_support::TestNamespace;
 use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ControlMode, Currents, Readings, Sensors, Torques};
@@ -36,25 +36,22 @@ fn take_count() -> u64 {
 
 #[test]
 fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
-    let env = Namespace::new("noalloc");
+    let env = TestNamespace::new("noalloc");
     {
         let node = ipc::open_node("loop", &env.config).unwrap();
         let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 9).unwrap();
-        let readings_tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
+            SimHal::with_instance_id(&node, &env.namespace(), Actuators::gen3(), 9).unwrap();
+        let readings_tx = Sender::create(&node, &service::readings(&env.namespace())).unwrap();
         let currents_rx = Receiver::<Currents>::create(
             &node,
-            &service::currents(&env.robot_name()),
+            &service::currents(&env.namespace()),
             Buffer::Latest,
         )
         .unwrap();
-        let sensors_tx = Sender::create(&node, &service::sensors(&env.robot_name())).unwrap();
-        let sensors_rx = Receiver::<Sensors>::create(
-            &node,
-            &service::sensors(&env.robot_name()),
-            Buffer::Latest,
-        )
-        .unwrap();
+        let sensors_tx = Sender::create(&node, &service::sensors(&env.namespace())).unwrap();
+        let sensors_rx =
+            Receiver::<Sensors>::create(&node, &service::sensors(&env.namespace()), Buffer::Latest)
+                .unwrap();
         let mut readings = Readings::new(7).unwrap();
         let mut sensors = Sensors::default();
         let mut torques = Torques::new(7, ControlMode::Joint).unwrap();

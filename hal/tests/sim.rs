@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use hal::sim::{SimHal, SimHalError};
 use hal::{Actuators, CommandError, CommandRejected, Hal};
-use test_support::Namespace;
+use test_support::TestNamespace;
 use wire::ipc::{self, PortError, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
@@ -35,19 +35,16 @@ fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
 
 #[test]
 fn sim_backend_reads_converts_rejects_holds_and_brakes() {
-    let env = Namespace::new("simhal");
+    let env = TestNamespace::new("simhal");
     {
         let node = ipc::open_node("hal-under-test", &env.config).unwrap();
         let plant = ipc::open_node("plant", &env.config).unwrap();
         let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 42).unwrap();
-        let readings_tx = Sender::create(&plant, &service::readings(&env.robot_name())).unwrap();
-        let currents_rx = Receiver::<Currents>::create(
-            &plant,
-            &service::currents(&env.robot_name()),
-            Buffer::All,
-        )
-        .unwrap();
+            SimHal::with_instance_id(&node, &env.namespace(), Actuators::gen3(), 42).unwrap();
+        let readings_tx = Sender::create(&plant, &service::readings(&env.namespace())).unwrap();
+        let currents_rx =
+            Receiver::<Currents>::create(&plant, &service::currents(&env.namespace()), Buffer::All)
+                .unwrap();
 
         // Nothing published yet: a read times out without touching `out`.
         let mut s = Sensors::default();
@@ -161,7 +158,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
 
         // A second HAL cannot take the currents service while this one holds it.
         let other = ipc::open_node("second-hal", &env.config).unwrap();
-        match SimHal::new(&other, &env.robot_name(), Actuators::gen3()) {
+        match SimHal::new(&other, &env.namespace(), Actuators::gen3()) {
             Err(SimHalError::Port(PortError::PublisherTaken { service, .. })) => {
                 assert!(service.ends_with("/hal/currents"));
             }
@@ -173,13 +170,13 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
 
 #[test]
 fn device_with_other_joint_count_is_reported() {
-    let env = Namespace::new("simcount");
+    let env = TestNamespace::new("simcount");
     {
         let node = ipc::open_node("hal", &env.config).unwrap();
         let three = Actuators::new(&[1.0; 3], &[1.0; 3]).unwrap();
-        let mut hal = SimHal::with_instance_id(&node, &env.robot_name(), three, 1).unwrap();
+        let mut hal = SimHal::with_instance_id(&node, &env.namespace(), three, 1).unwrap();
         assert_eq!(hal.n_joints(), 3);
-        let tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
+        let tx = Sender::create(&node, &service::readings(&env.namespace())).unwrap();
         tx.send(&readings(1)).unwrap();
         let err = hal
             .read_sensors(WATCHDOG, &mut Sensors::default())

@@ -1,5 +1,5 @@
 //! Pliant's process runtime. What every Pliant process shares at start-up: the common command-line
-//! options (robot namespace, config file, timing mode, iceoryx2 settings,
+//! options ([`TargetArgs`]: robot, namespace, iceoryx2 settings; config file, timing mode,
 //! real-time settings) and the operating-system calls behind the real-time
 //! options, each with a clear message when the system refuses it; and the
 //! lifecycle of a process's work ([`Node`]) with the one loop that runs it
@@ -10,11 +10,13 @@
 pub mod lifecycle;
 pub mod run;
 pub mod stats;
+pub mod target;
 pub mod watchdog;
 
 pub use lifecycle::{Event, Input, Next, Node, Woke};
 pub use run::{Exit, RunOptions, RunSummary, StopSignal, run};
 pub use stats::CycleStats;
+pub use target::TargetArgs;
 pub use watchdog::Watchdog;
 
 use std::path::PathBuf;
@@ -22,7 +24,7 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use wire::ipc::{self, ConfigError, IpcNode, NodeOpenError};
-use wire::service::{RobotName, RobotNameError};
+use wire::service::{Namespace, NamespaceError};
 
 /// Who sets the pace of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Default)]
@@ -48,15 +50,16 @@ impl TimingMode {
 
 /// Options every Pliant process takes (flattened into each binary's CLI).
 #[derive(Debug, Clone, Args)]
+#[command(
+    mut_arg("robot", |a| a.help(target::PROCESS_HELP[0].1).global(false)),
+    mut_arg("ns", |a| a.global(false)),
+    mut_arg("iceoryx2_config", |a| a.help(target::PROCESS_HELP[1].1).global(false)),
+    mut_arg("iceoryx2_prefix", |a| a.help(target::PROCESS_HELP[2].1).global(false)),
+)]
 pub struct CommonArgs {
-    /// The robot: a built-in name (gen3, panda) or a robot package folder
-    /// (robot.toml and its URDF; `pliant robot init URDF --out DIR` writes one).
-    #[arg(long, default_value = robots::DEFAULT_ROBOT, value_name = "NAME|DIR")]
-    pub robot: String,
-    /// Namespace of the robot's services, `pliant/<NS>/...`; default: the
-    /// robot package's name.
-    #[arg(long, value_name = "NAME")]
-    pub ns: Option<String>,
+    /// The robot package, the namespace and the iceoryx2 settings.
+    #[command(flatten)]
+    pub target: TargetArgs,
     /// Configuration file (TOML), merged over the robot package's values.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -67,14 +70,6 @@ pub struct CommonArgs {
     /// whole core; never a default).
     #[arg(long)]
     pub busy_poll: bool,
-    /// iceoryx2 config file; iceoryx2's built-in defaults when omitted
-    /// (never `$PWD/config/iceoryx2.toml`).
-    #[arg(long, value_name = "FILE")]
-    pub iceoryx2_config: Option<PathBuf>,
-    /// iceoryx2 file prefix: processes with another prefix are invisible
-    /// (tests give each run its own).
-    #[arg(long, value_name = "PREFIX", env = "PLIANT_IOX2_PREFIX")]
-    pub iceoryx2_prefix: Option<String>,
     /// Run the loop thread at SCHED_FIFO with this priority (1-99).
     #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
     pub fifo: Option<u8>,
@@ -119,7 +114,7 @@ pub const MAX_SPIN_US: u64 = 1000;
 pub enum StartupError {
     /// Bad namespace.
     #[error(transparent)]
-    Robot(#[from] RobotNameError),
+    Namespace(#[from] NamespaceError),
     /// The robot package could not be read.
     #[error(transparent)]
     Package(#[from] robots::PackageError),
@@ -142,35 +137,13 @@ pub enum StartupError {
 }
 
 impl CommonArgs {
-    /// The robot package `--robot` names.
-    pub fn package(&self) -> Result<robots::Package, robots::PackageError> {
-        robots::Package::resolve(&self.robot)
-    }
-
-    /// The validated namespace: `--ns`, else the package's name.
-    pub fn robot_name(&self) -> Result<RobotName, StartupError> {
-        match &self.ns {
-            Some(ns) => Ok(RobotName::new(ns)?),
-            None => Ok(RobotName::new(self.package()?.name())?),
-        }
-    }
-
-    /// The iceoryx2 config these options name (file, then prefix).
-    pub fn iceoryx2(&self) -> Result<wire::iceoryx2::config::Config, ConfigError> {
-        let mut cfg = ipc::config(self.iceoryx2_config.as_deref())?;
-        if let Some(p) = &self.iceoryx2_prefix {
-            ipc::set_prefix(&mut cfg, p)?;
-        }
-        Ok(cfg)
-    }
-
-    /// Create this process's node, named `<role>@<robot>` so that `pliant
+    /// Create this process's node, named `<role>@<ns>` so that `pliant
     /// status` can tell the processes of one namespace, after removing what
     /// dead processes of earlier runs left behind.
     pub fn open_node(&self, role: &str) -> Result<IpcNode, StartupError> {
-        let cfg = self.iceoryx2()?;
-        let robot = self.robot_name()?;
-        let node = ipc::open_node(&node_name(role, &robot), &cfg)?;
+        let cfg = self.target.iceoryx2()?;
+        let ns = self.target.namespace()?;
+        let node = ipc::open_node(&node_name(role, &ns), &cfg)?;
         ipc::cleanup_dead_nodes(&node);
         Ok(node)
     }
@@ -190,9 +163,9 @@ impl CommonArgs {
     }
 }
 
-/// The node name of process `role` in namespace `robot`.
-pub fn node_name(role: &str, robot: &RobotName) -> String {
-    format!("{role}@{}", robot.as_str())
+/// The node name of process `role` in namespace `ns`.
+pub fn node_name(role: &str, ns: &Namespace) -> String {
+    format!("{role}@{}", ns.as_str())
 }
 
 fn os_error(what: String, hint: &'static str) -> StartupError {

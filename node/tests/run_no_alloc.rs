@@ -221,7 +221,7 @@ fn the_run_loop_on_a_real_event_allocates_nothing() {
     let prefix = format!("pliant_noderun_{pid}_");
     let mut config = ipc::config(None).unwrap();
     ipc::set_prefix(&mut config, &prefix).unwrap();
-    let robot = service::RobotName::new(&format!("noderun-{pid}")).unwrap();
+    let robot = service::Namespace::new(&format!("noderun-{pid}")).unwrap();
     const LAST: u64 = 400;
     {
         let node = ipc::open_node_with("taker", &config, disabled()).unwrap();

@@ -31,7 +31,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{Context as _, Result};
-use wire::service::RobotName;
+use wire::service::Namespace;
 use wire::{Sensors, Status, Torques};
 
 use crate::sample::{AnySample, Item, channels};
@@ -214,7 +214,7 @@ pub struct Context {
     /// The robot package (`--robot`).
     pub robot: String,
     /// The namespace.
-    pub ns: RobotName,
+    pub ns: Namespace,
     /// The active joints, in order (the keys of the joint fields).
     pub joints: Vec<String>,
     /// The control period, ns.

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use serde_json::Value;
-use wire::service::{self, RobotName};
+use wire::service::{self, Namespace};
 use wire::{
     Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply, Status,
     SupervisorRequest, Torques, Truth, Wrench,
@@ -78,7 +78,7 @@ macro_rules! samples {
 
         /// Every recordable service, in drain order: answers before what
         /// they answer (see the crate docs), then the tools' services.
-        pub fn channels(robot: &RobotName) -> Vec<ChannelDef> {
+        pub fn channels(robot: &Namespace) -> Vec<ChannelDef> {
             vec![ $(
                 ChannelDef {
                     service: $spec(robot).name,
@@ -130,7 +130,7 @@ pub struct ChannelDef {
 }
 
 /// Opens the tap of one service on `node` (None: the service does not exist yet).
-pub type OpenFn = fn(&wire::ipc::IpcNode, &RobotName) -> Result<Option<Box<dyn crate::tap::Tap>>>;
+pub type OpenFn = fn(&wire::ipc::IpcNode, &Namespace) -> Result<Option<Box<dyn crate::tap::Tap>>>;
 
 impl ChannelDef {
     /// The service path under the namespace (`hal/sensors`).

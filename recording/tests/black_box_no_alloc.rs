@@ -10,7 +10,7 @@ static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 use alloc_count::count;
 use recording::black_box::{BlackBox, Context, FaultKind, Period};
-use wire::service::RobotName;
+use wire::service::Namespace;
 use wire::{BackendKind, Sensors, Status, Torques};
 
 const PERIODS: usize = 300;
@@ -39,7 +39,7 @@ fn pushes_and_triggers_allocate_nothing() {
     let ctx = Context {
         role: "test".into(),
         robot: "gen3".into(),
-        ns: RobotName::new("bb-alloc").unwrap(),
+        ns: Namespace::new("bb-alloc").unwrap(),
         joints: joints.clone(),
         period_ns: 1_000_000,
         timing: "lockstep".into(),

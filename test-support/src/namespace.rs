@@ -5,11 +5,11 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use wire::iceoryx2::config::Config;
 use wire::iceoryx2::prelude::SignalHandlingMode;
 use wire::ipc::{self, IpcNode, PrefixGuard};
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
-/// A robot namespace and iceoryx2 prefix unique to one test in this run
+/// A service namespace and iceoryx2 prefix unique to one test in this run
 /// (process id and a counter): parallel tests, and tests of parallel test
 /// binaries, never see each other's services or files. When the last clone
 /// drops (a passing or a failing test), the prefix is given back
@@ -18,17 +18,18 @@ static COUNTER: AtomicUsize = AtomicUsize::new(0);
 /// Declare it before the nodes and children of the test, so it drops after
 /// them.
 #[derive(Debug, Clone)]
-pub struct Namespace {
-    /// Robot name (`pliant/<robot>/...`), as the processes' `--robot` takes it.
-    pub robot: String,
+pub struct TestNamespace {
+    /// The namespace of the test's services (`pliant/<ns>/...`), as the
+    /// processes' `--ns` takes it.
+    pub ns: String,
     /// iceoryx2 file prefix, as `--iceoryx2-prefix` and `PLIANT_IOX2_PREFIX` take it.
     pub prefix: String,
-    /// iceoryx2's built-in config with [`Namespace::prefix`] set.
+    /// iceoryx2's built-in config with [`TestNamespace::prefix`] set.
     pub config: Config,
     _owned: Arc<PrefixGuard>,
 }
 
-impl Namespace {
+impl TestNamespace {
     /// A fresh namespace tagged with `tag` (the test's name; letters,
     /// digits, `_` and `-`).
     pub fn new(tag: &str) -> Self {
@@ -37,19 +38,19 @@ impl Namespace {
         let prefix = format!("pt{id}_");
         let mut config = ipc::config(None).expect("iceoryx2 default config");
         ipc::set_prefix(&mut config, &prefix).expect("valid prefix");
-        let robot = format!("t{id}_{tag}");
-        RobotName::new(&robot).unwrap_or_else(|e| panic!("tag {tag:?}: {e}"));
-        Namespace {
-            robot,
+        let ns = format!("t{id}_{tag}");
+        Namespace::new(&ns).unwrap_or_else(|e| panic!("tag {tag:?}: {e}"));
+        TestNamespace {
+            ns,
             prefix,
             _owned: Arc::new(PrefixGuard::new(&config)),
             config,
         }
     }
 
-    /// The robot name as the service table takes it.
-    pub fn robot_name(&self) -> RobotName {
-        RobotName::new(&self.robot).expect("checked in Namespace::new")
+    /// The namespace as the service table takes it.
+    pub fn namespace(&self) -> Namespace {
+        Namespace::new(&self.ns).expect("checked in TestNamespace::new")
     }
 
     /// A node of this test in the namespace. Signal handling is left to
@@ -59,10 +60,10 @@ impl Namespace {
             .unwrap_or_else(|e| panic!("test node {name}: {e}"))
     }
 
-    /// `--robot <robot> --iceoryx2-prefix <prefix>`: the arguments that put
-    /// a Pliant process in this namespace.
+    /// `--ns <ns> --iceoryx2-prefix <prefix>`: the arguments that put a
+    /// Pliant process in this namespace.
     pub fn process_args(&self) -> Vec<String> {
-        crate::args(&["--ns", &self.robot, "--iceoryx2-prefix", &self.prefix])
+        crate::args(&["--ns", &self.ns, "--iceoryx2-prefix", &self.prefix])
     }
 
     /// Files in /dev/shm and /tmp/iceoryx2 (recursively) whose name starts
@@ -79,7 +80,7 @@ impl Namespace {
         assert_clean_prefix(&self.prefix)
     }
 
-    /// [`Namespace::assert_clean`], and some iceoryx2 node must have been
+    /// [`TestNamespace::assert_clean`], and some iceoryx2 node must have been
     /// created under the prefix (else the test checked nothing).
     pub fn assert_used_and_clean(&self) {
         assert!(
@@ -114,7 +115,7 @@ fn collect(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// [`Namespace::assert_clean`] for a prefix given by name (e.g. one a
+/// [`TestNamespace::assert_clean`] for a prefix given by name (e.g. one a
 /// command chose itself). Returns whether the global segment existed.
 pub fn assert_clean_prefix(prefix: &str) -> bool {
     let left: Vec<PathBuf> = leftovers(prefix)

@@ -3,14 +3,14 @@
 
 use std::time::Duration;
 
-use test_support::{ChildGuard, Namespace, args, run_with_timeout, wait_until};
+use test_support::{ChildGuard, TestNamespace, args, run_with_timeout, wait_until};
 
 #[test]
 fn namespaces_are_unique_and_leave_nothing() {
-    let a = Namespace::new("a");
-    let b = Namespace::new("b");
+    let a = TestNamespace::new("a");
+    let b = TestNamespace::new("b");
     assert_ne!(a.prefix, b.prefix);
-    assert_ne!(a.robot, b.robot);
+    assert_ne!(a.ns, b.ns);
     {
         let _node = a.node("harness");
         assert!(!a.leftovers().is_empty(), "a live node has files");

@@ -1,6 +1,7 @@
 //! Shared helpers for the end-to-end tests in `tests/tests/`: a running
-//! three-process [`System`] and `pliant swap-hal` drivers, built on the
-//! workspace's harness (`test-support`: binaries, guarded children, one
+//! three-process system as a [`system::Session`] of guarded children
+//! ([`start`], [`TestProcesses`]) and `pliant swap-hal` drivers, built on
+//! the workspace's harness (`test-support`: binaries, guarded children, one
 //! namespace and prefix per test, leftover check), re-exported here.
 
 #![forbid(unsafe_code)]
@@ -9,129 +10,42 @@ pub mod readme;
 
 use std::time::{Duration, Instant};
 
+use anyhow::bail;
+use system::plan::plan_in;
+use system::{
+    HalChoice, Processes, Session, SessionOptions, SystemOptions, TargetArgs, TimingMode,
+};
+
 pub use test_support::{
-    ChildGuard, Namespace, args, bin, bin_dir, run_command_with_timeout, run_with_timeout,
+    ChildGuard, TestNamespace, args, bin, bin_dir, run_command_with_timeout, run_with_timeout,
     wait_for, wait_until,
 };
 
-/// A running three-process system in its own namespace, plus the test's own
-/// node to watch and command it. Everything is stopped on drop.
-pub struct System {
-    /// Scratch directory (logs of the children, CSV logs).
-    pub dir: tempfile::TempDir,
+/// Joints of the built-in Gen3 every [`start`]ed system runs.
+pub const N: usize = 7;
+
+/// Watchdog of a test system's start ([`Session::wait_running`]).
+pub const STARTUP: Duration = Duration::from_secs(60);
+
+/// How long a test waits for the controller's answer to a setpoint.
+pub const ANSWER: Duration = Duration::from_secs(20);
+
+/// A test's running system: the session over its guarded children.
+pub type TestSession = Session<TestProcesses>;
+
+/// The processes of a test's system: guarded children (their output in
+/// files of `dir`), and the test's namespace, which drops after them.
+pub struct TestProcesses {
     /// The children, in start order.
     pub children: Vec<ChildGuard>,
-    /// The test's client (node in the same namespace).
-    pub client: tools::client::Client,
-    /// Truth samples (every one).
-    pub truth: wire::ipc::Receiver<wire::Truth>,
-    /// Status samples (every one).
-    pub status: wire::ipc::Receiver<wire::Status>,
-    /// Latest truth seen.
-    pub last_truth: Option<wire::Truth>,
-    /// Latest status seen.
-    pub last_status: Option<wire::Status>,
-    /// Namespace; the last field, so it drops after the children and the
-    /// client (its prefix is given back then).
-    pub ns: Namespace,
+    /// Scratch directory (the children's output, CSV logs).
+    pub dir: tempfile::TempDir,
+    /// Namespace; the last field, so it drops after the children (its
+    /// prefix is given back then).
+    pub ns: TestNamespace,
 }
 
-/// Extra arguments per process for [`System::start`].
-#[derive(Debug, Default, Clone)]
-pub struct Extra {
-    /// For sim-plant.
-    pub plant: Vec<String>,
-    /// For hal.
-    pub hal: Vec<String>,
-    /// For controller.
-    pub controller: Vec<String>,
-}
-
-impl System {
-    /// The RobotArgs of this namespace.
-    pub fn robot_args(ns: &Namespace) -> tools::client::RobotArgs {
-        tools::client::RobotArgs {
-            robot: robots::DEFAULT_ROBOT.into(),
-            ns: Some(ns.robot.clone()),
-            iceoryx2_config: None,
-            iceoryx2_prefix: Some(ns.prefix.clone()),
-        }
-    }
-
-    /// Common arguments of the three processes in `ns`, lockstep.
-    pub fn common(ns: &Namespace, timing: &str) -> Vec<String> {
-        args(&[
-            "--ns",
-            &ns.robot,
-            "--iceoryx2-prefix",
-            &ns.prefix,
-            "--timing",
-            timing,
-        ])
-    }
-
-    /// Start plant, HAL, controller (lockstep) with `extra` arguments.
-    pub fn start(tag: &str, extra: &Extra) -> System {
-        Self::start_timed(tag, "lockstep", extra)
-    }
-
-    /// Start the three with timing `timing`.
-    pub fn start_timed(tag: &str, timing: &str, extra: &Extra) -> System {
-        let ns = Namespace::new(tag);
-        let dir = tempfile::tempdir().unwrap();
-        let client = Self::robot_args(&ns).connect("test").expect("test node");
-        let truth = wire::ipc::Receiver::create(
-            &client.node,
-            &wire::service::truth(&client.robot),
-            wire::service::Buffer::All,
-        )
-        .unwrap();
-        let status = wire::ipc::Receiver::create(
-            &client.node,
-            &wire::service::status(&client.robot),
-            wire::service::Buffer::All,
-        )
-        .unwrap();
-        let mut children = Vec::new();
-        for (name, more) in [
-            ("sim-plant", &extra.plant),
-            ("hal", &extra.hal),
-            ("controller", &extra.controller),
-        ] {
-            let mut a = Self::common(&ns, timing);
-            // Lockstep results must not depend on the machine's load: with
-            // the default 100 ms answer timeout a controller descheduled
-            // that long (two test binaries on 2 CPUs) made the HAL hold
-            // commands, and a test saw it as a control error.
-            if name == "hal"
-                && timing == "lockstep"
-                && !more.iter().any(|m| m == "--lockstep-timeout")
-            {
-                a.extend(args(&["--lockstep-timeout", "10000"]));
-            }
-            // Likewise the device: a plant descheduled for the default
-            // 100 ms made the HAL count it lost (exit 3) mid-test.
-            if name == "hal"
-                && timing == "lockstep"
-                && !more.iter().any(|m| m == "--device-timeout")
-            {
-                a.extend(args(&["--device-timeout", "10000"]));
-            }
-            a.extend(more.iter().cloned());
-            children.push(ChildGuard::spawn(name, &bin(name), &a, dir.path()));
-        }
-        System {
-            ns,
-            dir,
-            children,
-            client,
-            truth,
-            status,
-            last_truth: None,
-            last_status: None,
-        }
-    }
-
+impl TestProcesses {
     /// The child called `name`.
     pub fn child(&mut self, name: &str) -> &mut ChildGuard {
         self.children
@@ -140,93 +54,22 @@ impl System {
             .expect("child")
     }
 
-    /// Take every pending sample; fail the test if a child died.
-    pub fn pump(&mut self) {
-        for c in &mut self.children {
-            if let Some(s) = c.try_wait() {
-                panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
-            }
-        }
-        while let Ok(Some(s)) = self.status.take_next() {
-            self.last_status = Some(s);
-        }
-        while let Ok(Some(s)) = self.truth.take_next() {
-            self.last_truth = Some(s);
-        }
+    /// Takes the child called `name` out of the system (it is no longer
+    /// checked, nor stopped with the others).
+    pub fn take(&mut self, name: &str) -> ChildGuard {
+        let pos = self
+            .children
+            .iter()
+            .position(|c| c.name == name)
+            .expect("child");
+        self.children.remove(pos)
     }
 
-    /// Simulated time of the latest truth sample, s.
-    pub fn t(&self) -> f64 {
-        self.last_truth
-            .map_or(0.0, |s| s.device_time_ns as f64 * 1e-9)
-    }
-
-    /// Wait until the controller runs (status and truth seen); watchdog 60 s.
-    pub fn wait_running(&mut self) {
-        let end = Instant::now() + Duration::from_secs(60);
-        while self.last_status.is_none() || self.last_truth.is_none() || self.t() <= 0.0 {
-            self.pump();
-            assert!(
-                Instant::now() < end,
-                "system did not start; controller stderr:\n{}",
-                self.children[2].stderr_text()
-            );
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    }
-
-    /// Run until `dt` s of simulated time have passed, calling `each` on every
-    /// truth sample; watchdog 120 s of wall time.
-    pub fn advance_with(&mut self, dt: f64, mut each: impl FnMut(&wire::Truth)) {
-        let start = self.t();
-        let end = Instant::now() + Duration::from_secs(120);
-        while self.t() < start + dt {
-            for c in &mut self.children {
-                if let Some(s) = c.try_wait() {
-                    panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
-                }
-            }
-            while let Ok(Some(s)) = self.status.take_next() {
-                self.last_status = Some(s);
-            }
-            while let Ok(Some(s)) = self.truth.take_next() {
-                each(&s);
-                self.last_truth = Some(s);
-            }
-            assert!(
-                Instant::now() < end,
-                "the loop stopped advancing at t = {}",
-                self.t()
-            );
-            std::thread::sleep(Duration::from_micros(300));
-        }
-    }
-
-    /// [`System::advance_with`] without a callback.
-    pub fn advance(&mut self, dt: f64) {
-        self.advance_with(dt, |_| {});
-    }
-
-    /// Latest truth.
-    pub fn truth_now(&self) -> wire::Truth {
-        self.last_truth.expect("truth seen")
-    }
-
-    /// Latest status.
-    pub fn status_now(&self) -> wire::Status {
-        self.last_status.expect("status seen")
-    }
-
-    /// Send a setpoint through the same path `pliant set` uses.
-    pub fn set(&self, sp: wire::Setpoint) -> tools::client::SetpointAnswer {
-        self.client
-            .send_setpoint(sp, Duration::from_secs(20))
-            .expect("controller answers")
-    }
-
-    /// Stop all children (controller first), check they exited 0, and check
-    /// that no file with the namespace's prefix is left but iceoryx2's global
-    /// management segment (which outlives every node by design; then removed).
+    /// Stop all children (controller first), check they exited 0, and
+    /// check that no file with the namespace's prefix is left but
+    /// iceoryx2's global management segment (which outlives every node by
+    /// design; then removed). Call on [`Session::into_processes`], so the
+    /// session's ports are closed first.
     pub fn stop_and_check_clean(mut self) {
         for c in self.children.iter_mut().rev() {
             let s = c.stop().expect("status");
@@ -237,23 +80,143 @@ impl System {
                 c.stderr_text()
             );
         }
-        let System {
-            ns,
-            client,
-            truth,
-            status,
-            ..
-        } = self;
-        drop(truth);
-        drop(status);
-        drop(client);
-        assert_clean(&ns);
+        assert_clean(&self.ns);
     }
+}
+
+impl Processes for TestProcesses {
+    fn check(&mut self) -> anyhow::Result<()> {
+        for c in &mut self.children {
+            if let Some(s) = c.try_wait() {
+                bail!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
+            }
+        }
+        Ok(())
+    }
+
+    fn stop_all(&mut self) {
+        for c in self.children.iter_mut().rev() {
+            c.stop();
+        }
+    }
+
+    fn describe(&self) -> String {
+        self.children
+            .iter()
+            .map(|c| format!("{} stderr:\n{}", c.name, c.stderr_text()))
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
+/// The target arguments of `ns`: the built-in Gen3 in the test's
+/// namespace and iceoryx2 prefix.
+pub fn target(ns: &TestNamespace) -> TargetArgs {
+    TargetArgs {
+        robot: robots::DEFAULT_ROBOT.into(),
+        ns: Some(ns.ns.clone()),
+        iceoryx2_config: None,
+        iceoryx2_prefix: Some(ns.prefix.clone()),
+    }
+}
+
+/// Common arguments of the three processes in `ns` with timing `timing`
+/// (for a process a test starts itself).
+pub fn common(ns: &TestNamespace, timing: &str) -> Vec<String> {
+    args(&[
+        "--ns",
+        &ns.ns,
+        "--iceoryx2-prefix",
+        &ns.prefix,
+        "--timing",
+        timing,
+    ])
+}
+
+/// Extra arguments per process for [`start`].
+#[derive(Debug, Default, Clone)]
+pub struct Extra {
+    /// For sim-plant.
+    pub plant: Vec<String>,
+    /// For hal.
+    pub hal: Vec<String>,
+    /// For controller.
+    pub controller: Vec<String>,
+}
+
+impl Extra {
+    /// Per process, as the plan takes them, with the HAL's patience in
+    /// lockstep unless the test set it.
+    fn per_process(&self, timing: TimingMode) -> Vec<(String, Vec<String>)> {
+        let mut hal = Vec::new();
+        // Lockstep results must not depend on the machine's load: with the
+        // default 100 ms answer timeout a controller descheduled that long
+        // (two test binaries on 2 CPUs) made the HAL hold commands, and a
+        // test saw it as a control error. Likewise the device: a plant
+        // descheduled for the default 100 ms made the HAL count it lost
+        // (exit 3) mid-test.
+        for flag in ["--lockstep-timeout", "--device-timeout"] {
+            if timing == TimingMode::Lockstep && !self.hal.iter().any(|m| m == flag) {
+                hal.extend(args(&[flag, "10000"]));
+            }
+        }
+        hal.extend(self.hal.iter().cloned());
+        vec![
+            ("sim-plant".into(), self.plant.clone()),
+            ("hal".into(), hal),
+            ("controller".into(), self.controller.clone()),
+        ]
+    }
+}
+
+/// Start plant, HAL, controller (lockstep) with `extra` arguments.
+pub fn start(tag: &str, extra: &Extra) -> TestSession {
+    start_timed(tag, "lockstep", extra)
+}
+
+/// Start the three with timing `timing` (`lockstep` or `realtime`), as
+/// `pliant up` plans them, each a guarded child of the test; the session's
+/// ports are open before the first starts.
+pub fn start_timed(tag: &str, timing: &str, extra: &Extra) -> TestSession {
+    let ns = TestNamespace::new(tag);
+    let dir = tempfile::tempdir().unwrap();
+    let timing = match timing {
+        "lockstep" => TimingMode::Lockstep,
+        "realtime" => TimingMode::Realtime,
+        other => panic!("timing {other:?}: accepted lockstep or realtime"),
+    };
+    let opts = SystemOptions {
+        robot: target(&ns),
+        timing,
+        config: None,
+        law: None,
+        pin: None,
+        fifo: None,
+        mlock: false,
+        extra: extra.per_process(timing),
+        controller_cmd: None,
+    };
+    let specs = plan_in(&opts, HalChoice::Sim, dir.path(), &bin_dir()).expect("the plan");
+    Session::launch(
+        &opts.robot,
+        "test",
+        specs,
+        N,
+        &SessionOptions::default(),
+        |specs| {
+            let children = specs
+                .iter()
+                .map(|p| ChildGuard::spawn(&p.name, &p.program, &p.args, dir.path()))
+                .collect();
+            Ok(TestProcesses { children, dir, ns })
+        },
+    )
+    .expect("the session")
 }
 
 /// Only iceoryx2's global management segment may remain under `ns.prefix`;
 /// it is removed and the tree re-checked empty.
-pub fn assert_clean(ns: &Namespace) {
+pub fn assert_clean(ns: &TestNamespace) {
     ns.assert_clean();
 }
 
@@ -289,10 +252,10 @@ impl SwapOutput {
 /// Runs `pliant swap-hal ARGS --robot … --iceoryx2-prefix …` for `ns`
 /// (90 s at most); panics with its stderr and `context()` (e.g. the
 /// supervisor's stderr) unless it succeeds and prints its report line.
-pub fn swap_hal(ns: &Namespace, a: &[&str], context: impl Fn() -> String) -> SwapOutput {
+pub fn swap_hal(ns: &TestNamespace, a: &[&str], context: impl Fn() -> String) -> SwapOutput {
     let mut argv = args(&["swap-hal"]);
     argv.extend(args(a));
-    argv.extend(args(&["--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]));
+    argv.extend(args(&["--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]));
     let out = run_with_timeout(&bin("pliant"), &argv, Duration::from_secs(90));
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use serde_json::Value;
-use tests::{Extra, System, args};
+use tests::{Extra, args};
 use wire::{Sensors, Status, Torques};
 
 /// `--black-box-seconds` of both: shorter than the run, so the ring wraps.
@@ -137,7 +137,7 @@ fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
     let mut hal = args(&bb);
     // Lost within a test's patience (the System raises it for load).
     hal.extend(args(&["--device-timeout", "300"]));
-    let mut s = System::start(
+    let mut s = tests::start(
         "black-box",
         &Extra {
             hal,
@@ -145,20 +145,14 @@ fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
             ..Default::default()
         },
     );
-    s.wait_running();
-    s.advance(1.0);
-    let ns = s.ns.robot.clone();
+    s.wait_running(tests::STARTUP).unwrap();
+    s.advance(1.0).unwrap();
+    let ns = s.processes.ns.ns.clone();
 
     // Stop the plant (SIGTERM: it leaves no stale ports behind).
-    let pos = s
-        .children
-        .iter()
-        .position(|c| c.name == "sim-plant")
-        .unwrap();
-    let mut plant = s.children.remove(pos);
+    let mut plant = s.processes.take("sim-plant");
     plant.stop();
-    let pos = s.children.iter().position(|c| c.name == "hal").unwrap();
-    let mut hal = s.children.remove(pos);
+    let mut hal = s.processes.take("hal");
     let (status, hal_err) = hal.wait_exit(Duration::from_secs(60));
     assert_eq!(
         status.code(),
@@ -167,7 +161,7 @@ fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
     );
     let hal_file = printed_path(&hal_err, "hal")
         .unwrap_or_else(|| panic!("the HAL printed no black box:\n{hal_err}"));
-    let ctl = s.child("controller");
+    let ctl = s.processes.child("controller");
     let ctl_file = test_support::wait_for(
         Duration::from_secs(60),
         || format!("controller stderr:\n{}", ctl.stderr_text()),
@@ -234,25 +228,17 @@ fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
 
     // The controller goes on (sensors may return); stop it cleanly.
-    let mut ctl = s.children.remove(0);
+    let mut ctl = s.processes.children.remove(0);
     let st = ctl.stop().unwrap();
     assert!(st.success(), "controller: {st}\n{}", ctl.stderr_text());
-    let System {
-        ns,
-        client,
-        truth,
-        status,
-        ..
-    } = s;
-    drop((truth, status, client));
-    ns.assert_used_and_clean();
+    s.into_processes().ns.assert_used_and_clean();
 }
 
 #[test]
 fn the_hal_writes_its_black_box_when_the_controller_stops_answering() {
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
-    let mut s = System::start(
+    let mut s = tests::start(
         "black-box-wd",
         &Extra {
             // 20 periods unanswered at 20 ms each: the watchdog within 0.5 s.
@@ -267,17 +253,12 @@ fn the_hal_writes_its_black_box_when_the_controller_stops_answering() {
             ..Default::default()
         },
     );
-    s.wait_running();
-    s.advance(1.0);
-    let pos = s
-        .children
-        .iter()
-        .position(|c| c.name == "controller")
-        .unwrap();
-    let mut ctl = s.children.remove(pos);
+    s.wait_running(tests::STARTUP).unwrap();
+    s.advance(1.0).unwrap();
+    let mut ctl = s.processes.take("controller");
     assert!(ctl.stop().unwrap().success(), "{}", ctl.stderr_text());
     // The HAL goes on in the safe state; its writer thread writes the file.
-    let hal = s.child("hal");
+    let hal = s.processes.child("hal");
     let file = test_support::wait_for(
         Duration::from_secs(60),
         || format!("HAL stderr:\n{}", hal.stderr_text()),
@@ -287,7 +268,7 @@ fn the_hal_writes_its_black_box_when_the_controller_stops_answering() {
     assert!(name.starts_with("hal-watchdog-"), "{name}");
     let f = read(&file);
     assert_eq!(f.meta["pliant/black_box"]["fault"], "watchdog");
-    let ns = s.ns.robot.clone();
+    let ns = s.processes.ns.ns.clone();
     let sensors = &f.topics[&format!("pliant/{ns}/hal/sensors")];
     let torques = &f.topics[&format!("pliant/{ns}/controller/torques")];
     assert_eq!(sensors.len(), PERIODS);
@@ -308,5 +289,5 @@ fn the_hal_writes_its_black_box_when_the_controller_stops_answering() {
         seqs[PERIODS - 1 - unanswered],
         "the unanswered periods are the last ones"
     );
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }

@@ -32,8 +32,9 @@
 use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 
+use system::Connect;
 use tests::{
-    ChildGuard, Namespace, System, args, assert_clean, bin, child_processes, run_with_timeout,
+    ChildGuard, TestNamespace, args, assert_clean, bin, child_processes, run_with_timeout,
 };
 use wire::ipc::Receiver;
 use wire::service::{self, Buffer};
@@ -129,19 +130,15 @@ struct Observer {
 }
 
 impl Observer {
-    fn new(client: &tools::client::Client, lockstep: bool) -> Observer {
+    fn new(client: &system::Client, lockstep: bool) -> Observer {
         let node = &client.node;
         Observer {
-            truth: Receiver::create(node, &service::truth(&client.robot), Buffer::All)
+            truth: Receiver::create(node, &service::truth(&client.ns), Buffer::All)
                 .expect("truth subscriber"),
-            status: Receiver::create(node, &service::status(&client.robot), Buffer::All)
+            status: Receiver::create(node, &service::status(&client.ns), Buffer::All)
                 .expect("status subscriber"),
-            currents: Receiver::create(
-                &client.node,
-                &service::currents(&client.robot),
-                Buffer::All,
-            )
-            .expect("currents subscriber"),
+            currents: Receiver::create(&client.node, &service::currents(&client.ns), Buffer::All)
+                .expect("currents subscriber"),
             lockstep,
             q_start: None,
             last_truth: None,
@@ -446,18 +443,18 @@ impl Observer {
 
 /// A `pliant up --restart` in its own namespace, watched by an [`Observer`].
 struct Up {
-    ns: Namespace,
+    ns: TestNamespace,
     dir: tempfile::TempDir,
     up: ChildGuard,
-    client: tools::client::Client,
+    client: system::Client,
     obs: Observer,
 }
 
 impl Up {
     fn start(tag: &str, timing: &str) -> Up {
-        let ns = Namespace::new(tag);
+        let ns = TestNamespace::new(tag);
         let dir = tempfile::tempdir().unwrap();
-        let client = System::robot_args(&ns).connect("test").expect("test node");
+        let client = tests::target(&ns).connect("test").expect("test node");
         let obs = Observer::new(&client, timing == "--lockstep");
         let a = args(&[
             "up",
@@ -465,7 +462,7 @@ impl Up {
             "--restart",
             "-q",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
         ]);
@@ -596,7 +593,7 @@ impl Up {
                 "{} files of killed HALs' nodes left after `pliant up` stopped",
                 files.len()
             );
-            let next = System::robot_args(&ns).connect("next-start").unwrap();
+            let next = tests::target(&ns).connect("next-start").unwrap();
             drop(next);
             // Left even so: a HAL killed while iceoryx2 created or removed
             // its node (killed right after its start, or while exiting
@@ -632,7 +629,7 @@ impl Up {
 
     /// Checks the invariants a last time, stops `pliant up` (SIGINT),
     /// checks it exits 0, drops the test's ports.
-    fn stop_processes(mut self) -> Namespace {
+    fn stop_processes(mut self) -> TestNamespace {
         self.pump();
         // The commands of the last steps taken.
         std::thread::sleep(Duration::from_millis(20));
@@ -839,7 +836,7 @@ fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
     let mut sys = Up::start("stop", "--realtime");
     let control = Receiver::<HalControl>::create(
         &sys.client.node,
-        &service::hal_control(&sys.client.robot),
+        &service::hal_control(&sys.client.ns),
         Buffer::All,
     )
     .unwrap();
@@ -863,7 +860,7 @@ fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
         });
         let out = run_with_timeout(
             &bin("controller"),
-            &System::common(&sys.ns, "realtime"),
+            &tests::common(&sys.ns, "realtime"),
             Duration::from_secs(60),
         );
         let err = String::from_utf8_lossy(&out.stderr).to_string();
@@ -1051,7 +1048,7 @@ fn spawn_swap(sys: &Up) -> ChildGuard {
         "--to",
         "sim",
         "--ns",
-        &sys.ns.robot,
+        &sys.ns.ns,
         "--iceoryx2-prefix",
         &sys.ns.prefix,
     ]);
@@ -1086,7 +1083,7 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
     let mut sys = Up::start(tag, "--lockstep");
     let control = Receiver::<HalControl>::create(
         &sys.client.node,
-        &service::hal_control(&sys.client.robot),
+        &service::hal_control(&sys.client.ns),
         Buffer::All,
     )
     .unwrap();

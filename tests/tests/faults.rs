@@ -6,9 +6,10 @@
 
 use std::time::{Duration, Instant};
 
+use system::Connect;
 use tests::{
-    ChildGuard, Extra, Namespace, System, args, assert_clean, bin, field, run_with_timeout,
-    swap_hal, wait_handovers,
+    ChildGuard, Extra, TestNamespace, args, assert_clean, bin, field, run_with_timeout, swap_hal,
+    wait_handovers,
 };
 use wire::{ControllerState, Readings, Status, Truth};
 
@@ -32,26 +33,26 @@ fn state(s: &Status) -> ControllerState {
 }
 
 /// Takes every queued sample until `done` says so; panics after the watchdog.
-/// Children listed in `sys.children` must stay alive.
+/// Children listed in `sys.processes.children` must stay alive.
 fn watch(
-    sys: &mut System,
+    sys: &mut tests::TestSession,
     what: &str,
     mut on_truth: impl FnMut(&Truth) -> bool,
     mut on_status: impl FnMut(&Status) -> bool,
 ) {
     let end = Instant::now() + WATCHDOG;
     loop {
-        for c in &mut sys.children {
+        for c in &mut sys.processes.children {
             if let Some(s) = c.try_wait() {
                 panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
             }
         }
         let mut done = false;
-        while let Ok(Some(s)) = sys.status.take_next() {
+        while let Ok(Some(s)) = sys.status_rx.take_next() {
             sys.last_status = Some(s);
             done |= on_status(&s);
         }
-        while let Ok(Some(t)) = sys.truth.take_next() {
+        while let Ok(Some(t)) = sys.truth_rx.take_next() {
             sys.last_truth = Some(t);
             done |= on_truth(&t);
         }
@@ -64,46 +65,41 @@ fn watch(
 }
 
 /// SIGKILL the child `name`, reap it and take it out of the system.
-fn kill9(sys: &mut System, name: &str) -> ChildGuard {
-    let pos = sys
-        .children
-        .iter()
-        .position(|c| c.name == name)
-        .expect("child");
-    let mut c = sys.children.remove(pos);
+fn kill9(sys: &mut tests::TestSession, name: &str) -> ChildGuard {
+    let mut c = sys.processes.take(name);
     c.signal(libc::SIGKILL);
     c.wait_timeout(WATCHDOG).expect("killed child is reaped");
     c
 }
 
 /// Starts `name` again in the system's namespace with `timing` and `extra`.
-fn respawn(sys: &mut System, name: &str, timing: &str, extra: &[&str]) {
-    let mut a = System::common(&sys.ns, timing);
+fn respawn(sys: &mut tests::TestSession, name: &str, timing: &str, extra: &[&str]) {
+    let mut a = tests::common(&sys.processes.ns, timing);
     a.extend(args(extra));
-    let tag = format!("{name}-{}", sys.children.len() + 10);
-    let mut c = ChildGuard::spawn(&tag, &bin(name), &a, sys.dir.path());
+    let tag = format!("{name}-{}", sys.processes.children.len() + 10);
+    let mut c = ChildGuard::spawn(&tag, &bin(name), &a, sys.processes.dir.path());
     c.name = name.to_string();
-    sys.children.push(c);
+    sys.processes.children.push(c);
 }
 
 #[test]
 fn twenty_swaps_under_pliant_up_hold_the_pose() {
-    let ns = Namespace::new("swap20");
+    let ns = TestNamespace::new("swap20");
     let dir = tempfile::tempdir().unwrap();
     let up_args = args(&[
         "up",
         "--lockstep",
         "-q",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ]);
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &up_args, dir.path());
-    let client = System::robot_args(&ns).connect("test").unwrap();
+    let client = tests::target(&ns).connect("test").unwrap();
     let truth = wire::ipc::Receiver::create(
         &client.node,
-        &wire::service::truth(&client.robot),
+        &wire::service::truth(&client.ns),
         wire::service::Buffer::All,
     )
     .unwrap();
@@ -186,11 +182,11 @@ impl Drop for PidGuard {
 
 #[test]
 fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
-    let mut sys = System::start_timed("swaprt", "realtime", &Default::default());
-    sys.wait_running();
+    let mut sys = tests::start_timed("swaprt", "realtime", &Default::default());
+    sys.wait_running(tests::STARTUP).unwrap();
     // Access: every file of the namespace is owner-only.
     use std::os::unix::fs::PermissionsExt;
-    let files = sys.ns.leftovers();
+    let files = sys.processes.ns.leftovers();
     assert!(
         files.len() > 10,
         "expected the namespace's files, found {files:?}"
@@ -199,10 +195,10 @@ fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
         let mode = std::fs::metadata(f).unwrap().permissions().mode();
         assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
     }
-    let log = sys.dir.path().join("new-hal.log");
+    let log = sys.processes.dir.path().join("new-hal.log");
     let log = log.display().to_string();
     let sw = swap_hal(
-        &sys.ns,
+        &sys.processes.ns,
         &[
             "--to",
             "sim",
@@ -228,8 +224,13 @@ fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
     let dev: f64 = field(line, "max_link_deviation_rad").parse().unwrap();
     assert!(dev <= 1e-3, "link deviation {dev} rad");
     // The old HAL left on the release, cleanly.
-    let pos = sys.children.iter().position(|c| c.name == "hal").unwrap();
-    let mut old = sys.children.remove(pos);
+    let pos = sys
+        .processes
+        .children
+        .iter()
+        .position(|c| c.name == "hal")
+        .unwrap();
+    let mut old = sys.processes.children.remove(pos);
     let s = old.wait_timeout(WATCHDOG).expect("old HAL exits");
     assert!(s.success(), "{s}: {}", old.stderr_text());
     assert!(old.stderr_text().contains("released to a successor"));
@@ -242,27 +243,27 @@ fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
         |s| s.hal_instance_id == new_id && state(s) == ControllerState::Running,
     );
     // A stranger's eye view again, with the new HAL's files too.
-    for f in &sys.ns.leftovers() {
+    for f in &sys.processes.ns.leftovers() {
         let mode = std::fs::metadata(f).unwrap().permissions().mode();
         assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", f.display());
     }
     // The detached HAL stops on SIGTERM (exit 0, its files removed).
     drop(_new_hal);
-    sys.stop_and_check_clean();
+    sys.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn killed_controller_brakes_the_arm_and_a_restarted_one_resumes() {
-    let mut sys = System::start_timed("killctl", "realtime", &Default::default());
-    sys.wait_running();
-    sys.advance(0.3);
-    let q_kill = sys.truth_now().q;
+    let mut sys = tests::start_timed("killctl", "realtime", &Default::default());
+    sys.wait_running(tests::STARTUP).unwrap();
+    sys.advance(0.3).unwrap();
+    let q_kill = sys.truth().q;
     kill9(&mut sys, "controller");
     // Last command: the last status before the kill (its sensor sample's device time).
-    while let Ok(Some(s)) = sys.status.take_next() {
+    while let Ok(Some(s)) = sys.status_rx.take_next() {
         sys.last_status = Some(s);
     }
-    let last_cmd_ns = sys.status_now().device_time_ns;
+    let last_cmd_ns = sys.status().device_time_ns;
     let mut braked_ns = 0;
     watch(
         &mut sys,
@@ -285,7 +286,11 @@ fn killed_controller_brakes_the_arm_and_a_restarted_one_resumes() {
         detect_ms >= 19.0,
         "braked after {detect_ms} ms, before the watchdog"
     );
-    let hal_err_ok = sys.children.iter().all(|c| c.name != "controller");
+    let hal_err_ok = sys
+        .processes
+        .children
+        .iter()
+        .all(|c| c.name != "controller");
     assert!(hal_err_ok);
     // A restarted controller over the dead one's stale resources resumes holding.
     respawn(&mut sys, "controller", "realtime", &[]);
@@ -295,32 +300,32 @@ fn killed_controller_brakes_the_arm_and_a_restarted_one_resumes() {
         |t| !brakes(t) && t.device_time_ns > braked_ns,
         |_| false,
     );
-    sys.advance(0.3);
-    let err = max_abs_diff(&sys.truth_now().q[..N], &q_kill[..N]);
+    sys.advance(0.3).unwrap();
+    let err = max_abs_diff(&sys.truth().q[..N], &q_kill[..N]);
     println!(
         "pose after kill -9 of the controller and a restart: {err:.2e} rad from the pose at the kill"
     );
     assert!(err <= 1e-3, "pose moved {err} rad");
-    assert_eq!(state(&sys.status_now()), ControllerState::Running);
-    sys.stop_and_check_clean();
+    assert_eq!(state(&sys.status()), ControllerState::Running);
+    sys.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn killed_hal_makes_the_controller_wait_and_a_new_hal_resumes() {
-    let mut sys = System::start_timed("killhal", "realtime", &Default::default());
-    sys.wait_running();
-    sys.advance(0.3);
-    let q_kill = sys.truth_now().q;
-    let old_id = sys.status_now().hal_instance_id;
+    let mut sys = tests::start_timed("killhal", "realtime", &Default::default());
+    sys.wait_running(tests::STARTUP).unwrap();
+    sys.advance(0.3).unwrap();
+    let q_kill = sys.truth().q;
+    let old_id = sys.status().hal_instance_id;
     kill9(&mut sys, "hal");
-    while let Ok(Some(s)) = sys.status.take_next() {
+    while let Ok(Some(s)) = sys.status_rx.take_next() {
         sys.last_status = Some(s);
     }
     let mut last_running: Option<Status> = sys.last_status;
     let mut lost: Option<Status> = None;
     let mut braked_ns = 0;
     // Shared by both callbacks: the device time of the last command.
-    let last_cmd = std::cell::Cell::new(sys.status_now().device_time_ns);
+    let last_cmd = std::cell::Cell::new(sys.status().device_time_ns);
     watch(
         &mut sys,
         "the plant brakes and the controller reports SensorsLost",
@@ -377,30 +382,35 @@ fn killed_hal_makes_the_controller_wait_and_a_new_hal_resumes() {
         |_| false,
         |s| s.hal_instance_id != old_id && state(s) == ControllerState::Running,
     );
-    sys.advance(0.3);
-    let err = max_abs_diff(&sys.truth_now().q[..N], &q_kill[..N]);
+    sys.advance(0.3).unwrap();
+    let err = max_abs_diff(&sys.truth().q[..N], &q_kill[..N]);
     println!(
         "pose after kill -9 of the HAL and a new HAL: {err:.2e} rad from the pose at the kill"
     );
     assert!(err <= 1e-3, "pose moved {err} rad");
-    sys.stop_and_check_clean();
+    sys.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn killed_plant_makes_the_hal_report_device_lost_and_a_restart_works() {
     // The default device timeout: the System raises it for load only.
-    let mut sys = System::start(
+    let mut sys = tests::start(
         "killplant",
         &Extra {
             hal: args(&["--device-timeout", "100"]),
             ..Default::default()
         },
     );
-    sys.wait_running();
-    sys.advance(0.1);
+    sys.wait_running(tests::STARTUP).unwrap();
+    sys.advance(0.1).unwrap();
     kill9(&mut sys, "sim-plant");
-    let pos = sys.children.iter().position(|c| c.name == "hal").unwrap();
-    let mut hal = sys.children.remove(pos);
+    let pos = sys
+        .processes
+        .children
+        .iter()
+        .position(|c| c.name == "hal")
+        .unwrap();
+    let mut hal = sys.processes.children.remove(pos);
     let s = hal
         .wait_timeout(WATCHDOG)
         .expect("the HAL stops without its device");
@@ -425,32 +435,32 @@ fn killed_plant_makes_the_hal_report_device_lost_and_a_restart_works() {
         |_| false,
         |s| state(s) == ControllerState::Running,
     );
-    sys.advance(0.2);
+    sys.advance(0.2).unwrap();
     let old = hal;
     drop(old);
-    sys.stop_and_check_clean();
+    sys.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn a_second_controller_is_refused_and_the_first_keeps_control() {
-    let mut sys = System::start("twoctl", &Default::default());
-    sys.wait_running();
-    let first_commands = sys.status_now().commands;
-    let a = System::common(&sys.ns, "lockstep");
+    let mut sys = tests::start("twoctl", &Default::default());
+    sys.wait_running(tests::STARTUP).unwrap();
+    let first_commands = sys.status().commands;
+    let a = tests::common(&sys.processes.ns, "lockstep");
     let out = run_with_timeout(&bin("controller"), &a, Duration::from_secs(60));
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("torques") || err.contains("status"), "{err}");
-    sys.advance(0.2);
-    let s = sys.status_now();
+    sys.advance(0.2).unwrap();
+    let s = sys.status();
     assert!(s.commands > first_commands);
     assert_eq!(state(&s), ControllerState::Running);
-    sys.stop_and_check_clean();
+    sys.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn pliant_up_restart_restarts_a_killed_controller() {
-    let ns = Namespace::new("uprestart");
+    let ns = TestNamespace::new("uprestart");
     let dir = tempfile::tempdir().unwrap();
     let a = args(&[
         "up",
@@ -458,12 +468,12 @@ fn pliant_up_restart_restarts_a_killed_controller() {
         "--restart",
         "-q",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ]);
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
-    let client = System::robot_args(&ns).connect("test").unwrap();
+    let client = tests::target(&ns).connect("test").unwrap();
     let status = client.status().unwrap();
     let wait_status = |up: &mut ChildGuard, pred: &dyn Fn(&Status) -> bool| {
         let end = Instant::now() + WATCHDOG;

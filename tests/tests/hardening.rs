@@ -11,7 +11,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use tests::{ChildGuard, Extra, System, args, bin, run_with_timeout};
+use tests::{ChildGuard, Extra, args, bin, run_with_timeout};
 
 /// The arm's joints.
 const N: usize = 7;
@@ -25,19 +25,19 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn a_pose_out_of_reach_is_refused_and_the_arm_keeps_holding() {
-    let mut s = System::start("reach", &Extra::default());
-    s.wait_running();
-    s.advance(0.2);
-    let q0 = s.truth_now().q;
-    let before = s.status_now();
+    let mut s = tests::start("reach", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
+    s.advance(0.2).unwrap();
+    let q0 = s.truth().q;
+    let before = s.status();
     let out = run_with_timeout(
         &bin("pliant"),
         &args(&[
             "set",
             "--ns",
-            &s.ns.robot,
+            &s.processes.ns.ns,
             "--iceoryx2-prefix",
-            &s.ns.prefix,
+            &s.processes.ns.prefix,
             "--timeout",
             "20",
             "pose",
@@ -68,10 +68,11 @@ fn a_pose_out_of_reach_is_refused_and_the_arm_keeps_holding() {
     let mut drift: f64 = 0.0;
     s.advance_with(1.0, |t| {
         drift = drift.max(max_abs_diff(&t.q[..N], &q0[..N]))
-    });
+    })
+    .unwrap();
     println!("after the refused pose: drift {drift:.2e} rad");
     assert!(drift <= 1e-3, "the arm moved: {drift} rad");
-    let after = s.status_now();
+    let after = s.status();
     assert_eq!(after.setpoints_rejected, before.setpoints_rejected + 1);
     assert_eq!(after.setpoint_seq, before.setpoint_seq, "goal unchanged");
     // A reachable pose near the arm's is taken (the answer path works both ways).
@@ -84,9 +85,9 @@ fn a_pose_out_of_reach_is_refused_and_the_arm_keeps_holding() {
     let mut argv = args(&[
         "set",
         "--ns",
-        &s.ns.robot,
+        &s.processes.ns.ns,
         "--iceoryx2-prefix",
-        &s.ns.prefix,
+        &s.processes.ns.prefix,
         "--timeout",
         "20",
         "pose",
@@ -99,7 +100,7 @@ fn a_pose_out_of_reach_is_refused_and_the_arm_keeps_holding() {
         String::from_utf8_lossy(&ok.stderr)
     );
     assert!(String::from_utf8_lossy(&ok.stdout).contains("setpoint accepted"));
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 /// Entries (files and directories) under /dev/shm and /tmp/iceoryx2,

@@ -6,9 +6,8 @@
 
 use std::time::{Duration, Instant};
 
-use tests::{
-    ChildGuard, Namespace, System, args, assert_clean, bin, field, swap_hal, wait_handovers,
-};
+use system::Connect;
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, field, swap_hal, wait_handovers};
 use wire::ipc::Receiver;
 use wire::service::{self, Buffer};
 use wire::{BackendKind, Readings, Sensors, Status, Truth};
@@ -78,16 +77,16 @@ impl Watch {
 
 #[test]
 fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
-    let ns = Namespace::new("kswap");
+    let ns = TestNamespace::new("kswap");
     let dir = tempfile::tempdir().unwrap();
-    let robot = ["--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix];
+    let robot = ["--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix];
     let mut up_args = args(&["up", "--realtime", "--quiet"]);
     up_args.extend(args(&robot));
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &up_args, dir.path());
-    let client = System::robot_args(&ns).connect("test").expect("test node");
+    let client = tests::target(&ns).connect("test").expect("test node");
     let w = Watch {
-        truth: Receiver::create(&client.node, &service::truth(&client.robot), Buffer::All).unwrap(),
-        sensors: Receiver::create(&client.node, &service::sensors(&client.robot), Buffer::All)
+        truth: Receiver::create(&client.node, &service::truth(&client.ns), Buffer::All).unwrap(),
+        sensors: Receiver::create(&client.node, &service::sensors(&client.ns), Buffer::All)
             .unwrap(),
         status: client.status().unwrap(),
     };

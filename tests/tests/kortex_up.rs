@@ -4,7 +4,8 @@
 
 use std::time::{Duration, Instant};
 
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout, swap_hal};
+use system::Connect;
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, run_with_timeout, swap_hal};
 
 /// Simulated periods (1 ms each) the arm must hold for: ~2 s.
 const HOLD_PERIODS: u64 = 2000;
@@ -13,7 +14,7 @@ const HOLD_TOLERANCE_RAD: f64 = 1e-3;
 
 #[test]
 fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
-    let ns = Namespace::new("kup");
+    let ns = TestNamespace::new("kup");
     let dir = tempfile::tempdir().unwrap();
     let a = args(&[
         "up",
@@ -21,16 +22,16 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         "kortex-emulated",
         "--quiet",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ]);
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
-    let client = System::robot_args(&ns).connect("test").expect("test node");
+    let client = tests::target(&ns).connect("test").expect("test node");
     let status = client.status().expect("status reader");
     let sensors = wire::ipc::Receiver::<wire::Sensors>::create(
         &client.node,
-        &wire::service::sensors(&client.robot),
+        &wire::service::sensors(&client.ns),
         wire::service::Buffer::All,
     )
     .expect("sensors reader");
@@ -43,7 +44,7 @@ fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
         }
         let out = run_with_timeout(
             &bin("pliant"),
-            &args(&["status", "--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]),
+            &args(&["status", "--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]),
             Duration::from_secs(60),
         );
         let text = String::from_utf8_lossy(&out.stdout).to_string();

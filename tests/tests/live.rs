@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use tests::{Extra, Namespace, System, args, bin, run_with_timeout};
+use tests::{Extra, TestNamespace, args, bin, run_with_timeout};
 use wire::{ControllerState, Setpoint};
 
 /// One command of the controller: the sensor sample it answers and τ_c.
@@ -26,17 +26,21 @@ fn number_after(text: &str, key: &str) -> f64 {
         .unwrap_or_else(|e| panic!("{key:?} in {text}: {e}"))
 }
 
-fn pliant_args(ns: &Namespace, cmd: &[&str]) -> Vec<String> {
+fn pliant_args(ns: &TestNamespace, cmd: &[&str]) -> Vec<String> {
     let mut a = args(cmd);
-    a.extend(args(&["--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]));
+    a.extend(args(&["--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]));
     a.extend(args(&["--timeout", "30"]));
     a
 }
 
 /// Runs `pliant CMD...` on a thread while this one records every command
 /// the controller sends; returns (exit code, stdout, stderr).
-fn run_recording(sys: &mut System, cmd: &[&str], log: &mut Vec<Command>) -> (i32, String, String) {
-    let a = pliant_args(&sys.ns, cmd);
+fn run_recording(
+    sys: &mut tests::TestSession,
+    cmd: &[&str],
+    log: &mut Vec<Command>,
+) -> (i32, String, String) {
+    let a = pliant_args(&sys.processes.ns, cmd);
     let worker =
         std::thread::spawn(move || run_with_timeout(&bin("pliant"), &a, Duration::from_secs(120)));
     while !worker.is_finished() {
@@ -53,19 +57,19 @@ fn run_recording(sys: &mut System, cmd: &[&str], log: &mut Vec<Command>) -> (i32
     )
 }
 
-fn drain(sys: &mut System, log: &mut Vec<Command>) {
-    for c in &mut sys.children {
+fn drain(sys: &mut tests::TestSession, log: &mut Vec<Command>) {
+    for c in &mut sys.processes.children {
         if let Some(s) = c.try_wait() {
             panic!("{} exited early ({s}):\n{}", c.name, c.stderr_text());
         }
     }
-    while let Ok(Some(s)) = sys.status.take_next() {
+    while let Ok(Some(s)) = sys.status_rx.take_next() {
         if s.controller_state() == Ok(ControllerState::Running) {
             log.push((s.sensor_seq, s.tau_c().to_vec()));
         }
         sys.last_status = Some(s);
     }
-    while let Ok(Some(t)) = sys.truth.take_next() {
+    while let Ok(Some(t)) = sys.truth_rx.take_next() {
         sys.last_truth = Some(t);
     }
 }
@@ -145,7 +149,7 @@ fn check_handover(out: &str, log: &[Command], blended: &[(u64, u64)]) -> (u64, u
     (first, first + blend as u64)
 }
 
-fn live_value(sys: &mut System, log: &mut Vec<Command>, key: &str) -> String {
+fn live_value(sys: &mut tests::TestSession, log: &mut Vec<Command>, key: &str) -> String {
     // Recording meanwhile: the status queue must not overflow while the
     // command runs (a gap in the record would hide a step).
     let (code, text, err) = run_recording(sys, &["config", "show", "--live"], log);
@@ -162,14 +166,17 @@ fn live_value(sys: &mut System, log: &mut Vec<Command>, key: &str) -> String {
 
 #[test]
 fn gains_and_law_change_under_a_running_system_within_the_normal_torque_step() {
-    let mut sys = System::start("live", &Extra::default());
-    sys.wait_running();
+    let mut sys = tests::start("live", &Extra::default());
+    sys.wait_running(tests::STARTUP).unwrap();
     // Hold a joint goal where the arm is, and settle.
-    sys.advance(0.1);
-    let q: Vec<f64> = sys.status_now().q_n().to_vec();
+    sys.advance(0.1).unwrap();
+    let q: Vec<f64> = sys.status().q_n().to_vec();
     let goal = Setpoint::joint(&q, None).unwrap();
-    assert_eq!(sys.set(goal), tools::client::SetpointAnswer::Accepted);
-    sys.advance(0.5);
+    assert_eq!(
+        sys.send_setpoint(goal, tests::ANSWER).unwrap(),
+        system::SetpointAnswer::Accepted
+    );
+    sys.advance(0.5).unwrap();
     // Record the window the controller measures its normal step over
     // (500 periods), and more, before the first change.
     let mut log = Vec::new();
@@ -207,6 +214,6 @@ fn gains_and_law_change_under_a_running_system_within_the_normal_torque_step() {
     // Neither changed anything.
     assert_eq!(live_value(&mut sys, &mut log, "kp"), "30.0");
     assert_eq!(live_value(&mut sys, &mut log, "law"), "\"joint-impedance\"");
-    sys.advance(0.2);
-    sys.stop_and_check_clean();
+    sys.advance(0.2).unwrap();
+    sys.into_processes().stop_and_check_clean();
 }

@@ -5,8 +5,8 @@ use controller::ControllerConfig;
 use model::math::JointVector;
 use model::{Data, Model, forward_kinematics, frame_placement};
 use sim_plant::PlantParams;
-use tests::{Extra, System, args};
-use tools::client::SetpointAnswer;
+use system::SetpointAnswer;
+use tests::{Extra, args};
 use tools::demo::observer_bound;
 use wire::{Setpoint, Truth};
 
@@ -21,41 +21,43 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn holds_under_gravity() {
-    let mut s = System::start("hold", &Extra::default());
-    s.wait_running();
-    let q0 = s.truth_now().q;
+    let mut s = tests::start("hold", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
+    let q0 = s.truth().q;
     let mut drift: f64 = 0.0;
     s.advance_with(5.0, |t: &Truth| {
         drift = drift.max(max_abs_diff(&t.q[..N], &q0[..N]))
-    });
+    })
+    .unwrap();
     println!("link drift over 5 s simulated: {drift:.3e} rad");
     assert!(drift <= 1e-3, "drift {drift} rad");
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn frictionless_joint_step_reaches_its_setpoint() {
-    let mut s = System::start(
+    let mut s = tests::start(
         "jstep",
         &Extra {
             plant: args(&["--frictionless"]),
             ..Default::default()
         },
     );
-    s.wait_running();
-    let q0 = s.truth_now().q;
+    s.wait_running(tests::STARTUP).unwrap();
+    let q0 = s.truth().q;
     let q_d: Vec<f64> = (0..N)
         .map(|i| q0[i] + if i % 2 == 0 { 0.2 } else { -0.2 })
         .collect();
     assert_eq!(
-        s.set(Setpoint::joint(&q_d, None).unwrap()),
+        s.send_setpoint(Setpoint::joint(&q_d, None).unwrap(), tests::ANSWER)
+            .unwrap(),
         SetpointAnswer::Accepted
     );
-    s.advance(5.0);
-    let err = max_abs_diff(&s.truth_now().q[..N], &q_d);
+    s.advance(5.0).unwrap();
+    let err = max_abs_diff(&s.truth().q[..N], &q_d);
     println!("frictionless joint step: max |q - q_d| = {err:.3e} rad");
     assert!(err <= 1e-3, "joint step error {err}");
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 #[test]
@@ -63,27 +65,31 @@ fn frictionless_task_move_reaches_x_d() {
     let model = Model::gen3();
     let mut data = Data::new(&model);
     let frame = model.end_frame();
-    let mut s = System::start(
+    let mut s = tests::start(
         "tmove",
         &Extra {
             plant: args(&["--frictionless"]),
             ..Default::default()
         },
     );
-    s.wait_running();
+    s.wait_running(tests::STARTUP).unwrap();
     let pose = |q: &[f64], d: &mut Data| {
         forward_kinematics(&model, d, &JointVector::from_column_slice(q));
         frame_placement(&model, d, frame)
     };
-    let x0 = pose(&s.truth_now().theta[..N], &mut data);
+    let x0 = pose(&s.truth().theta[..N], &mut data);
     let p_d = x0.translation.vector + nalgebra::Vector3::new(0.04, 0.03, -0.05);
     let r = x0.rotation.quaternion();
     assert_eq!(
-        s.set(Setpoint::pose([p_d.x, p_d.y, p_d.z], [r.w, r.i, r.j, r.k]).unwrap()),
+        s.send_setpoint(
+            Setpoint::pose([p_d.x, p_d.y, p_d.z], [r.w, r.i, r.j, r.k]).unwrap(),
+            tests::ANSWER
+        )
+        .unwrap(),
         SetpointAnswer::Accepted
     );
-    s.advance(6.0);
-    let t = s.truth_now();
+    s.advance(6.0).unwrap();
+    let t = s.truth();
     // The controller closes the loop on the motor-side position q_s = θ
     // (what it measures); the link sags from it by Ks⁻¹ τ_J, which the
     // task law (2.1') does not compensate. Both are printed.
@@ -97,7 +103,7 @@ fn frictionless_task_move_reaches_x_d() {
     );
     assert!(e_p <= 1e-3, "position error {e_p} m");
     assert!(e_r <= 0.01, "orientation error {e_r} rad");
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 #[test]
@@ -105,14 +111,14 @@ fn push_deflects_and_the_arm_returns() {
     let model = Model::gen3();
     let mut data = Data::new(&model);
     let frame = model.end_frame();
-    let mut s = System::start(
+    let mut s = tests::start(
         "push",
         &Extra {
             plant: args(&["--frictionless"]),
             ..Default::default()
         },
     );
-    s.wait_running();
+    s.wait_running(tests::STARTUP).unwrap();
     let tip = |q: &[f64], d: &mut Data| {
         forward_kinematics(&model, d, &JointVector::from_column_slice(q));
         frame_placement(&model, d, frame).translation.vector
@@ -122,18 +128,22 @@ fn push_deflects_and_the_arm_returns() {
         forward_kinematics(
             &model,
             &mut data,
-            &JointVector::from_column_slice(&s.truth_now().theta[..N]),
+            &JointVector::from_column_slice(&s.truth().theta[..N]),
         );
         frame_placement(&model, &data, frame)
     };
     let r = x0.rotation.quaternion();
     let p = x0.translation.vector;
     assert_eq!(
-        s.set(Setpoint::pose([p.x, p.y, p.z], [r.w, r.i, r.j, r.k]).unwrap()),
+        s.send_setpoint(
+            Setpoint::pose([p.x, p.y, p.z], [r.w, r.i, r.j, r.k]).unwrap(),
+            tests::ANSWER
+        )
+        .unwrap(),
         SetpointAnswer::Accepted
     );
-    s.advance(1.0);
-    let before = tip(&s.truth_now().q[..N], &mut data);
+    s.advance(1.0).unwrap();
+    let before = tip(&s.truth().q[..N], &mut data);
     // `pliant push` runs as its own process while the loop goes on (in
     // lockstep faster than real time): follow every truth sample meanwhile
     // and take the simulated time the external torque first shows as the
@@ -142,9 +152,9 @@ fn push_deflects_and_the_arm_returns() {
     let push_args = args(&[
         "push",
         "--ns",
-        &s.ns.robot,
+        &s.processes.ns.ns,
         "--iceoryx2-prefix",
-        &s.ns.prefix,
+        &s.processes.ns.prefix,
         "--frame",
         "end_effector_link",
         "--force",
@@ -152,8 +162,12 @@ fn push_deflects_and_the_arm_returns() {
         "--duration",
         "1.5",
     ]);
-    let mut push =
-        tests::ChildGuard::spawn("push", &tests::bin("pliant"), &push_args, s.dir.path());
+    let mut push = tests::ChildGuard::spawn(
+        "push",
+        &tests::bin("pliant"),
+        &push_args,
+        s.processes.dir.path(),
+    );
     let mut applied_at: Option<f64> = None;
     let hang = std::time::Instant::now() + std::time::Duration::from_secs(60);
     loop {
@@ -161,7 +175,8 @@ fn push_deflects_and_the_arm_returns() {
             if applied_at.is_none() && t.tau_ext[..N].iter().any(|v| *v != 0.0) {
                 applied_at = Some(t.device_time_ns as f64 * 1e-9);
             }
-        });
+        })
+        .unwrap();
         if applied_at.is_some() {
             break;
         }
@@ -178,8 +193,8 @@ fn push_deflects_and_the_arm_returns() {
     // 1.4 s into the 1.5 s push.
     let left = t_push + 1.4 - s.t();
     assert!(left > 0.0, "the push was seen {:.3} s late", -left);
-    s.advance(left);
-    let pushed = tip(&s.truth_now().q[..N], &mut data);
+    s.advance(left).unwrap();
+    let pushed = tip(&s.truth().q[..N], &mut data);
     let st = push
         .wait_timeout(std::time::Duration::from_secs(60))
         .expect("pliant push exits");
@@ -192,11 +207,11 @@ fn push_deflects_and_the_arm_returns() {
         (k - 200.0).abs() < 40.0,
         "apparent stiffness {k} N/m vs 200"
     );
-    s.advance(3.0);
-    let back = (tip(&s.truth_now().q[..N], &mut data) - before).norm();
+    s.advance(3.0).unwrap();
+    let back = (tip(&s.truth().q[..N], &mut data) - before).norm();
     println!("push: {back:.2e} m from the start 3 s after release");
     assert!(back < 1e-3, "the arm did not return: {back} m");
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 /// Static motor-side error |θ_n − θ| after a joint step with friction: with
@@ -214,28 +229,29 @@ fn friction_observer_bounds_the_static_error() {
         .collect();
     let mut errors = Vec::new();
     for obs in ["off", "on"] {
-        let mut s = System::start(
+        let mut s = tests::start(
             &format!("obs{obs}"),
             &Extra {
                 controller: args(&["--friction-observer", obs]),
                 ..Default::default()
             },
         );
-        s.wait_running();
-        let q0 = s.truth_now().q;
+        s.wait_running(tests::STARTUP).unwrap();
+        let q0 = s.truth().q;
         let q_d: Vec<f64> = (0..N)
             .map(|i| q0[i] + if i % 2 == 0 { 0.15 } else { -0.15 })
             .collect();
         assert_eq!(
-            s.set(Setpoint::joint(&q_d, None).unwrap()),
+            s.send_setpoint(Setpoint::joint(&q_d, None).unwrap(), tests::ANSWER)
+                .unwrap(),
             SetpointAnswer::Accepted
         );
-        s.advance(5.0);
-        let (t, st) = (s.truth_now(), s.status_now());
+        s.advance(5.0).unwrap();
+        let (t, st) = (s.truth(), s.status());
         let e: Vec<f64> = (0..N).map(|i| (st.q_n[i] - t.theta[i]).abs()).collect();
         println!("observer {obs}: |θ_n - θ| per joint = {e:?}");
         errors.push(e);
-        s.stop_and_check_clean();
+        s.into_processes().stop_and_check_clean();
     }
     println!("bound F_s/(Kr Kl Klp) per joint = {bound:?}");
     for i in 0..N {
@@ -262,7 +278,7 @@ fn two_lockstep_runs_are_bit_identical() {
     for run in 0..2 {
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("truth.csv");
-        let mut s = System::start(
+        let mut s = tests::start(
             &format!("det{run}"),
             &Extra {
                 plant: args(&["--seed", "7", "--log", log.to_str().unwrap()]),
@@ -272,11 +288,16 @@ fn two_lockstep_runs_are_bit_identical() {
         );
         // The HAL stops by itself after 3000 cycles; then stop the others.
         let status = s
+            .processes
             .child("hal")
             .wait_timeout(std::time::Duration::from_secs(120))
             .expect("hal finishes its cycles");
-        assert!(status.success(), "hal: {}", s.child("hal").stderr_text());
-        s.stop_and_check_clean();
+        assert!(
+            status.success(),
+            "hal: {}",
+            s.processes.child("hal").stderr_text()
+        );
+        s.into_processes().stop_and_check_clean();
         logs.push(std::fs::read(&log).unwrap());
     }
     let rows = logs[0].iter().filter(|&&b| b == b'\n').count();
@@ -287,15 +308,17 @@ fn two_lockstep_runs_are_bit_identical() {
 
 #[test]
 fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
-    let mut s = System::start("badsp", &Extra::default());
-    s.wait_running();
-    let q0 = s.truth_now().q;
+    let mut s = tests::start("badsp", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
+    let q0 = s.truth().q;
     // Past joint 2's limit (±2.24 rad): the wire sample is valid, the
     // controller must refuse it.
     let mut q_bad: Vec<f64> = q0[..N].to_vec();
     q_bad[1] = 2.5;
-    let before = s.status_now().setpoints_rejected;
-    let answer = s.set(Setpoint::joint(&q_bad, None).unwrap());
+    let before = s.status().setpoints_rejected;
+    let answer = s
+        .send_setpoint(Setpoint::joint(&q_bad, None).unwrap(), tests::ANSWER)
+        .unwrap();
     assert!(
         matches!(&answer, SetpointAnswer::Refused(why) if why.contains("q_d[1] = 2.5")),
         "{answer:?}"
@@ -303,8 +326,9 @@ fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
     let mut drift: f64 = 0.0;
     s.advance_with(2.0, |t| {
         drift = drift.max(max_abs_diff(&t.q[..N], &q0[..N]))
-    });
-    assert_eq!(s.status_now().setpoints_rejected, before + 1);
+    })
+    .unwrap();
+    assert_eq!(s.status().setpoints_rejected, before + 1);
     println!("after the refused setpoint: drift {drift:.2e} rad");
     assert!(drift <= 1e-3, "the arm moved: {drift}");
     // The CLI refuses it before sending.
@@ -318,9 +342,9 @@ fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
         &args(&[
             "set",
             "--ns",
-            &s.ns.robot,
+            &s.processes.ns.ns,
             "--iceoryx2-prefix",
-            &s.ns.prefix,
+            &s.processes.ns.prefix,
             "joint",
             &q_arg,
         ]),
@@ -332,5 +356,5 @@ fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }

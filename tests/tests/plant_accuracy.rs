@@ -30,8 +30,8 @@ struct Run {
 impl Run {
     fn new(integrator: Integrator) -> Run {
         let pkg = robots::Package::gen3();
-        let model = tools::config::package_model(&pkg).unwrap();
-        let system = tools::config::package_config(&pkg, &model).unwrap();
+        let model = system::config::package_model(&pkg).unwrap();
+        let system = system::config::package_config(&pkg, &model).unwrap();
         let mut params = system.plant;
         params.integrator = integrator;
         let mut plant = Plant::new(model.clone(), params).unwrap();

@@ -37,7 +37,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tests::readme::{self, Block, COMMAND_LANGS, Command};
-use tests::{ChildGuard, Namespace, assert_clean, bin_dir};
+use tests::{ChildGuard, TestNamespace, assert_clean, bin_dir};
 
 /// Longest a foreground command may take before it counts as hung (the
 /// debug-build demo is the longest).
@@ -155,7 +155,7 @@ fn every_sh_block_runs_as_written() {
 
 /// One block's scratch: namespace, directory, environment, background jobs.
 struct Shell {
-    ns: Namespace,
+    ns: TestNamespace,
     dir: tempfile::TempDir,
     jobs: Vec<(String, ChildGuard)>,
     n: usize,
@@ -300,7 +300,7 @@ fn run_block(block: &Block) -> Result<String, String> {
         return Err("an empty sh block".to_string());
     }
     let mut sh = Shell {
-        ns: Namespace::new("readme"),
+        ns: TestNamespace::new("readme"),
         dir: tempfile::tempdir().unwrap(),
         jobs: Vec::new(),
         n: 0,

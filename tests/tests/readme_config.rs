@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
-use tests::{ChildGuard, Namespace, args, assert_clean, bin};
+use system::Connect;
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin};
 
 /// The first ```toml block of README.md's "## Configuration" section.
 fn readme_example() -> String {
@@ -69,17 +70,17 @@ fn readme_example_passes_config_check_and_show() {
     assert!(defaults.contains("seed = 0") && defaults.contains("frictionless = false"));
 }
 
-fn status_text(ns: &Namespace, dir: &Path) -> (bool, String) {
+fn status_text(ns: &TestNamespace, dir: &Path) -> (bool, String) {
     let (s, out, _) = pliant(
         dir,
-        &["status", "--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix],
+        &["status", "--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix],
     );
     (s.success(), out)
 }
 
 #[test]
 fn readme_example_starts_a_system_with_pliant_up() {
-    let ns = Namespace::new("readmecfg");
+    let ns = TestNamespace::new("readmecfg");
     let dir = tempfile::tempdir().unwrap();
     write_example(dir.path());
     let a = [
@@ -88,16 +89,16 @@ fn readme_example_starts_a_system_with_pliant_up() {
         "--config",
         "system.toml",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ];
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &args(&a), dir.path());
     // Running: three processes alive and the controller's status arriving;
     // advancing: the plant's time grows between two looks.
-    let client = tools::client::RobotArgs {
+    let client = system::TargetArgs {
         robot: robots::DEFAULT_ROBOT.into(),
-        ns: Some(ns.robot.clone()),
+        ns: Some(ns.ns.clone()),
         iceoryx2_config: None,
         iceoryx2_prefix: Some(ns.prefix.clone()),
     }
@@ -170,7 +171,7 @@ fn readme_error_line() -> String {
 
 #[test]
 fn a_bad_file_starts_nothing_and_up_says_why_last() {
-    let ns = Namespace::new("badcfg");
+    let ns = TestNamespace::new("badcfg");
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("system.toml"), "[plant]\nsubsteps = 1\n").unwrap();
     let (s, _, err) = pliant(
@@ -181,7 +182,7 @@ fn a_bad_file_starts_nothing_and_up_says_why_last() {
             "--config",
             "system.toml",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
         ],
@@ -231,10 +232,10 @@ fn each_process_accepts_a_partial_file_of_its_own() {
         hal: args(&["--config", &hal]),
         controller: args(&["--config", &controller]),
     };
-    let mut sys = tests::System::start("partialcfg", &extra);
-    sys.wait_running();
-    sys.advance(0.05);
-    let plant_err = sys.child("sim-plant").stderr_text();
+    let mut sys = tests::start("partialcfg", &extra);
+    sys.wait_running(tests::STARTUP).unwrap();
+    sys.advance(0.05).unwrap();
+    let plant_err = sys.processes.child("sim-plant").stderr_text();
     assert!(plant_err.contains("switches: frictionless"), "{plant_err}");
-    sys.stop_and_check_clean();
+    sys.into_processes().stop_and_check_clean();
 }

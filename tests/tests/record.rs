@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use tests::{ChildGuard, Extra, System, bin};
+use tests::{ChildGuard, Extra, bin};
 
 /// Loop channels: one message per control period.
 const LOOP: [&str; 6] = [
@@ -21,30 +21,30 @@ const LOOP: [&str; 6] = [
 /// `out`, taking every status sample the test's own subscriber sees
 /// meanwhile; returns the recorder's stdout and those samples by seq.
 fn record(
-    s: &mut System,
+    s: &mut tests::TestSession,
     duration: &str,
     out: &std::path::Path,
 ) -> (String, HashMap<u64, wire::Status>) {
     let a = tests::args(&[
         "record",
         "--ns",
-        &s.ns.robot,
+        &s.processes.ns.ns,
         "--iceoryx2-prefix",
-        &s.ns.prefix,
+        &s.processes.ns.prefix,
         "--duration",
         duration,
         "--out",
         out.to_str().unwrap(),
     ]);
-    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.dir.path());
+    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.processes.dir.path());
     let mut seen = HashMap::new();
     let end = Instant::now() + Duration::from_secs(120);
     while rec.is_running() {
         assert!(Instant::now() < end, "pliant record did not finish");
-        while let Ok(Some(st)) = s.status.take_next() {
+        while let Ok(Some(st)) = s.status_rx.take_next() {
             seen.insert(st.seq, st);
         }
-        s.pump();
+        s.pump().unwrap();
         std::thread::sleep(Duration::from_micros(200));
     }
     let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
@@ -58,9 +58,9 @@ fn record(
 
 #[test]
 fn records_a_lockstep_system_into_mcap() {
-    let mut s = System::start("record", &Extra::default());
-    s.wait_running();
-    let out = s.dir.path().join("run.mcap");
+    let mut s = tests::start("record", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
+    let out = s.processes.dir.path().join("run.mcap");
     let (stdout, seen) = record(&mut s, "2", &out);
     println!("{stdout}");
     assert!(stdout.contains(" lost=0 "), "losses reported:\n{stdout}");
@@ -70,7 +70,7 @@ fn records_a_lockstep_system_into_mcap() {
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("a summary section");
-    let ns = &s.ns.robot;
+    let ns = &s.processes.ns.ns;
     let topics: BTreeMap<String, _> = summary
         .channels
         .values()
@@ -186,7 +186,7 @@ fn records_a_lockstep_system_into_mcap() {
     assert!(compared >= 100, "only {compared} status samples compared");
 
     // `pliant plot` draws the recording: one curve per joint, labelled by name.
-    let svg = s.dir.path().join("tau.svg");
+    let svg = s.processes.dir.path().join("tau.svg");
     let plot = |signals: &str| {
         tests::run_with_timeout(
             &bin("pliant"),
@@ -217,7 +217,7 @@ fn records_a_lockstep_system_into_mcap() {
         "a curve per joint and signal"
     );
     // PNG: the bitmap backend with the embedded font.
-    let png = s.dir.path().join("tau.png");
+    let png = s.processes.dir.path().join("tau.png");
     let o = tests::run_with_timeout(
         &bin("pliant"),
         &tests::args(&[
@@ -240,18 +240,18 @@ fn records_a_lockstep_system_into_mcap() {
         err.contains("no channel controller/nothing") && err.contains("hal/sensors"),
         "{err}"
     );
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn refuses_an_empty_namespace_and_a_bad_service() {
-    let ns = tests::Namespace::new("recnone");
+    let ns = tests::TestNamespace::new("recnone");
     let dir = tempfile::tempdir().unwrap();
     let run = |extra: &[&str]| {
         let mut a = tests::args(&[
             "record",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
             "--out",
@@ -279,7 +279,7 @@ fn refuses_an_empty_namespace_and_a_bad_service() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
-        err.contains("no sensor sample") && err.contains(&ns.robot),
+        err.contains("no sensor sample") && err.contains(&ns.ns),
         "{err}"
     );
     assert!(!dir.path().join("x.mcap").exists());

@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use tests::{ChildGuard, Extra, Namespace, System, args, bin};
+use tests::{ChildGuard, Extra, TestNamespace, args, bin};
 use wire::ipc::Sender;
 
 /// Messages of `topic` in `bytes`: (log time, JSON).
@@ -21,8 +21,8 @@ fn messages(bytes: &[u8], topic: &str) -> Vec<(u64, Value)> {
 
 #[test]
 fn a_replay_equals_its_recording_bit_for_bit() {
-    let mut s = System::start("replay", &Extra::default());
-    s.wait_running();
+    let mut s = tests::start("replay", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
     // Outlives the system's own directory.
     let work = tempfile::tempdir().unwrap();
     let out = work.path().join("run.mcap");
@@ -32,15 +32,15 @@ fn a_replay_equals_its_recording_bit_for_bit() {
     let a = args(&[
         "record",
         "--ns",
-        &s.ns.robot,
+        &s.processes.ns.ns,
         "--iceoryx2-prefix",
-        &s.ns.prefix,
+        &s.processes.ns.prefix,
         "--duration",
         "4",
         "--out",
         out.to_str().unwrap(),
     ]);
-    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.dir.path());
+    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.processes.dir.path());
     let end = Instant::now() + Duration::from_secs(60);
     while !rec.stderr_text().contains("recording from device time") {
         assert!(Instant::now() < end, "the recorder never started");
@@ -51,37 +51,38 @@ fn a_replay_equals_its_recording_bit_for_bit() {
             rec.stdout_text(),
             rec.stderr_text()
         );
-        s.pump();
+        s.pump().unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
-    s.pump();
+    s.pump().unwrap();
     // The push first (it is one send); the setpoint waits for its reply.
-    let wrench = Sender::create(&s.client.node, &wire::service::wrench(&s.client.robot)).unwrap();
+    let wrench = Sender::create(&s.client.node, &wire::service::wrench(&s.client.ns)).unwrap();
     let mut w =
         wire::Wrench::new("end_effector_link", [0.0, 15.0, 0.0], [0.0; 3], 300_000_000).unwrap();
     w.seq = 1;
     w.stamp_ns = wire::monotonic_ns();
     wrench.send(&w).unwrap();
-    let q0 = s.truth_now().q;
+    let q0 = s.truth().q;
     let mut q_d = q0[..7].to_vec();
     q_d[3] += 0.2;
     assert_eq!(
-        s.set(wire::Setpoint::joint(&q_d, None).unwrap()),
-        tools::client::SetpointAnswer::Accepted
+        s.send_setpoint(wire::Setpoint::joint(&q_d, None).unwrap(), tests::ANSWER)
+            .unwrap(),
+        system::SetpointAnswer::Accepted
     );
     while rec.is_running() {
         assert!(Instant::now() < end, "pliant record did not finish");
-        s.pump();
+        s.pump().unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
     let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
     assert!(status.success(), "pliant record failed: {stderr}");
-    let topic_ns = s.ns.robot.clone();
+    let topic_ns = s.processes.ns.ns.clone();
     drop(wrench);
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 
     // The replay, under a prefix and namespace of its own.
-    let ns2 = Namespace::new("replayed");
+    let ns2 = TestNamespace::new("replayed");
     let replayed = out.with_file_name("replayed.mcap");
     let r = tests::run_with_timeout(
         &bin("pliant"),
@@ -91,7 +92,7 @@ fn a_replay_equals_its_recording_bit_for_bit() {
             "--out",
             replayed.to_str().unwrap(),
             "--ns",
-            &ns2.robot,
+            &ns2.ns,
             "--iceoryx2-prefix",
             &ns2.prefix,
         ]),
@@ -120,7 +121,7 @@ fn a_replay_equals_its_recording_bit_for_bit() {
     let a = std::fs::read(&out).unwrap();
     let b = std::fs::read(&replayed).unwrap();
     let ta = messages(&a, &format!("pliant/{topic_ns}/plant/truth"));
-    let tb = messages(&b, &format!("pliant/{}/plant/truth", ns2.robot));
+    let tb = messages(&b, &format!("pliant/{}/plant/truth", ns2.ns));
     assert!(ta.len() >= 3_900, "{} truth messages", ta.len());
     let n = ta.len().min(tb.len());
     assert!(

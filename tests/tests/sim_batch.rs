@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 
-use tests::{ChildGuard, Namespace, bin, run_with_timeout};
+use tests::{ChildGuard, TestNamespace, bin, run_with_timeout};
 
 /// summary.csv as rows of column → value.
 fn summary(dir: &Path) -> Vec<BTreeMap<String, String>> {
@@ -44,7 +44,7 @@ fn row<'a>(
 
 #[test]
 fn a_batch_sweeps_variants_and_seeds_reproducibly() {
-    let ns = Namespace::new("batch");
+    let ns = TestNamespace::new("batch");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let soft = "soft:ktp=[100,100,100,100,100,100]";
@@ -129,7 +129,7 @@ fn a_batch_sweeps_variants_and_seeds_reproducibly() {
 
 #[test]
 fn bad_input_is_refused_before_anything_starts() {
-    let ns = Namespace::new("batchbad");
+    let ns = TestNamespace::new("batchbad");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     for (bad, says) in [

@@ -2,31 +2,31 @@
 //! the three processes, shows their state, and stops all of them cleanly.
 
 use std::time::{Duration, Instant};
-use tests::{ChildGuard, Namespace, args, assert_clean, bin, run_with_timeout};
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, run_with_timeout};
 
-fn start_up(ns: &Namespace, dir: &std::path::Path) -> ChildGuard {
+fn start_up(ns: &TestNamespace, dir: &std::path::Path) -> ChildGuard {
     // The prefix reaches pliant up and, through the environment, its children.
     let a = args(&[
         "up",
         "--lockstep",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ]);
     ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir)
 }
 
-fn status(ns: &Namespace) -> std::process::Output {
+fn status(ns: &TestNamespace) -> std::process::Output {
     run_with_timeout(
         &bin("pliant"),
-        &args(&["status", "--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]),
+        &args(&["status", "--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]),
         Duration::from_secs(60),
     )
 }
 
 /// Wait until `pliant status` lists the three processes alive and a status sample.
-fn wait_all_alive(ns: &Namespace, up: &mut ChildGuard) -> String {
+fn wait_all_alive(ns: &TestNamespace, up: &mut ChildGuard) -> String {
     let end = Instant::now() + Duration::from_secs(60);
     loop {
         if let Some(s) = up.try_wait() {
@@ -72,7 +72,7 @@ fn pid_of(up: &ChildGuard, name: &str) -> i32 {
 
 #[test]
 fn up_status_set_and_a_clean_stop() {
-    let ns = Namespace::new("up");
+    let ns = TestNamespace::new("up");
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
     let text = wait_all_alive(&ns, &mut up);
@@ -80,7 +80,7 @@ fn up_status_set_and_a_clean_stop() {
         assert!(text.contains(role), "{text}");
     }
     assert!(
-        text.contains(&format!("pliant/{}/hal/sensors", ns.robot)) && text.contains(" up"),
+        text.contains(&format!("pliant/{}/hal/sensors", ns.ns)) && text.contains(" up"),
         "{text}"
     );
     let q = "0.1,0.3,3.14,-2.2,0.1,0.9,1.5";
@@ -89,7 +89,7 @@ fn up_status_set_and_a_clean_stop() {
         &args(&[
             "set",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
             "joint",
@@ -116,7 +116,7 @@ fn up_status_set_and_a_clean_stop() {
 
 #[test]
 fn up_stops_everything_when_one_process_dies_and_says_which() {
-    let ns = Namespace::new("updie");
+    let ns = TestNamespace::new("updie");
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
     wait_all_alive(&ns, &mut up);

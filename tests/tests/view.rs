@@ -11,7 +11,7 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use tests::{ChildGuard, Extra, System, bin};
+use tests::{ChildGuard, Extra, bin};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
@@ -22,17 +22,17 @@ const WANT: usize = 300;
 
 fn joints() -> Vec<String> {
     let pkg = robots::Package::resolve("gen3").unwrap();
-    let model = tools::config::package_model(&pkg).unwrap();
+    let model = system::config::package_model(&pkg).unwrap();
     model.joints().iter().map(|j| j.name.clone()).collect()
 }
 
-fn view_args(s: &System, extra: &[&str]) -> Vec<String> {
+fn view_args(s: &tests::TestSession, extra: &[&str]) -> Vec<String> {
     let mut a = tests::args(&[
         "view",
         "--ns",
-        &s.ns.robot,
+        &s.processes.ns.ns,
         "--iceoryx2-prefix",
-        &s.ns.prefix,
+        &s.processes.ns.prefix,
         "--quiet",
     ]);
     a.extend(tests::args(extra));
@@ -107,10 +107,10 @@ fn message_data(b: &[u8]) -> (u32, u64, &[u8]) {
 
 #[test]
 fn serves_the_recorders_channels_to_a_foxglove_client() {
-    let mut s = System::start("view", &Extra::default());
-    s.wait_running();
+    let mut s = tests::start("view", &Extra::default());
+    s.wait_running(tests::STARTUP).unwrap();
     let joints = joints();
-    let robot = s.ns.robot_name();
+    let robot = s.processes.ns.namespace();
     let defs = tools::record::sample::channels(&robot);
 
     // Port 0: the server takes a free port and prints it.
@@ -118,7 +118,7 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
         "pliant-view",
         &bin("pliant"),
         &view_args(&s, &["--port", "0"]),
-        s.dir.path(),
+        s.processes.dir.path(),
     )
     .stop_with(libc::SIGINT, Duration::from_secs(10));
     let port = wait_port(&mut view);
@@ -135,7 +135,7 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
     let want_topics: BTreeSet<String> = defs
         .iter()
         .map(|d| d.service.clone())
-        .chain([format!("pliant/{}/view/latency", s.ns.robot)])
+        .chain([format!("pliant/{}/view/latency", s.processes.ns.ns)])
         .collect();
     let end = Instant::now() + Duration::from_secs(30);
     while info.is_none() || channels.len() < want_topics.len() {
@@ -144,7 +144,7 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
             "no full advertisement; got {:?}",
             channels.keys()
         );
-        s.pump();
+        s.pump().unwrap();
         let Some(Message::Text(t)) = next(&mut ws) else {
             continue;
         };
@@ -161,7 +161,7 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
     }
     let info = info.unwrap();
     assert!(
-        info["name"].as_str().unwrap().contains(&s.ns.robot),
+        info["name"].as_str().unwrap().contains(&s.processes.ns.ns),
         "{info}"
     );
     assert_eq!(
@@ -185,7 +185,7 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
     }
 
     // Subscribe to sensors, status and latency.
-    let id = |topic: &str| channels[&format!("pliant/{}/{topic}", s.ns.robot)]["id"].clone();
+    let id = |topic: &str| channels[&format!("pliant/{}/{topic}", s.processes.ns.ns)]["id"].clone();
     let subscribe = json!({
         "op": "subscribe",
         "subscriptions": [
@@ -210,10 +210,10 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
             status.len(),
             latency.len()
         );
-        while let Ok(Some(st)) = s.status.take_next() {
+        while let Ok(Some(st)) = s.status_rx.take_next() {
             seen.insert(st.seq, st);
         }
-        s.pump();
+        s.pump().unwrap();
         let Some(Message::Binary(b)) = next(&mut ws) else {
             continue;
         };
@@ -313,16 +313,16 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
         tests::field(last, "sent").parse::<u64>().unwrap() >= 3 * WANT as u64,
         "{last}"
     );
-    s.stop_and_check_clean();
+    s.into_processes().stop_and_check_clean();
 }
 
 #[test]
 fn writes_the_layout_and_refuses_an_empty_namespace() {
-    let ns = tests::Namespace::new("viewnone");
+    let ns = tests::TestNamespace::new("viewnone");
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("layout.json");
     let run = |extra: &[&str]| {
-        let mut a = tests::args(&["view", "--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]);
+        let mut a = tests::args(&["view", "--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]);
         a.extend(tests::args(extra));
         tests::run_with_timeout(&bin("pliant"), &a, Duration::from_secs(60))
     };
@@ -330,7 +330,7 @@ fn writes_the_layout_and_refuses_an_empty_namespace() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let layout: Value = serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
     let joints = joints();
-    let topics = tools::view::advertised(&ns.robot_name(), &joints);
+    let topics = tools::view::advertised(&ns.namespace(), &joints);
     let n = tools::view::check_layout(&layout, &topics).unwrap();
     assert_eq!(n, 33, "message paths of the layout");
 
@@ -339,7 +339,7 @@ fn writes_the_layout_and_refuses_an_empty_namespace() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
-        err.contains("no sensor sample") && err.contains(&ns.robot),
+        err.contains("no sensor sample") && err.contains(&ns.ns),
         "{err}"
     );
     let o = run(&["--wait", "0"]);

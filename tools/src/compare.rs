@@ -28,9 +28,9 @@ use model::{Data, Model, forward_kinematics, frame_placement};
 use node::TimingMode;
 use wire::{Setpoint, Wrench};
 
-use crate::client::RobotArgs;
-use crate::session::{Session, Trace};
-use crate::system::SystemOptions;
+use system::SystemOptions;
+use system::TargetArgs as RobotArgs;
+use system::session::{Session, Trace};
 
 /// One phase's figures. `None`: the law does not take that kind of goal.
 #[derive(Debug, Clone, Default)]
@@ -178,9 +178,9 @@ fn task_phase(
 /// Run the scenario under `law` for the robot `robot` names.
 pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
     let pkg = robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let n = model.nq();
-    let system = crate::config::package_config(&pkg, &model)?;
+    let system = system::config::package_config(&pkg, &model)?;
     let spec = pkg.demo.clone();
     let opts = SystemOptions {
         robot: robot.clone(),
@@ -190,7 +190,7 @@ pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
         pin: None,
         fifo: None,
         mlock: false,
-        extra: crate::session::lockstep_patience(),
+        extra: system::session::lockstep_patience(),
         controller_cmd: None,
     };
     let scratch = tempfile::tempdir()?;

@@ -19,11 +19,11 @@ use node::TimingMode;
 use sim_plant::PlantParams;
 use wire::{Setpoint, Wrench};
 
-use crate::client::RobotArgs;
-use crate::session::Session;
-use crate::system::SystemOptions;
+use system::SystemOptions;
+use system::TargetArgs as RobotArgs;
+use system::session::Session;
 
-pub use crate::session::Trace;
+pub use system::session::Trace;
 
 /// One line of the summary table.
 #[derive(Debug, Clone)]
@@ -84,9 +84,9 @@ pub fn observer_bound(
 /// Run the demo for the robot and namespace `robot` names.
 pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
     let pkg = robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let n = model.nq();
-    let system = crate::config::package_config(&pkg, &model)?;
+    let system = system::config::package_config(&pkg, &model)?;
     let cfg = system.controller;
     let plant_params = system.plant;
     let spec = pkg.demo.clone();
@@ -106,7 +106,7 @@ pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
         pin: None,
         fifo: None,
         mlock: false,
-        extra: crate::session::lockstep_patience(),
+        extra: system::session::lockstep_patience(),
         controller_cmd: None,
     };
     let scratch = tempfile::tempdir()?;

@@ -3,9 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod batch;
-pub mod client;
 pub mod compare;
-pub mod config;
 pub mod demo;
 pub mod latency;
 pub mod live;
@@ -13,8 +11,4 @@ pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod robot_init;
-pub mod session;
-pub mod supervise;
-pub mod swap;
-pub mod system;
 pub mod view;

@@ -6,7 +6,7 @@
 //! without the `controller.` in front; the eight gain matrices may be named
 //! alone (`kp` is `gains.kp`). `VALUE` is a TOML value: `30`, `[30, 30, 20]`,
 //! `true`, `"auto"`. The change is checked here first, by the loader a
-//! system file goes through ([`crate::config::load_str_over`]) over what
+//! system file goes through ([`system::config::load_str_over`]) over what
 //! the controller runs now, so a refused change is refused with a file's
 //! message before anything is sent; the controller checks again (its law is
 //! built by the same validation) and takes it over at a period boundary.
@@ -20,8 +20,8 @@ use wire::ipc::{Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ConfigReply, ConfigRequest, Status};
 
-use crate::client::Client;
-use crate::config::{self, SystemConfig};
+use system::client::Client;
+use system::config::{self, SystemConfig};
 
 /// The gain matrices that may be named without `gains.`.
 pub const GAIN_NAMES: [&str; 8] = ["kp", "kd", "ks", "kr", "kl", "klp", "ktp", "ktd"];
@@ -103,63 +103,17 @@ pub enum ChangeAnswer {
     Refused(String),
 }
 
-impl Client {
-    /// Sends one configuration request and waits for its reply.
-    fn config_request(&self, op: u32, text: &str, timeout: Duration) -> Result<Box<ConfigReply>> {
-        let status =
-            Receiver::<Status>::create(&self.node, &service::status(&self.robot), Buffer::Latest)?;
-        // Subscribed before sending: the reply cannot be missed.
-        let replies = Receiver::<ConfigReply>::create(
-            &self.node,
-            &service::config_reply(&self.robot),
-            Buffer::All,
-        )?;
-        let tx =
-            Sender::<ConfigRequest>::create(&self.node, &service::config_request(&self.robot))?;
-        status.recv_timeout(timeout)?.with_context(|| {
-            format!(
-                "no controller is running for robot '{}' (no status within {timeout:?})",
-                self.robot.as_str()
-            )
-        })?;
-        let mut req = Box::new(ConfigRequest::new(op, text)?);
-        req.seq = wire::monotonic_ns();
-        req.stamp_ns = req.seq;
-        req.client_id = u64::from(std::process::id()) << 32 ^ (req.seq & 0xffff_ffff);
-        let end = Instant::now() + timeout;
-        // The controller's subscriber may connect a moment after this
-        // publisher: send until it is there (no history on this service).
-        let mut sent = false;
-        while Instant::now() < end {
-            if !sent {
-                tx.update_connections()?;
-                if tx.subscriber_count() > 0 {
-                    tx.send(&req)?;
-                    sent = true;
-                }
-            }
-            while let Some(r) = replies.take_next()? {
-                if r.client_id == req.client_id && r.request_seq == req.seq {
-                    return Ok(Box::new(r));
-                }
-            }
-            replies.wait_event(Duration::from_millis(20))?;
-        }
-        if !sent {
-            bail!(
-                "the controller of robot '{}' has no live configuration service (an older controller binary?)",
-                self.robot.as_str()
-            );
-        }
-        bail!(
-            "the controller of robot '{}' did not answer within {timeout:?}",
-            self.robot.as_str()
-        )
-    }
-
+/// The live-configuration services from a tool's [`Client`].
+pub trait LiveConfig {
     /// The configuration the controller runs now, as TOML.
-    pub fn live_config(&self, timeout: Duration) -> Result<String> {
-        let r = self.config_request(ConfigRequest::SHOW, "", timeout)?;
+    fn live_config(&self, timeout: Duration) -> Result<String>;
+    /// Asks the controller to take `change` (keys of `[controller]`).
+    fn change_config(&self, change: &toml::Table, timeout: Duration) -> Result<ChangeAnswer>;
+}
+
+impl LiveConfig for Client {
+    fn live_config(&self, timeout: Duration) -> Result<String> {
+        let r = config_request(self, ConfigRequest::SHOW, "", timeout)?;
         if !r.accepted() {
             bail!(
                 "the controller refused to show its configuration: {}",
@@ -169,16 +123,72 @@ impl Client {
         Ok(r.text()?.to_owned())
     }
 
-    /// Asks the controller to take `change` (keys of `[controller]`).
-    pub fn change_config(&self, change: &toml::Table, timeout: Duration) -> Result<ChangeAnswer> {
+    fn change_config(&self, change: &toml::Table, timeout: Duration) -> Result<ChangeAnswer> {
         let text = toml::to_string(change)?;
-        let r = self.config_request(ConfigRequest::CHANGE, &text, timeout)?;
+        let r = config_request(self, ConfigRequest::CHANGE, &text, timeout)?;
         Ok(if r.accepted() {
             ChangeAnswer::Accepted(r)
         } else {
             ChangeAnswer::Refused(r.text()?.to_owned())
         })
     }
+}
+
+/// Sends one configuration request and waits for its reply.
+fn config_request(
+    client: &Client,
+    op: u32,
+    text: &str,
+    timeout: Duration,
+) -> Result<Box<ConfigReply>> {
+    let status =
+        Receiver::<Status>::create(&client.node, &service::status(&client.ns), Buffer::Latest)?;
+    // Subscribed before sending: the reply cannot be missed.
+    let replies = Receiver::<ConfigReply>::create(
+        &client.node,
+        &service::config_reply(&client.ns),
+        Buffer::All,
+    )?;
+    let tx = Sender::<ConfigRequest>::create(&client.node, &service::config_request(&client.ns))?;
+    status.recv_timeout(timeout)?.with_context(|| {
+        format!(
+            "no controller is running for robot '{}' (no status within {timeout:?})",
+            client.ns.as_str()
+        )
+    })?;
+    let mut req = Box::new(ConfigRequest::new(op, text)?);
+    req.seq = wire::monotonic_ns();
+    req.stamp_ns = req.seq;
+    req.client_id = u64::from(std::process::id()) << 32 ^ (req.seq & 0xffff_ffff);
+    let end = Instant::now() + timeout;
+    // The controller's subscriber may connect a moment after this
+    // publisher: send until it is there (no history on this service).
+    let mut sent = false;
+    while Instant::now() < end {
+        if !sent {
+            tx.update_connections()?;
+            if tx.subscriber_count() > 0 {
+                tx.send(&req)?;
+                sent = true;
+            }
+        }
+        while let Some(r) = replies.take_next()? {
+            if r.client_id == req.client_id && r.request_seq == req.seq {
+                return Ok(Box::new(r));
+            }
+        }
+        replies.wait_event(Duration::from_millis(20))?;
+    }
+    if !sent {
+        bail!(
+            "the controller of robot '{}' has no live configuration service (an older controller binary?)",
+            client.ns.as_str()
+        );
+    }
+    bail!(
+        "the controller of robot '{}' did not answer within {timeout:?}",
+        client.ns.as_str()
+    )
 }
 
 /// The lines `pliant set gains|law` prints for an accepted change.

@@ -40,11 +40,12 @@ use serde_json::Value;
 use wire::schedule::{ScheduledSetpoint, ScheduledWrench, to_lines};
 use wire::{SetpointReply, Status, Truth};
 
-use crate::client::RobotArgs;
 use crate::record::schema;
 use crate::record::system::{ProcessInfo, SYSTEM_ATTACHMENT, SystemInfo};
 use crate::record::{self, BeforeStart, RecordOptions};
-use crate::supervise::{ProcessSpec, Supervisor, sibling};
+use system::TargetArgs;
+use system::plan::sibling;
+use system::supervise::{ProcessSpec, Supervisor};
 
 /// Fields that read the wall clock (or a per-start id) by design: they
 /// differ between any two runs and are not compared.
@@ -88,7 +89,7 @@ pub struct ReplayOptions {
     pub out: PathBuf,
     /// Namespace (default: the recording's) and iceoryx2 prefix of the
     /// replayed system.
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
 }
 
 /// One compared channel.
@@ -462,7 +463,7 @@ pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport> {
         });
     }
     let mut new_info = info.clone();
-    new_info.ns = robot.robot_name()?.as_str().to_string();
+    new_info.ns = robot.namespace()?.as_str().to_string();
     for p in &mut new_info.processes {
         if let Some(s) = specs.iter().find(|s| s.name == p.role) {
             p.args = s.args.clone();

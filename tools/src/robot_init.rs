@@ -419,8 +419,8 @@ pub fn init(opts: &InitOptions) -> Result<InitReport> {
 
     // The written package through the loader `pliant up` uses.
     let pkg = robots::Package::from_dir(&opts.out)?;
-    let checked = crate::config::package_model(&pkg)?;
-    crate::config::package_config(&pkg, &checked)?;
+    let checked = system::config::package_model(&pkg)?;
+    system::config::package_config(&pkg, &checked)?;
     Ok(InitReport {
         dir: std::fs::canonicalize(&opts.out)?,
         name,

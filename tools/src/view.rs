@@ -31,11 +31,11 @@ use anyhow::{Context as _, Result, bail};
 use foxglove::{Context, FoxgloveError, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde_json::{Value, json};
 
-use crate::client::RobotArgs;
 use crate::record::attach::{self, Item};
 use crate::record::sample::{self, AnySample, ChannelDef, Codecs};
 use crate::record::schema::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::record::system;
+use ::system::TargetArgs;
 
 /// Messages queued per client before the oldest are dropped: 1 s of every
 /// loop channel at 1 kHz, with room to spare.
@@ -50,7 +50,7 @@ pub const LATENCY_SCHEMA: &str = "pliant.view.Latency.v1";
 #[derive(Debug, Clone)]
 pub struct ViewOptions {
     /// The namespace (and iceoryx2 prefix).
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
     /// Address to listen on (an IP address or host name).
     pub bind: String,
     /// TCP port (0: any free one; the one taken is in [`Listening`]).
@@ -189,7 +189,7 @@ pub fn view(
     listening: impl FnOnce(&Listening),
     mut tick: impl FnMut(Tick) + Send + 'static,
 ) -> Result<Forwarded> {
-    let name = opts.robot.robot_name()?;
+    let name = opts.robot.namespace()?;
     // The node first: from here on SIGINT/SIGTERM is a request to stop
     // (iceoryx2 handles them), so a Ctrl-C while the server starts ends the
     // session cleanly.
@@ -490,7 +490,7 @@ pub fn check_layout(layout: &Value, topics: &[(String, Value)]) -> Result<usize>
 
 /// The channels `pliant view` advertises for `robot` (topic, JSON Schema),
 /// for [`check_layout`].
-pub fn advertised(robot: &wire::service::RobotName, joints: &[String]) -> Vec<(String, Value)> {
+pub fn advertised(robot: &wire::service::Namespace, joints: &[String]) -> Vec<(String, Value)> {
     let mut v: Vec<(String, Value)> = sample::channels(robot)
         .iter()
         .map(|d| (d.service.clone(), (d.schema)(joints)))
@@ -506,10 +506,10 @@ pub fn advertised(robot: &wire::service::RobotName, joints: &[String]) -> Vec<(S
 pub const LAYOUT_FILE: &str = "tools/foxglove/pliant.json";
 
 /// Writes the layout for `robot`'s namespace and joints to `path`.
-pub fn write_layout(robot: &RobotArgs, path: &PathBuf) -> Result<()> {
-    let ns = robot.robot_name()?;
+pub fn write_layout(robot: &TargetArgs, path: &PathBuf) -> Result<()> {
+    let ns = robot.namespace()?;
     let pkg = robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = ::system::config::package_model(&pkg)?;
     let joints: Vec<String> = model.joints().iter().map(|j| j.name.clone()).collect();
     let mut text = serde_json::to_string_pretty(&layout(ns.as_str(), &joints))?;
     text.push('\n');
@@ -520,12 +520,12 @@ pub fn write_layout(robot: &RobotArgs, path: &PathBuf) -> Result<()> {
 mod tests {
     use super::*;
 
-    fn gen3() -> (wire::service::RobotName, Vec<String>) {
-        let robot = RobotArgs::new("gen3", None);
+    fn gen3() -> (wire::service::Namespace, Vec<String>) {
+        let robot = TargetArgs::new("gen3", None);
         let pkg = robot.package().unwrap();
-        let model = crate::config::package_model(&pkg).unwrap();
+        let model = ::system::config::package_model(&pkg).unwrap();
         (
-            robot.robot_name().unwrap(),
+            robot.namespace().unwrap(),
             model.joints().iter().map(|j| j.name.clone()).collect(),
         )
     }

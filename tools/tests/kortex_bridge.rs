@@ -21,7 +21,7 @@ use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStat
 use hal_kortex::{KortexConfig, KortexHal};
 use model::math::JointVector;
 use model::{Data, Model, gravity};
-use test_support::{ChildGuard, Namespace, bin};
+use test_support::{ChildGuard, TestNamespace, bin};
 use wire::ipc::{IpcNode, Receiver};
 use wire::service::{self, Buffer};
 use wire::{ControlMode as LawMode, Readings, Sensors, Torques, Truth};
@@ -39,7 +39,7 @@ fn serial() -> MutexGuard<'static, ()> {
 }
 
 /// The test's node in `ns`.
-fn node(ns: &Namespace) -> IpcNode {
+fn node(ns: &TestNamespace) -> IpcNode {
     ns.node("kortex-bridge-test")
 }
 
@@ -48,7 +48,7 @@ fn node(ns: &Namespace) -> IpcNode {
 struct PlantGuard(ChildGuard);
 
 impl PlantGuard {
-    fn spawn(ns: &Namespace) -> Self {
+    fn spawn(ns: &TestNamespace) -> Self {
         let mut cmd = Command::new(bin("sim-plant"));
         cmd.args(ns.process_args())
             .args(["--timing", "realtime"])
@@ -63,9 +63,9 @@ impl PlantGuard {
     }
 }
 
-fn bridge(ns: &Namespace) -> EmulatorConfig {
+fn bridge(ns: &TestNamespace) -> EmulatorConfig {
     EmulatorConfig {
-        physics: PhysicsSource::bridge(ns.robot_name(), ns.config.clone()),
+        physics: PhysicsSource::bridge(ns.namespace(), ns.config.clone()),
         ..EmulatorConfig::gen3_loopback()
     }
 }
@@ -133,15 +133,15 @@ fn stats_until(emu: &Emulator, ok: impl Fn(&EmulatorStats) -> bool) -> EmulatorS
 #[test]
 fn backend_holds_and_sags_the_running_plants_arm() {
     let _serial = serial();
-    let ns = Namespace::new("hold");
+    let ns = TestNamespace::new("hold");
     let mut plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
     assert_eq!(emu.n_joints(), 7, "joint count from the plant's readings");
     let node = node(&ns);
-    let truth = Receiver::<Truth>::create(&node, &service::truth(&ns.robot_name()), Buffer::Latest)
-        .unwrap();
+    let truth =
+        Receiver::<Truth>::create(&node, &service::truth(&ns.namespace()), Buffer::Latest).unwrap();
     let readings =
-        Receiver::<Readings>::create(&node, &service::readings(&ns.robot_name()), Buffer::Latest)
+        Receiver::<Readings>::create(&node, &service::readings(&ns.namespace()), Buffer::Latest)
             .unwrap();
 
     let mut hal = kortex(&emu);
@@ -221,11 +221,11 @@ fn backend_holds_and_sags_the_running_plants_arm() {
 #[test]
 fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
     let _serial = serial();
-    let ns = Namespace::new("swap");
+    let ns = TestNamespace::new("swap");
     let _plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
     let node = node(&ns);
-    let robot = ns.robot_name();
+    let robot = ns.namespace();
     let mut hal = kortex(&emu);
     run(&mut hal, 50, |_, tau| tau.fill(0.0));
     let st = emu.stats();
@@ -269,11 +269,11 @@ fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
 #[test]
 fn connection_timeout_releases_the_port_without_a_refresh() {
     let _serial = serial();
-    let ns = Namespace::new("watchdog");
+    let ns = TestNamespace::new("watchdog");
     let _plant = PlantGuard::spawn(&ns);
     let emu = Emulator::start(bridge(&ns)).expect("the bridge finds the plant");
     let node = node(&ns);
-    let robot = ns.robot_name();
+    let robot = ns.namespace();
     let mut cfg = kortex_config(&emu);
     cfg.session.connection_inactivity_timeout_ms = 100;
     let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
@@ -305,10 +305,10 @@ fn connection_timeout_releases_the_port_without_a_refresh() {
 #[test]
 fn busy_port_is_counted_and_taken_once_free() {
     let _serial = serial();
-    let ns = Namespace::new("busy");
+    let ns = TestNamespace::new("busy");
     let _plant = PlantGuard::spawn(&ns);
     let node = node(&ns);
-    let robot = ns.robot_name();
+    let robot = ns.namespace();
     // Bridge start-up refuses torque constants for another joint count.
     let mut six = bridge(&ns);
     six.params.joint.pop();
@@ -348,7 +348,7 @@ fn busy_port_is_counted_and_taken_once_free() {
 
 #[test]
 fn no_plant_is_an_error_naming_robot_and_service() {
-    let ns = Namespace::new("none");
+    let ns = TestNamespace::new("none");
     let mut cfg = bridge(&ns);
     if let PhysicsSource::PlantBridge(b) = &mut cfg.physics {
         b.startup_timeout = Duration::from_millis(100);
@@ -360,8 +360,8 @@ fn no_plant_is_an_error_naming_robot_and_service() {
     assert!(
         err.contains(&format!(
             "no sim-plant publishes readings for robot '{}'",
-            ns.robot
-        )) && err.contains(&format!("pliant/{}/plant/readings", ns.robot)),
+            ns.ns
+        )) && err.contains(&format!("pliant/{}/plant/readings", ns.ns)),
         "{err}"
     );
 }

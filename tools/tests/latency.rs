@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 use test_support::{
-    ChildGuard, Namespace, assert_clean_prefix, bin, leftovers, run_command_with_timeout,
+    ChildGuard, TestNamespace, assert_clean_prefix, bin, leftovers, run_command_with_timeout,
 };
 
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
@@ -86,8 +86,8 @@ fn binaries_built() {
 fn measures_a_running_lockstep_system() {
     let _serial = serial();
     binaries_built();
-    let ns = Namespace::new("up");
-    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
+    let ns = TestNamespace::new("up");
+    let (robot, prefix) = (ns.ns.clone(), ns.prefix.clone());
     let dir = tempfile::tempdir().unwrap();
     let mut cmd = Command::new(PLIANT);
     cmd.args(["up", "--lockstep", "--quiet", "--ns", &robot])
@@ -320,8 +320,8 @@ fn measures_a_running_lockstep_system() {
 #[test]
 fn says_so_when_nothing_runs() {
     let _serial = serial();
-    let ns = Namespace::new("none");
-    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
+    let ns = TestNamespace::new("none");
+    let (robot, prefix) = (ns.ns.clone(), ns.prefix.clone());
     let out = pliant(&["latency", "--ns", &robot, "--duration", "1"], &prefix);
     assert!(!out.status.success());
     let err = text(&out.stderr);

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use robots::Package;
-use tools::config::{package_config, package_model};
+use system::config::{package_config, package_model};
 use tools::robot_init::{InitOptions, init};
 
 fn fixture(name: &str) -> PathBuf {
@@ -177,7 +177,7 @@ fn gen3_with(dir: &Path, edit: impl Fn(&str) -> String) -> Package {
     Package::from_dir(dir).unwrap()
 }
 
-fn refused(pkg: &Package) -> tools::config::ConfigError {
+fn refused(pkg: &Package) -> system::config::ConfigError {
     match package_model(pkg) {
         Err(e) => e,
         Ok(m) => package_config(pkg, &m).unwrap_err(),

@@ -1,22 +1,22 @@
 //! The service graph in one place: for each sample, its iceoryx2 service
-//! name under `pliant/<robot>/…` and the settings both sides open it with.
+//! name under `pliant/<ns>/…` and the settings both sides open it with.
 //!
 //! | service | sample | publisher → subscribers | history | max buffer | max pub | max sub |
 //! |---|---|---|---|---|---|---|
-//! | `pliant/<robot>/plant/readings` | [`Readings`] | sim-plant → hal | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/plant/truth` | [`Truth`] | sim-plant → tools | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/hal/currents` | [`Currents`] | hal → sim-plant | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/hal/sensors` | [`Sensors`] | hal → controller | 0 | 256 | 2 | 8 |
-//! | `pliant/<robot>/controller/torques` | [`Torques`] | controller → hal | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
-//! | `pliant/<robot>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 256 | 1 | 8 |
-//! | `pliant/<robot>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
-//! | `pliant/<robot>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
-//! | `pliant/<robot>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
-//! | `pliant/<robot>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
-//! | `pliant/<robot>/tools/config_request` | [`ConfigRequest`] | tools → controller | 0 | 8 | 4 | 8 |
-//! | `pliant/<robot>/controller/config_reply` | [`ConfigReply`] | controller → tools | 0 | 8 | 1 | 8 |
+//! | `pliant/<ns>/plant/readings` | [`Readings`] | sim-plant → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/plant/truth` | [`Truth`] | sim-plant → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/hal/currents` | [`Currents`] | hal → sim-plant | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/hal/sensors` | [`Sensors`] | hal → controller | 0 | 256 | 2 | 8 |
+//! | `pliant/<ns>/controller/torques` | [`Torques`] | controller → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
+//! | `pliant/<ns>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
+//! | `pliant/<ns>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
+//! | `pliant/<ns>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
+//! | `pliant/<ns>/tools/config_request` | [`ConfigRequest`] | tools → controller | 0 | 8 | 4 | 8 |
+//! | `pliant/<ns>/controller/config_reply` | [`ConfigReply`] | controller → tools | 0 | 8 | 1 | 8 |
 //!
 //! Why these settings:
 //! - Commands (`currents`, `torques`) and measurements keep **no history**: a
@@ -66,19 +66,21 @@ pub mod event_id {
     pub const PUBLISHER_DEAD: usize = 3;
 }
 
-/// Longest accepted robot name, bytes.
-pub const ROBOT_NAME_MAX_LEN: usize = 64;
+/// Longest accepted namespace, bytes.
+pub const NAMESPACE_MAX_LEN: usize = 64;
 
-/// A validated robot namespace: 1..=64 characters of `A-Z a-z 0-9 _ -`.
+/// A validated service namespace (`pliant/<ns>/...`, by default the robot
+/// package's name): 1..=64 characters of `A-Z a-z 0-9 _ -`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub struct RobotName(String);
+pub struct Namespace(String);
 
-/// A robot name that cannot be used as a namespace.
+/// A name that cannot be used as a namespace. (The messages say "robot
+/// name", as they always have: the default namespace is the robot's name.)
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum RobotNameError {
-    /// Empty, or longer than [`ROBOT_NAME_MAX_LEN`].
+pub enum NamespaceError {
+    /// Empty, or longer than [`NAMESPACE_MAX_LEN`].
     #[error(
-        "robot name {value:?} has {len} characters: 1..={ROBOT_NAME_MAX_LEN} are accepted (A-Z a-z 0-9 _ -)"
+        "robot name {value:?} has {len} characters: 1..={NAMESPACE_MAX_LEN} are accepted (A-Z a-z 0-9 _ -)"
     )]
     Length {
         /// The name given.
@@ -96,11 +98,11 @@ pub enum RobotNameError {
     },
 }
 
-impl RobotName {
-    /// Validates a robot name.
-    pub fn new(value: &str) -> Result<Self, RobotNameError> {
-        if value.is_empty() || value.len() > ROBOT_NAME_MAX_LEN {
-            return Err(RobotNameError::Length {
+impl Namespace {
+    /// Validates a namespace.
+    pub fn new(value: &str) -> Result<Self, NamespaceError> {
+        if value.is_empty() || value.len() > NAMESPACE_MAX_LEN {
+            return Err(NamespaceError::Length {
                 value: value.to_owned(),
                 len: value.len(),
             });
@@ -109,7 +111,7 @@ impl RobotName {
             .chars()
             .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
         {
-            return Err(RobotNameError::Character {
+            return Err(NamespaceError::Character {
                 value: value.to_owned(),
                 bad,
             });
@@ -122,20 +124,20 @@ impl RobotName {
         &self.0
     }
 
-    /// The namespace prefix of every service of this robot: `pliant/<robot>/`.
+    /// The prefix of every service in this namespace: `pliant/<ns>/`.
     pub fn prefix(&self) -> String {
         format!("pliant/{}/", self.0)
     }
 }
 
-impl core::fmt::Display for RobotName {
+impl core::fmt::Display for Namespace {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(&self.0)
     }
 }
 
-impl core::str::FromStr for RobotName {
-    type Err = RobotNameError;
+impl core::str::FromStr for Namespace {
+    type Err = NamespaceError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Self::new(s)
     }
@@ -158,7 +160,7 @@ pub enum Buffer {
 /// from the same spec cannot disagree on the payload.
 #[derive(Debug)]
 pub struct ServiceSpec<T> {
-    /// Service name, `pliant/<robot>/<owner>/<sample>`; the event service has
+    /// Service name, `pliant/<ns>/<owner>/<sample>`; the event service has
     /// the same name.
     pub name: String,
     /// Samples a late subscriber receives on connecting.
@@ -257,14 +259,14 @@ const MAX_SUBSCRIBERS: usize = 8;
 const MAX_NODES: usize = 20;
 
 fn spec<T>(
-    robot: &RobotName,
+    ns: &Namespace,
     path: &str,
     history: usize,
     max_publishers: usize,
     publisher_role: &'static str,
 ) -> ServiceSpec<T> {
     ServiceSpec {
-        name: format!("pliant/{}/{}", robot.as_str(), path),
+        name: format!("pliant/{}/{}", ns.as_str(), path),
         history,
         max_buffer: MAX_BUFFER,
         latest_buffer: LATEST_BUFFER,
@@ -276,118 +278,118 @@ fn spec<T>(
     }
 }
 
-/// `pliant/<robot>/plant/readings`: device readings, sim-plant → HAL.
-pub fn readings(robot: &RobotName) -> ServiceSpec<Readings> {
-    spec(robot, "plant/readings", 0, 1, "sim-plant")
+/// `pliant/<ns>/plant/readings`: device readings, sim-plant → HAL.
+pub fn readings(ns: &Namespace) -> ServiceSpec<Readings> {
+    spec(ns, "plant/readings", 0, 1, "sim-plant")
 }
 
-/// `pliant/<robot>/plant/truth`: true plant state, sim-plant → tools.
-pub fn truth(robot: &RobotName) -> ServiceSpec<Truth> {
-    spec(robot, "plant/truth", 0, 1, "sim-plant")
+/// `pliant/<ns>/plant/truth`: true plant state, sim-plant → tools.
+pub fn truth(ns: &Namespace) -> ServiceSpec<Truth> {
+    spec(ns, "plant/truth", 0, 1, "sim-plant")
 }
 
-/// `pliant/<robot>/hal/currents`: motor currents, HAL → sim-plant. One
+/// `pliant/<ns>/hal/currents`: motor currents, HAL → sim-plant. One
 /// publisher: the HAL that holds it drives the arm.
-pub fn currents(robot: &RobotName) -> ServiceSpec<Currents> {
-    spec(robot, "hal/currents", 0, 1, "hal")
+pub fn currents(ns: &Namespace) -> ServiceSpec<Currents> {
+    spec(ns, "hal/currents", 0, 1, "hal")
 }
 
-/// `pliant/<robot>/hal/sensors`: sensor samples, HAL → controller. Two
+/// `pliant/<ns>/hal/sensors`: sensor samples, HAL → controller. Two
 /// publishers so that two HAL instances overlap during a hot swap.
-pub fn sensors(robot: &RobotName) -> ServiceSpec<Sensors> {
-    spec(robot, "hal/sensors", 0, 2, "hal")
+pub fn sensors(ns: &Namespace) -> ServiceSpec<Sensors> {
+    spec(ns, "hal/sensors", 0, 2, "hal")
 }
 
-/// `pliant/<robot>/controller/torques`: torque commands, controller → HAL.
+/// `pliant/<ns>/controller/torques`: torque commands, controller → HAL.
 /// One publisher: a second controller is refused.
-pub fn torques(robot: &RobotName) -> ServiceSpec<Torques> {
-    spec(robot, "controller/torques", 0, 1, "controller")
+pub fn torques(ns: &Namespace) -> ServiceSpec<Torques> {
+    spec(ns, "controller/torques", 0, 1, "controller")
 }
 
-/// `pliant/<robot>/controller/status`: controller status, controller → tools.
-pub fn status(robot: &RobotName) -> ServiceSpec<Status> {
-    spec(robot, "controller/status", 0, 1, "controller")
+/// `pliant/<ns>/controller/status`: controller status, controller → tools.
+pub fn status(ns: &Namespace) -> ServiceSpec<Status> {
+    spec(ns, "controller/status", 0, 1, "controller")
 }
 
-/// `pliant/<robot>/controller/setpoint_reply`: the answer to each setpoint
+/// `pliant/<ns>/controller/setpoint_reply`: the answer to each setpoint
 /// (accepted, or refused and why), controller → tools. No history: a tool
 /// subscribes before it publishes its setpoint and waits for its own `seq`.
-pub fn setpoint_reply(robot: &RobotName) -> ServiceSpec<SetpointReply> {
-    spec(robot, "controller/setpoint_reply", 0, 1, "controller")
+pub fn setpoint_reply(ns: &Namespace) -> ServiceSpec<SetpointReply> {
+    spec(ns, "controller/setpoint_reply", 0, 1, "controller")
 }
 
-/// `pliant/<robot>/tools/setpoint`: goals, tools → controller (history 1).
-pub fn setpoint(robot: &RobotName) -> ServiceSpec<Setpoint> {
-    spec(robot, "tools/setpoint", 1, 4, "tools")
+/// `pliant/<ns>/tools/setpoint`: goals, tools → controller (history 1).
+pub fn setpoint(ns: &Namespace) -> ServiceSpec<Setpoint> {
+    spec(ns, "tools/setpoint", 1, 4, "tools")
 }
 
-/// `pliant/<robot>/tools/wrench`: external pushes, tools → sim-plant.
-pub fn wrench(robot: &RobotName) -> ServiceSpec<Wrench> {
-    spec(robot, "tools/wrench", 0, 4, "tools")
+/// `pliant/<ns>/tools/wrench`: external pushes, tools → sim-plant.
+pub fn wrench(ns: &Namespace) -> ServiceSpec<Wrench> {
+    spec(ns, "tools/wrench", 0, 4, "tools")
 }
 
-/// `pliant/<robot>/hal/control`: requests to a HAL instance (release its
+/// `pliant/<ns>/hal/control`: requests to a HAL instance (release its
 /// ports for a hot swap), tools → HAL. No history: a HAL that starts later
 /// must never act on an old release. The requester re-publishes until the
 /// HAL has gone.
-pub fn hal_control(robot: &RobotName) -> ServiceSpec<HalControl> {
-    spec(robot, "hal/control", 0, 4, "tools")
+pub fn hal_control(ns: &Namespace) -> ServiceSpec<HalControl> {
+    spec(ns, "hal/control", 0, 4, "tools")
 }
 
-/// `pliant/<robot>/hal/owner`: the HAL that drives the arm, hal → tools.
+/// `pliant/<ns>/hal/owner`: the HAL that drives the arm, hal → tools.
 /// One publisher, whatever the backend: a HAL holds it from before it first
 /// drives the device until after it stopped driving, so two HALs (sim and
 /// sim, sim and kortex, kortex and kortex) never drive one arm at once. A
 /// swapped-in HAL waits for it (`hal --wait-for-port`). History 1: the
 /// one sample names the owner.
-pub fn hal_owner(robot: &RobotName) -> ServiceSpec<HalOwner> {
-    spec(robot, "hal/owner", 1, 1, "hal")
+pub fn hal_owner(ns: &Namespace) -> ServiceSpec<HalOwner> {
+    spec(ns, "hal/owner", 1, 1, "hal")
 }
 
-/// `pliant/<robot>/tools/supervisor`: requests to the supervising `pliant
+/// `pliant/<ns>/tools/supervisor`: requests to the supervising `pliant
 /// up` (replace the HAL), tools → supervisor. No history, for the same reason.
-pub fn supervisor(robot: &RobotName) -> ServiceSpec<SupervisorRequest> {
-    spec(robot, "tools/supervisor", 0, 4, "tools")
+pub fn supervisor(ns: &Namespace) -> ServiceSpec<SupervisorRequest> {
+    spec(ns, "tools/supervisor", 0, 4, "tools")
 }
 
 /// Buffer depth of the configuration services (their samples are 16 KiB).
 const CONFIG_BUFFER: usize = 8;
 
-/// `pliant/<robot>/tools/config_request`: live configuration requests
+/// `pliant/<ns>/tools/config_request`: live configuration requests
 /// (`pliant set gains`, `pliant set law`, `pliant config show --live`),
 /// tools → controller. No history: a controller that starts later must not
 /// act on an old change.
-pub fn config_request(robot: &RobotName) -> ServiceSpec<ConfigRequest> {
-    let mut s = spec(robot, "tools/config_request", 0, 4, "tools");
+pub fn config_request(ns: &Namespace) -> ServiceSpec<ConfigRequest> {
+    let mut s = spec(ns, "tools/config_request", 0, 4, "tools");
     s.max_buffer = CONFIG_BUFFER;
     s.latest_buffer = s.latest_buffer.min(CONFIG_BUFFER);
     s
 }
 
-/// `pliant/<robot>/controller/config_reply`: the answer to each
+/// `pliant/<ns>/controller/config_reply`: the answer to each
 /// configuration request, controller → tools. No history: a tool subscribes
 /// before it sends and waits for its own `client_id` and `seq`.
-pub fn config_reply(robot: &RobotName) -> ServiceSpec<ConfigReply> {
-    let mut s = spec(robot, "controller/config_reply", 0, 1, "controller");
+pub fn config_reply(ns: &Namespace) -> ServiceSpec<ConfigReply> {
+    let mut s = spec(ns, "controller/config_reply", 0, 1, "controller");
     s.max_buffer = CONFIG_BUFFER;
     s.latest_buffer = s.latest_buffer.min(CONFIG_BUFFER);
     s
 }
 
-/// Every service of the control loop of a robot, in loop order, for
+/// Every service of the control loop in a namespace, in loop order, for
 /// listings (the request services [`hal_control`] and [`supervisor`] exist
 /// only while a requester or a HAL/supervisor has them open).
-pub fn all(robot: &RobotName) -> Vec<ServiceInfo> {
+pub fn all(ns: &Namespace) -> Vec<ServiceInfo> {
     vec![
-        readings(robot).info(),
-        currents(robot).info(),
-        sensors(robot).info(),
-        torques(robot).info(),
-        setpoint(robot).info(),
-        setpoint_reply(robot).info(),
-        status(robot).info(),
-        wrench(robot).info(),
-        truth(robot).info(),
-        hal_owner(robot).info(),
+        readings(ns).info(),
+        currents(ns).info(),
+        sensors(ns).info(),
+        torques(ns).info(),
+        setpoint(ns).info(),
+        setpoint_reply(ns).info(),
+        status(ns).info(),
+        wrench(ns).info(),
+        truth(ns).info(),
+        hal_owner(ns).info(),
     ]
 }

@@ -4,7 +4,7 @@
 use std::sync::mpsc;
 use std::time::Duration;
 
-use test_support::Namespace;
+use test_support::TestNamespace;
 use wire::iceoryx2::prelude::ZeroCopySend;
 use wire::ipc::{self, PortError, Receiver, Sender};
 use wire::service::{self, Buffer, ServiceSpec};
@@ -65,14 +65,14 @@ probe!(SensorsV1, "pliant/Sensors/v1");
 
 /// A spec for a probe service under the test's robot namespace, with the
 /// settings of the sensors service.
-fn probe_spec<T: WireSample>(env: &Namespace) -> ServiceSpec<T> {
-    service::sensors(&env.robot_name())
-        .with_name_and_type(format!("pliant/{}/test/probe", env.robot_name()))
+fn probe_spec<T: WireSample>(env: &TestNamespace) -> ServiceSpec<T> {
+    service::sensors(&env.namespace())
+        .with_name_and_type(format!("pliant/{}/test/probe", env.namespace()))
 }
 
 #[test]
 fn layout_version_mismatch_is_refused() {
-    let env = Namespace::new("mismatch");
+    let env = TestNamespace::new("mismatch");
     {
         assert_eq!(size_of::<ProbeV1>(), size_of::<ProbeV2>());
         let node_a = ipc::open_node("builder-a", &env.config).unwrap();
@@ -107,12 +107,12 @@ fn layout_version_mismatch_is_refused() {
 /// each other's sensors service, whichever created it.
 #[test]
 fn the_previous_sensors_layout_is_refused_both_ways() {
-    let env = Namespace::new("sensorsv1");
+    let env = TestNamespace::new("sensorsv1");
     {
         assert_eq!(size_of::<SensorsV1>(), 480);
         assert_ne!(size_of::<Sensors>(), 480);
         let node = ipc::open_node("v1-v2", &env.config).unwrap();
-        let sensors = service::sensors(&env.robot_name());
+        let sensors = service::sensors(&env.namespace());
         let _tx = Sender::create(&node, &sensors).unwrap();
         let old: ServiceSpec<SensorsV1> = sensors.with_name_and_type(sensors.name.clone());
         match Receiver::create(&node, &old, Buffer::Latest).err() {
@@ -137,10 +137,10 @@ fn the_previous_sensors_layout_is_refused_both_ways() {
 
 #[test]
 fn sample_of_other_size_under_same_name_is_refused() {
-    let env = Namespace::new("othersize");
+    let env = TestNamespace::new("othersize");
     {
         let node = ipc::open_node("sizes", &env.config).unwrap();
-        let sensors = service::sensors(&env.robot_name());
+        let sensors = service::sensors(&env.namespace());
         let _tx = Sender::create(&node, &sensors).unwrap();
         // A Torques reader pointed at the sensors service name.
         let wrong: ServiceSpec<Torques> = sensors.with_name_and_type(sensors.name.clone());
@@ -154,11 +154,11 @@ fn sample_of_other_size_under_same_name_is_refused() {
 
 #[test]
 fn publish_subscribe_round_trip_wakes_the_reader() {
-    let env = Namespace::new("roundtrip");
+    let env = TestNamespace::new("roundtrip");
     {
         let (ready_tx, ready_rx) = mpsc::channel();
         let config = env.config.clone();
-        let robot = env.robot_name();
+        let robot = env.namespace();
         // The reader lives on its own thread with its own node: ports stay on
         // the thread that made them.
         let reader = std::thread::spawn(move || {
@@ -181,7 +181,7 @@ fn publish_subscribe_round_trip_wakes_the_reader() {
             )
         });
         let node = ipc::open_node("writer", &env.config).unwrap();
-        let tx = Sender::create(&node, &service::sensors(&env.robot_name())).unwrap();
+        let tx = Sender::create(&node, &service::sensors(&env.namespace())).unwrap();
         ready_rx.recv().unwrap();
         let mut s = Sensors::new(7, BackendKind::Sim).unwrap();
         s.seq = 1;
@@ -203,10 +203,10 @@ fn publish_subscribe_round_trip_wakes_the_reader() {
 
 #[test]
 fn take_latest_keeps_newest_and_counts_skipped() {
-    let env = Namespace::new("latest");
+    let env = TestNamespace::new("latest");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::torques(&env.robot_name());
+        let spec = service::torques(&env.namespace());
         let rx = Receiver::create(&node, &spec, Buffer::Exactly(8)).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         for seq in 1..=3 {
@@ -227,11 +227,11 @@ fn take_latest_keeps_newest_and_counts_skipped() {
 
 #[test]
 fn second_publisher_on_a_command_service_is_refused() {
-    let env = Namespace::new("onepub");
+    let env = TestNamespace::new("onepub");
     {
         let first = ipc::open_node("controller-1", &env.config).unwrap();
         let second = ipc::open_node("controller-2", &env.config).unwrap();
-        let spec = service::torques(&env.robot_name());
+        let spec = service::torques(&env.namespace());
         let _tx = Sender::create(&first, &spec).unwrap();
         let err = Sender::create(&second, &spec).expect_err("second controller must be refused");
         assert!(
@@ -244,7 +244,7 @@ fn second_publisher_on_a_command_service_is_refused() {
             "{msg}"
         );
         // Sensors admit two publishers (hot swap overlap), not three.
-        let s = service::sensors(&env.robot_name());
+        let s = service::sensors(&env.namespace());
         let _a = Sender::create(&first, &s).unwrap();
         let _b = Sender::create(&second, &s).unwrap();
         assert!(matches!(
@@ -257,10 +257,10 @@ fn second_publisher_on_a_command_service_is_refused() {
 
 #[test]
 fn publisher_leaving_wakes_the_reader() {
-    let env = Namespace::new("leave");
+    let env = TestNamespace::new("leave");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::sensors(&env.robot_name());
+        let spec = service::sensors(&env.namespace());
         let rx = Receiver::create(&node, &spec, Buffer::Latest).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         let joined = rx.drain_events().unwrap();
@@ -274,7 +274,7 @@ fn publisher_leaving_wakes_the_reader() {
 
 #[test]
 fn explicit_config_and_dead_node_cleanup_run() {
-    let env = Namespace::new("cleanup");
+    let env = TestNamespace::new("cleanup");
     {
         let node = ipc::open_node("cleaner", &env.config).unwrap();
         // No process of this test's prefix died: nothing to clean, nothing failed.
@@ -292,10 +292,10 @@ fn explicit_config_and_dead_node_cleanup_run() {
 #[test]
 fn waitset_wakes_on_a_sample_and_draining_stops_the_wake() {
     use wire::iceoryx2::prelude::{CallbackProgression, WaitSetBuilder};
-    let env = Namespace::new("waitset");
+    let env = TestNamespace::new("waitset");
     {
         let node = ipc::open_node("both", &env.config).unwrap();
-        let spec = service::setpoint(&env.robot_name());
+        let spec = service::setpoint(&env.namespace());
         let rx = Receiver::create(&node, &spec, Buffer::Latest).unwrap();
         let tx = Sender::create(&node, &spec).unwrap();
         rx.drain_events().unwrap(); // the "publisher joined" event
@@ -342,10 +342,10 @@ fn waitset_wakes_on_a_sample_and_draining_stops_the_wake() {
 
 #[test]
 fn setpoint_history_reaches_a_late_subscriber() {
-    let env = Namespace::new("history");
+    let env = TestNamespace::new("history");
     {
         let tools = ipc::open_node("pliant-set", &env.config).unwrap();
-        let spec = service::setpoint(&env.robot_name());
+        let spec = service::setpoint(&env.namespace());
         let tx = Sender::create(&tools, &spec).unwrap();
         let mut sp = wire::Setpoint::joint(&[0.1; 7], None).unwrap();
         sp.seq = 1;
@@ -363,7 +363,7 @@ fn setpoint_history_reaches_a_late_subscriber() {
             .expect("history of 1 replays the last setpoint");
         assert_eq!(got, sp);
         // Commands keep no history: a late HAL never sees an old command.
-        let torques = service::torques(&env.robot_name());
+        let torques = service::torques(&env.namespace());
         let ctl = Sender::create(&controller, &torques).unwrap();
         ctl.send(&Torques::new(7, wire::ControlMode::Joint).unwrap())
             .unwrap();
@@ -389,16 +389,13 @@ fn thread_cpu_ns() -> u64 {
 /// ends is the latency tool's business.)
 #[test]
 fn wait_event_sleeps_until_the_timeout_or_a_notification() {
-    let env = Namespace::new("precise");
+    let env = TestNamespace::new("precise");
     {
         let node = ipc::open_node("precise", &env.config).unwrap();
-        let tx = Sender::create(&node, &service::torques(&env.robot_name())).unwrap();
-        let rx = Receiver::<Torques>::create(
-            &node,
-            &service::torques(&env.robot_name()),
-            Buffer::Latest,
-        )
-        .unwrap();
+        let tx = Sender::create(&node, &service::torques(&env.namespace())).unwrap();
+        let rx =
+            Receiver::<Torques>::create(&node, &service::torques(&env.namespace()), Buffer::Latest)
+                .unwrap();
         let _ = rx.drain_events().unwrap();
         let timeout = Duration::from_millis(20);
         let (t0, c0) = (wire::monotonic_ns(), thread_cpu_ns());
@@ -435,7 +432,7 @@ fn wait_event_sleeps_until_the_timeout_or_a_notification() {
 /// removed, its user gone without removing the rest. Opening repairs it.
 #[test]
 fn a_service_left_half_removed_is_repaired_on_open() {
-    let env = Namespace::new("halfremoved");
+    let env = TestNamespace::new("halfremoved");
     {
         let spec = probe_spec::<ProbeV1>(&env);
         let killed = ipc::open_node("killed", &env.config).unwrap();

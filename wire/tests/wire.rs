@@ -1,7 +1,7 @@
 //! The wire contract: sizes, alignment, type names, constructors, checks.
 
 use wire::iceoryx2::prelude::ZeroCopySend;
-use wire::service::{self, RobotName, RobotNameError};
+use wire::service::{self, Namespace, NamespaceError};
 use wire::*;
 
 /// Type name, size and alignment of one sample, checked against the
@@ -229,13 +229,13 @@ fn monotonic_clock_moves_forward() {
 #[test]
 fn robot_names_are_validated() {
     assert_eq!(
-        RobotName::new("gen3_left-1").unwrap().as_str(),
+        Namespace::new("gen3_left-1").unwrap().as_str(),
         "gen3_left-1"
     );
-    let err = RobotName::new("gen3/left").unwrap_err();
+    let err = Namespace::new("gen3/left").unwrap_err();
     assert_eq!(
         err,
-        RobotNameError::Character {
+        NamespaceError::Character {
             value: "gen3/left".into(),
             bad: '/'
         }
@@ -246,17 +246,17 @@ fn robot_names_are_validated() {
         "{msg}"
     );
     assert!(matches!(
-        RobotName::new(""),
-        Err(RobotNameError::Length { len: 0, .. })
+        Namespace::new(""),
+        Err(NamespaceError::Length { len: 0, .. })
     ));
-    assert!(RobotName::new(&"a".repeat(65)).is_err());
-    assert!(RobotName::new("é").is_err());
-    assert!("ok".parse::<RobotName>().is_ok());
+    assert!(Namespace::new(&"a".repeat(65)).is_err());
+    assert!(Namespace::new("é").is_err());
+    assert!("ok".parse::<Namespace>().is_ok());
 }
 
 #[test]
 fn the_service_graph_is_in_one_place() {
-    let r = RobotName::new("gen3").unwrap();
+    let r = Namespace::new("gen3").unwrap();
     let all = service::all(&r);
     let names: Vec<_> = all.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(

@@ -12,14 +12,14 @@ use node::TimingMode;
 use wire::BackendKind;
 use wire::iceoryx2::config::Config;
 use wire::ipc::{self, IpcNode};
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.5];
 const BIAS: [f64; 7] = [0.5, -1.0, 0.25, 0.0, 2.0, -0.5, 0.125];
 
 struct CalibratedRig {
     node: IpcNode,
-    robot: RobotName,
+    robot: Namespace,
     plant: StandInPlant,
 }
 
@@ -53,18 +53,18 @@ impl Rig for CalibratedRig {
         CalibratedSim.kind()
     }
 
-    fn ipc(&self) -> (&IpcNode, &RobotName) {
+    fn ipc(&self) -> (&IpcNode, &Namespace) {
         (&self.node, &self.robot)
     }
 }
 
-fn namespace(tag: &str) -> (Config, RobotName, ipc::PrefixGuard, String) {
+fn namespace(tag: &str) -> (Config, Namespace, ipc::PrefixGuard, String) {
     let pid = std::process::id();
     let prefix = format!("pliant_{tag}_{pid}_");
     let mut config = ipc::config(None).unwrap();
     ipc::set_prefix(&mut config, &prefix).unwrap();
     let guard = ipc::PrefixGuard::new(&config);
-    let robot = RobotName::new(&format!("{tag}-{pid}")).unwrap();
+    let robot = Namespace::new(&format!("{tag}-{pid}")).unwrap();
     (config, robot, guard, prefix)
 }
 

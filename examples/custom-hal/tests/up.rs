@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+use system::Connect;
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, run_with_timeout};
 use wire::{Setpoint, Truth};
 
 /// Joint step of the setpoint, rad.
@@ -21,7 +22,7 @@ fn custom_hal() -> PathBuf {
 
 #[test]
 fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
-    let ns = Namespace::new("customhal");
+    let ns = TestNamespace::new("customhal");
     let dir = tempfile::tempdir().unwrap();
     let exe = custom_hal().display().to_string();
     let a = args(&[
@@ -30,16 +31,16 @@ fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
         &exe,
         "--quiet",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
     ]);
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
-    let client = System::robot_args(&ns).connect("test").expect("test node");
+    let client = tests::target(&ns).connect("test").expect("test node");
     let status = client.status().expect("status reader");
     let truth = wire::ipc::Receiver::<Truth>::create(
         &client.node,
-        &wire::service::truth(&client.robot),
+        &wire::service::truth(&client.ns),
         wire::service::Buffer::Latest,
     )
     .unwrap();
@@ -87,7 +88,7 @@ fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
             Duration::from_secs(20),
         )
         .expect("controller answers");
-    assert_eq!(answer, tools::client::SetpointAnswer::Accepted);
+    assert_eq!(answer, system::SetpointAnswer::Accepted);
     // Until 5 s of simulated time passed (lockstep: simulated, not wall, time).
     let mut t = latest("moving", &mut up);
     while t.device_time_ns < t0.device_time_ns + 5_000_000_000 {
@@ -107,7 +108,7 @@ fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
     // `pliant status` names the HAL's category; up's log names the backend.
     let out = run_with_timeout(
         &bin("pliant"),
-        &args(&["status", "--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]),
+        &args(&["status", "--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]),
         Duration::from_secs(60),
     );
     let text = String::from_utf8_lossy(&out.stdout).to_string();
@@ -129,7 +130,7 @@ fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
 
 #[test]
 fn a_missing_hal_cmd_is_refused_before_anything_starts() {
-    let ns = Namespace::new("customhalmissing");
+    let ns = TestNamespace::new("customhalmissing");
     let out = run_with_timeout(
         &bin("pliant"),
         &args(&[
@@ -137,7 +138,7 @@ fn a_missing_hal_cmd_is_refused_before_anything_starts() {
             "--hal-cmd",
             "/nonexistent/custom-hal",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
         ]),

@@ -10,7 +10,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use tests::{ChildGuard, Namespace, System, args, assert_clean, bin, run_with_timeout};
+use system::Connect;
+use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, run_with_timeout};
 use wire::service::{self, Buffer};
 
 /// The arm must settle within this of the goal on every joint, rad: with
@@ -25,22 +26,22 @@ const STEP: f64 = 0.3;
 /// Simulated time given to the move, s.
 const SETTLE_S: f64 = 4.0;
 
-fn pliant(ns: &Namespace, a: &[&str]) -> std::process::Output {
+fn pliant(ns: &TestNamespace, a: &[&str]) -> std::process::Output {
     let mut all = args(a);
     all.splice(
         1..1,
-        args(&["--ns", &ns.robot, "--iceoryx2-prefix", &ns.prefix]),
+        args(&["--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix]),
     );
     run_with_timeout(&bin("pliant"), &all, Duration::from_secs(60))
 }
 
-fn start_up(ns: &Namespace, dir: &Path) -> ChildGuard {
+fn start_up(ns: &TestNamespace, dir: &Path) -> ChildGuard {
     let law = env!("CARGO_BIN_EXE_custom-law");
     let a = args(&[
         "up",
         "--lockstep",
         "--ns",
-        &ns.robot,
+        &ns.ns,
         "--iceoryx2-prefix",
         &ns.prefix,
         "--controller-cmd",
@@ -50,7 +51,7 @@ fn start_up(ns: &Namespace, dir: &Path) -> ChildGuard {
 }
 
 /// Waits until `pliant status` reports the controller running.
-fn wait_running(ns: &Namespace, up: &mut ChildGuard) {
+fn wait_running(ns: &TestNamespace, up: &mut ChildGuard) {
     let end = Instant::now() + Duration::from_secs(60);
     loop {
         if let Some(s) = up.try_wait() {
@@ -72,7 +73,7 @@ fn wait_running(ns: &Namespace, up: &mut ChildGuard) {
 
 #[test]
 fn a_custom_law_runs_a_pliant_up_system_and_reaches_a_joint_goal() {
-    let ns = Namespace::new("customlaw");
+    let ns = TestNamespace::new("customlaw");
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
     wait_running(&ns, &mut up);
@@ -83,10 +84,10 @@ fn a_custom_law_runs_a_pliant_up_system_and_reaches_a_joint_goal() {
         "{err}"
     );
 
-    let client = System::robot_args(&ns).connect("test").expect("test node");
+    let client = tests::target(&ns).connect("test").expect("test node");
     let truth = wire::ipc::Receiver::<wire::Truth>::create(
         &client.node,
-        &service::truth(&client.robot),
+        &service::truth(&client.ns),
         Buffer::Latest,
     )
     .unwrap();
@@ -165,7 +166,7 @@ fn a_custom_law_runs_a_pliant_up_system_and_reaches_a_joint_goal() {
 
 #[test]
 fn pliant_up_refuses_a_controller_cmd_that_is_not_a_program() {
-    let ns = Namespace::new("customlawbad");
+    let ns = TestNamespace::new("customlawbad");
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no-such-law");
     let out = run_with_timeout(
@@ -174,7 +175,7 @@ fn pliant_up_refuses_a_controller_cmd_that_is_not_a_program() {
             "up",
             "--lockstep",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
             "--controller-cmd",

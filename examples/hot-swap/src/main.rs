@@ -15,7 +15,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use wire::ipc::{self, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{ControllerState, Sensors, Status, SupervisorRequest};
 
 const USAGE: &str = "usage: hot-swap [--ns NAME] [--to BACKEND] [--settle N] [--timeout S] [--iceoryx2-prefix PREFIX] [-- HAL_ARGS...]";
@@ -74,7 +74,7 @@ fn err(e: impl std::fmt::Display) -> String {
 }
 
 fn run(a: Args) -> Result<(), String> {
-    let robot = RobotName::new(&a.ns).map_err(|e| format!("--ns: {e}"))?;
+    let robot = Namespace::new(&a.ns).map_err(|e| format!("--ns: {e}"))?;
     let mut config = ipc::config(None).map_err(err)?;
     if let Some(p) = &a.prefix {
         ipc::set_prefix(&mut config, p).map_err(|e| format!("--iceoryx2-prefix: {e}"))?;

@@ -8,7 +8,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use test_support::{ChildGuard, Namespace, args, bin, run_command_with_timeout, wait_until};
+use test_support::{ChildGuard, TestNamespace, args, bin, run_command_with_timeout, wait_until};
 
 const EXAMPLE: &str = env!("CARGO_BIN_EXE_hot-swap");
 
@@ -29,7 +29,7 @@ fn hex(v: &str) -> u64 {
 
 #[test]
 fn swaps_the_hal_under_a_running_controller() {
-    let ns = Namespace::new("hotswap");
+    let ns = TestNamespace::new("hotswap");
     let dir = tempfile::tempdir().unwrap();
     let mut a = args(&["up", "--lockstep", "--quiet"]);
     a.extend(ns.process_args());
@@ -84,14 +84,14 @@ fn swaps_the_hal_under_a_running_controller() {
 
 #[test]
 fn refuses_without_a_supervisor_and_names_bad_values() {
-    let ns = Namespace::new("hotswap_none");
+    let ns = TestNamespace::new("hotswap_none");
     let mut c = Command::new(EXAMPLE);
     c.args(ns.process_args()).args(["--timeout", "1"]);
     let out = run_command_with_timeout(c, Duration::from_secs(60));
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
     assert!(err.contains("no controller following a HAL"), "{err}");
-    assert!(err.contains(&ns.robot), "{err}");
+    assert!(err.contains(&ns.ns), "{err}");
 
     let mut c = Command::new(EXAMPLE);
     c.args(["--settle", "0"]);

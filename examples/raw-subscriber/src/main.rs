@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use wire::ipc::{self, Receiver};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{ControllerState, Status};
 
 /// What the command line asked for.
@@ -88,7 +88,7 @@ fn list(v: &[f64]) -> String {
 }
 
 fn run(a: Args) -> Result<(), String> {
-    let robot = RobotName::new(&a.ns).map_err(|e| format!("--ns: {e}"))?;
+    let robot = Namespace::new(&a.ns).map_err(|e| format!("--ns: {e}"))?;
     // The same config every Pliant process builds: iceoryx2's defaults,
     // with the prefix that separates one system from another.
     let mut config = ipc::config(None).map_err(|e| e.to_string())?;

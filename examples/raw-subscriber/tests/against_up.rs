@@ -6,7 +6,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use test_support::{ChildGuard, Namespace, args, bin, run_command_with_timeout};
+use test_support::{ChildGuard, TestNamespace, args, bin, run_command_with_timeout};
 
 const EXAMPLE: &str = env!("CARGO_BIN_EXE_raw-subscriber");
 
@@ -27,7 +27,7 @@ fn entries(list: &str) -> usize {
 
 #[test]
 fn prints_status_samples_of_a_running_system() {
-    let ns = Namespace::new("rawsub");
+    let ns = TestNamespace::new("rawsub");
     let dir = tempfile::tempdir().unwrap();
     let mut a = args(&["up", "--lockstep", "--quiet"]);
     a.extend(ns.process_args());
@@ -36,7 +36,7 @@ fn prints_status_samples_of_a_running_system() {
 
     // The prefix through the environment, as the Pliant processes read it.
     let mut cmd = Command::new(EXAMPLE);
-    cmd.args(["--ns", &ns.robot, "--samples", "200", "--timeout", "120"])
+    cmd.args(["--ns", &ns.ns, "--samples", "200", "--timeout", "120"])
         .env("PLIANT_IOX2_PREFIX", &ns.prefix);
     let out = run_command_with_timeout(cmd, Duration::from_secs(180));
     assert!(
@@ -77,7 +77,7 @@ fn prints_status_samples_of_a_running_system() {
 
 #[test]
 fn says_so_when_nothing_runs_and_names_bad_values() {
-    let ns = Namespace::new("rawsub_none");
+    let ns = TestNamespace::new("rawsub_none");
     let out = run_command_with_timeout(
         {
             let mut c = Command::new(EXAMPLE);
@@ -90,7 +90,7 @@ fn says_so_when_nothing_runs_and_names_bad_values() {
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
     assert!(err.contains("is a Pliant system running"), "{err}");
-    assert!(err.contains(&ns.robot), "{err}");
+    assert!(err.contains(&ns.ns), "{err}");
 
     let bad = run_command_with_timeout(
         {

@@ -6,7 +6,7 @@ use std::time::Duration;
 use model::Model;
 use sim_plant::PlantParams;
 use wire::iceoryx2::config::Config as Iceoryx2Config;
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 /// Longest wait of a bridged refresh for the plant's answer (readings with
 /// a higher seq than the ones the currents answer), s: three 1 kHz periods.
@@ -30,7 +30,7 @@ pub struct Faults {
 #[derive(Debug, Clone)]
 pub struct PlantBridge {
     /// Robot namespace of the plant (`pliant/<robot>/plant/readings`).
-    pub robot: RobotName,
+    pub robot: Namespace,
     /// iceoryx2 config of that system (its prefix must match the plant's);
     /// build it as `pliant`'s `RobotArgs::iceoryx2` does.
     pub iceoryx2: Iceoryx2Config,
@@ -41,7 +41,7 @@ pub struct PlantBridge {
 impl PlantBridge {
     /// The plant of `robot` in the system of `iceoryx2`, waiting up to 5 s
     /// for its first readings.
-    pub fn new(robot: RobotName, iceoryx2: Iceoryx2Config) -> Self {
+    pub fn new(robot: Namespace, iceoryx2: Iceoryx2Config) -> Self {
         Self {
             robot,
             iceoryx2,
@@ -69,7 +69,7 @@ pub enum PhysicsSource {
 impl PhysicsSource {
     /// [`PhysicsSource::PlantBridge`] to the plant of `robot` in the system
     /// of `iceoryx2` ([`PlantBridge::new`]).
-    pub fn bridge(robot: RobotName, iceoryx2: Iceoryx2Config) -> Self {
+    pub fn bridge(robot: Namespace, iceoryx2: Iceoryx2Config) -> Self {
         Self::PlantBridge(Box::new(PlantBridge::new(robot, iceoryx2)))
     }
 }

@@ -23,7 +23,7 @@ use controller::{ControllerConfig, Law};
 use model::Model;
 use rtrb::{Consumer, Producer, RingBuffer};
 use wire::ipc::{IpcNode, Receiver, RecvError, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{ConfigReply, ConfigRequest, monotonic_ns};
 
 use crate::{HandoverReport, LawOutcome};
@@ -119,7 +119,7 @@ struct Ports {
 }
 
 impl Ports {
-    fn open(node: &IpcNode, robot: &RobotName) -> anyhow::Result<Self> {
+    fn open(node: &IpcNode, robot: &Namespace) -> anyhow::Result<Self> {
         let replies = Sender::create(node, &service::config_reply(robot))?;
         let requests = Receiver::create(node, &service::config_request(robot), Buffer::All)?;
         Ok(Self { requests, replies })
@@ -138,7 +138,7 @@ where
     pub(crate) fn spawn(
         self,
         lanes: WorkerLanesHandle<L>,
-        open: impl FnOnce() -> anyhow::Result<(IpcNode, RobotName)> + Send + 'static,
+        open: impl FnOnce() -> anyhow::Result<(IpcNode, Namespace)> + Send + 'static,
     ) -> anyhow::Result<std::thread::JoinHandle<()>> {
         let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
         let handle = std::thread::Builder::new()

@@ -140,8 +140,8 @@ where
     E: std::error::Error + Send + Sync + 'static,
     F: Fn(&ControllerConfig, Model) -> Result<L, E> + Send + 'static,
 {
-    let pkg = cli.common.package()?;
-    let robot = cli.common.robot_name()?;
+    let pkg = cli.common.target.package()?;
+    let robot = cli.common.target.namespace()?;
     let mut config = effective_config(cli, &pkg)?;
     if cli.print_config {
         print!("{}", config.to_toml_string()?);
@@ -169,7 +169,7 @@ where
             black_box_periods,
             black_box::Context {
                 role: "controller".into(),
-                robot: cli.common.robot.clone(),
+                robot: cli.common.target.robot.clone(),
                 ns: robot.clone(),
                 joints: model.joints().iter().map(|j| j.name.clone()).collect(),
                 period_ns,
@@ -197,7 +197,7 @@ where
     let worker = worker
         .spawn(worker_lanes, move || {
             let node = common.open_node("controller.live")?;
-            Ok((node, common.robot_name()?))
+            Ok((node, common.target.namespace()?))
         })
         .context("--live configuration")?;
     // After the second thread exists: --pin and --fifo are the loop's.

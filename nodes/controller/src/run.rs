@@ -43,7 +43,7 @@ pub(crate) struct Ports {
 }
 
 impl Ports {
-    pub(crate) fn open(node: &IpcNode, robot: &service::RobotName) -> anyhow::Result<Ports> {
+    pub(crate) fn open(node: &IpcNode, robot: &service::Namespace) -> anyhow::Result<Ports> {
         // Torques first: a second controller for this robot is refused here
         // (one publisher), before it subscribes to anything.
         let torques = Sender::create(node, &service::torques(robot))?;

@@ -16,7 +16,7 @@ use controller_node::{ControlNode, Cycle, Ignored};
 use model::Model;
 use wire::iceoryx2::prelude::SignalHandlingMode;
 use wire::ipc::{self, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{BackendKind, ControllerState, Sensors, Setpoint, Status, Torques};
 
 #[global_allocator]
@@ -220,7 +220,7 @@ fn cycles_with_real_ports_allocate_at_most_once_per_send() {
     ipc::set_prefix(&mut config, &prefix).unwrap();
     // Gives the prefix back should the test fail (dropped after the nodes).
     let _owned = ipc::PrefixGuard::new(&config);
-    let robot = RobotName::new(&format!("ctl-alloc-{pid}")).unwrap();
+    let robot = Namespace::new(&format!("ctl-alloc-{pid}")).unwrap();
     const CYCLES: usize = 2000;
     const WARM_UP: u64 = 10;
     let (allocations, sends) = {

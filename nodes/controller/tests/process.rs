@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use controller::{Controller, ControllerConfig, Reading};
 use model::{Data, Model, gravity};
-use test_support::{ChildGuard, Namespace};
+use test_support::{ChildGuard, TestNamespace};
 use wire::ipc::{IpcNode, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, ControllerState, Sensors, Setpoint, Status, Torques};
@@ -24,7 +24,7 @@ const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 const WATCHDOG: Duration = Duration::from_secs(10);
 
 /// A controller process in `env`, stopped and reaped if a test ends early.
-fn spawn(env: &Namespace, extra: &[&str]) -> Proc {
+fn spawn(env: &TestNamespace, extra: &[&str]) -> Proc {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_controller"));
     cmd.args(env.process_args())
         .args(extra)
@@ -66,7 +66,7 @@ struct FakeHal {
 }
 
 impl FakeHal {
-    fn new(env: &Namespace, id: u64) -> Self {
+    fn new(env: &TestNamespace, id: u64) -> Self {
         let node = env.node("fake-hal");
         let mut sample = Sensors::new(7, BackendKind::Sim).unwrap();
         sample.hal_instance_id = id;
@@ -74,12 +74,12 @@ impl FakeHal {
         sample.q_s_mut().copy_from_slice(&Q0);
         sample.tau_s_mut().copy_from_slice(gravity_q0().as_slice());
         Self {
-            sensors: Sender::create(&node, &service::sensors(&env.robot_name())).unwrap(),
-            torques: Receiver::create(&node, &service::torques(&env.robot_name()), Buffer::All)
+            sensors: Sender::create(&node, &service::sensors(&env.namespace())).unwrap(),
+            torques: Receiver::create(&node, &service::torques(&env.namespace()), Buffer::All)
                 .unwrap(),
-            status: Receiver::create(&node, &service::status(&env.robot_name()), Buffer::All)
+            status: Receiver::create(&node, &service::status(&env.namespace()), Buffer::All)
                 .unwrap(),
-            setpoint: Sender::create(&node, &service::setpoint(&env.robot_name())).unwrap(),
+            setpoint: Sender::create(&node, &service::setpoint(&env.namespace())).unwrap(),
             sample,
             _node: node,
         }
@@ -200,7 +200,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn answers_each_sensor_sample_with_the_law_and_stops_on_sigterm() {
-    let env = Namespace::new("answer");
+    let env = TestNamespace::new("answer");
     {
         let mut ctl = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x1111);
@@ -267,7 +267,7 @@ fn joint_tau_task(law: &Controller, prev: &Status, q_d: &[f64]) -> Vec<f64> {
 
 #[test]
 fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
-    let env = Namespace::new("setpoint");
+    let env = TestNamespace::new("setpoint");
     {
         let mut ctl = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x2222);
@@ -325,7 +325,7 @@ fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
 
 #[test]
 fn a_second_controller_is_refused_and_the_first_keeps_control() {
-    let env = Namespace::new("second");
+    let env = TestNamespace::new("second");
     {
         let mut first = spawn(&env, &[]);
         let mut hal = FakeHal::new(&env, 0x3333);
@@ -348,7 +348,7 @@ fn a_second_controller_is_refused_and_the_first_keeps_control() {
 
 #[test]
 fn lost_sensors_stop_commands_and_a_new_hal_reinitialises_without_a_jump() {
-    let env = Namespace::new("lost");
+    let env = TestNamespace::new("lost");
     {
         let mut ctl = spawn(&env, &["--sensor-timeout", "20"]);
         let mut hal = FakeHal::new(&env, 0x4444);
@@ -434,7 +434,7 @@ fn lost_sensors_stop_commands_and_a_new_hal_reinitialises_without_a_jump() {
 
 #[test]
 fn bad_configuration_exits_1_naming_the_field() {
-    let env = Namespace::new("badcfg");
+    let env = TestNamespace::new("badcfg");
     let dir = std::env::temp_dir().join(format!("pliant-ctl-cfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("bad.toml");

@@ -186,7 +186,7 @@ impl HalArgs {
     }
 
     fn actuators(&self) -> Result<Actuators, String> {
-        let pkg = self.common.package().map_err(|e| e.to_string())?;
+        let pkg = self.common.target.package().map_err(|e| e.to_string())?;
         let base = HalConfig::for_package(&pkg).map_err(|e| format!("{} [hal]: {e}", pkg.file))?;
         let file = match &self.common.config {
             Some(path) => HalConfig::from_file(path).map_err(|e| e.to_string())?,
@@ -257,7 +257,7 @@ pub fn main(backends: &[&dyn Registered]) -> ExitCode {
             // a device that refused us (or any start-up error) may have
             // created the prefix's global segment: give it back if this HAL
             // was the prefix's only user (a no-op while any node is alive).
-            if let Ok(config) = args.common.iceoryx2() {
+            if let Ok(config) = args.common.target.iceoryx2() {
                 wire::ipc::release_prefix(&config);
             }
             ExitCode::from(1)
@@ -275,7 +275,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
         ));
     }
     let actuators = cli.actuators()?;
-    let robot = cli.common.robot_name().map_err(|e| e.to_string())?;
+    let robot = cli.common.target.namespace().map_err(|e| e.to_string())?;
     let black_box_periods = cli.black_box.periods(settings.period_ns)?;
     let instance_id = new_instance_id();
     let node = cli.common.open_node("hal").map_err(|e| e.to_string())?;
@@ -434,14 +434,14 @@ impl PeriodObserver for Recorder {
 /// package's model), the namespace, the period, the directory.
 fn black_box_context(
     cli: &HalArgs,
-    robot: &wire::service::RobotName,
+    robot: &wire::service::Namespace,
     settings: &LoopSettings,
 ) -> Result<black_box::Context, String> {
-    let pkg = cli.common.package().map_err(|e| e.to_string())?;
+    let pkg = cli.common.target.package().map_err(|e| e.to_string())?;
     let model = model::Model::from_package(&pkg).map_err(|e| e.to_string())?;
     Ok(black_box::Context {
         role: "hal".into(),
-        robot: cli.common.robot.clone(),
+        robot: cli.common.target.robot.clone(),
         ns: robot.clone(),
         joints: model.joints().iter().map(|j| j.name.clone()).collect(),
         period_ns: settings.period_ns,

@@ -7,7 +7,7 @@ use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 use hal::Actuators;
-use test_support::{ChildGuard, Namespace};
+use test_support::{ChildGuard, TestNamespace};
 use wire::ipc::{IpcNode, Receiver, Sender};
 use wire::monotonic_ns;
 use wire::service::{self, Buffer};
@@ -21,7 +21,7 @@ const PATIENCE: Duration = Duration::from_secs(20);
 struct HalProcess(ChildGuard);
 
 impl HalProcess {
-    fn spawn(env: &Namespace, args: &[&str]) -> Self {
+    fn spawn(env: &TestNamespace, args: &[&str]) -> Self {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_hal"));
         cmd.args(env.process_args())
             .args(args)
@@ -53,19 +53,15 @@ struct Peer {
 }
 
 impl Peer {
-    fn new(env: &Namespace) -> Self {
+    fn new(env: &TestNamespace) -> Self {
         let node = env.node("peer");
         Self {
-            readings_tx: Sender::create(&node, &service::readings(&env.robot_name())).unwrap(),
-            currents_rx: Receiver::create(
-                &node,
-                &service::currents(&env.robot_name()),
-                Buffer::All,
-            )
-            .unwrap(),
-            sensors_rx: Receiver::create(&node, &service::sensors(&env.robot_name()), Buffer::All)
+            readings_tx: Sender::create(&node, &service::readings(&env.namespace())).unwrap(),
+            currents_rx: Receiver::create(&node, &service::currents(&env.namespace()), Buffer::All)
                 .unwrap(),
-            torques_tx: Sender::create(&node, &service::torques(&env.robot_name())).unwrap(),
+            sensors_rx: Receiver::create(&node, &service::sensors(&env.namespace()), Buffer::All)
+                .unwrap(),
+            torques_tx: Sender::create(&node, &service::torques(&env.namespace())).unwrap(),
             _node: node,
         }
     }
@@ -163,7 +159,7 @@ const TAU_B: [f64; 7] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
 #[test]
 fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_stop() {
-    let env = Namespace::new("hal_lockstep");
+    let env = TestNamespace::new("hal_lockstep");
     let hal = HalProcess::spawn(&env, &["--cycles", "4", "--lockstep-timeout", "60000"]);
     {
         let peer = Peer::new(&env);
@@ -242,7 +238,7 @@ fn lockstep_one_current_per_command_none_before_the_first_nan_rejected_cycles_st
 
 #[test]
 fn lockstep_watchdog_brakes_after_n_periods_and_releases_on_commands_sigterm_stops() {
-    let env = Namespace::new("hal_watchdog");
+    let env = TestNamespace::new("hal_watchdog");
     let hal = HalProcess::spawn(&env, &["--watchdog", "3", "--lockstep-timeout", "150"]);
     {
         let peer = Peer::new(&env);
@@ -295,7 +291,7 @@ fn lockstep_watchdog_brakes_after_n_periods_and_releases_on_commands_sigterm_sto
 #[test]
 fn realtime_safe_state_until_commands_then_watchdog_brakes_after_n_periods() {
     const WATCHDOG: usize = 4;
-    let env = Namespace::new("hal_realtime");
+    let env = TestNamespace::new("hal_realtime");
     let hal = HalProcess::spawn(
         &env,
         &[
@@ -377,7 +373,7 @@ fn realtime_safe_state_until_commands_then_watchdog_brakes_after_n_periods() {
 
 #[test]
 fn device_lost_after_readings_exits_3_and_commands_nothing() {
-    let env = Namespace::new("hal_devlost");
+    let env = TestNamespace::new("hal_devlost");
     let mut hal = HalProcess::spawn(&env, &["--device-timeout", "100"]);
     {
         let peer = Peer::new(&env);
@@ -404,7 +400,7 @@ fn device_lost_after_readings_exits_3_and_commands_nothing() {
 /// its repeats for ever).
 #[test]
 fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
-    let env = Namespace::new("hal_repeats");
+    let env = TestNamespace::new("hal_repeats");
     let mut hal = HalProcess::spawn(&env, &["--device-timeout", "100"]);
     {
         let peer = Peer::new(&env);
@@ -437,7 +433,7 @@ fn lockstep_repeats_keep_an_idle_device_but_not_one_that_was_commanded() {
 /// after its first measurement is lost.
 #[test]
 fn realtime_device_lost_after_readings_exits_3() {
-    let env = Namespace::new("hal_rtlost");
+    let env = TestNamespace::new("hal_rtlost");
     let hal = HalProcess::spawn(
         &env,
         &[
@@ -463,7 +459,7 @@ fn realtime_device_lost_after_readings_exits_3() {
 
 #[test]
 fn a_second_hal_for_the_same_robot_is_refused() {
-    let env = Namespace::new("hal_second");
+    let env = TestNamespace::new("hal_second");
     // The peer sends one reading only: without a long device timeout the
     // first HAL could count its device lost (exit 3) while a loaded machine
     // starts the second one.
@@ -483,7 +479,7 @@ fn a_second_hal_for_the_same_robot_is_refused() {
 
 #[test]
 fn bad_options_exit_1_naming_the_value() {
-    let env = Namespace::new("hal_cli");
+    let env = TestNamespace::new("hal_cli");
     for (args, needle) in [
         (&["--period-us", "0"][..], "--period-us"),
         (&["--command-window", "1.5"][..], "--command-window 1.5"),

@@ -96,7 +96,7 @@ struct Ports {
 /// the summary.
 pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
     let startup = |e: anyhow::Error| RunError::Startup(e);
-    let robot = common.robot_name().map_err(|e| startup(e.into()))?;
+    let robot = common.target.namespace().map_err(|e| startup(e.into()))?;
     let node = common
         .open_node("sim-plant")
         .map_err(|e| startup(e.into()))?;

@@ -21,7 +21,7 @@ pub struct Setup {
 
 /// Build the plant from the options, validated before any IPC is opened.
 pub(crate) fn setup(cli: &Cli) -> anyhow::Result<Setup> {
-    let pkg = cli.common.package()?;
+    let pkg = cli.common.target.package()?;
     let model = match &cli.urdf {
         Some(path) => {
             Model::from_urdf_file(path).with_context(|| format!("--urdf {}", path.display()))?
@@ -142,9 +142,10 @@ pub(crate) fn start_line(
     format!(
         "sim-plant: robot {}, {} joints, timing {}{}, period {} s x {} substeps, seed {}, switches:{}, log {}; brakes engaged until the first command",
         common
-            .robot_name()
+            .target
+            .namespace()
             .map(|n| n.as_str().to_string())
-            .unwrap_or_else(|_| common.robot.clone()),
+            .unwrap_or_else(|_| common.target.robot.clone()),
         plant.nq(),
         common.timing.as_str(),
         if common.busy_poll { " (busy-poll)" } else { "" },

@@ -9,10 +9,10 @@ use core::time::Duration;
 use std::process::{Command, ExitStatus};
 use std::time::Instant;
 
-use test_support::{ChildGuard, Namespace};
+use test_support::{ChildGuard, TestNamespace};
 use wire::iceoryx2::config::Config;
 use wire::ipc::{self, IpcNode, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{Currents, Readings, Truth, WireSample, Wrench};
 
 /// Longest any single wait may take before the test is declared hung.
@@ -27,7 +27,7 @@ const Q0: [f64; 7] = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
 struct Plant(ChildGuard);
 
 impl Plant {
-    fn start(ns: &Namespace, robot: &str, extra: &[&str]) -> Self {
+    fn start(ns: &TestNamespace, robot: &str, extra: &[&str]) -> Self {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_sim-plant"));
         cmd.args(["--ns", robot, "--iceoryx2-prefix", &ns.prefix])
             .args(extra)
@@ -78,7 +78,7 @@ struct Peer {
 
 impl Peer {
     fn open(cfg: &Config, robot: &str) -> Self {
-        let robot = RobotName::new(robot).unwrap();
+        let robot = Namespace::new(robot).unwrap();
         let node = ipc::open_node("test", cfg).unwrap();
         Self {
             readings: Receiver::create(&node, &service::readings(&robot), Buffer::All).unwrap(),
@@ -101,8 +101,8 @@ fn command(seq: u64, readings_seq: u64) -> Currents {
 
 #[test]
 fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
-    let ns = Namespace::new("ls");
-    let robot = ns.robot.clone();
+    let ns = TestNamespace::new("ls");
+    let robot = ns.ns.clone();
     let log = tempfile::NamedTempFile::new().unwrap();
     let log_path = log.path().to_str().unwrap().to_owned();
     let plant = Plant::start(&ns, &robot, &["--log", &log_path, "--log-cycles", "100"]);
@@ -189,8 +189,8 @@ fn lockstep_steps_once_per_matching_command_and_stops_cleanly() {
 
 #[test]
 fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
-    let ns = Namespace::new("rt");
-    let robot = ns.robot.clone();
+    let ns = TestNamespace::new("rt");
+    let robot = ns.ns.clone();
     let plant = Plant::start(&ns, &robot, &["--timing", "realtime"]);
     let peer = Peer::open(&ns.config, &robot);
 
@@ -224,7 +224,7 @@ fn realtime_runs_braked_without_commands_and_refuses_a_second_plant() {
 
 #[test]
 fn bad_start_options_exit_1_naming_the_field() {
-    let ns = Namespace::new("bad");
+    let ns = TestNamespace::new("bad");
     for (args, needle) in [
         (vec!["--q0", "0,0"], "--q0 has 2 entries"),
         (vec!["--q0", "0,2.9,0,0,0,0,0"], "--q0[1]"),
@@ -247,8 +247,8 @@ fn bad_start_options_exit_1_naming_the_field() {
 #[test]
 #[ignore]
 fn lockstep_round_trip_figure() {
-    let ns = Namespace::new("rate");
-    let robot = ns.robot.clone();
+    let ns = TestNamespace::new("rate");
+    let robot = ns.ns.clone();
     let plant = Plant::start(&ns, &robot, &[]);
     let peer = Peer::open(&ns.config, &robot);
     let mut latest = next(&peer.readings, |_| true).seq;

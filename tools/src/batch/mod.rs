@@ -4,7 +4,7 @@
 //!
 //! - [`plan`] checks everything before any process starts: every variant
 //!   over the package (and `--config`) with every seed, through the loader
-//!   a system file goes through ([`crate::config::load_str_over`]), the
+//!   a system file goes through ([`system::config::load_str_over`]), the
 //!   namespaces and prefixes of every run, the output folder.
 //! - [`run`] runs the plan: a run is the scheduled demo scenario of
 //!   [`scenario`] in namespace `<ns>-<k>` under iceoryx2 prefix
@@ -28,13 +28,14 @@ use anyhow::{Context, Result, bail};
 use model::Model;
 use node::TimingMode;
 use wire::ipc::{PrefixGuard, Receiver};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 
-use crate::client::RobotArgs;
-use crate::config::SystemConfig;
-use crate::session::{Session, SessionOptions, lockstep_patience};
-use crate::system::SystemOptions;
 use scenario::{END_NS, Log, Metric, Scenario};
+use system::Connect;
+use system::SystemOptions;
+use system::TargetArgs as RobotArgs;
+use system::config::SystemConfig;
+use system::session::{Session, SessionOptions, lockstep_patience};
 use variant::Variant;
 
 /// Starts of one run at most (see [`RunResult::attempts`]).
@@ -141,15 +142,15 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
         bail!("a batch needs at least one variant and one seed");
     }
     let pkg = opts.robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let base = match &opts.config {
         Some(p) => {
-            crate::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
+            system::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
         }
-        None => crate::config::package_config(&pkg, &model)?,
+        None => system::config::package_config(&pkg, &model)?,
     };
     let scenario = Scenario::new(&model, &pkg.robot.home, &pkg.demo)?;
-    let ns_base = opts.robot.robot_name()?;
+    let ns_base = opts.robot.namespace()?;
     let prefix_base = opts
         .robot
         .iceoryx2_prefix
@@ -166,7 +167,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
                 t.insert("seed".into(), toml::Value::Integer(seed as i64));
             }
             let text = toml::to_string(&doc)?;
-            let system = crate::config::load_str_over(&text, "", &model, &base).map_err(|e| {
+            let system = system::config::load_str_over(&text, "", &model, &base).map_err(|e| {
                 anyhow::anyhow!(
                     "--variant {}:{} (seed {seed}): {}",
                     v.name,
@@ -176,7 +177,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
             })?;
             let index = runs.len();
             let ns = format!("{}-{index}", ns_base.as_str());
-            RobotName::new(&ns).map_err(|e| {
+            Namespace::new(&ns).map_err(|e| {
                 anyhow::anyhow!(
                     "--ns {}: run {index}'s namespace {ns:?}: {e}",
                     ns_base.as_str()
@@ -339,11 +340,7 @@ fn drive(plan: &Plan, r: &Run) -> Result<(Log, u64, f64)> {
     let n = plan.model.nq();
     let mut s = Session::start_with(&opts, &r.robot, n, dir, &session_opts)?;
     let client = r.robot.connect("pliant-batch")?;
-    let sensors = Receiver::create(
-        &client.node,
-        &service::sensors(&client.robot),
-        Buffer::Latest,
-    )?;
+    let sensors = Receiver::create(&client.node, &service::sensors(&client.ns), Buffer::Latest)?;
     let end = END_NS as f64 * 1e-9;
     // One period past the end, so the last figures' period is in.
     while s.t() < end + period {

@@ -32,8 +32,8 @@ use model::{Data, Model, ReferenceFrame, forward_kinematics, frame_jacobian, fra
 use wire::schedule::{ScheduledSetpoint, ScheduledWrench};
 use wire::{Setpoint, Status, Truth, Wrench};
 
-use crate::config::SystemConfig;
 use crate::demo::observer_bound;
+use system::config::SystemConfig;
 
 const MS: u64 = 1_000_000;
 /// Start of the hold window, ns of device time.

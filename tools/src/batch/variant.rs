@@ -8,7 +8,7 @@
 //! is a TOML value in the key's unit; commas inside `[...]` or quotes
 //! belong to the value (`kd=[2,2,2,2,1,1,1],kp=30` is two assignments). The
 //! values are checked later, whole, by the system file loader
-//! ([`crate::config::load_str_over`]): this module checks only the syntax.
+//! ([`system::config::load_str_over`]): this module checks only the syntax.
 
 use anyhow::{Result, bail};
 

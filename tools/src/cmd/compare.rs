@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::compare::{LawResult, PhaseResult, run_law};
 use tools::plot::{Panel, Series, color, svg};
 
@@ -14,7 +14,7 @@ use tools::plot::{Panel, Series, color, svg};
 #[derive(Debug, Args)]
 pub struct CompareArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// The laws to compare, comma-separated (each runs a fresh lockstep
     /// system on the same seeded plant).
     #[arg(
@@ -32,10 +32,10 @@ pub struct CompareArgs {
 /// Run `pliant compare`: exit 0 when every law ran the scenario, 2 otherwise.
 pub fn run(a: CompareArgs) -> ExitCode {
     for law in &a.laws {
-        if !tools::config::LAW_NAMES.contains(&law.as_str()) {
+        if !system::config::LAW_NAMES.contains(&law.as_str()) {
             eprintln!(
                 "pliant compare: error: --laws {law:?}: accepted a comma-separated list of {}",
-                tools::config::LAW_NAMES.join(", ")
+                system::config::LAW_NAMES.join(", ")
             );
             return ExitCode::from(2);
         }

@@ -1,5 +1,5 @@
 //! `pliant config check FILE` and `pliant config show [FILE]`: the system
-//! configuration loader ([`tools::config`]) on its own, without starting
+//! configuration loader ([`system::config`]) on its own, without starting
 //! anything.
 
 use std::path::PathBuf;
@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Subcommand;
-use tools::client::RobotArgs;
+use system::{Connect, TargetArgs};
+use tools::live::LiveConfig;
 
 /// `pliant config`.
 #[derive(Debug, Subcommand)]
@@ -32,7 +33,7 @@ pub enum ConfigCommand {
         #[arg(conflicts_with = "live")]
         file: Option<PathBuf>,
         #[command(flatten)]
-        robot: RobotArgs,
+        robot: TargetArgs,
         /// Ask the running controller for its configuration.
         #[arg(long)]
         live: bool,
@@ -43,19 +44,19 @@ pub enum ConfigCommand {
 }
 
 /// The system configuration of `robot`, merged with `file` if given.
-fn load(robot: &str, file: Option<&PathBuf>) -> Result<tools::config::SystemConfig, String> {
+fn load(robot: &str, file: Option<&PathBuf>) -> Result<system::config::SystemConfig, String> {
     let pkg = robots::Package::resolve(robot).map_err(|e| e.to_string())?;
     match file {
-        Some(f) => tools::config::load_file_for(f, &pkg).map_err(|e| e.to_string()),
+        Some(f) => system::config::load_file_for(f, &pkg).map_err(|e| e.to_string()),
         None => {
-            let model = tools::config::package_model(&pkg).map_err(|e| e.to_string())?;
-            tools::config::package_config(&pkg, &model).map_err(|e| e.to_string())
+            let model = system::config::package_model(&pkg).map_err(|e| e.to_string())?;
+            system::config::package_config(&pkg, &model).map_err(|e| e.to_string())
         }
     }
 }
 
 /// The running controller's configuration (its `[controller]` table, TOML).
-fn show_live(robot: &RobotArgs, timeout: f64) -> anyhow::Result<String> {
+fn show_live(robot: &TargetArgs, timeout: f64) -> anyhow::Result<String> {
     if !(timeout.is_finite() && timeout > 0.0) {
         anyhow::bail!("--timeout {timeout} s: accepted > 0");
     }
@@ -106,7 +107,7 @@ pub fn run(c: ConfigCommand) -> ExitCode {
                 println!(
                     "# the running controller's configuration, namespace {}",
                     robot
-                        .robot_name()
+                        .namespace()
                         .map(|n| n.as_str().to_string())
                         .unwrap_or_default()
                 );

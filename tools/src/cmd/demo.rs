@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::demo::{self, DemoResult, describe, percentile};
 use tools::plot::{Panel, Series, color, svg};
 
@@ -30,7 +30,7 @@ pub fn run(a: DemoArgs) -> ExitCode {
     // creates can be told apart.
     let prefix = std::env::var("PLIANT_IOX2_PREFIX")
         .unwrap_or_else(|_| format!("pdemo{}_", std::process::id()));
-    let robot = RobotArgs {
+    let robot = TargetArgs {
         robot: a.robot.clone(),
         ns: a.ns.clone(),
         iceoryx2_config: None,

@@ -19,7 +19,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults, PhysicsSource};
-use tools::client::RobotArgs;
+use system::TargetArgs;
 
 /// Where the emulated arm's physics come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
@@ -54,7 +54,7 @@ pub struct KortexEmulatorArgs {
     pub plant: PlantKind,
     /// The robot namespace of `--plant iceoryx2`.
     #[command(flatten)]
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
     /// Start pose, rad, comma-separated (default: the Gen3 home pose);
     /// embedded physics only.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -115,8 +115,8 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         }
     }
     let pkg = args.robot.package()?;
-    let model = tools::config::package_model(&pkg)?;
-    let base = tools::config::package_config(&pkg, &model)?.plant;
+    let model = system::config::package_model(&pkg)?;
+    let base = system::config::package_config(&pkg, &model)?.plant;
     let params = match &args.plant_config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -135,7 +135,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
                 );
             }
             PhysicsSource::bridge(
-                args.robot.robot_name().context("--robot")?,
+                args.robot.namespace().context("--robot")?,
                 args.robot
                     .iceoryx2()
                     .context("--iceoryx2-config/--iceoryx2-prefix")?,

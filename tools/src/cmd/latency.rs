@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::latency::{self, BenchOptions, attach, stats};
 
 /// `pliant latency`.
@@ -21,7 +21,7 @@ pub struct LatencyArgs {
     #[command(subcommand)]
     command: Option<LatencyCommand>,
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// How long to measure, s (0 < S <= 3600).
     #[arg(long, default_value_t = 10.0, value_name = "S")]
     duration: f64,

@@ -40,7 +40,7 @@ impl UrdfArg {
     pub fn load(&self) -> Result<Model> {
         match &self.urdf {
             Some(p) => Model::from_urdf_file(p).context("loading the robot model"),
-            None => Ok(tools::config::package_model(&robots::Package::resolve(
+            None => Ok(system::config::package_model(&robots::Package::resolve(
                 &self.robot,
             )?)?),
         }

@@ -6,14 +6,14 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::record::{self, RecordOptions};
 
 /// `pliant record`.
 #[derive(Debug, Args)]
 pub struct RecordArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// Device time to record, s (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::replay::{self, ReplayOptions};
 
 /// `pliant replay`.
@@ -38,7 +38,7 @@ pub fn run(a: ReplayArgs) -> ExitCode {
         .iceoryx2_prefix
         .clone()
         .unwrap_or_else(|| format!("preplay{}_", std::process::id()));
-    let robot = RobotArgs {
+    let robot = TargetArgs {
         robot: robots::DEFAULT_ROBOT.to_string(),
         ns: a.ns.clone(),
         iceoryx2_config: None,

@@ -13,8 +13,8 @@ use model::Model;
 use wire::Setpoint;
 
 use crate::cmd::parse_vector;
-use tools::client::{RobotArgs, SetpointAnswer};
-use tools::live::{self, ChangeAnswer};
+use system::{Connect, SetpointAnswer, TargetArgs};
+use tools::live::{self, ChangeAnswer, LiveConfig};
 
 /// `pliant set`.
 #[derive(Debug, Args)]
@@ -22,7 +22,7 @@ pub struct SetArgs {
     #[command(subcommand)]
     target: Target,
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// URDF the targets are checked against (the embedded Gen3 by default).
     #[arg(long, value_name = "PATH", global = true)]
     urdf: Option<PathBuf>,
@@ -148,9 +148,9 @@ fn run_change(a: &SetArgs) -> ExitCode {
         let pkg = a.robot.package()?;
         let model = match a.urdf.as_deref() {
             Some(p) => Model::from_urdf_file(p)?,
-            None => tools::config::package_model(&pkg)?,
+            None => system::config::package_model(&pkg)?,
         };
-        let system = tools::config::package_config(&pkg, &model)?;
+        let system = system::config::package_config(&pkg, &model)?;
         let client = a.robot.connect("pliant-set")?;
         let live = ControllerConfig::from_toml_str(&client.live_config(timeout)?)
             .context("the controller's live configuration")?;
@@ -211,6 +211,6 @@ pub fn run(a: SetArgs) -> ExitCode {
 }
 
 /// The model of the robot `--robot` names.
-fn crate_model(robot: &tools::client::RobotArgs) -> Result<Model> {
-    Ok(tools::config::package_model(&robot.package()?)?)
+fn crate_model(robot: &TargetArgs) -> Result<Model> {
+    Ok(system::config::package_model(&robot.package()?)?)
 }

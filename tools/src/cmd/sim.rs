@@ -98,9 +98,9 @@ pub fn run(c: SimCommand) -> ExitCode {
 /// Build the plant `args` describe and write the CSV to `out`.
 pub fn run_to(args: &RunArgs, mut out: impl Write) -> Result<()> {
     let pkg = robots::Package::resolve(&args.robot)?;
-    let model = tools::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let n = model.nq();
-    let mut params = tools::config::package_config(&pkg, &model)?.plant;
+    let mut params = system::config::package_config(&pkg, &model)?.plant;
     params.switches.rigid = args.rigid || args.no_rotor_inertia;
     params.switches.frictionless = args.frictionless;
     params.switches.no_rotor_inertia = args.no_rotor_inertia;

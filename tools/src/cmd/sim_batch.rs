@@ -5,16 +5,16 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use system::TargetArgs;
 use tools::batch::scenario::METRICS;
 use tools::batch::{self, BatchOptions, RunResult, column, variant};
-use tools::client::RobotArgs;
 
 /// `pliant sim batch` arguments.
 #[derive(Debug, Args)]
 #[command(after_long_help = after_help())]
 pub struct BatchArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// System configuration file (tables `[controller]`, `[plant]`, `[hal]`,
     /// partial) that every variant goes over, over the robot package's.
     #[arg(long, value_name = "FILE")]

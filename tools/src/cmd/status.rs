@@ -1,24 +1,20 @@
-//! `pliant status`: the live processes and services of a robot namespace.
+//! `pliant status`: the live processes and services of a namespace
+//! ([`system::status`]).
 
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Result;
 use clap::Args;
-use wire::iceoryx2::node::{Node, NodeState, NodeView};
-use wire::iceoryx2::prelude::{CallbackProgression, MessagingPattern, ServiceName};
-use wire::iceoryx2::service::Service as _;
-use wire::ipc::{Receiver, Service};
-use wire::service::{self, Buffer};
-use wire::{BackendKind, ControlMode, ControllerState, Status};
+use wire::{BackendKind, ControlMode, ControllerState};
 
-use tools::client::RobotArgs;
+use system::TargetArgs;
 
 /// `pliant status`.
 #[derive(Debug, Args)]
 pub struct StatusArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
 }
 
 /// Run `pliant status`: exit 0 when the namespace has live processes, 1 when none.
@@ -34,36 +30,13 @@ pub fn run(a: StatusArgs) -> ExitCode {
 }
 
 fn status(a: &StatusArgs) -> Result<bool> {
-    let robot = a.robot.robot_name()?;
-    let cfg = a.robot.iceoryx2()?;
-    let suffix = format!("@{}", robot.as_str());
-    let mut rows = Vec::new();
-    Node::<Service>::list(&cfg, |state| {
-        let (alive, details) = match &state {
-            NodeState::Alive(v) => (true, v.details().clone()),
-            NodeState::Dead(v) => (false, v.details().clone()),
-            _ => return CallbackProgression::Continue,
-        };
-        if let Some(d) = details {
-            let name = d.name().to_string();
-            if let Some(role) = name.strip_suffix(&suffix) {
-                // `<process>.<thread>`: a second node of a process (the
-                // controller's live-configuration thread), alive with it;
-                // only a dead one is worth a line.
-                if !(alive && role.contains('.')) {
-                    rows.push((role.to_string(), alive));
-                }
-            }
-        }
-        CallbackProgression::Continue
-    })?;
-    println!("robot '{}'", robot.as_str());
+    let listing = system::status::list(&a.robot)?;
+    println!("robot '{}'", listing.ns.as_str());
     println!("processes:");
-    if rows.is_empty() {
+    if listing.processes.is_empty() {
         println!("  none");
     }
-    rows.sort();
-    for (role, alive) in &rows {
+    for (role, alive) in &listing.processes {
         println!(
             "  {role:<12} {}",
             if *alive {
@@ -74,18 +47,12 @@ fn status(a: &StatusArgs) -> Result<bool> {
         );
     }
     println!("services:");
-    for info in service::all(&robot) {
-        let name = ServiceName::new(&info.name)?;
-        let exists =
-            Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe).unwrap_or(false);
-        println!("  {:<40} {}", info.name, if exists { "up" } else { "-" });
+    for (name, exists) in &listing.services {
+        println!("  {:<40} {}", name, if *exists { "up" } else { "-" });
     }
-    let live = rows.iter().any(|(_, a)| *a);
+    let live = listing.live();
     if live {
-        let client = a.robot.connect("pliant-status")?;
-        let rx =
-            Receiver::<Status>::create(&client.node, &service::status(&robot), Buffer::Latest)?;
-        match rx.recv_timeout(Duration::from_millis(500))? {
+        match system::status::controller_status(&a.robot, Duration::from_millis(500))? {
             Some(s) => {
                 let state = ControllerState::from_code("status", s.state)
                     .map(|x| format!("{x:?}"))

@@ -8,14 +8,14 @@ use std::time::Duration;
 
 use clap::Args;
 
-use tools::client::RobotArgs;
+use system::TargetArgs;
 use tools::view::{self, ViewOptions};
 
 /// `pliant view`.
 #[derive(Debug, Args)]
 pub struct ViewArgs {
     #[command(flatten)]
-    robot: RobotArgs,
+    robot: TargetArgs,
     /// TCP port of the Foxglove WebSocket server (0: any free one, printed).
     #[arg(long, default_value_t = 8765, value_name = "P")]
     port: u16,

@@ -21,7 +21,7 @@ use wire::service::{self, ServiceSpec};
 
 use super::record::Recorder;
 use super::stats::{LatencyHistogram, Summary};
-use crate::client::RobotArgs;
+use system::TargetArgs;
 
 /// Schema name written in [`Report::schema`].
 pub const SCHEMA: &str = "pliant-latency/v1";
@@ -302,12 +302,12 @@ fn jitter(period: &LatencyHistogram, nominal: u64) -> (LatencyHistogram, u64, &'
 /// Attach to the system of `robot` for `duration`, calling `progress` with
 /// the fraction done (0..=1) after every poll. Stops early on SIGINT/SIGTERM.
 pub fn measure(
-    robot: &RobotArgs,
+    robot: &TargetArgs,
     duration: Duration,
     mut progress: impl FnMut(f64),
 ) -> Result<Measurement, AttachError> {
-    let name = robot.robot_name()?;
-    let cfg = robot.iceoryx2()?;
+    let name = robot.namespace().map_err(anyhow::Error::from)?;
+    let cfg = robot.iceoryx2().map_err(anyhow::Error::from)?;
     let who = Who {
         robot: name.as_str().to_string(),
         prefix: robot
@@ -368,7 +368,7 @@ fn ipc_stop(node: &IpcNode) -> bool {
 }
 
 /// The report of a finished recording.
-pub fn finish(rec: Recorder, robot: &RobotArgs, duration_s: f64) -> Measurement {
+pub fn finish(rec: Recorder, robot: &TargetArgs, duration_s: f64) -> Measurement {
     let s = rec.seen;
     let h = rec.hops;
     let (j, reference, kind) = jitter(&h.cycle_period, s.period_ns);
@@ -376,7 +376,7 @@ pub fn finish(rec: Recorder, robot: &RobotArgs, duration_s: f64) -> Measurement 
     let report = Report {
         schema: SCHEMA.into(),
         robot: robot
-            .robot_name()
+            .namespace()
             .map(|n| n.as_str().to_string())
             .unwrap_or_else(|_| robot.robot.clone()),
         iceoryx2_prefix: robot.iceoryx2_prefix.clone(),

@@ -13,7 +13,7 @@ use wire::iceoryx2::port::subscriber::Subscriber;
 use wire::iceoryx2::prelude::ServiceName;
 use wire::iceoryx2::service::port_factory::{event, publish_subscribe};
 use wire::ipc::{IpcNode, Receiver, Sender, Service};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{Sensors, Torques, WireSample};
 
 /// Which implementation carries a ping-pong.
@@ -54,7 +54,7 @@ pub fn pliant_specs() -> (
     wire::service::ServiceSpec<Sensors>,
     wire::service::ServiceSpec<Torques>,
 ) {
-    let robot = RobotName::new("bench").expect("a valid robot name");
+    let robot = Namespace::new("bench").expect("a valid robot name");
     (
         service::sensors(&robot).with_name_and_type("pliant/bench/pliant/ping"),
         service::torques(&robot).with_name_and_type("pliant/bench/pliant/pong"),

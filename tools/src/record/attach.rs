@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use wire::ipc::IpcNode;
-use wire::service::RobotName;
+use wire::service::Namespace;
 
 pub use recording::sample::Item;
 pub use recording::tap::{Tap, create_tap, open_tap};
@@ -92,7 +92,7 @@ const JOIN_CAP: usize = 1 << 16;
 /// readings are taken either way (they give the others their log times).
 pub fn poll(
     node: &IpcNode,
-    robot: &RobotName,
+    robot: &Namespace,
     defs: &[ChannelDef],
     selected: &[bool],
     window: Window,

@@ -45,13 +45,13 @@ use anyhow::{Context, Result, bail};
 pub use attach::{ChannelCount, End};
 pub use system::SystemInfo;
 
-use crate::client::RobotArgs;
+use ::system::TargetArgs;
 
 /// What to record.
 #[derive(Debug, Clone)]
 pub struct RecordOptions {
     /// The namespace (and iceoryx2 prefix).
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
     /// Device time to record, s (None: until SIGINT/SIGTERM).
     pub duration_s: Option<f64>,
     /// The MCAP file written.
@@ -107,7 +107,7 @@ pub fn record(opts: &RecordOptions) -> Result<Report> {
     {
         bail!("--duration {d}: accepted 0 < S <= 86400 (s of device time)");
     }
-    let name = opts.robot.robot_name()?;
+    let name = opts.robot.namespace()?;
     let defs = sample::channels(&name);
     let selected: Vec<bool> = match &opts.services {
         None => vec![true; defs.len()],

@@ -9,7 +9,7 @@ use wire::iceoryx2::node::{Node, NodeState, NodeView};
 use wire::iceoryx2::prelude::CallbackProgression;
 use wire::ipc::Service;
 
-use crate::client::RobotArgs;
+use system::TargetArgs;
 
 pub use recording::system::{METADATA_NAME, ProcessInfo, SYSTEM_ATTACHMENT, SystemInfo};
 
@@ -31,8 +31,8 @@ fn cmdline(pid: u32) -> Vec<String> {
 /// Finds the loop processes of `robot`'s namespace and reads their command
 /// lines and configuration files; the joints come from the package they
 /// run (else `robot`'s).
-pub fn capture(robot: &RobotArgs) -> Result<SystemInfo> {
-    let ns = robot.robot_name()?;
+pub fn capture(robot: &TargetArgs) -> Result<SystemInfo> {
+    let ns = robot.namespace()?;
     let cfg = robot.iceoryx2()?;
     let suffix = format!("@{}", ns.as_str());
     let mut processes = Vec::new();
@@ -64,7 +64,7 @@ pub fn capture(robot: &RobotArgs) -> Result<SystemInfo> {
         .find_map(|p| p.arg("--robot").map(str::to_string))
         .unwrap_or_else(|| robot.robot.clone());
     let pkg = robots::Package::resolve(&package_arg)?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let timing = processes
         .iter()
         .find(|p| p.role == "hal")

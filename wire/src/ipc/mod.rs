@@ -10,7 +10,7 @@
 //! use wire::{ipc, service, Sensors};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! let robot = service::RobotName::new("gen3")?;
+//! let robot = service::Namespace::new("gen3")?;
 //! let node = ipc::open_node("controller", &ipc::config(None)?)?;
 //! let sensors = ipc::Receiver::create(&node, &service::sensors(&robot), service::Buffer::Latest)?;
 //! match sensors.recv_timeout(Duration::from_millis(5))? {

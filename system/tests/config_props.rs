@@ -9,7 +9,7 @@
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use std::cell::Cell;
-use tools::config::{SystemConfig, defaults, load_str_for};
+use system::config::{SystemConfig, defaults, load_str_for};
 
 /// Cases per property: a few seconds in the test profile.
 const CASES: u32 = 1000;

@@ -1,10 +1,10 @@
-//! The system configuration loader (`tools::config`): partial tables merge
+//! The system configuration loader (`system::config`): partial tables merge
 //! over the defaults at any depth, and every refusal names the file, line,
 //! key path, value and accepted range, including the checks between tables.
 
-use tools::config::{ConfigError, defaults, load_str};
+use system::config::{ConfigError, defaults, load_str};
 
-fn ok(text: &str) -> tools::config::SystemConfig {
+fn ok(text: &str) -> system::config::SystemConfig {
     load_str(text, "sys.toml").unwrap_or_else(|e| panic!("{text}\n-> {e}"))
 }
 

@@ -47,26 +47,6 @@ pub struct Supervisor {
     log: Option<PathBuf>,
 }
 
-/// The directory holding the `pliant` executable, where the sibling binaries
-/// (`sim-plant`, `hal`, `controller`) of the same build live.
-pub fn bin_dir() -> std::io::Result<PathBuf> {
-    let exe = std::env::current_exe()?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
-}
-
-/// Path of a sibling binary, with a clear error when it was not built.
-pub fn sibling(name: &str) -> anyhow::Result<PathBuf> {
-    let p = bin_dir()?.join(name);
-    if !p.exists() {
-        anyhow::bail!(
-            "binary '{}' not found next to pliant ({}); build the workspace: cargo build --release --workspace",
-            name,
-            p.display()
-        );
-    }
-    Ok(p)
-}
-
 /// Install handlers so that SIGINT and SIGTERM set the returned flag instead
 /// of killing `pliant` before it has stopped its children.
 pub fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {

@@ -1,0 +1,234 @@
+//! `pliant up`: start plant, HAL and controller as separate processes,
+//! supervise them until a stop signal or until one dies, and serve hot
+//! swaps of the HAL.
+//!
+//! Hot swap: a supervised system listens on `pliant/<ns>/tools/supervisor`.
+//! On a swap request (from `pliant swap-hal`) it starts the new HAL as its
+//! own child (the old HAL's arguments plus `--backend`, `--wait-for-port`
+//! and the request's backend options), moves the old HAL to a retiring list
+//! so that its exit is not a crash, and asks it to release its ports
+//! ([`crate::swap::Handover`]). The new HAL is then the supervised `hal`
+//! (restarted with the same arguments with [`UpOptions::restart`]).
+//!
+//! [`HalChoice::KortexEmulated`]: `pliant kortex-emulator --plant iceoryx2`
+//! (ephemeral loopback ports, written to a `--ports-file`) runs in front of
+//! `sim-plant`, and the HAL runs `--backend kortex` at those ports, in real
+//! time. The emulator drives the same plant a sim HAL drives, so a swap goes
+//! either way: `--to sim` talks to the plant directly, `--to kortex` through
+//! the emulator. In a `--hal sim` system in real time, the first swap `--to
+//! kortex` (without an `--address` of its own) starts the emulator.
+
+mod serve;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use node::TimingMode;
+use wire::ipc::Receiver;
+use wire::service::{self, Buffer};
+use wire::{Status, SupervisorRequest};
+
+use crate::client::{Client, Connect};
+use crate::plan::{
+    HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec, plan_for, plant_config, sibling,
+};
+use crate::supervise::{Outcome, ProcessSpec, Supervisor, stop_flag};
+use crate::swap::Handover;
+use serve::{HalArgs, emulator_ports, serve_swaps};
+
+/// Gap between starting one process and the next.
+const SETTLE: Duration = Duration::from_millis(150);
+
+/// The timing of a `pliant up` system: lockstep unless asked for real time
+/// (always real time with [`HalChoice::KortexEmulated`]); `--lockstep` with
+/// a Kortex HAL is refused.
+pub fn timing(hal: HalChoice, lockstep: bool, realtime: bool) -> Result<TimingMode> {
+    // A Kortex device is refreshed at 1 kHz whether or not a command is
+    // ready (its session and the backend's device timeout expect that), so
+    // the kortex backend runs in real time; the emulator still steps exactly
+    // one period per refresh.
+    if hal == HalChoice::KortexEmulated && lockstep {
+        bail!(
+            "--lockstep with --hal kortex-emulated: the kortex backend runs only in real time (accepted: --realtime or no timing flag)"
+        );
+    }
+    Ok(if realtime || hal == HalChoice::KortexEmulated {
+        TimingMode::Realtime
+    } else {
+        TimingMode::Lockstep
+    })
+}
+
+/// What a supervised system is made of.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// The processes' options.
+    pub system: SystemOptions,
+    /// The device behind the HAL.
+    pub hal: HalChoice,
+    /// The program run as the HAL (and for swaps) instead of the `hal` next
+    /// to this program (checked: [`crate::plan::check_program`]).
+    pub hal_cmd: Option<PathBuf>,
+    /// Restart a process that exits instead of stopping the system.
+    pub restart: bool,
+}
+
+/// A running, supervised system.
+pub struct Up {
+    sup: Supervisor,
+    specs: Vec<ProcessSpec>,
+    client: Client,
+    status: Receiver<Status>,
+    requests: Receiver<SupervisorRequest>,
+    hal_args: HalArgs,
+    stop: Arc<AtomicBool>,
+    restart: bool,
+    /// Holds the processes' configuration files and the emulator's ports.
+    _scratch: tempfile::TempDir,
+}
+
+impl Up {
+    /// Plans the system (checked whole: nothing starts on a bad
+    /// configuration) and starts its processes in order.
+    pub fn start(opts: &UpOptions) -> Result<Up> {
+        let scratch = tempfile::tempdir()?;
+        let mut specs = plan_for(&opts.system, opts.hal, scratch.path())?;
+        if let Some(program) = &opts.hal_cmd {
+            for p in specs.iter_mut().filter(|p| p.name == "hal") {
+                p.program = program.clone();
+            }
+        }
+        let stop = stop_flag()?;
+        // The swap-request port exists before any child: a `swap-hal` that
+        // sees the system running always finds its supervisor.
+        let client = opts.system.robot.connect("pliant-up")?;
+        let status = client.status()?;
+        let requests = Receiver::create(
+            &client.node,
+            &service::supervisor(&client.ns),
+            Buffer::Exactly(8),
+        )?;
+        // The HAL's arguments without backend options: a swap adds its own.
+        let hal_base_args = specs
+            .iter()
+            .find(|p| p.name == "hal")
+            .map(|p| p.args.clone())
+            .unwrap_or_default();
+        let (sup, kortex) = start_processes(&mut specs, opts.hal, scratch.path())?;
+        let hal_args = HalArgs {
+            program: match &opts.hal_cmd {
+                Some(p) => p.clone(),
+                None => sibling("hal")?,
+            },
+            custom: opts.hal_cmd.is_some(),
+            base: hal_base_args,
+            kortex,
+            emulator: emulator_spec(
+                &opts.system,
+                scratch.path(),
+                plant_config(&opts.system, scratch.path()).as_deref(),
+            )?,
+            scratch: scratch.path().to_path_buf(),
+            timing: opts.system.timing,
+        };
+        Ok(Up {
+            sup,
+            specs,
+            client,
+            status,
+            requests,
+            hal_args,
+            stop,
+            restart: opts.restart,
+            _scratch: scratch,
+        })
+    }
+
+    /// The running processes (name, PID), in start order.
+    pub fn pids(&self) -> Vec<(String, u32)> {
+        self.sup.pids()
+    }
+
+    /// The program run as process `name`, as planned.
+    pub fn program(&self, name: &str) -> Option<&Path> {
+        self.specs
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.program.as_path())
+    }
+
+    /// Supervises until SIGINT/SIGTERM or a process's death (then every
+    /// process is stopped), serving swap requests; `on_status` is called
+    /// with the newest controller status every tick one arrived.
+    pub fn run(&mut self, mut on_status: impl FnMut(&Status)) -> Result<Outcome> {
+        let mut hal_id = 0u64;
+        let mut handover: Option<(Handover, Instant)> = None;
+        let mut served_seq = 0u64;
+        let Up {
+            sup,
+            client,
+            status,
+            requests,
+            hal_args,
+            stop,
+            restart,
+            ..
+        } = self;
+        sup.run_until(stop, *restart, |sup| {
+            let mut latest = None;
+            while let Ok(Some(s)) = status.take_next() {
+                latest = Some(s);
+            }
+            if let Some(s) = &latest {
+                hal_id = s.hal_instance_id;
+            }
+            serve_swaps(
+                sup,
+                client,
+                requests,
+                hal_args,
+                hal_id,
+                &mut handover,
+                &mut served_seq,
+            );
+            if let Some(s) = latest {
+                on_status(&s);
+            }
+        })
+    }
+}
+
+/// Starts the planned processes: all of them `SETTLE` apart, or for a
+/// Kortex HAL the plant and the emulator first, then the HAL at the ports
+/// the emulator wrote, then the rest. The Kortex HAL's options, if any.
+fn start_processes(
+    specs: &mut [ProcessSpec],
+    hal: HalChoice,
+    scratch: &Path,
+) -> Result<(Supervisor, Option<Vec<String>>)> {
+    match hal {
+        HalChoice::Sim => Ok((Supervisor::start(specs, SETTLE, false)?, None)),
+        HalChoice::KortexEmulated => {
+            // The emulator binds ephemeral ports; the HAL needs them, so it
+            // starts only once the emulator (after the plant) has written them.
+            let at = specs
+                .iter()
+                .position(|p| p.name == KORTEX_EMULATOR)
+                .expect("a kortex-emulated plan has the emulator");
+            let mut sup = Supervisor::start(&specs[..=at], SETTLE, false)?;
+            let kortex = emulator_ports(&mut sup, scratch)?;
+            for p in &mut specs[at + 1..] {
+                if p.name == "hal" {
+                    p.args
+                        .extend(["--backend".to_string(), "kortex".to_string()]);
+                    p.args.extend(kortex.iter().cloned());
+                }
+                sup.add(p, SETTLE, false)?;
+            }
+            Ok((sup, Some(kortex)))
+        }
+    }
+}
