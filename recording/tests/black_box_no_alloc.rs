@@ -7,7 +7,7 @@
 
 use alloc_count::count;
 use recording::black_box::{BlackBox, Context, FaultKind, Period};
-use wire::service::RobotName;
+use wire::service::Namespace;
 use wire::{BackendKind, Sensors, Status, Torques};
 
 const PERIODS: usize = 300;
@@ -36,7 +36,7 @@ fn pushes_and_triggers_allocate_nothing() {
     let ctx = Context {
         role: "test".into(),
         robot: "gen3".into(),
-        ns: RobotName::new("bb-alloc").unwrap(),
+        ns: Namespace::new("bb-alloc").unwrap(),
         joints: joints.clone(),
         period_ns: 1_000_000,
         timing: "lockstep".into(),
