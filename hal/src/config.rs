@@ -1,11 +1,15 @@
 //! The `hal` binary's configuration file (TOML): the arm's actuator
-//! constants. Both keys are optional; a missing one takes the robot
-//! package's value (its `[hal]` table, [`HalConfig::for_package`]); the
-//! command line overrides the file.
+//! constants and the control period. Every key is optional; a missing one
+//! takes the robot package's value (its `[hal]` table, and for the period
+//! the package's one control period, [`HalConfig::for_package`]); the
+//! command line overrides the actuator constants. The period is the
+//! system's: `pliant up` writes the validated system file's into it, and a
+//! `--period-us` that contradicts it is refused.
 //!
 //! ```toml
 //! torque_constant = [11.0, 11.0, 11.0, 11.0, 7.6, 7.6, 7.6]  # Nm/A, joint side
 //! current_limit = [8.0, 8.0, 8.0, 8.0, 4.0, 4.0, 4.0]        # A
+//! control_period = 0.001                                     # s
 //! ```
 //!
 //! ```
@@ -20,7 +24,11 @@ use std::path::Path;
 use crate::actuator::{ActuatorError, Actuators};
 
 /// The keys a HAL config file accepts.
-pub const KEYS: [&str; 2] = ["torque_constant", "current_limit"];
+pub const KEYS: [&str; 3] = ["torque_constant", "current_limit", "control_period"];
+
+/// Accepted control periods, s: the range of the HAL's `--period-us`
+/// (50 µs to 1 s).
+pub const CONTROL_PERIOD_RANGE: (f64, f64) = (50e-6, 1.0);
 
 /// The HAL configuration as written.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -29,6 +37,9 @@ pub struct HalConfig {
     pub torque_constant: Option<Vec<f64>>,
     /// Motor current limit, A, one per joint.
     pub current_limit: Option<Vec<f64>>,
+    /// The control period, s: the HAL's real-time tick, stamped on every
+    /// sensor sample (`Sensors::period_ns`).
+    pub control_period: Option<f64>,
 }
 
 /// Why a HAL configuration could not be loaded.
@@ -46,10 +57,21 @@ pub enum HalConfigError {
     #[error("hal config is not valid TOML: {0}")]
     Parse(String),
     /// A key this HAL does not know.
-    #[error("hal config: unknown key {key:?}: accepted keys are torque_constant, current_limit")]
+    #[error(
+        "hal config: unknown key {key:?}: accepted keys are torque_constant, current_limit, control_period"
+    )]
     UnknownKey {
         /// The key.
         key: String,
+    },
+    /// `control_period` is not a number of seconds in
+    /// [`CONTROL_PERIOD_RANGE`].
+    #[error(
+        "hal config: control_period = {value}: accepted a number of seconds from 5e-5 to 1 (50 µs to 1 s)"
+    )]
+    Period {
+        /// The value as written.
+        value: String,
     },
     /// A key whose value is not a list of numbers.
     #[error("hal config: {field} must be a list of numbers (one per joint), got {value}")]
@@ -87,6 +109,10 @@ impl HalConfig {
                 Some(k) => *k,
                 None => return Err(HalConfigError::UnknownKey { key: key.clone() }),
             };
+            if field == "control_period" {
+                cfg.control_period = Some(period(value)?);
+                continue;
+            }
             let list = numbers(value).ok_or_else(|| HalConfigError::NotNumbers {
                 field,
                 value: value.to_string(),
@@ -107,12 +133,33 @@ impl HalConfig {
         if other.current_limit.is_some() {
             self.current_limit = other.current_limit;
         }
+        if other.control_period.is_some() {
+            self.control_period = other.control_period;
+        }
         self
     }
 
-    /// A robot package's `[hal]` table.
+    /// The control period in ns, if one is set.
+    pub fn period_ns(&self) -> Option<u64> {
+        self.control_period.map(|p| (p * 1e9).round() as u64)
+    }
+
+    /// A robot package's `[hal]` table. Its control period, when the
+    /// table has none, is the package's own: `[plant] control_period`, or
+    /// `[controller] dt` (the system loader checks that they agree), so a
+    /// package written for 2 ms ticks at 2 ms without a system file.
     pub fn for_package(pkg: &robots::Package) -> Result<Self, HalConfigError> {
-        Self::from_table(&pkg.hal)
+        let mut cfg = Self::from_table(&pkg.hal)?;
+        if cfg.control_period.is_none() {
+            let own = pkg
+                .plant
+                .get("control_period")
+                .or_else(|| pkg.controller.get("dt"));
+            if let Some(v) = own {
+                cfg.control_period = Some(period(v)?);
+            }
+        }
+        Ok(cfg)
     }
 
     /// The checked actuator constants; both lists must be set.
@@ -130,6 +177,19 @@ impl HalConfig {
                 field: "current_limit",
             })?;
         Actuators::new(tc, il)
+    }
+}
+
+/// A control period in seconds within [`CONTROL_PERIOD_RANGE`].
+fn period(value: &toml::Value) -> Result<f64, HalConfigError> {
+    let p = value
+        .as_float()
+        .or_else(|| value.as_integer().map(|i| i as f64));
+    match p {
+        Some(p) if (CONTROL_PERIOD_RANGE.0..=CONTROL_PERIOD_RANGE.1).contains(&p) => Ok(p),
+        _ => Err(HalConfigError::Period {
+            value: value.to_string(),
+        }),
     }
 }
 

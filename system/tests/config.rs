@@ -273,6 +273,28 @@ fn controller_dt_must_be_the_plant_control_period() {
     ok("[controller]\ndt = 0.002\n[plant]\ncontrol_period = 0.002\nsubsteps = 20\n");
 }
 
+/// Issue 24: one control period. The HAL's tick is the plant's period
+/// (written into the HAL's file), and a `[hal] control_period` that
+/// contradicts it is refused naming both values.
+#[test]
+fn the_hal_period_is_the_one_control_period() {
+    let c = ok("[controller]\ndt = 0.002\n[plant]\ncontrol_period = 0.002\nsubsteps = 20\n");
+    assert_eq!(c.hal.control_period, Some(0.002));
+    assert_eq!(c.to_table()["hal"]["control_period"].as_float(), Some(0.002));
+    assert_eq!(defaults().hal.control_period, Some(0.001));
+    let c = ok("[hal]\ncontrol_period = 0.001\n");
+    assert_eq!(c.hal.control_period, Some(0.001));
+    let e = bad("[hal]\ncontrol_period = 0.002\n");
+    assert_err(
+        &e,
+        "hal.control_period",
+        Some(2),
+        &["0.002 s", "plant.control_period = 0.001 s", "accepted equal"],
+    );
+    let e = bad("[hal]\ncontrol_period = -1\n");
+    assert_err(&e, "hal.control_period", Some(2), &["-1", "accepted a number of seconds"]);
+}
+
 #[test]
 fn not_toml_gives_the_line() {
     let e = bad("[plant]\nseed = = 3\n");

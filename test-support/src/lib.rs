@@ -18,8 +18,8 @@ mod namespace;
 mod wait;
 
 pub use bin::{bin, bin_dir};
-pub use machine::{exclusive, shared};
 pub use child::{ChildGuard, run_command_with_timeout, run_with_timeout};
+pub use machine::{exclusive, shared};
 pub use namespace::{TestNamespace, assert_clean_prefix, leftovers};
 pub use wait::{wait_for, wait_until};
 

@@ -17,8 +17,8 @@ use system::{
 };
 
 pub use test_support::{
-    ChildGuard, TestNamespace, args, bin, bin_dir, run_command_with_timeout, run_with_timeout,
-    wait_for, wait_until,
+    ChildGuard, TestNamespace, args, bin, bin_dir, exclusive, run_command_with_timeout,
+    run_with_timeout, shared, wait_for, wait_until,
 };
 
 /// Joints of the built-in Gen3 every [`start`]ed system runs.

@@ -131,6 +131,8 @@ fn check_loop_channels(f: &BlackBoxFile, ns: &str, joints: &[String], with_statu
 
 #[test]
 fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
     let bb = ["--black-box-seconds", SECONDS, "--black-box-dir", dir];
@@ -236,6 +238,8 @@ fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
 
 #[test]
 fn the_hal_writes_its_black_box_when_the_controller_stops_answering() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let out = tempfile::tempdir().unwrap();
     let dir = out.path().to_str().unwrap();
     let mut s = tests::start(

@@ -26,6 +26,7 @@ fn column(out: &str, law: &str, col: usize) -> f64 {
 
 #[test]
 fn compare_prints_a_table_per_law_and_writes_its_plot() {
+    let _machine = tests::shared();
     let dir = tempfile::tempdir().unwrap();
     let plot = dir.path().join("compare.svg");
     let prefix = format!("tcmp{}_", std::process::id());
@@ -74,6 +75,7 @@ fn compare_prints_a_table_per_law_and_writes_its_plot() {
 
 #[test]
 fn an_unknown_law_is_refused_naming_the_accepted_ones() {
+    let _machine = tests::shared();
     let prefix = format!("tlaw{}_", std::process::id());
     let _guard = wire::ipc::PrefixGuard::new(&config(&prefix));
     let out = run_with_timeout(

@@ -742,6 +742,8 @@ impl Rng {
 
 #[test]
 fn hundred_kill_9_under_pliant_up_restart_recover_and_hold() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let seed: u64 = std::env::var("PLIANT_FAULT_SEED")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -832,6 +834,8 @@ fn print_table(title: &str, rows: &[(String, Figures)]) {
 /// dead processes), then resumed: the system recovers.
 #[test]
 fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     const RUNS: usize = 2;
     let mut sys = Up::start("stop", "--realtime");
     let control = Receiver::<HalControl>::create(
@@ -1060,6 +1064,8 @@ fn spawn_swap(sys: &Up) -> ChildGuard {
 /// up` restarts what died, and one HAL drives the arm again.
 #[test]
 fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     swap_kills(
         "swapkill",
         &[("new", "started"), ("new", "released"), ("old", "started")],
@@ -1073,6 +1079,8 @@ fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
 /// --restart` restarts it forever (the issue 12 fault-campaign report).
 #[test]
 fn the_old_hal_killed_once_released_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     swap_kills("swapkillold", &[("old", "released")]);
 }
 
@@ -1165,6 +1173,8 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
 /// restarted and drives the new plant.
 #[test]
 fn the_plant_restarted_under_a_running_controller() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = Up::start("plantrestart", "--lockstep");
     let ctl = sys.pid("controller");
     let mut f = Figures::default();

@@ -84,6 +84,7 @@ fn respawn(sys: &mut tests::TestSession, name: &str, timing: &str, extra: &[&str
 
 #[test]
 fn twenty_swaps_under_pliant_up_hold_the_pose() {
+    let _machine = tests::shared();
     let ns = TestNamespace::new("swap20");
     let dir = tempfile::tempdir().unwrap();
     let up_args = args(&[
@@ -182,6 +183,8 @@ impl Drop for PidGuard {
 
 #[test]
 fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = tests::start_timed("swaprt", "realtime", &Default::default());
     sys.wait_running(tests::STARTUP).unwrap();
     // Access: every file of the namespace is owner-only.
@@ -254,6 +257,8 @@ fn detached_swap_in_real_time_and_shared_memory_is_owner_only() {
 
 #[test]
 fn killed_controller_brakes_the_arm_and_a_restarted_one_resumes() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = tests::start_timed("killctl", "realtime", &Default::default());
     sys.wait_running(tests::STARTUP).unwrap();
     sys.advance(0.3).unwrap();
@@ -312,6 +317,8 @@ fn killed_controller_brakes_the_arm_and_a_restarted_one_resumes() {
 
 #[test]
 fn killed_hal_makes_the_controller_wait_and_a_new_hal_resumes() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = tests::start_timed("killhal", "realtime", &Default::default());
     sys.wait_running(tests::STARTUP).unwrap();
     sys.advance(0.3).unwrap();
@@ -393,6 +400,7 @@ fn killed_hal_makes_the_controller_wait_and_a_new_hal_resumes() {
 
 #[test]
 fn killed_plant_makes_the_hal_report_device_lost_and_a_restart_works() {
+    let _machine = tests::shared();
     // The default device timeout: the System raises it for load only.
     let mut sys = tests::start(
         "killplant",
@@ -443,6 +451,7 @@ fn killed_plant_makes_the_hal_report_device_lost_and_a_restart_works() {
 
 #[test]
 fn a_second_controller_is_refused_and_the_first_keeps_control() {
+    let _machine = tests::shared();
     let mut sys = tests::start("twoctl", &Default::default());
     sys.wait_running(tests::STARTUP).unwrap();
     let first_commands = sys.status().commands;
@@ -460,6 +469,7 @@ fn a_second_controller_is_refused_and_the_first_keeps_control() {
 
 #[test]
 fn pliant_up_restart_restarts_a_killed_controller() {
+    let _machine = tests::shared();
     let ns = TestNamespace::new("uprestart");
     let dir = tempfile::tempdir().unwrap();
     let a = args(&[

@@ -25,6 +25,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn a_pose_out_of_reach_is_refused_and_the_arm_keeps_holding() {
+    let _machine = tests::shared();
     let mut s = tests::start("reach", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     s.advance(0.2).unwrap();
@@ -136,6 +137,7 @@ fn config(prefix: &str) -> wire::iceoryx2::config::Config {
 
 #[test]
 fn demo_and_bench_leave_nothing_behind() {
+    let _machine = tests::shared();
     // `pliant demo`: its per-run prefix is pdemo<pid>_.
     let family = "pdemo";
     let total_before = entries(family);

@@ -77,6 +77,8 @@ impl Watch {
 
 #[test]
 fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let ns = TestNamespace::new("kswap");
     let dir = tempfile::tempdir().unwrap();
     let robot = ["--ns", &ns.ns, "--iceoryx2-prefix", &ns.prefix];

@@ -14,6 +14,8 @@ const HOLD_TOLERANCE_RAD: f64 = 1e-3;
 
 #[test]
 fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let ns = TestNamespace::new("kup");
     let dir = tempfile::tempdir().unwrap();
     let a = args(&[

@@ -166,6 +166,8 @@ fn live_value(sys: &mut tests::TestSession, log: &mut Vec<Command>, key: &str) -
 
 #[test]
 fn gains_and_law_change_under_a_running_system_within_the_normal_torque_step() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = tests::start("live", &Extra::default());
     sys.wait_running(tests::STARTUP).unwrap();
     // Hold a joint goal where the arm is, and settle.

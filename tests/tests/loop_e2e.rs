@@ -21,6 +21,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn holds_under_gravity() {
+    let _machine = tests::shared();
     let mut s = tests::start("hold", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     let q0 = s.truth().q;
@@ -36,6 +37,7 @@ fn holds_under_gravity() {
 
 #[test]
 fn frictionless_joint_step_reaches_its_setpoint() {
+    let _machine = tests::shared();
     let mut s = tests::start(
         "jstep",
         &Extra {
@@ -62,6 +64,7 @@ fn frictionless_joint_step_reaches_its_setpoint() {
 
 #[test]
 fn frictionless_task_move_reaches_x_d() {
+    let _machine = tests::shared();
     let model = Model::gen3();
     let mut data = Data::new(&model);
     let frame = model.end_frame();
@@ -108,6 +111,7 @@ fn frictionless_task_move_reaches_x_d() {
 
 #[test]
 fn push_deflects_and_the_arm_returns() {
+    let _machine = tests::shared();
     let model = Model::gen3();
     let mut data = Data::new(&model);
     let frame = model.end_frame();
@@ -219,6 +223,7 @@ fn push_deflects_and_the_arm_returns() {
 /// error without it.
 #[test]
 fn friction_observer_bounds_the_static_error() {
+    let _machine = tests::shared();
     let model = Model::gen3();
     let plant = PlantParams::gen3();
     let bound = observer_bound(&ControllerConfig::gen3_default(), &model, &plant).unwrap();
@@ -274,6 +279,7 @@ fn friction_observer_bounds_the_static_error() {
 
 #[test]
 fn two_lockstep_runs_are_bit_identical() {
+    let _machine = tests::shared();
     let mut logs = Vec::new();
     for run in 0..2 {
         let dir = tempfile::tempdir().unwrap();
@@ -308,6 +314,7 @@ fn two_lockstep_runs_are_bit_identical() {
 
 #[test]
 fn invalid_setpoint_is_refused_and_the_arm_keeps_holding() {
+    let _machine = tests::shared();
     let mut s = tests::start("badsp", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     let q0 = s.truth().q;

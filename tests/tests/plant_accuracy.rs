@@ -85,6 +85,7 @@ impl Run {
 
 #[test]
 fn multi_rate_matches_the_per_substep_aba_within_1e_4_rad_over_2_s() {
+    let _machine = tests::shared();
     let pkg = robots::Package::gen3();
     let mut fast = Run::new(Integrator::MultiRate);
     let mut reference = Run::new(Integrator::AbaPerSubstep);

@@ -72,6 +72,7 @@ fn handling(lang: &str) -> Option<&'static str> {
 
 #[test]
 fn every_block_has_a_language_the_test_handles() {
+    let _machine = tests::shared();
     let all = readme::all_blocks();
     assert!(
         all.iter().any(|b| b.lang == "sh"),
@@ -91,6 +92,7 @@ fn every_block_has_a_language_the_test_handles() {
 
 #[test]
 fn every_file_the_readme_names_exists() {
+    let _machine = tests::shared();
     let root = readme::workspace_root();
     // Top-level entries of the workspace (crates, .ci, ...) and target/.
     let mut roots: Vec<String> = std::fs::read_dir(&root)
@@ -122,6 +124,8 @@ fn every_file_the_readme_names_exists() {
 
 #[test]
 fn every_sh_block_runs_as_written() {
+    // The blocks run real-time systems and recorders: the machine alone.
+    let _machine = tests::exclusive();
     let blocks: Vec<Block> = readme::all_blocks()
         .into_iter()
         .filter(|b| COMMAND_LANGS.contains(&b.lang.as_str()))

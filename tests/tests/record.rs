@@ -58,6 +58,8 @@ fn record(
 
 #[test]
 fn records_a_lockstep_system_into_mcap() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut s = tests::start("record", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     let out = s.processes.dir.path().join("run.mcap");
@@ -245,6 +247,8 @@ fn records_a_lockstep_system_into_mcap() {
 
 #[test]
 fn refuses_an_empty_namespace_and_a_bad_service() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let ns = tests::TestNamespace::new("recnone");
     let dir = tempfile::tempdir().unwrap();
     let run = |extra: &[&str]| {

@@ -21,6 +21,8 @@ fn messages(bytes: &[u8], topic: &str) -> Vec<(u64, Value)> {
 
 #[test]
 fn a_replay_equals_its_recording_bit_for_bit() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut s = tests::start("replay", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     // Outlives the system's own directory.

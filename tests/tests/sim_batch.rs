@@ -44,6 +44,7 @@ fn row<'a>(
 
 #[test]
 fn a_batch_sweeps_variants_and_seeds_reproducibly() {
+    let _machine = tests::shared();
     let ns = TestNamespace::new("batch");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -129,6 +130,7 @@ fn a_batch_sweeps_variants_and_seeds_reproducibly() {
 
 #[test]
 fn bad_input_is_refused_before_anything_starts() {
+    let _machine = tests::shared();
     let ns = TestNamespace::new("batchbad");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");

@@ -72,6 +72,7 @@ fn pid_of(up: &ChildGuard, name: &str) -> i32 {
 
 #[test]
 fn up_status_set_and_a_clean_stop() {
+    let _machine = tests::shared();
     let ns = TestNamespace::new("up");
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
@@ -116,6 +117,8 @@ fn up_status_set_and_a_clean_stop() {
 
 #[test]
 fn up_stops_everything_when_one_process_dies_and_says_which() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let ns = TestNamespace::new("updie");
     let dir = tempfile::tempdir().unwrap();
     let mut up = start_up(&ns, dir.path());
@@ -148,5 +151,98 @@ fn up_stops_everything_when_one_process_dies_and_says_which() {
         let node = wire::ipc::open_node("cleanup", &cfg).unwrap();
         wire::ipc::cleanup_dead_nodes(&node);
     }
+    assert_clean(&ns);
+}
+
+/// Issue 24: one control period. A system file at 2 ms (`[controller] dt`,
+/// `[plant] control_period`) runs `pliant up --realtime` at 2 ms in all
+/// three processes: the HAL ticks every 2 ms (the sensor stamps' spacing
+/// and the period they carry), and the plant's device time keeps pace with
+/// the wall clock (at 1 kHz it would run twice as fast: 2 ms per 1 ms tick).
+#[test]
+fn a_2_ms_system_file_runs_the_realtime_loop_at_2_ms() {
+    let _machine = tests::exclusive();
+    let ns = TestNamespace::new("up2ms");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("system.toml");
+    std::fs::write(
+        &file,
+        "[controller]\ndt = 0.002\n\n[plant]\ncontrol_period = 0.002\nsubsteps = 20\n",
+    )
+    .unwrap();
+    let a = args(&[
+        "up",
+        "--realtime",
+        "--config",
+        file.to_str().unwrap(),
+        "--ns",
+        &ns.ns,
+        "--iceoryx2-prefix",
+        &ns.prefix,
+    ]);
+    let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &a, dir.path());
+    wait_all_alive(&ns, &mut up);
+    let node = ns.node("up2ms-test");
+    let sensors = wire::ipc::Receiver::create(
+        &node,
+        &wire::service::sensors(&ns.namespace()),
+        wire::service::Buffer::All,
+    )
+    .unwrap();
+    let truth = wire::ipc::Receiver::create(
+        &node,
+        &wire::service::truth(&ns.namespace()),
+        wire::service::Buffer::All,
+    )
+    .unwrap();
+    let (mut stamps, mut device) = (Vec::new(), Vec::new());
+    let end = Instant::now() + Duration::from_millis(1500);
+    while Instant::now() < end {
+        while let Some(s) = sensors.take_next().unwrap() {
+            assert_eq!(s.period_ns, 2_000_000, "sensor seq {}", s.seq);
+            stamps.push((s.seq, s.stamp_ns));
+        }
+        while let Some(t) = truth.take_next().unwrap() {
+            device.push((t.stamp_ns, t.device_time_ns));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(up.is_running(), "pliant up stopped:\n{}", up.stderr_text());
+    // The stamps' spacing, between consecutive sequence numbers.
+    let mut gaps: Vec<u64> = stamps
+        .windows(2)
+        .filter(|w| w[1].0 == w[0].0 + 1)
+        .map(|w| w[1].1 - w[0].1)
+        .collect();
+    assert!(
+        gaps.len() > 300,
+        "{} consecutive sensor samples",
+        gaps.len()
+    );
+    gaps.sort_unstable();
+    let median = gaps[gaps.len() / 2];
+    assert!(
+        (1_800_000..=2_200_000).contains(&median),
+        "median sensor spacing {median} ns, expected 2 ms"
+    );
+    // Device time against the monotonic clock, first to last truth seen.
+    let (first, last) = (device[0], device[device.len() - 1]);
+    let ratio = (last.1 - first.1) as f64 / (last.0 - first.0) as f64;
+    assert!(
+        (0.8..=1.25).contains(&ratio),
+        "device time advanced {ratio:.3} s per wall second ({} truth samples)",
+        device.len()
+    );
+    assert!(
+        up.stderr_text().contains("realtime (2000 us period"),
+        "{}",
+        up.stderr_text()
+    );
+    drop((sensors, truth, node));
+    up.signal(libc::SIGINT);
+    let s = up
+        .wait_timeout(Duration::from_secs(30))
+        .expect("pliant up stops on SIGINT");
+    assert!(s.success(), "{s}: {}", up.stderr_text());
     assert_clean(&ns);
 }

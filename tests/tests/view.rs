@@ -107,6 +107,8 @@ fn message_data(b: &[u8]) -> (u32, u64, &[u8]) {
 
 #[test]
 fn serves_the_recorders_channels_to_a_foxglove_client() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut s = tests::start("view", &Extra::default());
     s.wait_running(tests::STARTUP).unwrap();
     let joints = joints();
@@ -318,6 +320,8 @@ fn serves_the_recorders_channels_to_a_foxglove_client() {
 
 #[test]
 fn writes_the_layout_and_refuses_an_empty_namespace() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let ns = tests::TestNamespace::new("viewnone");
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("layout.json");

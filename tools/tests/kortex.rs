@@ -70,6 +70,8 @@ fn assert_released(emu: &Emulator) {
 
 #[test]
 fn holds_position_under_gravity_compensation() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults::default());
     let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
     let st = emu.stats();
@@ -116,6 +118,8 @@ fn holds_position_under_gravity_compensation() {
 
 #[test]
 fn dropped_and_late_replies_are_counted_and_the_command_held() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults {
         drop_every: Some(7),
         late_every: Some(11),
@@ -154,6 +158,8 @@ fn dropped_and_late_replies_are_counted_and_the_command_held() {
 
 #[test]
 fn corrupt_replies_are_counted_never_a_panic() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults {
         corrupt_every: Some(5),
         ..Faults::default()
@@ -172,6 +178,8 @@ fn corrupt_replies_are_counted_never_a_panic() {
 
 #[test]
 fn silent_device_is_reported_lost_and_the_arm_released() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults {
         stop_after: Some(50),
         ..Faults::default()
@@ -221,6 +229,8 @@ fn silent_device_is_reported_lost_and_the_arm_released() {
 
 #[test]
 fn safe_state_returns_to_position_mode_and_torque_mode_works() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults::default());
     let cfg = KortexConfig {
         effort_mode: EffortMode::Torque,
@@ -270,6 +280,8 @@ fn safe_state_returns_to_position_mode_and_torque_mode_works() {
 
 #[test]
 fn invalid_commands_are_rejected_and_counted() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults::default());
     let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
@@ -299,6 +311,8 @@ fn invalid_commands_are_rejected_and_counted() {
 
 #[test]
 fn start_up_refusals() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults::default());
     // A 6-joint HAL against the 7-actuator arm.
     let six = Actuators::new(&[11.0; 6], &[8.0; 6]).unwrap();
@@ -341,6 +355,8 @@ fn start_up_refusals() {
 /// ports), the backend driving it, SIGTERM → clean exit with a summary.
 #[test]
 fn emulator_process_serves_the_backend() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     use std::io::{BufRead, BufReader};
     use std::process::{Command, Stdio};
     let mut child = Command::new(env!("CARGO_BIN_EXE_pliant"))
@@ -383,6 +399,8 @@ fn emulator_process_serves_the_backend() {
 
 #[test]
 fn emulator_refuses_non_loopback_by_default() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_pliant"))
         .args(["kortex-emulator", "--address", "192.0.2.1"])
         .output()
@@ -394,6 +412,8 @@ fn emulator_refuses_non_loopback_by_default() {
 
 #[test]
 fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     // Hot swap kortex → kortex: the new HAL opens its sessions while the old
     // one still servos; closing them (or failing) must not touch the modes.
     let emu = emulator(Faults::default());
@@ -434,6 +454,8 @@ fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
 
 #[test]
 fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     let emu = emulator(Faults::default());
     let mut cfg = config(&emu);
     // A 20 ms connection timeout: a keep-alive every 5 ms.
@@ -459,6 +481,8 @@ fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
 
 #[test]
 fn a_stall_of_the_hal_itself_is_not_a_lost_device() {
+    // Real time over loopback sockets: the machine alone.
+    let _machine = test_support::exclusive();
     // The HAL process is descheduled (or blocked in a slow call) past the
     // device timeout while the robot's reply waits in the socket: the
     // reply is taken, the device is not declared lost.

@@ -200,7 +200,8 @@ where
         Err(Fault::Ipc(e)) => {
             black_box.trigger(FaultKind::Ipc, fault_time_ns, format!("{e:#}"));
         }
-        Ok(_) => {}
+        // Refused on the first sample: nothing was commanded to record.
+        Err(Fault::Period { .. }) | Ok(_) => {}
     }
     black_box.close();
     // Ports before the node: release the torque service cleanly.
@@ -220,13 +221,25 @@ where
             wire::log_line!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
             ExitCode::from(3)
         }
+        Err(Fault::Period {
+            sensor_period_ns,
+            dt_ns,
+            hal_instance_id,
+        }) => {
+            wire::log_line!(
+                "controller: refused: the HAL (instance {hal_instance_id:#x}) ticks every {} µs but dt = {} s: accepted equal (the system has one control period: give it in one system file, `pliant up --config`); {text}",
+                sensor_period_ns as f64 / 1e3,
+                dt_ns as f64 / 1e9
+            );
+            ExitCode::from(1)
+        }
     })
 }
 
 /// The black box of the last `--black-box-seconds` of control periods of
 /// `dt` s (disabled at 0).
 fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox> {
-    let robot = cli.common.robot_name()?;
+    let robot = cli.common.target.namespace()?;
     let period_ns = (dt * 1e9).round() as u64;
     let black_box_periods = cli
         .black_box

@@ -67,6 +67,16 @@ pub(crate) enum Fault {
     Law(NodeFault),
     /// iceoryx2 failed (receive or send).
     Ipc(anyhow::Error),
+    /// The HAL ticks at another period than the law's `dt`: the law would
+    /// integrate the wrong step (the system has one control period).
+    Period {
+        /// The sample's `period_ns`.
+        sensor_period_ns: u64,
+        /// The law's dt, ns.
+        dt_ns: u64,
+        /// The HAL instance that sent it.
+        hal_instance_id: u64,
+    },
 }
 
 impl From<RecvError> for Fault {
@@ -115,6 +125,9 @@ pub(crate) struct Loop<L: Law> {
     pub(crate) black_box: BlackBox,
     /// Setpoints due at given device times (`--setpoints`).
     schedule: Schedule<Setpoint>,
+    /// The law's control period, ns: a sensor sample stamped with another
+    /// period stops the loop ([`Fault::Period`]).
+    dt_ns: u64,
 }
 
 impl<L: Law> Loop<L> {
@@ -126,7 +139,9 @@ impl<L: Law> Loop<L> {
         black_box: BlackBox,
         schedule: Schedule<Setpoint>,
     ) -> Self {
+        let dt_ns = (cn.controller().dt() * 1e9).round() as u64;
         Self {
+            dt_ns,
             ports,
             cn,
             lanes,
@@ -203,6 +218,15 @@ impl<L: Law> Loop<L> {
             self.cn.on_setpoint(&sp);
         }
         if let Some(s) = &sample {
+            // 0: a HAL that stamps no period (an older or a custom one).
+            if s.period_ns != 0 && s.period_ns != self.dt_ns {
+                let _ = self.publish(false, false);
+                return Err(Fault::Period {
+                    sensor_period_ns: s.period_ns,
+                    dt_ns: self.dt_ns,
+                    hal_instance_id: s.hal_instance_id,
+                });
+            }
             self.grid
                 .on_sample(s.stamp_ns, s.period_ns, s.hal_instance_id);
         }

@@ -33,7 +33,7 @@ use hal::registry::{Backend, OpenContext};
 use hal::runner::{
     HalLoop, LoopEnd, LoopEvent, LoopFault, LoopSettings, LoopStats, PeriodObserver,
 };
-use hal::{Actuators, Hal, new_instance_id};
+use hal::{Hal, new_instance_id};
 use node::{CommonArgs, TimingMode};
 use recording::black_box::{self, BlackBox, BlackBoxArgs, FaultKind, Period};
 use wire::BackendKind;
@@ -117,11 +117,14 @@ pub struct HalArgs {
     /// Device backend (the registered ones; the first by default).
     #[arg(long, value_name = "NAME")]
     backend: Option<String>,
-    /// Control period, µs: the real-time tick (1 kHz default); stamped on
-    /// every sensor sample in both modes.
-    #[arg(long, value_name = "US", default_value_t = 1000,
+    /// Control period, µs: the real-time tick, stamped on every sensor
+    /// sample in both modes. Default: the configuration's `control_period`
+    /// (the `--config` file's, else the robot package's; `pliant up` writes
+    /// the system file's there), else 1000 (1 kHz). A value that
+    /// contradicts the configuration's is refused naming both.
+    #[arg(long, value_name = "US",
           value_parser = clap::value_parser!(u64).range(50..=1_000_000))]
-    period_us: u64,
+    period_us: Option<u64>,
     /// Real time: fraction of the period, after the tick, that the HAL waits
     /// for the controller's answer (0 < F < 1).
     #[arg(long, value_name = "F", default_value_t = 0.8)]
@@ -165,14 +168,14 @@ pub struct HalArgs {
 }
 
 impl HalArgs {
-    fn settings(&self) -> Result<LoopSettings, String> {
+    fn settings(&self, config: &HalConfig) -> Result<LoopSettings, String> {
         let w = self.command_window;
         if !(w.is_finite() && w > 0.0 && w < 1.0) {
             return Err(format!(
                 "--command-window {w} is out of range: accepted 0 < F < 1 (fraction of the period)"
             ));
         }
-        let period_ns = self.period_us * 1_000;
+        let period_ns = self.period_ns(config)?;
         Ok(LoopSettings {
             timing: self.common.timing,
             period_ns,
@@ -185,7 +188,30 @@ impl HalArgs {
         })
     }
 
-    fn actuators(&self) -> Result<Actuators, String> {
+    /// The control period, ns: one value for the whole system. The
+    /// configuration's (file over package) when it has one, and then
+    /// `--period-us` may only repeat it; else `--period-us`, else 1 ms.
+    fn period_ns(&self, config: &HalConfig) -> Result<u64, String> {
+        let cli_ns = self.period_us.map(|us| us * 1_000);
+        match (config.period_ns(), cli_ns) {
+            (Some(c), Some(l)) if c != l => Err(format!(
+                "--period-us {} contradicts the configuration's control_period = {} s ({}):                  accepted equal (the control period is the system's one; give it once)",
+                l / 1_000,
+                config.control_period.unwrap_or_default(),
+                match &self.common.config {
+                    Some(path) => path.display().to_string(),
+                    None => format!("robot package {}", self.common.target.robot),
+                },
+            )),
+            (Some(c), _) => Ok(c),
+            (None, Some(l)) => Ok(l),
+            (None, None) => Ok(DEFAULT_PERIOD_NS),
+        }
+    }
+
+    /// The configuration: the package's `[hal]` under the `--config` file,
+    /// under the command line's actuator constants.
+    fn config(&self) -> Result<HalConfig, String> {
         let pkg = self.common.target.package().map_err(|e| e.to_string())?;
         let base = HalConfig::for_package(&pkg).map_err(|e| format!("{} [hal]: {e}", pkg.file))?;
         let file = match &self.common.config {
@@ -195,13 +221,14 @@ impl HalArgs {
         let cli = HalConfig {
             torque_constant: self.torque_constant.clone(),
             current_limit: self.current_limit.clone(),
+            control_period: None,
         };
-        base.overridden_by(file)
-            .overridden_by(cli)
-            .actuators()
-            .map_err(|e| e.to_string())
+        Ok(base.overridden_by(file).overridden_by(cli))
     }
 }
+
+/// The control period without a configured one or `--period-us`, ns (1 kHz).
+const DEFAULT_PERIOD_NS: u64 = 1_000_000;
 
 /// The `hal` process with `backends` (the first is the default): parses the
 /// command line (the common options and every backend's own), runs the
@@ -267,14 +294,15 @@ pub fn main(backends: &[&dyn Registered]) -> ExitCode {
 
 /// Start-up errors come back as `Err` (exit 1); the loop's outcome as the code.
 fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<ExitCode, String> {
-    let settings = cli.settings()?;
+    let config = cli.config()?;
+    let settings = cli.settings(&config)?;
     if !backend.lockstep() && settings.timing == TimingMode::Lockstep {
         return Err(format!(
             "--backend {name} with --timing lockstep: the {name} backend runs only in real time (accepted: --timing realtime)",
             name = backend.name()
         ));
     }
-    let actuators = cli.actuators()?;
+    let actuators = config.actuators().map_err(|e| e.to_string())?;
     let robot = cli.common.target.namespace().map_err(|e| e.to_string())?;
     let black_box_periods = cli.black_box.periods(settings.period_ns)?;
     let instance_id = new_instance_id();
@@ -341,7 +369,8 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
         TimingMode::Lockstep => format!("lockstep (answer timeout {} ms)", cli.lockstep_timeout),
         TimingMode::Realtime => format!(
             "realtime ({} us period, command window {})",
-            cli.period_us, cli.command_window
+            settings.period_ns / 1_000,
+            cli.command_window
         ),
     };
     wire::log_line!(

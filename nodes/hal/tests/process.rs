@@ -477,6 +477,35 @@ fn a_second_hal_for_the_same_robot_is_refused() {
     env.assert_used_and_clean();
 }
 
+/// Issue 24: the control period is the configuration's; a `--period-us`
+/// that contradicts it is refused at start naming both values, and a
+/// period out of range is refused naming the key.
+#[test]
+fn a_period_us_that_contradicts_the_configuration_is_refused() {
+    let env = TestNamespace::new("hal_period");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("hal.toml");
+    std::fs::write(&file, "control_period = 0.002\n").unwrap();
+    let config = file.to_str().unwrap();
+    let (status, stderr) =
+        HalProcess::spawn(&env, &["--config", config, "--period-us", "1000"]).wait();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr
+            .contains("--period-us 1000 contradicts the configuration's control_period = 0.002 s")
+            && stderr.contains(config),
+        "{stderr}"
+    );
+    std::fs::write(&file, "control_period = 0.0\n").unwrap();
+    let (status, stderr) = HalProcess::spawn(&env, &["--config", config]).wait();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("control_period = 0.0: accepted a number of seconds from 5e-5 to 1"),
+        "{stderr}"
+    );
+    assert!(env.leftovers().is_empty(), "{:?}", env.leftovers());
+}
+
 #[test]
 fn bad_options_exit_1_naming_the_value() {
     let env = TestNamespace::new("hal_cli");

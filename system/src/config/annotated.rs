@@ -219,4 +219,8 @@ const UNITS: &[(&str, &str)] = &[
     ("plant.joint.torque_bias", "Nm, finite"),
     ("hal.torque_constant", "Nm/A per joint, joint side, > 0"),
     ("hal.current_limit", "A per joint, > 0"),
+    (
+        "hal.control_period",
+        "s; = plant.control_period (the real-time tick)",
+    ),
 ];

@@ -52,6 +52,11 @@ pub(super) fn load_over(
     };
     let [c_over, p_over, h_over] = user_tables(text, &place, skip)?;
     let [mut c, mut p, mut h] = base;
+    // The base's HAL period is the one it derived from its own plant: only
+    // a period this text sets is checked; the merged plant's is written in.
+    if !h_over.contains_key("control_period") {
+        h.remove("control_period");
+    }
     merge_toml(&mut c, c_over.clone());
     merge_toml(&mut p, p_over.clone());
     merge_toml(&mut h, h_over);
@@ -62,7 +67,7 @@ pub(super) fn load_over(
     }
     let controller: ControllerConfig = typed(c, "controller", &c_over).map_err(|e| place.at(e))?;
     let plant: PlantParams = typed(p, "plant", &p_over).map_err(|e| place.at(e))?;
-    let hal = HalConfig::from_table(&h).map_err(|e| hal_table_error(&place, e))?;
+    let mut hal = HalConfig::from_table(&h).map_err(|e| hal_table_error(&place, e))?;
     check_law(&controller, &place)?;
     let c_params = controller.validate(model).map_err(|e| {
         let key = format!("controller.{}", controller_field(&e));
@@ -83,6 +88,10 @@ pub(super) fn load_over(
         ));
     }
     check_period(&controller, &plant, &c_over, &p_over, &place)?;
+    check_hal_period(&hal, &plant, &place)?;
+    // The HAL ticks at the one control period: its file gets it written
+    // in, so nothing but this file decides the real-time tick.
+    hal.control_period = Some(plant.control_period);
     if let Some(limit) = &c_params.torque_limit {
         check_torque_limit(limit.as_slice(), &controller, &actuators, model, &place)?;
     }
@@ -170,6 +179,25 @@ fn check_period(
     ))
 }
 
+/// A `hal.control_period` the file (or the package) sets equals
+/// `plant.control_period` (already checked equal to `controller.dt`).
+fn check_hal_period(
+    hal: &HalConfig,
+    plant: &PlantParams,
+    place: &Place,
+) -> Result<(), ConfigError> {
+    let period = plant.control_period;
+    match hal.control_period {
+        Some(h) if (h - period).abs() > 1e-12 * period.abs().max(h.abs()) => Err(place.err(
+            Some("hal.control_period".into()),
+            format!(
+                "hal.control_period = {h} s but plant.control_period = {period} s: accepted equal (both are the one control period)"
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// An enabled controller torque limit is at most the HAL's
 /// `current_limit × torque_constant` on every joint; the key blamed is the
 /// first of the three the file sets.
@@ -219,7 +247,15 @@ fn hal_table_error(place: &Place, e: HalConfigError) -> ConfigError {
     match e {
         HalConfigError::UnknownKey { key } => place.err(
             Some(format!("hal.{key}")),
-            format!("unknown key hal.{key}: accepted keys torque_constant, current_limit"),
+            format!(
+                "unknown key hal.{key}: accepted keys torque_constant, current_limit, control_period"
+            ),
+        ),
+        HalConfigError::Period { value } => place.err(
+            Some("hal.control_period".into()),
+            format!(
+                "hal.control_period = {value}: accepted a number of seconds from 5e-5 to 1 (50 µs to 1 s); = plant.control_period"
+            ),
         ),
         HalConfigError::NotNumbers { field, value } => place.err(
             Some(format!("hal.{field}")),

@@ -19,7 +19,8 @@
 //! joint list against the model and its stability check (substeps against
 //! the stiffest mode); the HAL's actuator constants; then across tables:
 //! every table has the model's joint count, `controller.dt` equals
-//! `plant.control_period`, and an enabled controller torque limit is at most
+//! `plant.control_period` (and a `hal.control_period`, if set, equals
+//! them; the HAL's file gets the one period written in), and an enabled controller torque limit is at most
 //! the HAL's `current_limit × torque_constant` on every joint.
 //!
 //! [`load_str`] is a pure function: a rejected file changes nothing.
@@ -172,6 +173,9 @@ fn hal_table(h: &HalConfig) -> toml::Table {
                 toml::Value::Array(v.iter().map(|x| toml::Value::Float(*x)).collect()),
             );
         }
+    }
+    if let Some(p) = h.control_period {
+        t.insert("control_period".into(), toml::Value::Float(p));
     }
     t
 }
