@@ -14,6 +14,7 @@
 //! Kinova's low-level examples do); each actuator's `command_id` is set to
 //! the frame id, as in the same examples.
 
+use hal::ValidCommand;
 use hal::actuator::{Actuators, CommandRejected, check_torque};
 
 use super::messages::{ActuatorCommand, Command, Feedback};
@@ -178,6 +179,30 @@ impl RefreshBuilder {
         let mut k = [0.0; wire::MAX_JOINTS];
         k[..n].copy_from_slice(self.actuators.torque_constant());
         Ok(self.write(feedback, |j| (tau[j], tau[j] / k[j])))
+    }
+
+    /// A command for what the HAL loop checked and converted (its joint
+    /// torques, Nm, and motor currents, A), position following the
+    /// feedback: only the feedback is checked here. The `kortex` backend's
+    /// every effort refresh.
+    pub fn effort(
+        &mut self,
+        feedback: &Feedback,
+        command: &ValidCommand,
+    ) -> Result<&Command, RefreshBuildError> {
+        let n = self.n_joints();
+        if command.tau_c().len() != n {
+            // Checked against the same actuators by the loop: cannot happen
+            // unless a command is given to the builder of another arm.
+            return Err(CommandRejected::WrongLength {
+                expected: n,
+                got: command.tau_c().len(),
+            }
+            .into());
+        }
+        self.check_feedback(feedback)?;
+        let (tau, current) = (command.tau_c(), command.current());
+        Ok(self.write(feedback, |j| (tau[j], current[j])))
     }
 
     /// A command for motor currents `current` (A, one per joint), position

@@ -1,13 +1,14 @@
-//! The `kortex` backend's per-period path allocates nothing: read the
-//! feedback datagram, convert it, build and send the next refresh (a
-//! command, a hold, a dropped reply's re-send, a TCP keep-alive), against the emulator over
+//! The `kortex` backend's per-period path, behind the HAL loop's checks,
+//! allocates nothing: read the feedback datagram, convert it, check the
+//! command, build and send the next refresh (a command, a hold, a dropped
+//! reply's re-send, a TCP keep-alive), against the emulator over
 //! loopback. Counted by a global allocator on the test thread only (the
 //! emulator's threads allocate freely), after a warm-up.
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
-use hal::{Actuators, Hal};
+use hal::{Actuators, Checked};
 use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
 use hal_kortex::{KortexConfig, KortexHal};
 use wire::{ControlMode, Sensors, Torques};
@@ -38,11 +39,11 @@ fn kortex_cycle_allocates_nothing() {
     // longer), so its path is counted too.
     let mut cfg = cfg;
     cfg.session.connection_inactivity_timeout_ms = 4;
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     let mut cmd = Torques::new(7, ControlMode::Joint).unwrap();
     cmd.hal_instance_id = hal.identity().instance_id;
-    let mut cycle = |hal: &mut KortexHal, k: u64| {
+    let mut cycle = |hal: &mut Checked<KortexHal>, k: u64| {
         assert!(hal.read_sensors(Duration::from_secs(2), &mut s).unwrap());
         if k % 10 == 3 {
             hal.hold().unwrap();
@@ -61,7 +62,7 @@ fn kortex_cycle_allocates_nothing() {
             cycle(&mut hal, k);
         }
     });
-    let link = hal.link_stats();
+    let link = hal.backend().link_stats();
     assert!(
         link.replies_dropped > 20 && link.malformed > 10 && link.replies_late > 5,
         "the faulty paths ran: {link:?}"

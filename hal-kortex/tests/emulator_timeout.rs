@@ -6,7 +6,7 @@
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
-use hal::{Actuators, Hal};
+use hal::{Actuators, Checked};
 use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorStats};
 use hal_kortex::messages::{
     ActuatorCommand, ArmState, Command, ControlMode, ControlModeInformation, Empty, Feedback,
@@ -142,8 +142,8 @@ fn keep_alives_of_the_backend_keep_it_servoing() {
         ..KortexConfig::new(LOOPBACK)
     };
     cfg.session = settings(TIMEOUT_MS);
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
-    assert!(hal.keep_alive_interval() < Duration::from_millis(u64::from(TIMEOUT_MS)));
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
+    assert!(hal.backend().keep_alive_interval() < Duration::from_millis(u64::from(TIMEOUT_MS)));
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     let started = Instant::now();
@@ -169,10 +169,10 @@ fn keep_alives_of_the_backend_keep_it_servoing() {
     );
     assert_eq!(st.sessions_open, 2, "{st:?}");
     assert!(st.active_periods >= k, "every period applied: {st:?}");
-    let link = hal.link_stats();
+    let link = hal.backend().link_stats();
     assert!(link.keep_alives_sent > 0, "{link:?}");
-    assert!(!hal.is_stopped());
-    hal.shutdown().unwrap();
+    assert!(!hal.backend().is_stopped());
+    hal.backend_mut().shutdown().unwrap();
     let st = emu.stats();
     assert_position_mode(&st);
     assert_eq!(st.sessions_open, 0, "{st:?}");

@@ -2,11 +2,18 @@
 //! the sensors; write the joint command through the current loop), plus the
 //! safe state. Backends: [`crate::sim::SimHal`] (the simulated plant); a real
 //! robot's protocol implements the same trait.
+//!
+//! A backend only talks to its device: what every backend would otherwise
+//! repeat (the command's instance id, control mode, joint count, finiteness
+//! and limits; the counters and the identity stamped on each sample) is the
+//! HAL loop's, made once in [`crate::runner::Checked`] before a backend sees
+//! a command. A backend receives only a [`ValidCommand`].
 
 use core::time::Duration;
 
 use crate::actuator::{Actuators, CommandRejected};
-use wire::{BackendKind, Sensors, Torques};
+use crate::runner::ValidCommand;
+use wire::{BackendKind, Sensors};
 
 /// Who a HAL instance is: stamped on every sensor sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -17,9 +24,11 @@ pub struct HalIdentity {
     pub backend: BackendKind,
 }
 
-/// Counters of one HAL instance since it started. Copied into each sensor
-/// sample (`commands_rejected`, `deadline_misses`) so the controller and the
-/// tools see them without another service.
+/// Counters of one HAL instance since it started, kept by the HAL loop
+/// ([`crate::runner::Checked`]) for whichever backend. Copied into each
+/// sensor sample (`commands_rejected`, `deadline_misses`, the last applied
+/// command) so the controller and the tools see them without another
+/// service.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct HalStats {
     /// Device measurements read.
@@ -94,7 +103,8 @@ pub enum DeviceError {
     Link(Box<dyn std::error::Error + Send + Sync>),
 }
 
-/// Why [`Hal::write_command`] did not drive the command.
+/// Why the HAL loop did not drive a command
+/// ([`crate::runner::Checked::write_command`]).
 #[derive(Debug, thiserror::Error)]
 pub enum CommandError {
     /// The command was invalid and was counted; the previous current stays.
@@ -120,22 +130,26 @@ pub enum CommandError {
 /// 3. **per period**: [`Hal::read_sensors`], then exactly one of
 ///    [`Hal::write_command`] (a valid answer), [`Hal::hold`] (no valid
 ///    answer in time) or [`Hal::safe_state`] (watchdog, before the first
-///    command). These, and [`Hal::identity`], [`Hal::device_seq`] and
-///    [`Hal::stats`], allocate nothing, take no locks and log nothing.
+///    command). These, and [`Hal::identity`] and [`Hal::device_seq`],
+///    allocate nothing, take no locks and log nothing.
 /// 4. **stop** ([`Hal::stop`]): the backend lets go of the device (a Kortex
 ///    arm back in its own position loop); afterwards only the read-only
 ///    methods may be called. Dropping the backend must also let go, so that
 ///    an error path that never reaches `stop` is safe.
 ///
-/// The binary around it owns the clock (lockstep or real-time ticks),
-/// publishes the sensor samples (it sets `seq`, `stamp_ns` and `period_ns`)
-/// and receives the commands. [`crate::conformance`] checks a backend
-/// against this contract.
+/// The loop around it ([`crate::runner`]) owns the clock (lockstep or
+/// real-time ticks), publishes the sensor samples (it sets `seq`,
+/// `stamp_ns` and `period_ns`), receives the commands and checks them
+/// ([`crate::runner::Checked`]): a rejected command never reaches the
+/// backend. It also keeps the counters ([`HalStats`]) and stamps the
+/// sample's identity, counters and [`Sensors::SAFE_STATE`] flag.
+/// [`crate::conformance`] checks a backend against this contract.
 pub trait Hal {
     /// Id and backend kind stamped on every sensor sample.
     fn identity(&self) -> HalIdentity;
 
-    /// The arm's actuator constants (its joint count is `n_joints()`).
+    /// The arm's actuator constants (its joint count is `n_joints()`): the
+    /// loop checks every command against their limits.
     fn actuators(&self) -> &Actuators;
 
     /// Joint count of the arm.
@@ -150,14 +164,16 @@ pub trait Hal {
         Ok(())
     }
 
-    /// Waits up to `timeout` for a new device measurement. On `Ok(true)`
-    /// `out` holds it: `n_joints`, `hal_instance_id`, `backend_kind`,
-    /// `device_time_ns`, `source_stamp_ns`, `flags`, `q_s`, `qd_s`, `tau_s`
-    /// and this HAL's counters. `Ok(false)`: nothing new in time (`out`
-    /// untouched). A device may repeat its latest measurement (sim-plant
-    /// re-publishes it while no command comes, so a late HAL gets it): a
-    /// repeat also returns `Ok(true)` (the device is alive) with the same
-    /// [`Hal::device_seq`], and the loop forwards only a new one.
+    /// Waits up to `timeout` for a new device measurement. `out` comes with
+    /// `n_joints` set; on `Ok(true)` the backend has written the device's
+    /// part: `device_time_ns`, `source_stamp_ns`, the device's `flags`
+    /// ([`Sensors::DEVICE_FAULT`], [`Sensors::BRAKES_ENGAGED`]), `q_s`,
+    /// `qd_s` and `tau_s` (the loop stamps the identity and the counters).
+    /// `Ok(false)`: nothing new in time (`out` untouched). A device may
+    /// repeat its latest measurement (sim-plant re-publishes it while no
+    /// command comes, so a late HAL gets it): a repeat also returns
+    /// `Ok(true)` (the device is alive) with the same [`Hal::device_seq`],
+    /// and the loop forwards only a new one.
     fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError>;
 
     /// The device's sequence number of the measurement the last successful
@@ -165,20 +181,20 @@ pub trait Hal {
     /// numbers are the same measurement.
     fn device_seq(&self) -> Option<u64>;
 
-    /// Validates the command (joint count, finite, within the current
-    /// limits, answering this instance), converts tau_c to motor currents and
-    /// sends them. `arrival_ns` is when the command reached the HAL
-    /// (CLOCK_MONOTONIC). A rejected command is counted
-    /// ([`HalStats::count_rejection`]) and changes nothing: the device gets
-    /// nothing, the previous current stays for [`Hal::hold`].
-    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError>;
+    /// Sends the command (its motor currents, or its joint torques to a
+    /// device with its own torque loop) to the device. The loop has checked
+    /// it (answering this instance, known mode, one finite value per joint
+    /// within the limits of [`Hal::actuators`]) and counts it; a backend
+    /// only drives it, and keeps it for [`Hal::hold`].
+    fn write_command(&mut self, command: &ValidCommand) -> Result<(), DeviceError>;
 
-    /// Re-sends the previous current (zero before the first command) because
-    /// no valid command came this period; counted as a deadline miss.
+    /// Re-sends the previous command (zero before the first) because no
+    /// valid command came this period (the loop counts a deadline miss).
     fn hold(&mut self) -> Result<(), DeviceError>;
 
     /// The safe state: brakes engaged (or the device's own position hold),
-    /// zero current; counted. The next valid command leaves it.
+    /// zero current (the loop counts it and flags the samples). The next
+    /// command leaves it.
     fn safe_state(&mut self) -> Result<(), DeviceError>;
 
     /// Lets go of the device at the end of the run (see the lifecycle).
@@ -187,13 +203,10 @@ pub trait Hal {
     fn stop(&mut self) -> Result<(), DeviceError> {
         Ok(())
     }
-
-    /// Counters since start.
-    fn stats(&self) -> HalStats;
 }
 
 /// A borrowed backend is a backend: the loop may borrow the HAL, so that
-/// its owner calls [`Hal::stop`] and reads its counters after the loop.
+/// its owner calls [`Hal::stop`] and reads its own counters after the loop.
 impl<T: Hal + ?Sized> Hal for &mut T {
     fn identity(&self) -> HalIdentity {
         (**self).identity()
@@ -213,8 +226,8 @@ impl<T: Hal + ?Sized> Hal for &mut T {
     fn device_seq(&self) -> Option<u64> {
         (**self).device_seq()
     }
-    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
-        (**self).write_command(command, arrival_ns)
+    fn write_command(&mut self, command: &ValidCommand) -> Result<(), DeviceError> {
+        (**self).write_command(command)
     }
     fn hold(&mut self) -> Result<(), DeviceError> {
         (**self).hold()
@@ -224,9 +237,6 @@ impl<T: Hal + ?Sized> Hal for &mut T {
     }
     fn stop(&mut self) -> Result<(), DeviceError> {
         (**self).stop()
-    }
-    fn stats(&self) -> HalStats {
-        (**self).stats()
     }
 }
 

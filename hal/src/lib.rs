@@ -23,7 +23,9 @@
 //! - [`actuator`]: torque ↔ current conversion with per-joint constants;
 //! - [`Hal`] (in `backend`) and [`sim::SimHal`];
 //! - [`owner`]: the arm-ownership token every driving HAL holds;
-//! - [`runner`]: the HAL loop (lockstep and real time, watchdog);
+//! - [`runner`]: the HAL loop (lockstep and real time, watchdog) and the
+//!   checks every command passes before a backend sees it
+//!   ([`runner::Checked`], [`ValidCommand`]);
 //! - [`registry`]: the backend descriptor a `hal` binary registers;
 //! - [`conformance`]: the contract checks any backend can run;
 //! - [`config`]: the HAL's TOML table (actuator constants).
@@ -44,3 +46,4 @@ pub use actuator::{
     ActuatorError, Actuators, CommandRejected, check_torque, current_to_torque, torque_to_current,
 };
 pub use backend::{CommandError, DeviceError, Hal, HalIdentity, HalStats, new_instance_id};
+pub use runner::{Checked, ValidCommand};

@@ -4,18 +4,19 @@
 
 use core::time::Duration;
 
-use crate::actuator::{Actuators, CommandRejected, torque_to_current};
-use crate::backend::{CommandError, DeviceError, Hal, HalIdentity, HalStats, new_instance_id};
+use crate::actuator::Actuators;
+use crate::backend::{DeviceError, Hal, HalIdentity, new_instance_id};
+use crate::runner::ValidCommand;
 use wire::ipc::{IpcNode, PortError, Receiver, Sender};
 use wire::service::{self, Buffer, RobotName};
-use wire::{BackendKind, Currents, Readings, Sensors, Torques, monotonic_ns};
+use wire::{BackendKind, Currents, Readings, Sensors, monotonic_ns};
 
 /// The HAL backend that drives the simulated plant.
 ///
 /// Each [`Hal::write_command`], [`Hal::hold`] or [`Hal::safe_state`] sends
 /// one [`Currents`] sample; in lockstep the plant advances one period per
-/// sample, so the binary must send exactly one of them per period (a
-/// rejected command is answered with `hold`).
+/// sample, so the loop sends exactly one of them per period (a rejected
+/// command is answered with `hold`).
 #[derive(Debug)]
 pub struct SimHal {
     identity: HalIdentity,
@@ -27,7 +28,6 @@ pub struct SimHal {
     last_readings: Readings,
     have_readings: bool,
     in_safe_state: bool,
-    stats: HalStats,
 }
 
 /// Why the sim backend could not start.
@@ -99,7 +99,6 @@ impl SimHal {
             last_readings: Readings::default(),
             have_readings: false,
             in_safe_state: false,
-            stats: HalStats::default(),
         })
     }
 
@@ -145,11 +144,6 @@ impl Hal for SimHal {
         }
         self.last_readings = r;
         self.have_readings = true;
-        self.stats.readings += 1;
-
-        out.n_joints = n as u32;
-        out.hal_instance_id = self.identity.instance_id;
-        out.backend_kind = self.identity.backend.code();
         out.device_time_ns = r.device_time_ns;
         out.source_stamp_ns = r.stamp_ns;
         let mut flags = 0;
@@ -159,17 +153,10 @@ impl Hal for SimHal {
         if r.has(Readings::BRAKES_ENGAGED) {
             flags |= Sensors::BRAKES_ENGAGED;
         }
-        if self.in_safe_state {
-            flags |= Sensors::SAFE_STATE;
-        }
         out.flags = flags;
         out.q_s_mut().copy_from_slice(r.position());
         out.qd_s_mut().copy_from_slice(r.velocity());
         out.tau_s_mut().copy_from_slice(r.torque());
-        out.commands_rejected = self.stats.commands_rejected;
-        out.deadline_misses = self.stats.deadline_misses;
-        out.last_command_sensor_seq = self.stats.last_command_sensor_seq;
-        out.last_command_arrival_ns = self.stats.last_command_arrival_ns;
         Ok(true)
     }
 
@@ -177,39 +164,17 @@ impl Hal for SimHal {
         self.have_readings.then_some(self.last_readings.seq)
     }
 
-    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
-        let checked = if command.hal_instance_id != self.identity.instance_id {
-            Err(CommandRejected::OtherInstance {
-                expected: self.identity.instance_id,
-                got: command.hal_instance_id,
-            })
-        } else {
-            command
-                .control_mode()
-                .map_err(CommandRejected::from)
-                // Converted into the preallocated sample; on error it is untouched.
-                .and_then(|_| {
-                    torque_to_current(
-                        &self.actuators,
-                        command.tau_c(),
-                        self.currents.current_mut(),
-                    )
-                })
-        };
-        if let Err(why) = checked {
-            self.stats.count_rejection(&why);
-            return Err(why.into());
-        }
+    /// Sends the command's motor currents (checked and converted by the
+    /// loop), stamped with the controller's `stamp_ns`.
+    fn write_command(&mut self, command: &ValidCommand) -> Result<(), DeviceError> {
+        self.currents
+            .current_mut()
+            .copy_from_slice(command.current());
         self.in_safe_state = false;
-        self.stats.commands += 1;
-        self.stats.last_command_sensor_seq = command.sensor_seq;
-        self.stats.last_command_arrival_ns = arrival_ns;
-        self.send_currents(0, command.stamp_ns)?;
-        Ok(())
+        self.send_currents(0, command.stamp_ns())
     }
 
     fn hold(&mut self) -> Result<(), DeviceError> {
-        self.stats.deadline_misses += 1;
         // In the safe state "previous current" is zero with brakes on: keep it.
         let flags = if self.in_safe_state {
             Currents::BRAKE | Currents::HELD
@@ -220,14 +185,9 @@ impl Hal for SimHal {
     }
 
     fn safe_state(&mut self) -> Result<(), DeviceError> {
-        self.stats.safe_states += 1;
         self.in_safe_state = true;
         self.currents.current_mut().fill(0.0);
         self.send_currents(Currents::BRAKE, 0)
-    }
-
-    fn stats(&self) -> HalStats {
-        self.stats
     }
 }
 

@@ -1,7 +1,10 @@
 //! The conformance suite ([`hal::conformance`]) against the `sim` backend,
 //! with a stand-in plant answering over real iceoryx2 services; and against
-//! deliberately broken wrappers of it, one per check, to show that each
-//! check fails when the contract is broken.
+//! deliberately broken wrappers of it, one per backend rule, to show that
+//! each check fails when the contract is broken. The rejection rules are
+//! the loop's, not a backend's (a backend never sees a bad command, so none
+//! can clamp one): their check runs here on the sim backend, and the
+//! rejections themselves are tested once in `hal/src/runner/checked.rs`.
 
 use std::any::Any;
 use std::cell::RefCell;
@@ -10,11 +13,11 @@ use std::time::Duration;
 use hal::conformance::{self, Applied, Rig, StandInPlant};
 use hal::registry::OpenError;
 use hal::sim::SimHal;
-use hal::{Actuators, CommandError, DeviceError, Hal, HalIdentity, HalStats};
+use hal::{Actuators, DeviceError, Hal, HalIdentity, ValidCommand};
 use test_support::Namespace as TestEnv;
 use wire::ipc::{self, IpcNode};
 use wire::service::RobotName;
-use wire::{BackendKind, Sensors, Torques};
+use wire::{BackendKind, Sensors};
 
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.5];
 
@@ -73,10 +76,9 @@ impl Rig for SimRig {
 enum Defect {
     /// Stamps the wrong backend kind.
     WrongKind,
-    /// Sends half the commanded torque.
-    HalfTorque,
-    /// Clamps an over-limit command instead of rejecting it.
-    Clamps,
+    /// Drives the previous command instead of the new one (its command
+    /// buffer is never updated: every write is a hold).
+    IgnoresCommand,
     /// Holds by braking.
     HoldBrakes,
     /// "Safe state" that holds the previous current.
@@ -134,19 +136,11 @@ impl Hal for Mutant {
     fn device_seq(&self) -> Option<u64> {
         self.h().device_seq()
     }
-    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
-        let mut c = *command;
-        match self.defect {
-            Some(Defect::HalfTorque) => c.tau_c_mut().iter_mut().for_each(|t| *t *= 0.5),
-            Some(Defect::Clamps) if c.n_joints() == self.n_joints() => {
-                for j in 0..self.n_joints() {
-                    let l = self.actuators().torque_limit(j);
-                    c.tau_c_mut()[j] = c.tau_c()[j].clamp(-l, l);
-                }
-            }
-            _ => {}
+    fn write_command(&mut self, command: &ValidCommand) -> Result<(), DeviceError> {
+        if self.defect == Some(Defect::IgnoresCommand) {
+            return self.m().hold();
         }
-        self.m().write_command(&c, arrival_ns)
+        self.m().write_command(command)
     }
     fn hold(&mut self) -> Result<(), DeviceError> {
         if self.defect == Some(Defect::HoldBrakes) {
@@ -165,9 +159,6 @@ impl Hal for Mutant {
             self.m().hold()?;
         }
         self.m().stop()
-    }
-    fn stats(&self) -> HalStats {
-        self.h().stats()
     }
 }
 
@@ -197,8 +188,7 @@ fn the_sim_backend_passes_the_conformance_suite() {
 fn each_check_fails_on_a_backend_that_breaks_its_rule() {
     let cases = [
         (Defect::WrongKind, "identity"),
-        (Defect::HalfTorque, "read_write"),
-        (Defect::Clamps, "rejections"),
+        (Defect::IgnoresCommand, "read_write"),
         (Defect::HoldBrakes, "hold"),
         (Defect::SafeHolds, "safe_state"),
         (Defect::StopDrives, "stop"),

@@ -10,7 +10,7 @@
 use std::cell::{Cell, RefCell};
 
 use hal::sim::SimHal;
-use hal::{Actuators, CommandError, CommandRejected, Hal, HalStats};
+use hal::{Actuators, Checked, CommandError, CommandRejected, HalStats};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use test_support::Namespace;
@@ -463,10 +463,10 @@ fn without_rejections(mut s: HalStats) -> HalStats {
     s
 }
 
-/// Random torque commands into the `sim` HAL: a refused command changes
-/// nothing (no currents sent, previous current kept, one rejection counted
-/// by cause) and says which joint, value and limit; an accepted one drives
-/// exactly tau / k_t.
+/// Random torque commands into the `sim` HAL behind the loop's checks: a
+/// refused command changes nothing (no currents sent, previous current
+/// kept, one rejection counted by cause) and says which joint, value and
+/// limit; an accepted one drives exactly tau / k_t.
 #[test]
 fn sim_hal_refuses_bad_commands_without_changing_state() {
     const ID: u64 = 0x5EED;
@@ -475,9 +475,9 @@ fn sim_hal_refuses_bad_commands_without_changing_state() {
         let node = ipc::open_node("fuzz-hal", &env.config).unwrap();
         let plant = ipc::open_node("fuzz-plant", &env.config).unwrap();
         let act = Actuators::gen3();
-        let hal = RefCell::new(
+        let hal = RefCell::new(Checked::new(
             SimHal::with_instance_id(&node, &env.robot_name(), act.clone(), ID).unwrap(),
-        );
+        ));
         let currents_rx = Receiver::<Currents>::create(
             &plant,
             &service::currents(&env.robot_name()),
@@ -508,18 +508,18 @@ fn sim_hal_refuses_bad_commands_without_changing_state() {
         runner(CASES / 4, 31)
             .run(&commands, |t| {
                 let mut hal = hal.borrow_mut();
-                let (before, stats) = (*hal.last_currents(), hal.stats());
+                let (before, stats) = (*hal.backend().last_currents(), hal.stats());
                 match hal.write_command(&t, 1) {
                     Ok(()) => {
                         let sent = currents_rx.take_next().unwrap().expect("currents sent");
-                        assert_eq!(&sent, hal.last_currents());
+                        assert_eq!(&sent, hal.backend().last_currents());
                         for (j, (i, tau)) in sent.current().iter().zip(t.tau_c()).enumerate() {
                             assert_eq!(*i, tau / act.torque_constant()[j]);
                         }
                         ok.set(ok.get() + 1);
                     }
                     Err(CommandError::Rejected(why)) => {
-                        assert_eq!(hal.last_currents(), &before, "{why}");
+                        assert_eq!(hal.backend().last_currents(), &before, "{why}");
                         assert!(currents_rx.take_next().unwrap().is_none(), "{why}");
                         let after = hal.stats();
                         assert_eq!(without_rejections(after), without_rejections(stats));

@@ -1,6 +1,6 @@
 //! What the per-cycle path allocates, counted by a global allocator after
-//! set-up: receiving, waking, reading sensors and converting a command
-//! allocate nothing; sending allocates only what iceoryx2 0.10 itself does
+//! set-up: receiving, waking, reading sensors, and checking and converting
+//! a command (the loop's checks in front of the backend) allocate nothing; sending allocates only what iceoryx2 0.10 itself does
 //! per loaned sample (one 48-byte `Rc` for the sample's shared state in
 //! `SampleMutUninit::new`, freed on send), nothing on top from Pliant.
 
@@ -8,7 +8,7 @@ use std::cell::Cell;
 use std::time::Duration;
 
 use hal::sim::SimHal;
-use hal::{Actuators, Hal};
+use hal::{Actuators, Checked};
 use test_support::Namespace;
 use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
@@ -39,8 +39,9 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
     let env = Namespace::new("noalloc");
     {
         let node = ipc::open_node("loop", &env.config).unwrap();
-        let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 9).unwrap();
+        let mut hal = Checked::new(
+            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 9).unwrap(),
+        );
         let readings_tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
         let currents_rx = Receiver::<Currents>::create(
             &node,
@@ -88,7 +89,8 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             torques.sensor_seq = s.seq;
             torques.tau_c[0] = (k % 10) as f64;
             rest += take_count();
-            // write_command converts (no allocation) and sends one sample.
+            // write_command checks and converts (no allocation) and sends
+            // one sample.
             counted(|| hal.write_command(&torques, wire::monotonic_ns()).unwrap());
             sent += take_count();
             let c = counted(|| {

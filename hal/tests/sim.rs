@@ -1,9 +1,13 @@
-//! The `sim` backend against a stand-in plant over real iceoryx2 services.
+//! The `sim` backend against a stand-in plant over real iceoryx2 services,
+//! driven as the HAL loop drives it (behind [`hal::Checked`]). The command
+//! checks themselves (each rejection by cause, counted, never reaching the
+//! backend) are the loop's, tested once in `hal/src/runner/checked.rs` and
+//! for every backend by `hal::conformance`.
 
 use std::time::Duration;
 
 use hal::sim::{SimHal, SimHalError};
-use hal::{Actuators, CommandError, CommandRejected, Hal};
+use hal::{Actuators, Checked, Hal};
 use test_support::Namespace;
 use wire::ipc::{self, PortError, Receiver, Sender};
 use wire::service::{self, Buffer};
@@ -23,7 +27,7 @@ fn readings(seq: u64) -> Readings {
     r
 }
 
-fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
+fn command(hal: &Checked<SimHal>, sensor_seq: u64, tau: [f64; 7]) -> Torques {
     let mut t = Torques::new(7, ControlMode::Joint).unwrap();
     t.seq = sensor_seq;
     t.stamp_ns = wire::monotonic_ns();
@@ -34,13 +38,14 @@ fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
 }
 
 #[test]
-fn sim_backend_reads_converts_rejects_holds_and_brakes() {
+fn sim_backend_reads_sends_currents_holds_and_brakes() {
     let env = Namespace::new("simhal");
     {
         let node = ipc::open_node("hal-under-test", &env.config).unwrap();
         let plant = ipc::open_node("plant", &env.config).unwrap();
-        let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 42).unwrap();
+        let mut hal = Checked::new(
+            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 42).unwrap(),
+        );
         let readings_tx = Sender::create(&plant, &service::readings(&env.robot_name())).unwrap();
         let currents_rx = Receiver::<Currents>::create(
             &plant,
@@ -50,9 +55,10 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
         .unwrap();
 
         // Nothing published yet: a read times out without touching `out`.
-        let mut s = Sensors::default();
+        let mut s = Sensors::new(7, BackendKind::Sim).unwrap();
+        let untouched = s;
         assert!(!hal.read_sensors(Duration::from_millis(1), &mut s).unwrap());
-        assert_eq!(s, Sensors::default());
+        assert_eq!(s, untouched);
 
         // A reading becomes a sensor sample stamped with the HAL identity.
         let r = readings(1);
@@ -81,57 +87,6 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
             (1, 1, 42, 0)
         );
 
-        // Invalid commands: rejected, counted, nothing sent.
-        let mut nan = tau;
-        nan[3] = f64::NAN;
-        let err = hal.write_command(&command(&hal, 2, nan), 0).unwrap_err();
-        assert!(matches!(
-            err,
-            CommandError::Rejected(CommandRejected::NonFinite { joint: 3, .. })
-        ));
-        let mut big = tau;
-        big[5] = 40.0;
-        assert!(matches!(
-            hal.write_command(&command(&hal, 2, big), 0),
-            Err(CommandError::Rejected(CommandRejected::OutOfLimit {
-                joint: 5,
-                ..
-            }))
-        ));
-        let mut foreign = command(&hal, 2, tau);
-        foreign.hal_instance_id = 7;
-        assert!(matches!(
-            hal.write_command(&foreign, 0),
-            Err(CommandError::Rejected(CommandRejected::OtherInstance {
-                expected: 42,
-                got: 7
-            }))
-        ));
-        let mut short = command(&hal, 2, tau);
-        short.n_joints = 6;
-        assert!(matches!(
-            hal.write_command(&short, 0),
-            Err(CommandError::Rejected(CommandRejected::WrongLength {
-                expected: 7,
-                got: 6
-            }))
-        ));
-        assert!(
-            currents_rx.take_next().unwrap().is_none(),
-            "a rejected command sends nothing"
-        );
-        let st = hal.stats();
-        assert_eq!((st.commands, st.commands_rejected), (1, 4));
-        assert_eq!(
-            (
-                st.rejected_non_finite,
-                st.rejected_out_of_limit,
-                st.rejected_wrong_length,
-                st.rejected_other
-            ),
-            (1, 1, 1, 1)
-        );
-
         // Hold repeats the last valid current, flagged and counted.
         hal.hold().unwrap();
         let held = currents_rx.recv_timeout(WATCHDOG).unwrap().unwrap();
@@ -140,7 +95,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
         assert_eq!(held.seq, 2);
 
         // Safe state: brakes, zero current; the next sensor sample says so
-        // and carries the HAL's counters.
+        // and carries the HAL's counters (no rejection here: one miss).
         hal.safe_state().unwrap();
         let safe = currents_rx.recv_timeout(WATCHDOG).unwrap().unwrap();
         assert!(safe.has(Currents::BRAKE));
@@ -148,7 +103,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
         readings_tx.send(&readings(2)).unwrap();
         assert!(hal.read_sensors(WATCHDOG, &mut s).unwrap());
         assert!(s.has(Sensors::SAFE_STATE));
-        assert_eq!((s.commands_rejected, s.deadline_misses), (4, 1));
+        assert_eq!((s.commands_rejected, s.deadline_misses), (0, 1));
         assert_eq!(
             (s.last_command_sensor_seq, s.last_command_arrival_ns),
             (1, 123)

@@ -1,12 +1,15 @@
-//! The `kortex` backend against the emulated Gen3 over loopback sockets:
-//! hold under gravity compensation, dropped/late/corrupt replies, a silent
-//! device, the safe state, torque mode, start-up refusals, and the emulator
-//! as a separate process.
+//! The `kortex` backend against the emulated Gen3 over loopback sockets,
+//! driven as the HAL loop drives it (behind [`hal::Checked`]): hold under
+//! gravity compensation, dropped/late/corrupt replies, a silent device, the
+//! safe state, torque mode, start-up refusals, and the emulator as a
+//! separate process. Rejected commands are the loop's (they never reach a
+//! backend): tested once in `hal/src/runner/checked.rs`, and on this
+//! backend by the conformance suite (`kortex-emulator/tests/conformance.rs`).
 
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
-use hal::{Actuators, CommandError, DeviceError, Hal};
+use hal::{Actuators, Checked, CommandError, DeviceError};
 use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
 
 /// The Gen3's home pose, where the emulator starts.
@@ -15,7 +18,7 @@ fn gen3_q0() -> Vec<f64> {
 }
 use hal_kortex::messages::{ControlMode, ServoingMode};
 use hal_kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
-use wire::{ControlMode as LawMode, Sensors, Torques};
+use wire::Sensors;
 
 // The kortex tests' gravity-compensating answerer: one file, in hal-kortex.
 #[path = "../../hal-kortex/tests/common/mod.rs"]
@@ -46,7 +49,7 @@ fn config(emu: &Emulator) -> KortexConfig {
 
 /// Runs `cycles` periods of read → gravity-compensating command; returns
 /// the last sample.
-fn run(hal: &mut KortexHal, ctl: &mut GravityComp, cycles: u64, wiggle: bool) -> Sensors {
+fn run(hal: &mut Checked<KortexHal>, ctl: &mut GravityComp, cycles: u64, wiggle: bool) -> Sensors {
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     for k in 0..cycles {
         assert!(
@@ -71,7 +74,7 @@ fn assert_released(emu: &Emulator) {
 #[test]
 fn holds_position_under_gravity_compensation() {
     let emu = emulator(Faults::default());
-    let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(config(&emu), Actuators::gen3()).unwrap());
     let st = emu.stats();
     assert_eq!(st.servoing_mode, Some(ServoingMode::LowLevel));
     assert!(st.control_modes.iter().all(|m| *m == ControlMode::Current));
@@ -109,8 +112,8 @@ fn holds_position_under_gravity_compensation() {
             "tau_s[{j}] = {tau}, g = {g}"
         );
     }
-    assert_eq!(hal.link_stats().replies_dropped, 0);
-    hal.shutdown().unwrap();
+    assert_eq!(hal.backend().link_stats().replies_dropped, 0);
+    hal.backend_mut().shutdown().unwrap();
     assert_released(&emu);
 }
 
@@ -121,11 +124,11 @@ fn dropped_and_late_replies_are_counted_and_the_command_held() {
         late_every: Some(11),
         ..Faults::default()
     });
-    let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(config(&emu), Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     run(&mut hal, &mut ctl, 300, true);
     let st = emu.stats();
-    let link = hal.link_stats();
+    let link = hal.backend().link_stats();
     assert!(st.dropped >= 30 && st.delayed >= 20, "{st:?}");
     assert!(
         link.replies_dropped >= st.dropped + st.delayed,
@@ -158,15 +161,15 @@ fn corrupt_replies_are_counted_never_a_panic() {
         corrupt_every: Some(5),
         ..Faults::default()
     });
-    let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(config(&emu), Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     run(&mut hal, &mut ctl, 200, false);
     let st = emu.stats();
     assert!(st.corrupted >= 40, "{st:?}");
     assert!(
-        hal.link_stats().malformed >= st.corrupted,
+        hal.backend().link_stats().malformed >= st.corrupted,
         "{:?}",
-        hal.link_stats()
+        hal.backend().link_stats()
     );
 }
 
@@ -181,7 +184,7 @@ fn silent_device_is_reported_lost_and_the_arm_released() {
         reply_timeout: Duration::from_millis(10),
         ..config(&emu)
     };
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     let mut cycles = 0u64;
@@ -207,7 +210,7 @@ fn silent_device_is_reported_lost_and_the_arm_released() {
         "{err}"
     );
     assert_eq!(cycles, 50, "answered exactly 50 refreshes");
-    assert!(hal.is_stopped());
+    assert!(hal.backend().is_stopped());
     assert_released(&emu);
     assert!(matches!(
         hal.read_sensors(Duration::ZERO, &mut s),
@@ -226,7 +229,7 @@ fn safe_state_returns_to_position_mode_and_torque_mode_works() {
         effort_mode: EffortMode::Torque,
         ..config(&emu)
     };
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     assert!(
         emu.stats()
             .control_modes
@@ -266,35 +269,6 @@ fn safe_state_returns_to_position_mode_and_torque_mode_works() {
     }
     drop(hal); // drop shuts down
     assert_released(&emu);
-}
-
-#[test]
-fn invalid_commands_are_rejected_and_counted() {
-    let emu = emulator(Faults::default());
-    let mut hal = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
-    let mut s = Sensors::new(7, hal.identity().backend).unwrap();
-    assert!(hal.read_sensors(READ_TIMEOUT, &mut s).unwrap());
-    let mut cmd = Torques::new(7, LawMode::Joint).unwrap();
-    cmd.hal_instance_id = hal.identity().instance_id;
-    cmd.tau_c_mut()[0] = 89.0; // limit 11 Nm/A × 8 A = 88 Nm
-    assert!(matches!(
-        hal.write_command(&cmd, 0),
-        Err(CommandError::Rejected(hal::CommandRejected::OutOfLimit {
-            joint: 0,
-            ..
-        }))
-    ));
-    cmd.tau_c_mut()[0] = f64::NAN;
-    assert!(hal.write_command(&cmd, 0).is_err());
-    cmd.tau_c_mut()[0] = 0.0;
-    cmd.hal_instance_id += 1;
-    assert!(hal.write_command(&cmd, 0).is_err());
-    assert_eq!(hal.stats().commands_rejected, 3);
-    assert_eq!(
-        emu.stats().refreshes,
-        1,
-        "only the start-up refresh was sent"
-    );
 }
 
 #[test]
@@ -364,14 +338,14 @@ fn emulator_process_serves_the_backend() {
         device_timeout: Duration::from_secs(2),
         ..KortexConfig::new(LOOPBACK)
     };
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     let s = run(&mut hal, &mut ctl, 500, false);
     for (j, (&q, &q0)) in s.q_s().iter().zip(&gen3_q0()).enumerate() {
         assert!((q - q0).abs() < 0.01, "joint {j}: q_s = {q}, q0 = {q0}");
     }
     assert!(!s.has(Sensors::DEVICE_FAULT));
-    hal.shutdown().unwrap();
+    hal.backend_mut().shutdown().unwrap();
     // SAFETY: plain kill(2) of our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     let status = child.wait().unwrap();
@@ -397,7 +371,7 @@ fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
     // Hot swap kortex → kortex: the new HAL opens its sessions while the old
     // one still servos; closing them (or failing) must not touch the modes.
     let emu = emulator(Faults::default());
-    let mut old = KortexHal::connect(config(&emu), Actuators::gen3()).unwrap();
+    let mut old = Checked::new(KortexHal::connect(config(&emu), Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(old.identity().instance_id);
     run(&mut old, &mut ctl, 50, false);
     let new = KortexHal::open(config(&emu), Actuators::gen3()).unwrap();
@@ -416,10 +390,10 @@ fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
     run(&mut old, &mut ctl, 50, false);
     assert!(emu.stats().active_periods >= before + 50);
     // Handover: the old one lets go, then the new one takes the arm.
-    let mut new = KortexHal::open(config(&emu), Actuators::gen3()).unwrap();
-    old.shutdown().unwrap();
+    let mut new = Checked::new(KortexHal::open(config(&emu), Actuators::gen3()).unwrap());
+    old.backend_mut().shutdown().unwrap();
     assert_eq!(emu.stats().servoing_mode, Some(ServoingMode::SingleLevel));
-    new.start_servoing().unwrap();
+    new.backend_mut().start_servoing().unwrap();
     let st = emu.stats();
     assert_eq!(st.servoing_mode, Some(ServoingMode::LowLevel));
     assert!(st.control_modes.iter().all(|m| *m == ControlMode::Current));
@@ -428,7 +402,7 @@ fn an_opened_backend_leaves_the_arm_alone_until_it_starts_servoing() {
     run(&mut new, &mut ctl, 50, false);
     assert!(emu.stats().active_periods >= before + 50);
     drop(old);
-    new.shutdown().unwrap();
+    new.backend_mut().shutdown().unwrap();
     assert_released(&emu);
 }
 
@@ -438,8 +412,11 @@ fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
     let mut cfg = config(&emu);
     // A 20 ms connection timeout: a keep-alive every 5 ms.
     cfg.session.connection_inactivity_timeout_ms = 20;
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
-    assert_eq!(hal.keep_alive_interval(), Duration::from_millis(5));
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
+    assert_eq!(
+        hal.backend().keep_alive_interval(),
+        Duration::from_millis(5)
+    );
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     // At least 200 ms of servoing (each period sleeps 1 ms).
@@ -449,11 +426,11 @@ fn keep_alives_go_out_on_tcp_while_servoing_and_are_answered() {
         hal.write_command(&cmd, 0).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
-    let link = hal.link_stats();
+    let link = hal.backend().link_stats();
     assert!(link.keep_alives_sent >= 2, "{link:?}");
     assert!(link.keep_alive_replies >= 1, "{link:?}");
     assert!(link.keep_alive_replies <= link.keep_alives_sent, "{link:?}");
-    hal.shutdown().unwrap();
+    hal.backend_mut().shutdown().unwrap();
     assert_released(&emu);
 }
 
@@ -468,7 +445,7 @@ fn a_stall_of_the_hal_itself_is_not_a_lost_device() {
         reply_timeout: Duration::from_millis(20),
         ..config(&emu)
     };
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     let mut ctl = GravityComp::new(hal.identity().instance_id);
     run(&mut hal, &mut ctl, 20, false);
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
@@ -480,13 +457,13 @@ fn a_stall_of_the_hal_itself_is_not_a_lost_device() {
         hal.read_sensors(READ_TIMEOUT, &mut s).unwrap(),
         "the queued reply is the measurement"
     );
-    assert!(!hal.is_stopped());
-    hal.shutdown().unwrap();
+    assert!(!hal.backend().is_stopped());
+    hal.backend_mut().shutdown().unwrap();
     assert_released(&emu);
 }
 
 /// The latest measurement (after the previous command's reply).
-fn hal_sample(hal: &mut KortexHal, s: &mut Sensors) -> Sensors {
+fn hal_sample(hal: &mut Checked<KortexHal>, s: &mut Sensors) -> Sensors {
     assert!(hal.read_sensors(READ_TIMEOUT, s).unwrap());
     *s
 }

@@ -16,7 +16,7 @@ use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use hal::sim::SimHal;
-use hal::{Actuators, Hal};
+use hal::{Actuators, Checked, Hal};
 use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource};
 use hal_kortex::{KortexConfig, KortexHal};
 use model::math::JointVector;
@@ -80,9 +80,12 @@ fn kortex_config(emu: &Emulator) -> KortexConfig {
     }
 }
 
-fn kortex(emu: &Emulator) -> KortexHal {
-    KortexHal::connect(kortex_config(emu), Actuators::gen3())
-        .expect("the backend connects to the bridge")
+/// The backend on `emu`, behind the loop's checks as the `hal` binary runs it.
+fn kortex(emu: &Emulator) -> Checked<KortexHal> {
+    Checked::new(
+        KortexHal::connect(kortex_config(emu), Actuators::gen3())
+            .expect("the backend connects to the bridge"),
+    )
 }
 
 /// The newest sample of `rx`, waiting up to 2 s.
@@ -94,7 +97,7 @@ fn newest<T: wire::WireSample>(rx: &Receiver<T>) -> T {
 
 /// `cycles` periods of read → command, then the last reply; `tau(q_s)`
 /// gives the joint torque.
-fn run(hal: &mut KortexHal, cycles: u64, mut tau: impl FnMut(&[f64], &mut [f64])) {
+fn run(hal: &mut Checked<KortexHal>, cycles: u64, mut tau: impl FnMut(&[f64], &mut [f64])) {
     let mut s = Sensors::new(7, hal.identity().backend).unwrap();
     let mut cmd = Torques::new(7, LawMode::Joint).unwrap();
     cmd.hal_instance_id = hal.identity().instance_id;
@@ -202,7 +205,7 @@ fn backend_holds_and_sags_the_running_plants_arm() {
     );
     assert!(!emu.stats().faulted);
 
-    hal.shutdown().unwrap();
+    hal.backend_mut().shutdown().unwrap();
     let released = stats_until(&emu, |s| !s.plant_port_held);
     assert!(!released.plant_port_held, "{released:?}");
     drop(hal);
@@ -245,7 +248,7 @@ fn sim_hal_takes_the_port_after_the_backend_shuts_down() {
         "{taken:?}"
     );
 
-    hal.shutdown().unwrap();
+    hal.backend_mut().shutdown().unwrap();
     let mut sim = SimHal::waiting_for_port(
         &node,
         &robot,
@@ -276,7 +279,7 @@ fn connection_timeout_releases_the_port_without_a_refresh() {
     let robot = ns.robot_name();
     let mut cfg = kortex_config(&emu);
     cfg.session.connection_inactivity_timeout_ms = 100;
-    let mut hal = KortexHal::connect(cfg, Actuators::gen3()).unwrap();
+    let mut hal = Checked::new(KortexHal::connect(cfg, Actuators::gen3()).unwrap());
     run(&mut hal, 50, |_, tau| tau.fill(0.0));
     assert!(emu.stats().plant_port_held);
     // The client hangs: its sockets stay open, nothing more is sent (no
@@ -343,7 +346,7 @@ fn busy_port_is_counted_and_taken_once_free() {
     assert!(st.plant_port_held, "{st:?}");
     assert!(st.plant_currents_sent >= 4, "{st:?}");
     assert!(st.active_periods >= 4, "{st:?}");
-    hal.shutdown().unwrap();
+    hal.backend_mut().shutdown().unwrap();
 }
 
 #[test]

@@ -1,9 +1,10 @@
 //! A HAL backend of a lab's own, as one crate: the simulated plant behind
 //! the `sim` backend, with its joint-torque sensors calibrated (a per-joint
 //! bias, Nm, subtracted from every measured tau_s before the controller
-//! sees it). Everything else is the sim backend's: this crate only adds
-//! what differs and registers it ([`CalibratedSim`], one line in
-//! `src/main.rs`).
+//! sees it). Everything else is the sim backend's, and the checks of every
+//! command (instance, mode, limits, finiteness) and the counters are the
+//! HAL loop's: this crate only adds what differs and registers it
+//! ([`CalibratedSim`], one line in `src/main.rs`).
 
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
@@ -12,8 +13,8 @@ use core::time::Duration;
 
 use hal::registry::{Backend, OpenContext, OpenError};
 use hal::sim::SimHal;
-use hal::{Actuators, CommandError, DeviceError, Hal, HalIdentity, HalStats};
-use wire::{BackendKind, MAX_JOINTS, Sensors, Torques};
+use hal::{Actuators, DeviceError, Hal, HalIdentity, ValidCommand};
+use wire::{BackendKind, MAX_JOINTS, Sensors};
 
 /// The backend's own `hal` options.
 #[derive(Debug, Clone, clap::Args)]
@@ -87,8 +88,8 @@ impl Hal for CalibratedSimHal {
     fn device_seq(&self) -> Option<u64> {
         self.sim.device_seq()
     }
-    fn write_command(&mut self, command: &Torques, arrival_ns: u64) -> Result<(), CommandError> {
-        self.sim.write_command(command, arrival_ns)
+    fn write_command(&mut self, command: &ValidCommand) -> Result<(), DeviceError> {
+        self.sim.write_command(command)
     }
     fn hold(&mut self) -> Result<(), DeviceError> {
         self.sim.hold()
@@ -98,9 +99,6 @@ impl Hal for CalibratedSimHal {
     }
     fn stop(&mut self) -> Result<(), DeviceError> {
         self.sim.stop()
-    }
-    fn stats(&self) -> HalStats {
-        self.sim.stats()
     }
 }
 

@@ -136,7 +136,8 @@ fn measured_torques_come_out_less_the_bias_and_a_bad_bias_is_refused() {
             .torque_mut()
             .copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
         rig.plant.publish().unwrap();
-        let mut s = wire::Sensors::default();
+        // Shaped for 7 joints, as the loop hands it to the backend.
+        let mut s = wire::Sensors::new(7, BackendKind::Sim).unwrap();
         let deadline = std::time::Instant::now() + conformance::HANG_GUARD;
         // The reading with the torques set (an earlier one may come first).
         while !(hal.read_sensors(Duration::from_millis(50), &mut s).unwrap()

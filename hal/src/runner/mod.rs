@@ -1,7 +1,7 @@
 //! The `hal` binary's work, generic over the [`Hal`] backend: it owns the
 //! clock (lockstep or real-time ticks), forwards each new device
 //! measurement as a [`Sensors`] sample, applies the command that answers it
-//! and guards the arm with the watchdog. [`HalLoop`] is a [`Node`]: the
+//! and guards the arm with the watchdog. [`HalLoop`] is a [`node::Node`]: the
 //! waiting (on the device, on the command event, on the tick) is
 //! [`node::run()`]'s, the HAL says per step what it waits for.
 //!
@@ -45,166 +45,37 @@
 //!
 //! Why the HAL waits as it does: the device's input is behind the backend
 //! (a readings receiver for sim, a UDP socket for kortex), so the device
-//! wait is the node's own input ([`Node::wait_input`], a timed
+//! wait is the node's own input ([`node::Node::wait_input`], a timed
 //! [`Hal::read_sensors`]); the command wait is the torques event, with a
 //! deadline in real time and in lockstep once the controller has
-//! answered; real time ticks on an absolute grid ([`Input::Deadline`]).
+//! answered; real time ticks on an absolute grid ([`node::Input::Deadline`]).
+//!
+//! Checks: every answer goes through [`Checked`] (instance id, control
+//! mode, joint count, finiteness, torque and current limits, once for every
+//! backend); a backend only ever sees a [`ValidCommand`].
 //!
 //! Allocation: none per cycle beyond iceoryx2's own; error paths format.
 
+mod checked;
+mod phase;
+mod types;
+
+pub use checked::{Checked, ValidCommand};
+pub use types::{LoopEnd, LoopEvent, LoopFault, LoopSettings, LoopStats, PeriodObserver};
+
 use core::time::Duration;
 
-use crate::backend::{CommandError, DeviceError, Hal, HalStats};
-use node::{
-    DEFAULT_SPIN_US, Exit, Input, Next, Node, RunOptions, TimingMode, Watchdog, Woke, is_interrupt,
-};
-use wire::ipc::{IpcNode, Receiver, RecvError, SendError, Sender};
+use crate::backend::{CommandError, DeviceError, Hal};
+use node::{DEFAULT_SPIN_US, Exit, Next, RunOptions, TimingMode, Watchdog, is_interrupt};
+use phase::{Phase, Poll};
+use wire::ipc::{IpcNode, Receiver, RecvError, Sender};
 use wire::{HalControl, Sensors, Torques, monotonic_ns};
-
-/// How the loop runs (validated by the binary's CLI).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LoopSettings {
-    /// Who sets the pace.
-    pub timing: TimingMode,
-    /// Control period, ns: the real-time tick, and stamped on every sensor
-    /// sample as `period_ns` in both modes.
-    pub period_ns: u64,
-    /// Real time: after tick k the HAL waits for the answering command until
-    /// tick k + `command_window_ns`, ns (default 0.8 × period).
-    pub command_window_ns: u64,
-    /// Lockstep: wall time the HAL waits for the answering command once the
-    /// controller has answered once, ns (before that it waits forever).
-    pub lockstep_timeout_ns: u64,
-    /// Consecutive periods without a valid command after which the HAL
-    /// commands the safe state (≥ 1).
-    pub watchdog_periods: u32,
-    /// Wall time without a new device measurement after which the device
-    /// counts as lost, ns: counted from the first current command sent after
-    /// the latest new measurement (from that measurement while none was
-    /// sent: a device that waits for a command and re-publishes its last
-    /// measurement is alive). Only after the first measurement.
-    pub device_timeout_ns: u64,
-    /// Stop cleanly after this many periods (None: run until a signal).
-    pub cycles: Option<u64>,
-    /// Spin instead of sleeping on events and on the tick.
-    pub busy_poll: bool,
-}
-
-/// Loop counters, printed at stop.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct LoopStats {
-    /// Periods ended with a current command to the device.
-    pub cycles: u64,
-    /// Periods without an answer in time, after the controller had answered
-    /// once (lockstep timeout or real-time deadline).
-    pub misses: u64,
-    /// Answers refused by the backend (non-finite, out of limit, wrong
-    /// length) plus malformed command samples.
-    pub rejections: u64,
-    /// … of which malformed samples (bad joint count or mode code).
-    pub malformed: u64,
-    /// Commands ignored because they answer another sample or HAL instance.
-    pub stale: u64,
-    /// Transitions into the safe state.
-    pub safe_state_entries: u64,
-    /// Real time: ticks skipped because a period overran the next tick.
-    pub overruns: u64,
-    /// Sensor samples published (repeats included).
-    pub sensors_published: u64,
-    /// The backend's own counters.
-    pub hal: HalStats,
-}
-
-/// Why the loop ended without a fault.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LoopEnd {
-    /// SIGINT or SIGTERM.
-    Signal,
-    /// `--cycles` periods done.
-    CyclesDone,
-    /// A [`HalControl::RELEASE`] for this instance arrived (hot swap).
-    Released,
-}
-
-/// Why the loop stopped on a runtime fault (exit code 3).
-#[derive(Debug, thiserror::Error)]
-pub enum LoopFault {
-    /// The device stopped sending measurements.
-    #[error(
-        "device lost: no measurement for {silent_ms} ms (device timeout {timeout_ms} ms) after {readings} readings; commanding nothing"
-    )]
-    DeviceLost {
-        /// Silence when detected, ms.
-        silent_ms: u64,
-        /// The configured timeout, ms.
-        timeout_ms: u64,
-        /// Measurements read before.
-        readings: u64,
-    },
-    /// The backend failed to reach the device.
-    #[error(transparent)]
-    Device(#[from] DeviceError),
-    /// Publishing a sensor sample failed.
-    #[error(transparent)]
-    Send(#[from] SendError),
-    /// Receiving commands failed.
-    #[error(transparent)]
-    Receive(#[from] RecvError),
-}
-
-/// What the loop tells an observer (the `hal` process's black box) at
-/// the end of each period; called on the loop's path, so it must not
-/// allocate, lock or block.
-pub trait PeriodObserver {
-    /// A period ended: `sensors` is its sample (as published), `command`
-    /// the answer taken (applied or rejected; None: none in time).
-    fn period(&mut self, sensors: &Sensors, command: Option<&Torques>);
-    /// Something went wrong that the loop survives: `event` says what.
-    fn event(&mut self, event: LoopEvent, sensors: &Sensors);
-}
-
-/// A fault the loop survives, reported to a [`PeriodObserver`] once per
-/// occurrence (not every period it lasts).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LoopEvent {
-    /// The backend refused an answer (the first of a run of refusals).
-    CommandRejected,
-    /// The watchdog expired after the HAL had been commanded: it entered
-    /// the safe state (a controller that stopped or died).
-    Watchdog,
-}
-
-/// What a device poll found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Poll {
-    New,
-    Repeat,
-    Nothing,
-}
-
-/// Where the loop is in its period.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Phase {
-    /// A period begins: look for a release and the cycle count, then for
-    /// the device's measurement.
-    Top,
-    /// Waiting for a new device measurement; real time: until `window_end`.
-    Device { window_end: Option<u64> },
-    /// Lockstep spin-then-block for the device's measurement: polling it
-    /// until `until`, since `since` (ns, the readings' ready stamp).
-    DeviceSpin { until: u64, since: u64 },
-    /// The spin of spin-then-block: polling for the answer until `until`.
-    Spin { until: u64, deadline: Option<u64> },
-    /// Sleeping on the command event until `deadline` (None: for ever).
-    Answer { deadline: Option<u64>, waited: bool },
-    /// Real time: waiting for the next tick.
-    Pause,
-}
 
 /// The loop state; see the module docs.
 pub struct HalLoop<'a, H: Hal> {
     node: &'a IpcNode,
-    hal: H,
+    /// The backend behind the loop's checks and counters.
+    hal: Checked<H>,
     sensors_tx: Sender<Sensors>,
     torques_rx: Receiver<Torques>,
     control_rx: Option<Receiver<HalControl>>,
@@ -237,7 +108,7 @@ pub struct HalLoop<'a, H: Hal> {
     phase: Phase,
     /// Real time: the current tick, CLOCK_MONOTONIC ns.
     tick_ns: u64,
-    /// The last device poll (of [`Node::wait_input`]).
+    /// The last device poll (of [`node::Node::wait_input`]).
     polled: Poll,
     /// Told about every period (the black box).
     observer: Option<&'a mut dyn PeriodObserver>,
@@ -260,7 +131,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             Sensors::new(hal.n_joints(), id.backend).expect("a Hal holds 1..=MAX_JOINTS joints");
         Self {
             node,
-            hal,
+            hal: Checked::new(hal),
             sensors_tx,
             torques_rx,
             control_rx: None,
@@ -339,10 +210,10 @@ impl<'a, H: Hal> HalLoop<'a, H> {
 
     /// The backend (for its own counters at stop).
     pub fn hal(&self) -> &H {
-        &self.hal
+        self.hal.backend()
     }
 
-    /// Counters so far (the backend's included).
+    /// Counters so far (the HAL's included).
     pub fn stats(&self) -> LoopStats {
         LoopStats {
             hal: self.hal.stats(),
@@ -538,7 +409,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
     fn finish_period(
         &mut self,
         answer: Option<(Torques, u64)>,
-    ) -> Result<Next<'_, LoopEnd>, LoopFault> {
+    ) -> Result<Next<'static, LoopEnd>, LoopFault> {
         self.end_period(answer)?;
         if self.settings.timing == TimingMode::Lockstep {
             self.phase = Phase::Top;
@@ -554,167 +425,6 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             self.tick_ns += behind * period;
         }
         self.phase = Phase::Top;
-        Ok(Next::wait(Input::Deadline, Some(self.tick_ns)))
-    }
-}
-
-impl<H: Hal> Node for HalLoop<'_, H> {
-    type End = LoopEnd;
-    type Fault = LoopFault;
-    type Stats = LoopStats;
-
-    /// Real time: the first tick is one period from now.
-    fn start(&mut self, now_ns: u64) -> Result<(), LoopFault> {
-        if self.settings.timing == TimingMode::Realtime {
-            self.tick_ns = now_ns + self.settings.period_ns;
-            self.phase = Phase::Pause;
-        }
-        Ok(())
-    }
-
-    fn step(&mut self, woke: Woke) -> Result<Next<'_, LoopEnd>, LoopFault> {
-        loop {
-            match self.phase {
-                Phase::Pause => {
-                    self.phase = Phase::Top;
-                    return Ok(Next::wait(Input::Deadline, Some(self.tick_ns)));
-                }
-                Phase::Top => {
-                    if self.release_requested() {
-                        return Ok(Next::Stop(LoopEnd::Released));
-                    }
-                    if self.cycles_done() {
-                        return Ok(Next::Stop(LoopEnd::CyclesDone));
-                    }
-                    // The device's next measurement. Lockstep: the plant
-                    // steps only on our current command, so it answers the
-                    // last one. Real time: normally already there (the
-                    // plant stepped right after our last current command).
-                    let window_end = (self.settings.timing == TimingMode::Realtime)
-                        .then(|| self.tick_ns + self.settings.command_window_ns);
-                    if window_end.is_none() && self.spins() && self.stats.cycles > 0 {
-                        // Lockstep: the plant is stepping on the command
-                        // just sent; its answer takes a few µs, a wake-up
-                        // from sleep more than that (module docs).
-                        let since = monotonic_ns();
-                        self.phase = Phase::DeviceSpin {
-                            until: since.saturating_add(self.spin_ns),
-                            since,
-                        };
-                        continue;
-                    }
-                    self.phase = Phase::Device { window_end };
-                    self.polled = Poll::Nothing;
-                    return Ok(Next::wait(Input::Own, window_end));
-                }
-                // Polls the device (no system call: the readings queue is
-                // shared memory, and its event stays undrained, so the
-                // plant's notifications cost it none either) until `until`,
-                // yielding between polls, then waits as without the spin.
-                Phase::DeviceSpin { until, since } => {
-                    self.polled = self.poll_device(Duration::ZERO, since)?;
-                    if self.polled == Poll::New {
-                        self.phase = Phase::Device { window_end: None };
-                        continue;
-                    }
-                    if monotonic_ns() < until {
-                        return Ok(Next::Poll);
-                    }
-                    self.phase = Phase::Device { window_end: None };
-                    self.polled = Poll::Nothing;
-                    return Ok(Next::wait(Input::Own, None));
-                }
-                Phase::Device { window_end } => {
-                    if self.polled == Poll::New {
-                        self.publish_sensors(true)?;
-                        let deadline = match window_end {
-                            Some(end) => Some(end),
-                            None => self
-                                .answered
-                                .then(|| monotonic_ns() + self.settings.lockstep_timeout_ns),
-                        };
-                        self.phase = self.await_answer(deadline);
-                        continue;
-                    }
-                    self.check_device()?;
-                    match window_end {
-                        // Lockstep: a new period, after a look for a stop.
-                        None => {
-                            self.phase = Phase::Top;
-                            return Ok(Next::Again);
-                        }
-                        Some(end) if monotonic_ns() >= end => return self.finish_period(None),
-                        Some(end) => return Ok(Next::wait(Input::Own, Some(end))),
-                    }
-                }
-                // Polls for the answer (and, as every wait slice does, for
-                // a release) until `until`, yielding the CPU between polls
-                // (a controller on this CPU runs in the yield). Leaves the
-                // torques event undrained: the sleep that may follow then
-                // returns at once and drains it, and meanwhile the
-                // controller's notifications cost it no system call.
-                Phase::Spin { until, deadline } => {
-                    if self.release_requested() {
-                        return Ok(Next::Stop(LoopEnd::Released));
-                    }
-                    if let Some(answer) = self.take_answer()? {
-                        return self.finish_period(Some(answer));
-                    }
-                    if monotonic_ns() < until {
-                        return Ok(Next::Poll);
-                    }
-                    self.phase = Phase::Answer {
-                        deadline,
-                        waited: false,
-                    };
-                }
-                Phase::Answer { deadline, waited } => {
-                    if waited && deadline.is_none() && woke != Woke::Input {
-                        // Waiting for the first answer: keep the device and
-                        // a late controller in the loop.
-                        match self.poll_device(Duration::ZERO, monotonic_ns())? {
-                            Poll::New => self.publish_sensors(true)?,
-                            Poll::Repeat | Poll::Nothing => self.publish_sensors(false)?,
-                        }
-                        self.check_device()?;
-                    }
-                    if self.release_requested() {
-                        return Ok(Next::Stop(LoopEnd::Released));
-                    }
-                    // Drain before taking (ipc ordering rule).
-                    match self.torques_rx.drain_events() {
-                        Ok(_) => {}
-                        Err(e) if is_interrupt(&e) => {}
-                        Err(e) => return Err(e.into()),
-                    }
-                    if let Some(answer) = self.take_answer()? {
-                        return self.finish_period(Some(answer));
-                    }
-                    if deadline.is_some_and(|d| monotonic_ns() >= d) {
-                        return self.finish_period(None);
-                    }
-                    self.phase = Phase::Answer {
-                        deadline,
-                        waited: true,
-                    };
-                    return Ok(Next::wait(Input::Event(&self.torques_rx), deadline));
-                }
-            }
-        }
-    }
-
-    /// The device read of the current period, for up to `timeout`; `now`
-    /// doubles as the readings' ready stamp (the loop starts looking here).
-    fn wait_input(&mut self, timeout: Duration) -> Result<bool, LoopFault> {
-        self.polled = self.poll_device(timeout, monotonic_ns())?;
-        Ok(self.polled == Poll::New)
-    }
-
-    fn wait_failed(&mut self, error: RecvError) -> Result<(), LoopFault> {
-        Err(error.into())
-    }
-
-    fn stats(&self) -> LoopStats {
-        HalLoop::stats(self)
+        Ok(Next::wait(node::Input::Deadline, Some(self.tick_ns)))
     }
 }
