@@ -3,7 +3,9 @@
 //! fields, the frame codec and the TCP stream framing, unit conversions and
 //! the `Refresh` command builder; the socket clients ([`client`]) and the
 //! `kortex` [`hal::Hal`] backend ([`backend::KortexHal`]) and its
-//! registration ([`registry::KortexBackend`]).
+//! registration ([`registry::KortexBackend`]). The production backend links
+//! no physics: the emulated Gen3 that serves this protocol without hardware
+//! is the `kortex-emulator` crate, which links this one's protocol code.
 //!
 //! ```
 //! use hal::Actuators;
@@ -104,14 +106,14 @@ pub mod backend;
 pub mod client;
 pub mod codec;
 pub mod command;
-pub mod emulator;
 pub mod header;
 pub mod messages;
 pub mod registry;
 pub mod units;
 
 /// The protobuf crate the messages derive from, so that users of these
-/// messages (the emulator, tests) encode with exactly the same version.
+/// messages (the `kortex-emulator` crate, tests) encode with exactly the same
+/// version.
 pub use prost;
 
 pub use backend::{

@@ -49,7 +49,7 @@ pub struct HalStats {
     pub deadline_misses: u64,
     /// Times the safe state was commanded ([`Hal::safe_state`]).
     pub safe_states: u64,
-    /// [`Torques::sensor_seq`] of the last applied command (0 = none).
+    /// [`wire::Torques::sensor_seq`] of the last applied command (0 = none).
     pub last_command_sensor_seq: u64,
     /// CLOCK_MONOTONIC arrival time of that command, ns (0 = none).
     pub last_command_arrival_ns: u64,

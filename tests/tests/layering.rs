@@ -6,7 +6,8 @@
 //! Pliant crate; the algorithm libraries (model, control law, plant) must
 //! not drag in IPC or their binaries' dependencies; the robot packages
 //! (`robots`) are data every layer reads, so they depend on no Pliant crate
-//! and on nothing heavy.
+//! and on nothing heavy; a production HAL backend (`hal-kortex`) links no
+//! physics, which only its emulator (a bridge) embeds.
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -62,6 +63,7 @@ fn assert_none_of(package: &str, forbidden: &[&str]) {
 const OURS_ABOVE_WIRE: &[&str] = &[
     "hal",
     "hal-kortex",
+    "kortex-emulator",
     "node",
     "model",
     "controller",
@@ -113,6 +115,31 @@ fn hal_does_not_link_the_kortex_backend() {
     assert_none_of(
         "hal",
         &["prost", "hal-kortex", "controller", "sim-plant", "anyhow"],
+    );
+}
+
+#[test]
+fn the_kortex_backend_links_hal_and_wire_and_no_physics() {
+    // Of ours, a production backend links `hal` and `wire` (and what `hal`
+    // links: `node`, `robots`); the emulator and its plant are a bridge.
+    let forbidden: Vec<&str> = OURS_ABOVE_WIRE
+        .iter()
+        .copied()
+        .filter(|c| !["hal", "node", "hal-kortex"].contains(c))
+        .collect();
+    assert_none_of("hal-kortex", &forbidden);
+    let deps = tree("hal-kortex");
+    assert!(
+        deps.contains("hal") && deps.contains("wire") && deps.contains("prost"),
+        "the backend speaks the Kortex protocol to the HAL loop: {deps:?}"
+    );
+    // The `hal` process carries the production backends only.
+    assert_none_of("hal-node", &["sim-plant", "kortex-emulator", "controller"]);
+    // The emulator is where the physics meet the protocol.
+    let emulator = tree("kortex-emulator");
+    assert!(
+        emulator.contains("hal-kortex") && emulator.contains("sim-plant"),
+        "the emulator serves hal-kortex's protocol with the plant: {emulator:?}"
     );
 }
 

@@ -10,7 +10,7 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
 use hal::{Actuators, Checked, CommandError, DeviceError};
-use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
+use kortex_emulator::{Emulator, EmulatorConfig, Faults};
 
 /// The Gen3's home pose, where the emulator starts.
 fn gen3_q0() -> Vec<f64> {
@@ -20,8 +20,8 @@ use hal_kortex::messages::{ControlMode, ServoingMode};
 use hal_kortex::{EffortMode, KortexConfig, KortexHal, KortexStartError};
 use wire::Sensors;
 
-// The kortex tests' gravity-compensating answerer: one file, in hal-kortex.
-#[path = "../../hal-kortex/tests/common/mod.rs"]
+// The kortex tests' gravity-compensating answerer: one file, in kortex-emulator.
+#[path = "../../kortex-emulator/tests/common/mod.rs"]
 mod common;
 use common::GravityComp;
 

@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 
 use hal::sim::SimHal;
 use hal::{Actuators, Checked, Hal};
-use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource};
 use hal_kortex::{KortexConfig, KortexHal};
+use kortex_emulator::{Emulator, EmulatorConfig, EmulatorError, EmulatorStats, PhysicsSource};
 use model::math::JointVector;
 use model::{Data, Model, gravity};
 use test_support::{ChildGuard, Namespace, bin};

@@ -11,7 +11,7 @@ use wire::{Currents, Readings};
 
 /// The device side of the readings/currents services for tests: publishes a
 /// reading, and answers each currents sample with the next one (the plant
-/// standing still at `q`). What it was sent is [`Rig::next_applied`] for a
+/// standing still at `q`). What it was sent is [`super::Rig::next_applied`] for a
 /// backend whose device these services are.
 pub struct StandInPlant {
     node: IpcNode,

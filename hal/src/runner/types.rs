@@ -69,7 +69,7 @@ pub enum LoopEnd {
     Signal,
     /// `--cycles` periods done.
     CyclesDone,
-    /// A [`HalControl::RELEASE`] for this instance arrived (hot swap).
+    /// A [`wire::HalControl::RELEASE`] for this instance arrived (hot swap).
     Released,
 }
 

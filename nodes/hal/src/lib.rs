@@ -266,6 +266,12 @@ pub fn main(backends: &[&dyn Registered]) -> ExitCode {
 }
 
 /// Start-up errors come back as `Err` (exit 1); the loop's outcome as the code.
+///
+/// Long on purpose: the start-up order is the hot-swap protocol (the ports
+/// that admit two HALs, then the backend's open, the arm's ownership token,
+/// start) and the shutdown order is its mirror (the loop's ports, the black
+/// box, stop, the backend, the token); one function keeps both orders
+/// readable top to bottom.
 fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<ExitCode, String> {
     let settings = cli.settings()?;
     if !backend.lockstep() && settings.timing == TimingMode::Lockstep {
@@ -419,7 +425,7 @@ impl PeriodObserver for Recorder {
         let (kind, detail) = match event {
             LoopEvent::CommandRejected => (
                 FaultKind::CommandRejected,
-                "the backend refused the controller's answer",
+                "the HAL's checks refused the controller's answer",
             ),
             LoopEvent::Watchdog => (
                 FaultKind::Watchdog,

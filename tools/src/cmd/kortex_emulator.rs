@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults, PhysicsSource};
+use kortex_emulator::{Emulator, EmulatorConfig, EmulatorStats, Faults, PhysicsSource};
 use tools::client::RobotArgs;
 
 /// Where the emulated arm's physics come from.
@@ -99,6 +99,41 @@ pub fn run(args: KortexEmulatorArgs) -> ExitCode {
 }
 
 fn serve(args: KortexEmulatorArgs) -> Result<()> {
+    let (config, serving) = emulator_config(&args)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
+    }
+    let emu = Emulator::start(config)?;
+    wire::log_line!(
+        "kortex-emulator: tcp {} udp {} (emulated Gen3, {} joints, {serving})",
+        emu.tcp_addr(),
+        emu.udp_addr(),
+        emu.n_joints()
+    );
+    // Embedded: the link start pose; bridge: the plant's motor position now.
+    let q_start = emu.true_q();
+    if let Some(path) = &args.ports_file {
+        write_ports(path, &emu).with_context(|| format!("--ports-file {}", path.display()))?;
+    }
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let s = emu.stats();
+    let drift = emu
+        .true_q()
+        .iter()
+        .zip(&q_start)
+        .map(|(q, q0)| (q - q0).abs())
+        .fold(0.0, f64::max);
+    emu.stop();
+    wire::log_line!("kortex-emulator: stopped: {}", summary(&s, drift));
+    Ok(())
+}
+
+/// The emulator the arguments describe, checked, and a phrase for the
+/// physics it serves.
+fn emulator_config(args: &KortexEmulatorArgs) -> Result<(EmulatorConfig, String)> {
     if !args.address.is_loopback() && !args.allow_remote {
         bail!(
             "--address {} is not a loopback address: accepted 127.0.0.0/8 or ::1 (or pass --allow-remote)",
@@ -150,11 +185,7 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
         ),
     };
     let q0 = args.q0.clone().unwrap_or_else(|| pkg.robot.home.clone());
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
-    let emu = Emulator::start(EmulatorConfig {
+    let config = EmulatorConfig {
         address: args.address,
         tcp_port: args.tcp_port,
         udp_port: args.udp_port,
@@ -173,60 +204,29 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
             model,
             ..EmulatorConfig::gen3_loopback()
         }
-    })?;
-    wire::log_line!(
-        "kortex-emulator: tcp {} udp {} (emulated Gen3, {} joints, {serving})",
-        emu.tcp_addr(),
-        emu.udp_addr(),
-        emu.n_joints()
+    };
+    Ok((config, serving))
+}
+
+/// Writes the bound ports as `tcp=P udp=Q` to `path`, through a temporary
+/// name and a rename, so a reader never sees half a file.
+fn write_ports(path: &std::path::Path, emu: &Emulator) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    let text = format!(
+        "tcp={} udp={}\n",
+        emu.tcp_addr().port(),
+        emu.udp_addr().port()
     );
-    // Embedded: the link start pose; bridge: the plant's motor position now.
-    let q_start = emu.true_q();
-    if let Some(path) = &args.ports_file {
-        let tmp = path.with_extension("tmp");
-        let text = format!(
-            "tcp={} udp={}\n",
-            emu.tcp_addr().port(),
-            emu.udp_addr().port()
-        );
-        std::fs::write(&tmp, text)
-            .and_then(|()| std::fs::rename(&tmp, path))
-            .with_context(|| format!("--ports-file {}", path.display()))?;
-    }
-    while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let s = emu.stats();
-    let drift = emu
-        .true_q()
-        .iter()
-        .zip(&q_start)
-        .map(|(q, q0)| (q - q0).abs())
-        .fold(0.0, f64::max);
-    emu.stop();
-    wire::log_line!(
-        "kortex-emulator: stopped: {} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, {} connection timeouts, {} connections dropped, max |q - q0| = {:.4} rad{}",
-        s.refreshes,
-        s.replies,
-        s.dropped,
-        s.delayed,
-        s.corrupted,
-        s.malformed_requests,
-        s.refused,
-        s.active_periods,
-        s.plant_port_busy,
-        s.plant_late,
-        s.plant_currents_sent,
-        s.plant_errors,
-        s.plant_readings_seq,
-        s.connection_timeouts,
-        s.connections_dropped,
-        drift,
-        if s.faulted {
-            ", FAULTED (following error)"
-        } else {
-            ""
-        }
-    );
-    Ok(())
+    std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path))
+}
+
+/// The stop summary: the emulator's counters and the largest joint drift
+/// from the start pose, rad.
+fn summary(s: &EmulatorStats, drift: f64) -> String {
+    let faulted = if s.faulted {
+        ", FAULTED (following error)"
+    } else {
+        ""
+    };
+    format!("{s}, max |q - q0| = {drift:.4} rad{faulted}")
 }

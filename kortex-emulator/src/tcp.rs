@@ -5,16 +5,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::messages::{
+use hal_kortex::messages::{
     ActuatorInformation, ApiError, ControlMode, ControlModeInformation, CreateSessionInfo, Empty,
     ServoingMode, ServoingModeInformation,
 };
-use crate::{
+use hal_kortex::{
     FrameType, HeaderInfo, TcpFramer, decode_frame, decode_payload, encode_frame, encode_tcp_frame,
     rpc,
 };
 
-use crate::client::is_timeout;
+use hal_kortex::client::is_timeout;
 
 use super::session::Transport;
 use super::{Inner, POLL, lock};
@@ -54,7 +54,7 @@ fn serve_conn(mut stream: TcpStream, conn: u64, inner: &Mutex<Inner>, stop: &Ato
     let _ = stream.set_nonblocking(false);
     let _ = stream.set_read_timeout(Some(POLL));
     let _ = stream.set_nodelay(true);
-    let mut framer = TcpFramer::new(crate::DEFAULT_MAX_FRAME_LEN);
+    let mut framer = TcpFramer::new(hal_kortex::DEFAULT_MAX_FRAME_LEN);
     let mut buf = vec![0u8; 4096];
     let mut out = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -222,7 +222,7 @@ pub(super) fn refuse(req: &HeaderInfo, why: &str, tcp: bool, out: &mut Vec<u8>) 
     };
 }
 
-pub(super) fn respond<M: crate::prost::Message>(
+pub(super) fn respond<M: hal_kortex::prost::Message>(
     req: &HeaderInfo,
     msg: &M,
     tcp: bool,

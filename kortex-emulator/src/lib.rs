@@ -1,5 +1,22 @@
 //! An emulated Kinova Gen3 serving the Kortex protocol on real sockets
-//! (TCP for sessions and configuration, UDP for the `BaseCyclic` refresh).
+//! (TCP for sessions and configuration, UDP for the `BaseCyclic` refresh):
+//! what `pliant kortex-emulator` and `pliant up --hal kortex-emulated` run,
+//! and what the `kortex` backend's tests drive. A crate of its own (layer
+//! "bridges") so that the production backend, `hal-kortex`, links no
+//! physics: the emulator links the backend's protocol code (messages,
+//! codec, header, units) and the plant.
+//!
+//! ```
+//! use kortex_emulator::{Emulator, EmulatorConfig};
+//!
+//! // The Gen3 at its home pose on 127.0.0.1, ephemeral ports, embedded physics.
+//! let emu = Emulator::start(EmulatorConfig::gen3_loopback())?;
+//! assert_eq!(emu.n_joints(), 7);
+//! assert!(emu.tcp_addr().ip().is_loopback() && emu.udp_addr().port() != 0);
+//! assert_eq!(emu.stats().refreshes, 0);
+//! emu.stop();
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 //!
 //! Two physics sources ([`PhysicsSource`]):
 //! - **embedded** (default): a [`sim_plant::Plant`] inside the emulator,
@@ -60,6 +77,9 @@
 //! error sub-codes (every refusal is `ERROR_PROTOCOL_SERVER` with sub-code
 //! 0 and a text), the interconnect, IMU and Cartesian feedback.
 
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
 mod arm;
 mod config;
 mod session;
@@ -79,7 +99,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crate::messages::{ActuatorFeedback, BaseFeedback, ControlMode, Feedback, ServoingMode};
+use hal_kortex::messages::{ActuatorFeedback, BaseFeedback, ControlMode, Feedback, ServoingMode};
 
 use arm::Arm;
 use session::Sessions;
@@ -137,6 +157,32 @@ pub struct EmulatorStats {
     /// with sessions still open; those closed, and the arm went back to
     /// single-level servoing and position mode if one of them was servoing.
     pub connections_dropped: u64,
+}
+
+/// The counters in one line (`pliant kortex-emulator`'s stop summary; the
+/// protocol state and `faulted` are left out).
+impl std::fmt::Display for EmulatorStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} refreshes, {} replies, {} dropped, {} late, {} corrupted, {} malformed requests, {} refused, {} active periods, {} plant port busy, {} plant late, {} currents sent, {} plant errors, plant readings seq {}, {} connection timeouts, {} connections dropped",
+            self.refreshes,
+            self.replies,
+            self.dropped,
+            self.delayed,
+            self.corrupted,
+            self.malformed_requests,
+            self.refused,
+            self.active_periods,
+            self.plant_port_busy,
+            self.plant_late,
+            self.plant_currents_sent,
+            self.plant_errors,
+            self.plant_readings_seq,
+            self.connection_timeouts,
+            self.connections_dropped,
+        )
+    }
 }
 
 /// One refresh as received, for tests: its frame id, per-actuator
@@ -214,37 +260,11 @@ impl Emulator {
             .map(|j| j.torque_constant)
             .collect();
         let stop = Arc::new(AtomicBool::new(false));
-        let (ready_tx, ready_rx) = mpsc::channel::<Ready>();
-        let (go_tx, go_rx) = mpsc::channel::<(UdpSocket, Arc<Mutex<Inner>>)>();
         let robot = match &config.physics {
             PhysicsSource::PlantBridge(b) => Some(b.robot.to_string()),
             PhysicsSource::Embedded => None,
         };
-        let udp_thread = {
-            let stop = Arc::clone(&stop);
-            let EmulatorConfig {
-                physics,
-                model,
-                params,
-                q0,
-                ..
-            } = config.clone();
-            std::thread::spawn(move || {
-                // The arm (and its iceoryx2 ports) is made on this thread
-                // and never leaves it.
-                let arm = match Arm::build(physics, model, params, &q0) {
-                    Ok(a) => a,
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                        return;
-                    }
-                };
-                let _ = ready_tx.send(Ok((arm.n(), arm.true_q().to_vec())));
-                if let Ok((udp, inner)) = go_rx.recv() {
-                    serve_udp(udp, &inner, &stop, arm);
-                }
-            })
-        };
+        let (udp_thread, ready_rx, go_tx) = spawn_arm(&config, &stop);
         let fail = |e: EmulatorError, t: JoinHandle<()>| {
             let _ = t.join();
             Err(e)
@@ -375,6 +395,43 @@ impl Drop for Emulator {
     fn drop(&mut self) {
         self.shut();
     }
+}
+
+/// What the UDP thread is handed once the sockets are bound.
+type Go = (UdpSocket, Arc<Mutex<Inner>>);
+
+/// Starts the UDP thread: it builds the arm (which, with its iceoryx2
+/// ports, never leaves that thread), reports it on the returned receiver,
+/// then serves once it is handed the socket (dropping the sender instead
+/// ends it).
+fn spawn_arm(
+    config: &EmulatorConfig,
+    stop: &Arc<AtomicBool>,
+) -> (JoinHandle<()>, mpsc::Receiver<Ready>, mpsc::Sender<Go>) {
+    let (ready_tx, ready_rx) = mpsc::channel::<Ready>();
+    let (go_tx, go_rx) = mpsc::channel::<Go>();
+    let stop = Arc::clone(stop);
+    let EmulatorConfig {
+        physics,
+        model,
+        params,
+        q0,
+        ..
+    } = config.clone();
+    let thread = std::thread::spawn(move || {
+        let arm = match Arm::build(physics, model, params, &q0) {
+            Ok(a) => a,
+            Err(e) => {
+                let _ = ready_tx.send(Err(e));
+                return;
+            }
+        };
+        let _ = ready_tx.send(Ok((arm.n(), arm.true_q().to_vec())));
+        if let Ok((udp, inner)) = go_rx.recv() {
+            serve_udp(udp, &inner, &stop, arm);
+        }
+    });
+    (thread, ready_rx, go_tx)
 }
 
 /// Binds the listener and the UDP socket, with the servers' timeouts set.

@@ -9,7 +9,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::messages::{ControlMode, ServoingMode};
+use hal_kortex::messages::{ControlMode, ServoingMode};
 
 use super::Inner;
 

@@ -7,12 +7,12 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
 use hal::{Actuators, Checked};
-use hal_kortex::emulator::{Emulator, EmulatorConfig, EmulatorStats};
 use hal_kortex::messages::{
     ActuatorCommand, ArmState, Command, ControlMode, ControlModeInformation, Empty, Feedback,
     ServoingMode, ServoingModeInformation,
 };
 use hal_kortex::{KortexConfig, KortexHal, SessionSettings, TcpClient, UdpLink, rpc};
+use kortex_emulator::{Emulator, EmulatorConfig, EmulatorStats};
 use wire::Sensors;
 
 mod common;

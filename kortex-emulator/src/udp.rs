@@ -1,15 +1,15 @@
 //! The cyclic server: `BaseCyclic.Refresh` on UDP, the arm's active state,
 //! the following-error safety and the injected faults.
 
-use std::net::UdpSocket;
-use std::sync::Mutex;
+use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Mutex, MutexGuard};
 use std::time::Instant;
 
-use crate::messages::{
+use hal_kortex::messages::{
     ActuatorFeedback, ArmState, BaseFeedback, Command, ControlMode, ServoingMode,
 };
-use crate::{FrameType, decode_frame, decode_payload, rpc};
+use hal_kortex::{FrameType, decode_frame, decode_payload, rpc};
 
 use super::arm::Arm;
 use super::session::Transport;
@@ -199,53 +199,15 @@ pub(super) fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBo
                 g.stats.malformed_requests += 1;
                 continue;
             }
-            let stepped = match g.prepare(&cmd, &mut current) {
-                Ok(active) => {
-                    // Unlocked while the physics run (the bridge waits for
-                    // the plant): the TCP side keeps answering.
-                    drop(g);
-                    let r = arm.step(&current, !active);
-                    g = lock(inner);
-                    match r {
-                        Ok(commanded) => {
-                            g.finish(cmd.frame_id, &arm, commanded);
-                            Ok(())
-                        }
-                        Err(why) => {
-                            g.stats.plant_errors += u64::from(arm.is_bridge());
-                            Err(why)
-                        }
-                    }
-                }
-                Err(why) => Err(why),
-            };
+            let stepped;
+            (g, stepped) = step_arm(inner, g, &mut arm, &cmd, &mut current);
             if let Err(why) = stepped {
                 g.stats.refused += 1;
                 refuse(&req, &why, false, &mut out);
             } else {
                 g.stats.refreshes += 1;
-                let k = g.stats.refreshes;
                 let _ = respond(&req, &g.feedback, false, &mut out);
-                let f = g.faults;
-                let spoiled = if f.stop_after.is_some_and(|s| k > s) || hits(f.drop_every, k) {
-                    g.stats.dropped += 1;
-                    out.clear();
-                    true
-                } else if hits(f.late_every, k) {
-                    g.stats.delayed += 1;
-                    g.late = Some(std::mem::take(&mut out));
-                    true
-                } else if hits(f.corrupt_every, k) {
-                    g.stats.corrupted += 1;
-                    out.truncate(out.len() / 2);
-                    true
-                } else {
-                    g.stats.replies += 1;
-                    if let Some(late) = g.late.take() {
-                        let _ = socket.send_to(&late, peer);
-                    }
-                    false
-                };
+                let spoiled = g.spoil(&mut out, &socket, peer);
                 g.log_refresh(&cmd, spoiled);
             }
         } else {
@@ -259,6 +221,66 @@ pub(super) fn serve_udp(socket: UdpSocket, inner: &Mutex<Inner>, stop: &AtomicBo
     }
     arm.shutdown();
     arm.sync(&mut lock(inner));
+}
+
+/// Steps the arm with a refresh's command (`g` unlocked while the physics
+/// run: the bridge waits for the plant, and the TCP side keeps answering);
+/// the guard back, and why the refresh is refused, if it is.
+fn step_arm<'a>(
+    inner: &'a Mutex<Inner>,
+    mut g: MutexGuard<'a, Inner>,
+    arm: &mut Arm,
+    cmd: &Command,
+    current: &mut [f64],
+) -> (MutexGuard<'a, Inner>, Result<(), String>) {
+    let active = match g.prepare(cmd, current) {
+        Ok(active) => active,
+        Err(why) => return (g, Err(why)),
+    };
+    drop(g);
+    let r = arm.step(current, !active);
+    g = lock(inner);
+    let stepped = match r {
+        Ok(commanded) => {
+            g.finish(cmd.frame_id, arm, commanded);
+            Ok(())
+        }
+        Err(why) => {
+            g.stats.plant_errors += u64::from(arm.is_bridge());
+            Err(why)
+        }
+    };
+    (g, stepped)
+}
+
+impl Inner {
+    /// The injected faults on the reply in `out` to refresh number
+    /// `stats.refreshes`: dropped, held back as late (sent before the next
+    /// whole reply), or truncated; counted. A whole reply first sends the
+    /// late one held back, if any, to `peer`. Returns whether it was spoiled.
+    fn spoil(&mut self, out: &mut Vec<u8>, socket: &UdpSocket, peer: SocketAddr) -> bool {
+        let k = self.stats.refreshes;
+        let f = self.faults;
+        if f.stop_after.is_some_and(|s| k > s) || hits(f.drop_every, k) {
+            self.stats.dropped += 1;
+            out.clear();
+            true
+        } else if hits(f.late_every, k) {
+            self.stats.delayed += 1;
+            self.late = Some(std::mem::take(out));
+            true
+        } else if hits(f.corrupt_every, k) {
+            self.stats.corrupted += 1;
+            out.truncate(out.len() / 2);
+            true
+        } else {
+            self.stats.replies += 1;
+            if let Some(late) = self.late.take() {
+                let _ = socket.send_to(&late, peer);
+            }
+            false
+        }
+    }
 }
 
 fn hits(every: Option<u64>, k: u64) -> bool {

@@ -9,8 +9,8 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
 use hal::{Actuators, Checked};
-use hal_kortex::emulator::{Emulator, EmulatorConfig, Faults};
 use hal_kortex::{KortexConfig, KortexHal};
+use kortex_emulator::{Emulator, EmulatorConfig, Faults};
 use wire::{ControlMode, Sensors, Torques};
 
 #[global_allocator]
