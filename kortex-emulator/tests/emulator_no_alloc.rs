@@ -13,9 +13,6 @@ use hal_kortex::{KortexConfig, KortexHal};
 use kortex_emulator::{Emulator, EmulatorConfig, Faults};
 use wire::{ControlMode, Sensors, Torques};
 
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
-
 #[test]
 fn kortex_cycle_allocates_nothing() {
     let emu = Emulator::start(EmulatorConfig {

@@ -122,11 +122,12 @@ fn hal_does_not_link_the_kortex_backend() {
 fn the_kortex_backend_links_hal_and_wire_and_no_physics() {
     // Of ours, a production backend links `hal` and `wire` (and what `hal`
     // links: `node`, `robots`); the emulator and its plant are a bridge.
-    let forbidden: Vec<&str> = OURS_ABOVE_WIRE
+    let mut forbidden: Vec<&str> = OURS_ABOVE_WIRE
         .iter()
         .copied()
         .filter(|c| !["hal", "node", "hal-kortex"].contains(c))
         .collect();
+    forbidden.push("system");
     assert_none_of("hal-kortex", &forbidden);
     let deps = tree("hal-kortex");
     assert!(

@@ -25,7 +25,7 @@
 //!   `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
-//! - Two `cargo` commands are known: `cargo build --release --workspace`
+//! - Two `cargo` commands are known: `cargo build --release`
 //!   is the build `cargo test` has just made (the test checks its binaries
 //!   are there), and `cargo test --workspace --locked` would run this test
 //!   again, so it is only checked to be the command `.ci/run` runs; the
@@ -37,7 +37,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tests::readme::{self, Block, COMMAND_LANGS, Command};
-use tests::{ChildGuard, Namespace, assert_clean, bin_dir};
+use tests::{ChildGuard, TestNamespace, assert_clean, bin_dir};
 
 /// Longest a foreground command may take before it counts as hung (the
 /// debug-build demo is the longest).
@@ -155,7 +155,7 @@ fn every_sh_block_runs_as_written() {
 
 /// One block's scratch: namespace, directory, environment, background jobs.
 struct Shell {
-    ns: Namespace,
+    ns: TestNamespace,
     dir: tempfile::TempDir,
     jobs: Vec<(String, ChildGuard)>,
     n: usize,
@@ -300,7 +300,7 @@ fn run_block(block: &Block) -> Result<String, String> {
         return Err("an empty sh block".to_string());
     }
     let mut sh = Shell {
-        ns: Namespace::new("readme"),
+        ns: TestNamespace::new("readme"),
         dir: tempfile::tempdir().unwrap(),
         jobs: Vec::new(),
         n: 0,
@@ -407,7 +407,7 @@ fn run_simple(sh: &mut Shell, words: &[String], log: &mut String) -> Result<(), 
 /// The two cargo commands the README shows (see the module docs).
 fn known_cargo(line: &str) -> Result<(), String> {
     match line {
-        "cargo build --release --workspace" => {
+        "cargo build --release" => {
             for b in BINARIES {
                 resolve(b)?;
             }

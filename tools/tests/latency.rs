@@ -10,17 +10,15 @@ use std::time::Duration;
 
 use serde_json::Value;
 use test_support::{
-    ChildGuard, Namespace, assert_clean_prefix, bin, leftovers, run_command_with_timeout,
+    ChildGuard, TestNamespace, assert_clean_prefix, bin, leftovers, run_command_with_timeout,
 };
 
 const PLIANT: &str = env!("CARGO_BIN_EXE_pliant");
 
-/// The bench spins on both cores in busy-poll mode: the tests of this file
-/// run one at a time so that it does not starve the measured system.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+/// The bench spins on both cores in busy-poll mode, and the measured
+/// systems run in real time: each test has the machine to itself.
+fn serial() -> std::sync::RwLockWriteGuard<'static, ()> {
+    test_support::exclusive()
 }
 
 /// Runs `pliant args` with `prefix`, killed after 300 s.
@@ -86,8 +84,8 @@ fn binaries_built() {
 fn measures_a_running_lockstep_system() {
     let _serial = serial();
     binaries_built();
-    let ns = Namespace::new("up");
-    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
+    let ns = TestNamespace::new("up");
+    let (robot, prefix) = (ns.ns.clone(), ns.prefix.clone());
     let dir = tempfile::tempdir().unwrap();
     let mut cmd = Command::new(PLIANT);
     cmd.args(["up", "--lockstep", "--quiet", "--ns", &robot])
@@ -320,8 +318,8 @@ fn measures_a_running_lockstep_system() {
 #[test]
 fn says_so_when_nothing_runs() {
     let _serial = serial();
-    let ns = Namespace::new("none");
-    let (robot, prefix) = (ns.robot.clone(), ns.prefix.clone());
+    let ns = TestNamespace::new("none");
+    let (robot, prefix) = (ns.ns.clone(), ns.prefix.clone());
     let out = pliant(&["latency", "--ns", &robot, "--duration", "1"], &prefix);
     assert!(!out.status.success());
     let err = text(&out.stderr);

@@ -37,7 +37,7 @@ use crate::owner::ArmOwnership;
 use crate::registry::OpenError;
 use crate::runner::Checked;
 use wire::ipc::IpcNode;
-use wire::service::RobotName;
+use wire::service::Namespace;
 use wire::{BackendKind, ControlMode, Sensors, Torques};
 
 /// Bound on every wait for the device (a hang guard, not a timing goal).
@@ -73,7 +73,7 @@ pub trait Rig {
     fn kind(&self) -> BackendKind;
 
     /// The iceoryx2 node and robot on which the arm's ownership token lives.
-    fn ipc(&self) -> (&IpcNode, &RobotName);
+    fn ipc(&self) -> (&IpcNode, &Namespace);
 
     /// Called right after [`Hal::start`]: what start itself sent the device
     /// (a Kortex backend's first position-holding refresh) is not one of

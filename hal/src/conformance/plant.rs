@@ -6,7 +6,7 @@ use core::time::Duration;
 use super::Applied;
 use crate::registry::OpenError;
 use wire::ipc::{IpcNode, Receiver, Sender};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::{self, Buffer, Namespace};
 use wire::{Currents, Readings};
 
 /// The device side of the readings/currents services for tests: publishes a
@@ -27,7 +27,7 @@ impl StandInPlant {
     /// per joint, Nm/A, turns currents back into torques).
     pub fn new(
         config: &wire::iceoryx2::config::Config,
-        robot: &RobotName,
+        robot: &Namespace,
         q: &[f64],
         torque_constant: &[f64],
     ) -> Result<Self, OpenError> {
