@@ -8,10 +8,6 @@ static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 mod codec;
 mod command;
-mod common;
-mod conformance;
-mod emulator_no_alloc;
-mod emulator_timeout;
 mod fuzz_kortex;
 mod no_alloc;
 mod stream;

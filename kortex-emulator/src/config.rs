@@ -32,7 +32,7 @@ pub struct PlantBridge {
     /// Robot namespace of the plant (`pliant/<robot>/plant/readings`).
     pub robot: Namespace,
     /// iceoryx2 config of that system (its prefix must match the plant's);
-    /// build it as `pliant`'s `RobotArgs::iceoryx2` does.
+    /// build it as `system::TargetArgs::iceoryx2` does.
     pub iceoryx2: Iceoryx2Config,
     /// How long [`Emulator::start`](super::Emulator::start) waits for the plant's first readings, s.
     pub startup_timeout: Duration,
