@@ -274,7 +274,8 @@ fn measures_a_running_lockstep_system() {
         let n = counts[key];
         assert!(
             n <= cycles + 1 && n + slack >= cycles,
-            "{key}: {n} samples for {cycles} cycles"
+            "{key}: {n} samples for {cycles} cycles (slack {slack}: window {w}, misses {})",
+            r["deadline_misses"]
         );
     }
     let commands = u(w, "commands_last") - u(w, "commands_first") + 1;

@@ -323,7 +323,6 @@ pub fn measure(
     let currents = Tap::open(&node, &service::currents(&name), &who)?;
     let readings = Tap::open(&node, &service::readings(&name), &who)?;
 
-    let mut rec = Recorder::new();
     let poll = |rec: &mut Recorder| -> Result<u64, AttachError> {
         let n = sensors.drain(|s| rec.on_sensors(s))?;
         torques.drain(|t| rec.on_torques(t))?;
@@ -332,11 +331,13 @@ pub fn measure(
         readings.drain(|r| rec.on_readings(r))?;
         Ok(n)
     };
-    // Wait for the loop to show itself; what came before is dropped so the
-    // window starts at a clean cycle boundary as far as possible.
+    // Wait for the loop to show itself on the sensors alone: the other
+    // queues keep their samples, and the window (which starts at its first
+    // sensors) leaves out those of earlier cycles, so no cycle of the
+    // window has a hop drained before it.
     let wait_start = Instant::now();
     loop {
-        if poll(&mut rec)? > 0 {
+        if sensors.drain(|_| ())? > 0 {
             break;
         }
         if wait_start.elapsed() >= FIRST_SAMPLE_TIMEOUT || ipc_stop(&node) {
@@ -348,7 +349,7 @@ pub fn measure(
         }
         std::thread::sleep(POLL);
     }
-    rec = Recorder::new();
+    let mut rec = Recorder::window();
     let start = Instant::now();
     loop {
         std::thread::sleep(POLL);

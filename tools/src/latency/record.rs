@@ -187,12 +187,58 @@ pub struct Recorder {
     last_status_seq: u64,
     last_readings_seq: u64,
     miss_run: u64,
+    /// Where the window starts ([`Recorder::window`]).
+    window: Window,
+}
+
+/// The start of a recorder's window.
+#[derive(Debug, Default, Clone, Copy)]
+enum Window {
+    /// Everything counts ([`Recorder::new`]).
+    #[default]
+    All,
+    /// From the next sensor sample on.
+    Opening,
+    /// From the cycle of sensor seq `seq`, published at `stamp_ns`.
+    From { seq: u64, stamp_ns: u64 },
 }
 
 impl Recorder {
     /// An empty recorder.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A recorder whose window starts at the first sensor sample it is
+    /// given: the queues of the other services still hold samples of
+    /// earlier cycles, and a hop of a cycle before that sample (a command
+    /// answering an earlier seq, currents sent before it) is left out
+    /// rather than counted in the window.
+    pub fn window() -> Self {
+        Self {
+            window: Window::Opening,
+            ..Self::default()
+        }
+    }
+
+    /// Whether a hop of the cycle of sensor seq `seq` is outside the window.
+    /// (Before the first sensors, every hop is: its sensors, if any, were
+    /// drained before the window.)
+    fn before_window(&self, seq: u64) -> bool {
+        match self.window {
+            Window::All => false,
+            Window::Opening => true,
+            Window::From { seq: first, .. } => seq < first,
+        }
+    }
+
+    /// Whether currents published at `stamp` (ns) precede the window.
+    fn sent_before_window(&self, stamp: u64) -> bool {
+        match self.window {
+            Window::All => false,
+            Window::Opening => true,
+            Window::From { stamp_ns, .. } => stamp < stamp_ns,
+        }
     }
 
     fn diff(&mut self, later: u64, earlier: u64) -> Option<u64> {
@@ -227,13 +273,19 @@ impl Recorder {
             }
             self.hal_id = s.hal_instance_id;
         }
+        if let Window::Opening = self.window {
+            self.window = Window::From {
+                seq: s.seq,
+                stamp_ns: s.stamp_ns,
+            };
+        }
         self.seen.period_ns = s.period_ns;
         self.seen.misses_first.get_or_insert(s.deadline_misses);
         self.seen.misses_last = s.deadline_misses;
         // The arrival of the command answering an earlier sample, reported
         // once per command (later samples repeat it until the next one).
         let k = s.last_command_sensor_seq;
-        if k != 0 && k != self.last_command_seq {
+        if k != 0 && k != self.last_command_seq && !self.before_window(k) {
             self.last_command_seq = k;
             let id = self.hal_id;
             if let Some(((_, arrival), cmd)) = join(
@@ -312,6 +364,9 @@ impl Recorder {
     /// A command (controller → HAL).
     pub fn on_torques(&mut self, t: &Torques) {
         self.seen.torques_lost += gap(&mut self.last_torques_seq, t.seq);
+        if self.before_window(t.sensor_seq) {
+            return;
+        }
         let v = Cmd::of(t);
         if let Some((t, (id, arrival))) =
             join(&mut self.torques_a, &mut self.arrivals, t.sensor_seq, v)
@@ -327,6 +382,13 @@ impl Recorder {
     /// A controller status.
     pub fn on_status(&mut self, s: &Status) {
         self.seen.status_lost += gap(&mut self.last_status_seq, s.seq);
+        // An idle status (no command, sensor seq 0) is of no cycle: it
+        // counts once the window has opened.
+        if matches!(self.window, Window::Opening)
+            || (s.sensor_seq != 0 && self.before_window(s.sensor_seq))
+        {
+            return;
+        }
         self.seen.commands_first.get_or_insert(s.commands);
         self.seen.commands_last = s.commands;
         if s.sensor_seq == 0 {
@@ -354,6 +416,9 @@ impl Recorder {
             self.seen.longest_miss_run = self.seen.longest_miss_run.max(self.miss_run);
         } else {
             self.miss_run = 0;
+        }
+        if self.sent_before_window(c.stamp_ns) {
+            return;
         }
         if let Some((stamp, r)) = join(&mut self.currents, &mut self.readings, c.seq, c.stamp_ns) {
             self.plant_matched(stamp, r);
@@ -421,6 +486,24 @@ mod tests {
     /// at t + 27 µs and taken at t + 32 µs, currents at t + 33 µs, taken by
     /// the plant at t + 40 µs, readings at t + 90 µs.
     fn cycle(r: &mut Recorder, k: u64, t: u64, order: u8) {
+        let (s, tq, st, c, rd) = samples(k, t);
+        if order == 0 {
+            r.on_sensors(&s);
+            r.on_torques(&tq);
+            r.on_status(&st);
+            r.on_currents(&c);
+            r.on_readings(&rd);
+        } else {
+            r.on_readings(&rd);
+            r.on_status(&st);
+            r.on_currents(&c);
+            r.on_torques(&tq);
+            r.on_sensors(&s);
+        }
+    }
+
+    /// The five samples of cycle k at base time t.
+    fn samples(k: u64, t: u64) -> (Sensors, Torques, Status, Currents, Readings) {
         let prev_arrival = if k > 1 { t - 1_000_000 + 32_000 } else { 0 };
         let s = sensors(k, t, k - 1, prev_arrival);
         let tq = Torques {
@@ -460,19 +543,34 @@ mod tests {
             currents_taken_ns: t + 40_000,
             ..Readings::default()
         };
-        if order == 0 {
-            r.on_sensors(&s);
+        (s, tq, st, c, rd)
+    }
+
+    /// The queues of the other services hold samples of cycles before the
+    /// window's first sensors (the tool waited on the sensors alone): they
+    /// are left out, and every cycle from the first sensors on counts.
+    #[test]
+    fn a_window_starts_at_its_first_sensors() {
+        let t = |k: u64| 1_000_000_000 + k * 1_000_000;
+        let mut r = Recorder::window();
+        for k in 8..=10 {
+            let (_, tq, st, c, rd) = samples(k, t(k));
             r.on_torques(&tq);
             r.on_status(&st);
             r.on_currents(&c);
             r.on_readings(&rd);
-        } else {
-            r.on_readings(&rd);
-            r.on_status(&st);
-            r.on_currents(&c);
-            r.on_torques(&tq);
-            r.on_sensors(&s);
         }
+        for k in 11..=20 {
+            cycle(&mut r, k, t(k), 0);
+        }
+        let h = &r.hops;
+        assert_eq!(r.seen.sensors_seen, 10);
+        // Commands 11..=19 are reported by sensors 12..=20; sensors 11
+        // reports cycle 10's, before the window.
+        assert_eq!(h.end_to_end.len(), 9);
+        assert_eq!(h.hal_to_controller.len(), 10);
+        assert_eq!(h.controller_compute.len(), 10);
+        assert_eq!(h.hal_to_plant.len(), 10);
     }
 
     #[test]
