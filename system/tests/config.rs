@@ -280,7 +280,10 @@ fn controller_dt_must_be_the_plant_control_period() {
 fn the_hal_period_is_the_one_control_period() {
     let c = ok("[controller]\ndt = 0.002\n[plant]\ncontrol_period = 0.002\nsubsteps = 20\n");
     assert_eq!(c.hal.control_period, Some(0.002));
-    assert_eq!(c.to_table()["hal"]["control_period"].as_float(), Some(0.002));
+    assert_eq!(
+        c.to_table()["hal"]["control_period"].as_float(),
+        Some(0.002)
+    );
     assert_eq!(defaults().hal.control_period, Some(0.001));
     let c = ok("[hal]\ncontrol_period = 0.001\n");
     assert_eq!(c.hal.control_period, Some(0.001));
@@ -289,10 +292,19 @@ fn the_hal_period_is_the_one_control_period() {
         &e,
         "hal.control_period",
         Some(2),
-        &["0.002 s", "plant.control_period = 0.001 s", "accepted equal"],
+        &[
+            "0.002 s",
+            "plant.control_period = 0.001 s",
+            "accepted equal",
+        ],
     );
     let e = bad("[hal]\ncontrol_period = -1\n");
-    assert_err(&e, "hal.control_period", Some(2), &["-1", "accepted a number of seconds"]);
+    assert_err(
+        &e,
+        "hal.control_period",
+        Some(2),
+        &["-1", "accepted a number of seconds"],
+    );
 }
 
 #[test]

@@ -73,6 +73,8 @@ const OURS_ABOVE_WIRE: &[&str] = &[
     "controller-node",
     "sim-plant-node",
     "recording",
+    "system",
+    "robot-init",
 ];
 
 #[test]
@@ -108,6 +110,31 @@ fn robot_packages_are_data_below_every_layer() {
             "{package} reads its defaults from the robot packages"
         );
     }
+}
+
+#[test]
+fn robot_init_sits_on_the_model_and_the_plant_only() {
+    // URDF → package is arithmetic on the model and the plant's stability
+    // check; the loader that validates the result is handed in by `pliant`.
+    assert_none_of(
+        "robot-init",
+        &[
+            "system",
+            "tools",
+            "controller",
+            "node",
+            "hal",
+            "hal-node",
+            "controller-node",
+            "sim-plant-node",
+            "clap",
+        ],
+    );
+    let deps = tree("robot-init");
+    assert!(
+        deps.contains("model") && deps.contains("sim-plant") && deps.contains("robots"),
+        "{deps:?}"
+    );
 }
 
 #[test]

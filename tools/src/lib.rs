@@ -10,5 +10,4 @@ pub mod live;
 pub mod plot;
 pub mod record;
 pub mod replay;
-pub mod robot_init;
 pub mod view;

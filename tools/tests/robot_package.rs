@@ -5,9 +5,14 @@
 
 use std::path::{Path, PathBuf};
 
+use robot_init::{InitOptions, InitReport};
 use robots::Package;
 use system::config::{package_config, package_model};
-use tools::robot_init::{InitOptions, init};
+
+/// `pliant robot init` as the command runs it: checked by `pliant up`'s loader.
+fn init(o: &InitOptions) -> anyhow::Result<InitReport> {
+    robot_init::init(o, |pkg| Ok(system::config::check_package(pkg)?))
+}
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -90,6 +90,14 @@ pub fn package_config(pkg: &Package, model: &Model) -> Result<SystemConfig, Conf
     load_over(&pkg.text, &pkg.file, model, neutral, &["robot", "demo"])
 }
 
+/// A package through the loader `pliant up` uses: its model, then its
+/// tables validated together with it (the plant's stability check
+/// included). What `pliant robot init` checks the package it wrote with.
+pub fn check_package(pkg: &Package) -> Result<(), ConfigError> {
+    let model = package_model(pkg)?;
+    package_config(pkg, &model).map(|_| ())
+}
+
 /// The model of `pkg`, its errors as configuration errors.
 pub fn package_model(pkg: &Package) -> Result<Model, ConfigError> {
     Model::from_package(pkg).map_err(|e| ConfigError {

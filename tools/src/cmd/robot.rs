@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Subcommand;
-use tools::robot_init::{InitOptions, init, parse_lock};
+use robot_init::{InitOptions, init, parse_lock};
 
 /// `pliant robot`.
 #[derive(Debug, Subcommand)]
@@ -78,7 +78,7 @@ pub fn run(c: RobotCommand) -> ExitCode {
                 home,
                 force,
             };
-            match init(&opts) {
+            match init(&opts, |pkg| Ok(system::config::check_package(pkg)?)) {
                 Ok(r) => {
                     println!(
                         "pliant robot init: wrote {} (robot '{}', {} driven joints, end frame '{}')",

@@ -1,0 +1,289 @@
+//! Every value of the package from the model at the home pose, by the
+//! formulas of the crate docs.
+
+use anyhow::{Context, Result, bail};
+use model::math::{Jacobian, JointMatrix, JointVector};
+use model::{
+    Data, JointKind, Model, ReferenceFrame, crba, forward_kinematics, frame_jacobian,
+    frame_placement,
+};
+
+use crate::chain::{Arm, Source};
+use crate::{
+    BREAKAWAY_RATIO, COULOMB_FRACTION, DEFLECTION_AT_RATED, DT, KL, KLP, NOISE_FRACTION,
+    OMEGA_H_TARGET, OMEGA_JOINT, OMEGA_MOTOR, OMEGA_TASK, SPRING_ZETA, ZETA_JOINT, ZETA_TASK,
+    frame_of, sig,
+};
+
+/// Every derived value, for writing; per driven joint unless said.
+pub(crate) struct Derived {
+    pub name: String,
+    pub urdf_name: String,
+    /// The URDF's path as given.
+    pub source: String,
+    pub model: Model,
+    pub end_frame: String,
+    pub locked: Vec<(String, f64, &'static str)>,
+    /// rad.
+    pub home: Vec<f64>,
+    /// M(q_home), kg m².
+    pub m: JointMatrix,
+    /// Λ_ii, the task inertia's diagonal (x, y, z, rx, ry, rz).
+    pub lambda: Vec<f64>,
+    /// K_s, Nm/rad.
+    pub ks: Vec<f64>,
+    /// B, kg m².
+    pub b: Vec<f64>,
+    pub kp: Vec<f64>,
+    pub kd: Vec<f64>,
+    pub ktp: Vec<f64>,
+    pub ktd: Vec<f64>,
+    /// Nm.
+    pub coulomb: Vec<f64>,
+    /// Nm.
+    pub breakaway: Vec<f64>,
+    /// Nm s/rad.
+    pub viscous: Vec<f64>,
+    /// D_s, Nm s/rad.
+    pub damping: Vec<f64>,
+    /// Nm.
+    pub noise: Vec<f64>,
+    /// The demo's joint step, rad.
+    pub joint_step: Vec<f64>,
+    /// The demo's task move, m (base frame).
+    pub task_move: [f64; 3],
+    /// The demo's push, N.
+    pub push_force: f64,
+    /// The plant's fastest mode, rad/s.
+    pub omega_max: f64,
+    /// Substeps per period.
+    pub substeps: u32,
+    /// Friction observer static bound, breakaway / (B K_l K_lp), rad.
+    pub observer_bound: Vec<f64>,
+}
+
+impl Derived {
+    pub(crate) fn new(src: &Source, arm: Arm, home: Vec<f64>) -> Result<Self> {
+        let Arm {
+            model,
+            end_frame,
+            locked,
+            name,
+        } = arm;
+        let n = model.nq();
+        let q = JointVector::from_column_slice(&home);
+        let mut data = Data::new(&model);
+        let m: JointMatrix = crba(&model, &mut data, &q).clone();
+        let effort: Vec<f64> = model.joints().iter().map(|j| j.effort).collect();
+        let ks: Vec<f64> = effort
+            .iter()
+            .map(|t| sig(t / DEFLECTION_AT_RATED, 3))
+            .collect();
+        let b: Vec<f64> = ks
+            .iter()
+            .map(|k| sig(k / (OMEGA_MOTOR * OMEGA_MOTOR), 3))
+            .collect();
+        let kp: Vec<f64> = (0..n)
+            .map(|i| sig((m[(i, i)] + b[i]) * OMEGA_JOINT * OMEGA_JOINT, 2))
+            .collect();
+        let kd: Vec<f64> = (0..n)
+            .map(|i| sig(2.0 * ZETA_JOINT * (kp[i] * (m[(i, i)] + b[i])).sqrt(), 2))
+            .collect();
+        let lambda = task_inertia(&model, &mut data, &q, &m, &b, &end_frame)?;
+        let ktp: Vec<f64> = lambda
+            .iter()
+            .map(|l| sig(l * OMEGA_TASK * OMEGA_TASK, 2))
+            .collect();
+        let ktd: Vec<f64> = (0..6)
+            .map(|i| sig(2.0 * ZETA_TASK * (ktp[i] * lambda[i]).sqrt(), 2))
+            .collect();
+        let coulomb: Vec<f64> = effort
+            .iter()
+            .map(|t| sig(COULOMB_FRACTION * t, 3))
+            .collect();
+        let breakaway: Vec<f64> = coulomb
+            .iter()
+            .map(|c| sig(BREAKAWAY_RATIO * c, 3))
+            .collect();
+        let viscous: Vec<f64> = model
+            .joints()
+            .iter()
+            .zip(&coulomb)
+            .map(|(j, c)| sig(c / if j.velocity > 0.0 { j.velocity } else { 1.0 }, 3))
+            .collect();
+        let damping: Vec<f64> = (0..n)
+            .map(|i| sig(2.0 * SPRING_ZETA * (ks[i] * m[(i, i)]).sqrt(), 2))
+            .collect();
+        let noise: Vec<f64> = effort.iter().map(|t| sig(NOISE_FRACTION * t, 2)).collect();
+        let (joint_step, task_move) = demo_moves(&model, &data, &home, &end_frame);
+        // An arm that cannot move along x at all gets a 1 N push (and no
+        // stiffness to measure it against).
+        let push_force = if ktp[0] > 0.0 {
+            sig(ktp[0] * 0.1, 2)
+        } else {
+            1.0
+        };
+        let mut d = Self {
+            name,
+            urdf_name: src.urdf_name.clone(),
+            source: src.file.clone(),
+            model,
+            end_frame,
+            locked,
+            home,
+            m,
+            lambda,
+            ks,
+            b,
+            kp,
+            kd,
+            ktp,
+            ktd,
+            coulomb,
+            breakaway,
+            viscous,
+            damping,
+            noise,
+            joint_step,
+            task_move,
+            push_force,
+            omega_max: 0.0,
+            substeps: 0,
+            observer_bound: Vec::new(),
+        };
+        d.omega_max = d.fastest_mode(&q, &effort, &src.file)?;
+        d.substeps = ((d.omega_max * DT / OMEGA_H_TARGET).ceil() as u32).max(10);
+        d.observer_bound = (0..n)
+            .map(|i| d.breakaway[i] / (d.b[i] * KL * KLP))
+            .collect();
+        Ok(d)
+    }
+
+    /// The fastest mode of the plant as sim-plant checks it, at zero and at
+    /// home, rad/s.
+    fn fastest_mode(&self, q: &JointVector, effort: &[f64], file: &str) -> Result<f64> {
+        let (model, n) = (&self.model, self.model.nq());
+        let mut plant = sim_plant::PlantParams::defaults_merged(toml::Table::new())?;
+        let joints_toml = (0..n)
+            .map(|i| {
+                let j = &model.joints()[i];
+                let mut t = toml::Table::new();
+                t.insert("name".into(), j.name.clone().into());
+                for (k, v) in [
+                    ("rotor_inertia", self.b[i]),
+                    ("stiffness", self.ks[i]),
+                    ("damping", self.damping[i]),
+                    ("torque_constant", 1.0),
+                    ("current_limit", effort[i]),
+                    ("coulomb", self.coulomb[i]),
+                    ("breakaway", self.breakaway[i]),
+                    ("viscous", self.viscous[i]),
+                    ("stribeck_velocity", 0.02),
+                    ("stick_velocity", 0.001),
+                    ("position_resolution", 2.4e-5),
+                    ("velocity_resolution", 1.0e-4),
+                    ("torque_noise", self.noise[i]),
+                    ("torque_bias", 0.0),
+                ] {
+                    t.insert(k.into(), v.into());
+                }
+                toml::Value::Table(t)
+            })
+            .collect::<Vec<_>>();
+        plant.insert("joint".into(), toml::Value::Array(joints_toml));
+        let params: sim_plant::PlantParams = plant.try_into()?;
+        let stops: Vec<(f64, f64)> = model
+            .joints()
+            .iter()
+            .map(|j| match j.kind {
+                JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+                _ => (j.lower, j.upper),
+            })
+            .collect();
+        let bv = JointVector::from_column_slice(&self.b);
+        let omega_max = [JointVector::zeros(n), q.clone()]
+            .iter()
+            .map(|qq| sim_plant::max_natural_frequency(model, &params, &stops, &bv, qq))
+            .fold(0.0, f64::max);
+        if !omega_max.is_finite() {
+            bail!(
+                "{file}: the plant's fastest mode is not finite (a link without mass or inertia on a driven joint?)"
+            );
+        }
+        Ok(omega_max)
+    }
+}
+
+/// Λ_ii of the 6×6 task inertia through the nominal motor (the law acts on
+/// M + B), x, y, z, rx, ry, rz.
+fn task_inertia(
+    model: &Model,
+    data: &mut Data,
+    q: &JointVector,
+    m: &JointMatrix,
+    b: &[f64],
+    end_frame: &str,
+) -> Result<Vec<f64>> {
+    let n = model.nq();
+    let mut mb = m.clone();
+    for i in 0..n {
+        mb[(i, i)] += b[i];
+    }
+    forward_kinematics(model, data, q);
+    let mut jac = Jacobian::zeros(n);
+    frame_jacobian(
+        model,
+        data,
+        frame_of(model, end_frame),
+        ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let mb_inv = mb
+        .clone()
+        .try_inverse()
+        .context("M(q_home) + B is singular")?;
+    let lambda_inv = &jac * mb_inv * jac.transpose();
+    // For fewer than 6 joints (or a singular direction) the inverse's
+    // diagonal 1/(Λ⁻¹)_ii is used, the inertia felt along that one
+    // direction alone.
+    Ok(match lambda_inv.try_inverse() {
+        Some(l) if n >= 6 && l.iter().all(|v| v.is_finite()) => (0..6).map(|i| l[(i, i)]).collect(),
+        // A direction the arm cannot move at all (Λ⁻¹_ii = 0) gets no
+        // stiffness: nothing to be stiff with.
+        _ => (0..6)
+            .map(|i| {
+                let d = lambda_inv[(i, i)];
+                if d > 1e-9 { 1.0 / d } else { 0.0 }
+            })
+            .collect(),
+    })
+}
+
+/// The demo's phases: a 0.2 rad step toward the side with more room, a
+/// 4 cm move toward the base axis and down (the push is K_tp,x × 10 cm,
+/// twice the Gen3's 5 cm, so that static friction, which holds back a
+/// fixed share of the displacement, weighs half as much in the stiffness
+/// check). `data` holds the kinematics at home.
+fn demo_moves(model: &Model, data: &Data, home: &[f64], end_frame: &str) -> (Vec<f64>, [f64; 3]) {
+    let joint_step: Vec<f64> = model
+        .joints()
+        .iter()
+        .zip(home)
+        .map(|(j, h)| {
+            let up = j.upper - h;
+            let down = h - j.lower;
+            if up.min(f64::MAX) >= down.min(f64::MAX) {
+                if up >= 0.25 { 0.2 } else { 0.0 }
+            } else if down >= 0.25 {
+                -0.2
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let p_home = frame_placement(model, data, frame_of(model, end_frame))
+        .translation
+        .vector;
+    let toward = |x: f64| if x > 0.0 { -0.04 } else { 0.04 };
+    (joint_step, [toward(p_home.x), toward(p_home.y), -0.04])
+}
