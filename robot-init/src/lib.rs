@@ -103,8 +103,6 @@ pub struct InitReport {
     pub observer_bound: Vec<f64>,
 }
 
-/// Writes the package and validates it; nothing is written when a check
-
 /// Derives the package, writes it and hands it to `check`; nothing is
 /// written when a check before writing fails.
 pub fn init(
