@@ -66,6 +66,20 @@ pub enum PhysicsSource {
     PlantBridge(Box<PlantBridge>),
 }
 
+impl std::fmt::Display for PhysicsSource {
+    /// What the emulator serves, as a phrase for its start-up line.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Embedded => f.write_str("embedded sim-plant physics, one period per refresh"),
+            Self::PlantBridge(b) => write!(
+                f,
+                "bridge to the running sim-plant of robot '{}' over iceoryx2",
+                b.robot
+            ),
+        }
+    }
+}
+
 impl PhysicsSource {
     /// [`PhysicsSource::PlantBridge`] to the plant of `robot` in the system
     /// of `iceoryx2` ([`PlantBridge::new`]).

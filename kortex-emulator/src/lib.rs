@@ -344,6 +344,20 @@ impl Emulator {
         self.udp_addr
     }
 
+    /// Writes the bound ports as `tcp=P udp=Q` to `path`, through a
+    /// temporary name and a rename, so a reader never sees half a file
+    /// (`pliant kortex-emulator --ports-file`, for whoever starts it with
+    /// port 0).
+    pub fn write_ports(&self, path: &std::path::Path) -> std::io::Result<()> {
+        let tmp = path.with_extension("tmp");
+        let text = format!(
+            "tcp={} udp={}\n",
+            self.tcp_addr.port(),
+            self.udp_addr.port()
+        );
+        std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path))
+    }
+
     /// Actuators of the emulated arm.
     pub fn n_joints(&self) -> usize {
         lock(&self.inner).k_t.len()

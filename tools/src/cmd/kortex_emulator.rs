@@ -114,7 +114,8 @@ fn serve(args: KortexEmulatorArgs) -> Result<()> {
     // Embedded: the link start pose; bridge: the plant's motor position now.
     let q_start = emu.true_q();
     if let Some(path) = &args.ports_file {
-        write_ports(path, &emu).with_context(|| format!("--ports-file {}", path.display()))?;
+        emu.write_ports(path)
+            .with_context(|| format!("--ports-file {}", path.display()))?;
     }
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
@@ -177,13 +178,7 @@ fn emulator_config(args: &KortexEmulatorArgs) -> Result<(EmulatorConfig, String)
             )
         }
     };
-    let serving = match &physics {
-        PhysicsSource::Embedded => "embedded sim-plant physics, one period per refresh".to_string(),
-        PhysicsSource::PlantBridge(b) => format!(
-            "bridge to the running sim-plant of robot '{}' over iceoryx2",
-            b.robot
-        ),
-    };
+    let serving = physics.to_string();
     let q0 = args.q0.clone().unwrap_or_else(|| pkg.robot.home.clone());
     let config = EmulatorConfig {
         address: args.address,
@@ -206,18 +201,6 @@ fn emulator_config(args: &KortexEmulatorArgs) -> Result<(EmulatorConfig, String)
         }
     };
     Ok((config, serving))
-}
-
-/// Writes the bound ports as `tcp=P udp=Q` to `path`, through a temporary
-/// name and a rename, so a reader never sees half a file.
-fn write_ports(path: &std::path::Path, emu: &Emulator) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    let text = format!(
-        "tcp={} udp={}\n",
-        emu.tcp_addr().port(),
-        emu.udp_addr().port()
-    );
-    std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path))
 }
 
 /// The stop summary: the emulator's counters and the largest joint drift
