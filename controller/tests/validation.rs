@@ -229,6 +229,8 @@ fn running() -> Controller {
 }
 
 #[test]
+// Long because it is one table of refused setpoints, each checked to
+// leave the previous setpoint in force.
 fn setpoint_errors_keep_the_previous_setpoint() {
     let mut c = running();
     let good = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];

@@ -195,6 +195,8 @@ fn seq_stamp<T: WireSample>(mut s: T, set: fn(&mut T)) -> T {
 }
 
 #[test]
+// Long because it is one table: an arm per sample type, each with the
+// same random bytes and field values.
 fn every_sample_type_survives_random_bytes_and_field_values() {
     let mut readings = Readings::new(7).unwrap();
     readings.seq = 3;

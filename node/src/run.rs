@@ -94,6 +94,9 @@ pub fn run<N: Node>(
     RunSummary { outcome, cycles }
 }
 
+// Long because it is the one run loop of every process: waiting, stop
+// signals, watchdogs and per-cycle stats interleave in each cycle, and
+// their order is the contract, read top to bottom.
 fn run_steps<N: Node>(
     node: &mut N,
     stop: &impl StopSignal,

@@ -190,6 +190,8 @@ fn valid_file(all: &[Vec<Seg>], table: &toml::Table, picks: &[usize]) -> toml::T
 }
 
 #[test]
+// Long because it is one property over every key of the file: the
+// strategies and the check of each error share the key table.
 fn random_values_and_trees_in_valid_files_never_panic_and_name_the_key() {
     let model = model::Model::gen3();
     let d = defaults().to_table();

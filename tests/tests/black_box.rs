@@ -130,6 +130,9 @@ fn check_loop_channels(f: &BlackBoxFile, ns: &str, joints: &[String], with_statu
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn hal_and_controller_write_their_black_box_when_the_plant_stops() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

@@ -13,6 +13,9 @@ const HOLD_PERIODS: u64 = 2000;
 const HOLD_TOLERANCE_RAD: f64 = 1e-3;
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn up_with_the_emulated_gen3_runs_holds_and_stops_cleanly() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

@@ -110,6 +110,9 @@ fn frictionless_task_move_reaches_x_d() {
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn push_deflects_and_the_arm_returns() {
     let _machine = tests::shared();
     let model = Model::gen3();

@@ -57,6 +57,9 @@ fn record(
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn records_a_lockstep_system_into_mcap() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

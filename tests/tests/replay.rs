@@ -20,6 +20,9 @@ fn messages(bytes: &[u8], topic: &str) -> Vec<(u64, Value)> {
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn a_replay_equals_its_recording_bit_for_bit() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

@@ -106,6 +106,9 @@ fn message_data(b: &[u8]) -> (u32, u64, &[u8]) {
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn serves_the_recorders_channels_to_a_foxglove_client() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

@@ -406,6 +406,9 @@ fn compare(
 }
 
 /// Replays `opts.input` (see the module docs).
+// Long because a replay is one sequence (read, check the recording's
+// timing, start the system, feed the inputs at their device times,
+// compare): each step needs the state the previous one built.
 pub fn replay(opts: &ReplayOptions) -> Result<ReplayReport> {
     let orig = read_recording(&opts.input)?;
     let info = &orig.info;

@@ -184,6 +184,8 @@ fn channel(ctx: &Arc<Context>, topic: &str, name: &str, schema: &Value) -> Resul
 /// Serves the system of `opts.robot` (see the module docs) until SIGINT or
 /// SIGTERM. `listening` is called once the server listens; `tick` once a
 /// second.
+// Long because it wires the server, its channels and the polling thread
+// in the order they must start; each step uses what the one before made.
 pub fn view(
     opts: &ViewOptions,
     listening: impl FnOnce(&Listening),

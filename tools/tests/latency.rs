@@ -81,6 +81,9 @@ fn binaries_built() {
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn measures_a_running_lockstep_system() {
     let _serial = serial();
     binaries_built();

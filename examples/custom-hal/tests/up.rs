@@ -21,6 +21,9 @@ fn custom_hal() -> PathBuf {
 }
 
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn pliant_up_runs_the_custom_backend_and_reaches_a_joint_setpoint() {
     let ns = TestNamespace::new("customhal");
     let dir = tempfile::tempdir().unwrap();

@@ -73,6 +73,8 @@ fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
+// Long because the example reads as one script a lab copies: connect,
+// request the swap, wait for the handover, report.
 fn run(a: Args) -> Result<(), String> {
     let robot = Namespace::new(&a.ns).map_err(|e| format!("--ns: {e}"))?;
     let mut config = ipc::config(None).map_err(err)?;

@@ -238,6 +238,8 @@ enum Expect {
 }
 
 /// Applies `m` to the Gen3 text; returns the new text and the expectation.
+// Long because it is one table: an arm per kind of mutation, each with
+// the error it must produce.
 fn mutate(m: &Mutation) -> (String, Expect) {
     let text = gen3();
     let s = sites(text);

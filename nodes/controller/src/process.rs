@@ -134,6 +134,9 @@ fn summary<L: Law>(stats: &NodeStats, ls: &LoopStats, cn: &ControlNode<L>) -> St
     s
 }
 
+// Long because it is the controller process's start-up in order
+// (configuration, model, law, ports, black box, loop); each step uses
+// what the previous one made.
 fn run<L, E, F>(cli: &Cli, laws: &'static [&'static str], make: F) -> anyhow::Result<ExitCode>
 where
     L: Law + Send + 'static,

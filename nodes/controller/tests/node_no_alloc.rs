@@ -46,6 +46,8 @@ fn counter_sees_allocations() {
 }
 
 #[test]
+// Long because it is one counted run: the set-up outside the count and
+// every cycle inside it; split, allocations would move between them.
 fn ten_thousand_node_cycles_allocate_nothing() {
     let mut node = node();
     let mut s = sensors(1);
@@ -210,6 +212,8 @@ fn a_law_handover_allocates_nothing() {
 }
 
 #[test]
+// Long because it is one counted run: the set-up outside the count and
+// every cycle inside it; split, allocations would move between them.
 fn cycles_with_real_ports_allocate_at_most_once_per_send() {
     let pid = std::process::id();
     let prefix = format!("pliant_ctl_alloc_{pid}_");

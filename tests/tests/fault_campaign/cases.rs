@@ -83,6 +83,9 @@ fn hundred_kill_9_under_pliant_up_restart_recover_and_hold() {
 /// The stalled process is still the one running (`pliant up` restarts only
 /// dead processes), then resumed: the system recovers.
 #[test]
+// Long because it is one system run checked step by step: each check
+// reads the state the previous step left, and a system per check would
+// multiply the test's time.
 fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();

@@ -90,6 +90,9 @@ const JOIN_CAP: usize = 1 << 16;
 ///
 /// `selected[i]` says whether channel `i` is written; the sensors and the
 /// readings are taken either way (they give the others their log times).
+// Long because it is the recorder's one loop: opening late services,
+// draining each tap in order and closing the window share its counters;
+// split, each part would need all of them.
 pub fn poll(
     node: &IpcNode,
     robot: &Namespace,
