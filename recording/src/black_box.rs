@@ -186,14 +186,22 @@ impl BlackBoxArgs {
     }
 }
 
-/// Periods of `period_ns` in `seconds` of device time, rounded up; `what`
-/// names the option in the error.
-pub fn periods(seconds: f64, period_ns: u64, what: &str) -> Result<usize, String> {
+/// Checks a black box length, s of device time: 0 (disabled) to
+/// [`MAX_SECONDS`]; `what` names the option in the error. (What a launcher
+/// checks before it knows its processes' control period.)
+pub fn check_seconds(seconds: f64, what: &str) -> Result<(), String> {
     if !(seconds.is_finite() && (0.0..=MAX_SECONDS).contains(&seconds)) {
         return Err(format!(
             "{what} {seconds} is out of range: accepted 0 <= S <= {MAX_SECONDS} (s of device time; 0 disables)"
         ));
     }
+    Ok(())
+}
+
+/// Periods of `period_ns` in `seconds` of device time, rounded up; `what`
+/// names the option in the error.
+pub fn periods(seconds: f64, period_ns: u64, what: &str) -> Result<usize, String> {
+    check_seconds(seconds, what)?;
     if period_ns == 0 {
         return Err(format!("{what}: the control period is 0 ns"));
     }

@@ -195,7 +195,7 @@ impl HalArgs {
         let cli_ns = self.period_us.map(|us| us * 1_000);
         match (config.period_ns(), cli_ns) {
             (Some(c), Some(l)) if c != l => Err(format!(
-                "--period-us {} contradicts the configuration's control_period = {} s ({}):                  accepted equal (the control period is the system's one; give it once)",
+                "--period-us {} contradicts the configuration's control_period = {} s ({}): accepted equal (the control period is the system's one; give it once)",
                 l / 1_000,
                 config.control_period.unwrap_or_default(),
                 match &self.common.config {

@@ -33,7 +33,8 @@ pub struct SwapReport {
     pub max_link_deviation_rad: f64,
     /// The plant reported its brakes engaged at some time during the swap.
     pub brakes_engaged: bool,
-    /// Plant period, ns (from consecutive truth samples).
+    /// Plant period, ns, the shortest device-time step of consecutive truth
+    /// samples; 0 when fewer than two were seen (nothing is assumed).
     pub period_ns: u64,
 }
 
@@ -172,11 +173,6 @@ impl SwapMonitor {
     pub fn report(&self) -> Option<SwapReport> {
         let new = self.first_new?;
         let old = self.last_old?;
-        let period = if self.period_ns > 0 {
-            self.period_ns
-        } else {
-            1_000_000
-        };
         let lost = self
             .uncommanded
             .iter()
@@ -190,7 +186,7 @@ impl SwapMonitor {
             steady_step_nm: self.steady,
             max_link_deviation_rad: self.deviation,
             brakes_engaged: self.brakes,
-            period_ns: period,
+            period_ns: self.period_ns,
         })
     }
 }

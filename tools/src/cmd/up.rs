@@ -100,7 +100,7 @@ fn black_box_args(
     b: &recording::black_box::BlackBoxArgs,
     to: &[&str],
 ) -> anyhow::Result<Vec<(String, Vec<String>)>> {
-    recording::black_box::periods(b.black_box_seconds, 1_000_000, "--black-box-seconds")
+    recording::black_box::check_seconds(b.black_box_seconds, "--black-box-seconds")
         .map_err(anyhow::Error::msg)?;
     let mut args = vec![
         "--black-box-seconds".to_string(),
