@@ -84,7 +84,7 @@ pub enum ConfigError {
     },
 }
 
-/// The law's parameters, validated. Built by [`ControllerConfig::validate`].
+/// The law's parameters, validated. Built by [`crate::ControllerConfig::validate`].
 #[derive(Debug, Clone)]
 pub struct Params {
     /// Δt, s.
