@@ -1,5 +1,7 @@
 //! `pliant up`, `status` and `set` as a user runs them: the supervisor starts
 //! the three processes, shows their state, and stops all of them cleanly.
+//! `pliant demo` run twice prints the same figures to the last digit and
+//! draws the same plot (its inputs are scheduled at fixed device times).
 
 use std::time::{Duration, Instant};
 use tests::{ChildGuard, Namespace, args, assert_clean, bin, run_with_timeout};
@@ -147,6 +149,71 @@ fn up_stops_everything_when_one_process_dies_and_says_which() {
     {
         let node = wire::ipc::open_node("cleanup", &cfg).unwrap();
         wire::ipc::cleanup_dead_nodes(&node);
+    }
+    assert_clean(&ns);
+}
+
+/// One `pliant demo` in `dir` in namespace `ns`: (exit status, stdout,
+/// stderr).
+fn demo(ns: &Namespace, dir: &std::path::Path) -> (std::process::ExitStatus, String, String) {
+    let argv = args(&["demo", "--ns", &ns.robot, "--plot", "demo.svg"]);
+    let mut run = ChildGuard::spawn_env(
+        "demo",
+        &bin("pliant"),
+        &argv,
+        dir,
+        &[("PLIANT_IOX2_PREFIX", ns.prefix.clone().into())],
+    );
+    let status = run.wait_timeout(Duration::from_secs(600));
+    let (out, err) = (run.stdout_text(), run.stderr_text());
+    let status = status.unwrap_or_else(|| panic!("pliant demo did not end in 600 s:\n{err}"));
+    (status, out, err)
+}
+
+/// The HAL misses the demo reports on stderr (`..., N HAL misses`).
+fn hal_misses(err: &str) -> u64 {
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("loop: "))
+        .unwrap_or_else(|| panic!("no loop line:\n{err}"));
+    let before = line.split(" HAL misses").next().unwrap();
+    before.rsplit(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn demo_twice_prints_the_same_figures_to_the_last_digit() {
+    let ns = Namespace::new("demo2");
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (s1, out1, err1) = demo(&ns, a.path());
+    assert_eq!(s1.code(), Some(0), "{out1}\n{err1}");
+    let (s2, out2, err2) = demo(&ns, b.path());
+    assert_eq!(s2.code(), Some(0), "{out2}\n{err2}");
+    println!("{out1}");
+    // The table: a row per bound, every phase, figures to five digits.
+    let rows = out1.lines().filter(|l| l.ends_with(" yes")).count();
+    assert_eq!(rows, 11, "{out1}");
+    for phase in [
+        "hold",
+        "joint step",
+        "task move",
+        "push",
+        "release",
+        "observer",
+    ] {
+        assert!(
+            out1.lines().any(|l| l.starts_with(phase)),
+            "no {phase} row:\n{out1}"
+        );
+    }
+    let (m1, m2) = (hal_misses(&err1), hal_misses(&err2));
+    // A HAL that gave up waiting for its controller (an overloaded
+    // machine) held a current once: that run is not reproducible.
+    if m1 == 0 && m2 == 0 {
+        assert_eq!(out1, out2, "two demos printed different figures");
+        let svg = |d: &tempfile::TempDir| std::fs::read(d.path().join("demo.svg")).unwrap();
+        assert!(svg(&a) == svg(&b), "two demos drew different plots");
+    } else {
+        eprintln!("HAL misses ({m1}, {m2}): identity not checked");
     }
     assert_clean(&ns);
 }

@@ -1,36 +1,54 @@
 //! `pliant compare`: one scenario on the same seeded plant under each law,
 //! in lockstep, so the laws differ in nothing but the law.
 //!
-//! The scenario (sizes from the robot package's `[demo]` table):
-//! 1. **hold** 1 s at the home pose;
-//! 2. **joint step** `demo.joint_step` (laws that take joint goals), 4 s;
-//! 3. **task move** `demo.task_move` (laws that take pose goals), 4 s;
-//! 4. **push** `demo.push_force` along world x on the end frame for 2 s,
-//!    then **release** 3 s;
-//! 5. **stiction**: the demo's observer step (`demo.observer_step`, + on
-//!    even and − on odd joints; 0.15 rad on the Gen3) for joint laws, 2 cm
-//!    along x for pose laws, 4 s: a step whose spring torque K_p Δ just
-//!    exceeds the breakaway torque, so where the arm stops is decided by
-//!    static friction: the static error a law leaves against stiction.
+//! The scenario ([`phases`], run by the scenario engine,
+//! [`crate::scenario`]; sizes from the robot package's `[demo]` table,
+//! every input at a fixed device time, every goal computed from the home
+//! pose before the run; the joint goals come while a joint goal is in
+//! force, so each starts where the last one left the arm):
+//! 1. **hold** 0.2..1.2 s at the home pose;
+//! 2. **joint step** at 1.2 s to home + `demo.joint_step` (laws that take
+//!    joint goals; the others hold), 4 s;
+//! 3. **stiction** at 5.2 s: the joint step ± the demo's observer step
+//!    (`demo.observer_step`, + on even and − on odd joints; 0.15 rad on the
+//!    Gen3) for joint laws, the home pose + 2 cm along x for pose laws, 4 s:
+//!    a step whose spring torque K_p Δ just exceeds the breakaway torque,
+//!    so where the arm stops is decided by static friction: the static
+//!    error a law leaves against stiction;
+//! 4. **task move** at 9.2 s: the end frame at the stiction goal, moved by
+//!    `demo.task_move` (laws that take pose goals), 4 s;
+//! 5. **push** at 13.2 s: `demo.push_force` along world x on the end frame
+//!    for 2 s (read at 15.0 s), then **release** until 18.2 s.
 //!
-//! Static errors are the mean over the last 0.5 s of a phase of the true
-//! link position against the goal; overshoot is the largest excursion past
-//! the goal as a share of the step; settling time the last time after the
-//! step that the error left a band of 5 % of the step (plus the static
-//! error); torques are |τ_c| over the phase (peak and RMS over joints and
-//! samples).
-
-use std::time::Instant;
+//! Which goals a law takes is asked of the law before the run. Static
+//! errors are the mean over the last 0.5 s of a phase of the true link
+//! position against the goal; overshoot is the largest excursion past the
+//! goal as a share of the step; settling time the last time after the step
+//! that the error left a band of 5 % of the step (plus the static error);
+//! torques are |τ_c| over the phase (peak and RMS over joints and samples),
+//! all from a trace of one point per 5 ms of device time.
 
 use anyhow::Result;
-use model::math::{Isometry3, JointVector, Vector3};
-use model::{Data, Model, forward_kinematics, frame_placement};
-use node::TimingMode;
-use wire::{Setpoint, Wrench};
+use controller::{AnyLaw, Law, Reading, SetpointError};
+use model::Model;
+use model::math::Vector3;
+use nalgebra::Quaternion;
 
 use crate::client::RobotArgs;
-use crate::session::{Session, Trace};
-use crate::system::SystemOptions;
+use crate::config::SystemConfig;
+use crate::scenario::{self, Input, MS, Phase, Reader, Scenario, Target};
+use crate::session::Trace;
+
+const HOLD_FROM_NS: u64 = 200 * MS;
+const STEP_AT_NS: u64 = 1_200 * MS;
+const STICTION_AT_NS: u64 = 5_200 * MS;
+const TASK_AT_NS: u64 = 9_200 * MS;
+const PUSH_AT_NS: u64 = 13_200 * MS;
+const PUSH_FOR_NS: u64 = 2_000 * MS;
+const PUSHED_AT_NS: u64 = 15_000 * MS;
+const END_NS: u64 = 18_200 * MS;
+/// The pose laws' stiction step along world x, m.
+const STICTION_MOVE: f64 = 0.02;
 
 /// One phase's figures. `None`: the law does not take that kind of goal.
 #[derive(Debug, Clone, Default)]
@@ -68,7 +86,7 @@ pub struct LawResult {
     pub release_error: f64,
     /// Stiction phase.
     pub stiction: PhaseResult,
-    /// Whether the stiction phase was a joint step (else a 5 mm task move).
+    /// Whether the stiction phase was a joint step (else a 2 cm task move).
     pub stiction_joint: bool,
     /// The trace of the whole run (5 ms points).
     pub trace: Vec<Trace>,
@@ -76,14 +94,129 @@ pub struct LawResult {
     pub times: (f64, f64),
 }
 
-/// The end frame's pose at `q`.
-fn pose(model: &Model, data: &mut Data, q: &[f64]) -> Isometry3 {
-    forward_kinematics(model, data, &JointVector::from_column_slice(q));
-    frame_placement(model, data, model.end_frame())
+/// Which kinds of goal `law` takes (joint, pose), asked of the law itself:
+/// started at `q`, given a joint goal `q_d` and the pose it has at `q`.
+fn takes(
+    law: &AnyLaw,
+    q: &[f64],
+    q_d: &[f64],
+    pose: &model::math::Isometry3,
+) -> Result<(bool, bool)> {
+    let mut law = law.clone();
+    let zero = vec![0.0; q.len()];
+    law.start(&Reading {
+        q_s: q,
+        qd_s: &zero,
+        tau_s: &zero,
+    })?;
+    let kind = |r: std::result::Result<(), SetpointError>| {
+        !matches!(r, Err(SetpointError::NotSupported { .. }))
+    };
+    let joint = kind(law.set_setpoint(&controller::Setpoint::Joint { q_d, qd_d: None }));
+    let q = pose.rotation.quaternion();
+    let task = kind(law.set_setpoint(&controller::Setpoint::Task {
+        position: pose.translation.vector,
+        orientation: Quaternion::new(q.w, q.i, q.j, q.k),
+    }));
+    Ok((joint, task))
 }
 
-/// Figures of the trace points from `from` on (the phase), for a joint
-/// goal `goal` from `start`.
+/// The goals of a law's run, from the home pose and `[demo]` table.
+pub struct Goals {
+    takes_joint: bool,
+    takes_pose: bool,
+    q_step: Vec<f64>,
+    q_stiction: Vec<f64>,
+    p_d: Vector3,
+    p_stiction: Vector3,
+    r_d: [f64; 4],
+}
+
+/// The goals for the law `system` names, on `model`: which kinds it
+/// takes, asked of the law.
+pub fn goals(
+    model: &Model,
+    system: &SystemConfig,
+    home: &[f64],
+    spec: &robots::DemoSection,
+) -> Result<Goals> {
+    let n = model.nq();
+    let law = AnyLaw::new(&system.controller.law, &system.controller, model.clone())?;
+    let q_step: Vec<f64> = (0..n).map(|i| home[i] + spec.joint_step[i]).collect();
+    let mut data = model::Data::new(model);
+    let mut pose = |q: &[f64]| {
+        model::forward_kinematics(
+            model,
+            &mut data,
+            &model::math::JointVector::from_column_slice(q),
+        );
+        model::frame_placement(model, &data, model.end_frame())
+    };
+    let (takes_joint, takes_pose) = takes(&law, home, &q_step, &pose(home))?;
+    let q_stiction: Vec<f64> = (0..n)
+        .map(|i| {
+            q_step[i]
+                + if i % 2 == 0 {
+                    spec.observer_step
+                } else {
+                    -spec.observer_step
+                }
+        })
+        .collect();
+    // The task move starts where the stiction step's goal put the end frame.
+    let x = pose(if takes_joint { &q_stiction } else { home });
+    let p_stiction = x.translation.vector + Vector3::new(STICTION_MOVE, 0.0, 0.0);
+    let base = if takes_joint {
+        x.translation.vector
+    } else {
+        p_stiction
+    };
+    let [mx, my, mz] = spec.task_move;
+    let p_d = base + Vector3::new(mx, my, mz);
+    let r = x.rotation.quaternion();
+    Ok(Goals {
+        takes_joint,
+        takes_pose,
+        q_step,
+        q_stiction,
+        p_d,
+        p_stiction,
+        r_d: [r.w, r.i, r.j, r.k],
+    })
+}
+
+/// The scenario of goals `g` on `model` (push: `push_force` N).
+pub fn phases(model: &Model, g: &Goals, push_force: f64) -> Result<Scenario> {
+    let n = model.nq();
+    let frame = &model.frames()[model.end_frame().0].name;
+    let p = |v: Vector3| [v.x, v.y, v.z];
+    let mut step = Phase::new("joint step", STEP_AT_NS);
+    let mut task = Phase::new("task move", TASK_AT_NS);
+    if g.takes_joint {
+        step = step.with(Input::joint(STEP_AT_NS, &g.q_step)?);
+    }
+    if g.takes_pose {
+        task = task.with(Input::pose(TASK_AT_NS, p(g.p_d), g.r_d, n)?);
+    }
+    let push = Phase::new("push", PUSH_AT_NS).with(Input::push(
+        PUSH_AT_NS,
+        frame,
+        [push_force, 0.0, 0.0],
+        PUSH_FOR_NS,
+    )?);
+    let stiction = Phase::new("stiction", STICTION_AT_NS).with(if g.takes_joint {
+        Input::joint(STICTION_AT_NS, &g.q_stiction)?
+    } else {
+        Input::pose(STICTION_AT_NS, p(g.p_stiction), g.r_d, n)?
+    });
+    Scenario::new(
+        vec![Phase::new("hold", 0), step, stiction, task, push],
+        END_NS,
+    )
+}
+
+/// Figures of the trace points from `t0` to `t_end` (s, the phase), for a
+/// joint goal `goal` from `start`.
 fn joint_phase(trace: &[Trace], start: &[f64], goal: &[f64], t0: f64, t_end: f64) -> PhaseResult {
     let pts: Vec<&Trace> = trace.iter().filter(|p| p.t >= t0 && p.t <= t_end).collect();
     let n = goal.len();
@@ -133,18 +266,17 @@ fn torques(pts: &[&Trace]) -> (f64, f64) {
 
 /// Figures of a task move from `p0` to `p_d` (end frame positions).
 fn task_phase(
-    model: &Model,
+    r: &Reader<'_>,
     trace: &[Trace],
     p0: Vector3,
     p_d: Vector3,
     t0: f64,
     t_end: f64,
 ) -> PhaseResult {
-    let mut data = Data::new(model);
     let pts: Vec<&Trace> = trace.iter().filter(|p| p.t >= t0 && p.t <= t_end).collect();
     let pos: Vec<(f64, Vector3)> = pts
         .iter()
-        .map(|p| (p.t, pose(model, &mut data, &p.q).translation.vector))
+        .map(|p| (p.t, r.pose(&p.q).translation.vector))
         .collect();
     let tail: Vec<f64> = pos
         .iter()
@@ -175,177 +307,108 @@ fn task_phase(
     }
 }
 
-/// Run the scenario under `law` for the robot `robot` names.
+fn s(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+/// Configured stiffness along x at `q`: K_tp,x for a pose law; a joint
+/// law's joint stiffness K_p seen at the end frame, 1 / (J K_p⁻¹ Jᵀ)_xx.
+fn k_configured(r: &Reader<'_>, q: &[f64], joint_only: bool) -> Result<f64> {
+    let params = r.system.controller.validate(r.model)?;
+    if !joint_only {
+        return Ok(params.ktp[(0, 0)]);
+    }
+    let mut data = model::Data::new(r.model);
+    let mut jac = model::math::Jacobian::zeros(r.n());
+    model::forward_kinematics(
+        r.model,
+        &mut data,
+        &model::math::JointVector::from_column_slice(q),
+    );
+    model::frame_jacobian(
+        r.model,
+        &data,
+        r.model.end_frame(),
+        model::ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let kp_inv = params
+        .kp
+        .clone()
+        .try_inverse()
+        .unwrap_or_else(|| params.kp.clone());
+    let c = &jac * kp_inv * jac.transpose();
+    Ok(1.0 / c[(0, 0)])
+}
+
+/// The stiction phase's figures: a joint step's, with the end frame's
+/// static error too, or a pose step's.
+fn stiction(r: &Reader<'_>, trace: &[Trace], g: &Goals) -> Result<PhaseResult> {
+    let here = r.q_at(STICTION_AT_NS)?;
+    let (t0, t_end) = (s(STICTION_AT_NS), s(TASK_AT_NS));
+    if !g.takes_joint {
+        let from = r.pose(&here).translation.vector;
+        return Ok(task_phase(r, trace, from, g.p_stiction, t0, t_end));
+    }
+    let mut p = joint_phase(trace, &here, &g.q_stiction, t0, t_end);
+    let goal = r.pose(&g.q_stiction).translation.vector;
+    let tail: Vec<f64> = trace
+        .iter()
+        .filter(|p| p.t >= t_end - 0.5 && p.t <= t_end)
+        .map(|p| (r.pose(&p.q).translation.vector - goal).norm())
+        .collect();
+    p.static_pos = tail.iter().sum::<f64>() / tail.len().max(1) as f64;
+    Ok(p)
+}
+
+/// Runs the scenario under `law` for the robot `robot` names.
 pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
     let pkg = robot.package()?;
     let model = crate::config::package_model(&pkg)?;
-    let n = model.nq();
-    let system = crate::config::package_config(&pkg, &model)?;
-    let spec = pkg.demo.clone();
-    let opts = SystemOptions {
-        robot: robot.clone(),
-        timing: TimingMode::Lockstep,
-        config: None,
-        law: Some(law.to_string()),
-        pin: None,
-        fifo: None,
-        mlock: false,
-        extra: crate::session::lockstep_patience(),
-        controller_cmd: None,
+    let base = crate::config::package_config(&pkg, &model)?;
+    let over = format!("[controller]\nlaw = {law:?}\n");
+    let system = crate::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
+    let g = goals(&model, &system, &pkg.robot.home, &pkg.demo)?;
+    let sc = phases(&model, &g, pkg.demo.push_force)?;
+    let target = Target {
+        robot,
+        system: &system,
+        output: None,
     };
-    let scratch = tempfile::tempdir()?;
-    let wall = Instant::now();
-    let mut s = Session::start(&opts, robot, n, scratch.path())?;
-    let mut data = Data::new(&model);
-
-    // 1. Hold.
-    s.advance(0.2)?;
-    let q0 = s.truth().q[..n].to_vec();
-    let t_hold = s.t();
-    let mut hold_drift: f64 = 0.0;
-    while s.t() < t_hold + 1.0 {
-        s.advance(0.01)?;
-        let q = s.truth().q;
-        hold_drift = hold_drift.max((0..n).map(|i| (q[i] - q0[i]).abs()).fold(0.0, f64::max));
-    }
-
-    // 2. Joint step.
-    let here = s.truth().q[..n].to_vec();
-    let q_d: Vec<f64> = (0..n).map(|i| here[i] + spec.joint_step[i]).collect();
-    let joint_step = if s.try_set(Setpoint::joint(&q_d, None)?, q_d.clone())? {
-        let t0 = s.t();
-        s.advance(4.0)?;
-        Some(joint_phase(&s.trace, &here, &q_d, t0, s.t()))
-    } else {
-        None
+    let out = scenario::run(&model, &sc, &target, &mut 0)?;
+    let r = Reader::new(&model, &system, &out);
+    r.check_goals()?;
+    let trace = r.trace(5 * MS);
+    let joint_step = match g.takes_joint {
+        true => {
+            let start = r.q_at(STEP_AT_NS)?;
+            let (t0, t1) = (s(STEP_AT_NS), s(STICTION_AT_NS));
+            Some(joint_phase(&trace, &start, &g.q_step, t0, t1))
+        }
+        false => None,
     };
-
-    // 3. Task move.
-    let here = s.truth().q[..n].to_vec();
-    let x0 = pose(&model, &mut data, &here);
-    let [mx, my, mz] = spec.task_move;
-    let p_d = x0.translation.vector + Vector3::new(mx, my, mz);
-    let rq = x0.rotation.quaternion();
-    let task_move = if s.try_set(
-        Setpoint::pose([p_d.x, p_d.y, p_d.z], [rq.w, rq.i, rq.j, rq.k])?,
-        vec![f64::NAN; n],
-    )? {
-        let t0 = s.t();
-        s.advance(4.0)?;
-        Some(task_phase(
-            &model,
-            &s.trace,
-            x0.translation.vector,
-            p_d,
-            t0,
-            s.t(),
-        ))
-    } else {
-        None
+    let task_move = match g.takes_pose {
+        true => {
+            let p0 = r.pose_at(TASK_AT_NS)?.translation.vector;
+            let (t0, t1) = (s(TASK_AT_NS), s(PUSH_AT_NS));
+            Some(task_phase(&r, &trace, p0, g.p_d, t0, t1))
+        }
+        false => None,
     };
-
-    // 4. Push along world x, release.
-    let before = pose(&model, &mut data, &s.truth().q[..n])
-        .translation
-        .vector;
-    let frame_name = model.frames()[model.end_frame().0].name.clone();
-    let force = spec.push_force;
-    s.push(Wrench::new(
-        &frame_name,
-        [force, 0.0, 0.0],
-        [0.0; 3],
-        2_000_000_000,
-    )?)?;
-    s.advance(1.8)?;
-    let q_push = s.truth().q[..n].to_vec();
-    let pushed = pose(&model, &mut data, &q_push).translation.vector;
-    let k_apparent = force / (pushed.x - before.x);
-    s.advance(0.2 + 3.0)?;
-    let back = pose(&model, &mut data, &s.truth().q[..n])
-        .translation
-        .vector;
-    let release_error = (back - before).norm();
-    // Configured stiffness along x: K_tp,x for a pose law; a joint law's
-    // joint stiffness K_p seen at the end frame, 1 / (J K_p⁻¹ Jᵀ)_xx.
-    let params = system.controller.validate(&model)?;
-    let k_configured = if joint_step.is_some() && task_move.is_none() {
-        let mut jac = model::math::Jacobian::zeros(n);
-        forward_kinematics(&model, &mut data, &JointVector::from_column_slice(&q_push));
-        model::frame_jacobian(
-            &model,
-            &data,
-            model.end_frame(),
-            model::ReferenceFrame::LocalWorldAligned,
-            &mut jac,
-        );
-        let kp_inv = params
-            .kp
-            .clone()
-            .try_inverse()
-            .unwrap_or_else(|| params.kp.clone());
-        let c = &jac * kp_inv * jac.transpose();
-        1.0 / c[(0, 0)]
-    } else {
-        params.ktp[(0, 0)]
-    };
-
-    // 5. Stiction: the observer step from where the arm rests.
-    let here = s.truth().q[..n].to_vec();
-    let small: Vec<f64> = (0..n)
-        .map(|i| {
-            here[i]
-                + if i % 2 == 0 {
-                    spec.observer_step
-                } else {
-                    -spec.observer_step
-                }
-        })
-        .collect();
-    let (stiction, stiction_joint) = if s.try_set(Setpoint::joint(&small, None)?, small.clone())? {
-        let t0 = s.t();
-        s.advance(4.0)?;
-        (joint_phase(&s.trace, &here, &small, t0, s.t()), true)
-    } else {
-        let x = pose(&model, &mut data, &here);
-        let p_d = x.translation.vector + Vector3::new(0.02, 0.0, 0.0);
-        let r = x.rotation.quaternion();
-        s.set(
-            Setpoint::pose([p_d.x, p_d.y, p_d.z], [r.w, r.i, r.j, r.k])?,
-            vec![f64::NAN; n],
-        )?;
-        let t0 = s.t();
-        s.advance(4.0)?;
-        (
-            task_phase(&model, &s.trace, x.translation.vector, p_d, t0, s.t()),
-            false,
-        )
-    };
-    // The end frame's static error in the stiction phase, for joint laws too.
-    let mut stiction = stiction;
-    if stiction_joint {
-        let goal = pose(&model, &mut data, &small).translation.vector;
-        let t_end = s.t();
-        let tail: Vec<f64> = s
-            .trace
-            .iter()
-            .filter(|p| p.t >= t_end - 0.5)
-            .map(|p| (pose(&model, &mut data, &p.q).translation.vector - goal).norm())
-            .collect();
-        stiction.static_pos = tail.iter().sum::<f64>() / tail.len().max(1) as f64;
-    }
-    let sim = s.t();
-    s.stop();
+    let before = r.pose_at(PUSH_AT_NS)?.translation.vector;
+    let q_push = r.q_at(PUSHED_AT_NS)?;
+    let pushed = r.pose(&q_push).translation.vector;
     Ok(LawResult {
         law: law.to_string(),
-        hold_drift,
+        hold_drift: r.drift(HOLD_FROM_NS, STEP_AT_NS)?,
         joint_step,
         task_move,
-        k_apparent,
-        k_configured,
-        release_error,
-        stiction,
-        stiction_joint,
-        trace: std::mem::take(&mut s.trace),
-        times: (sim, wall.elapsed().as_secs_f64()),
+        k_apparent: pkg.demo.push_force / (pushed.x - before.x),
+        k_configured: k_configured(&r, &q_push, g.takes_joint && !g.takes_pose)?,
+        release_error: (r.pose_at(END_NS)?.translation.vector - before).norm(),
+        stiction: stiction(&r, &trace, &g)?,
+        stiction_joint: g.takes_joint,
+        trace,
+        times: (s(END_NS), out.wall_s),
     })
 }

@@ -1,330 +1,366 @@
 //! `pliant demo`: the whole system as separate processes, in lockstep,
-//! through five phases, each checked against a bound it prints.
+//! through its phases, each checked against a bound it prints.
 //!
-//! Phases: hold under gravity → joint-space step → task-space move → push
-//! and release → friction observer off vs on. Time in the phases is the
-//! plant's simulated time (from the truth samples), so the bounds do not
-//! depend on how fast the machine runs the loop. The phases' sizes come from
-//! the robot package's `[demo]` table and its home pose; the bounds from its
-//! gains and plant (the friction observer's static bound), so the same demo
-//! runs on any arm.
+//! Phases ([`scenario`], run by the scenario engine, [`crate::scenario`]):
+//! hold under gravity → joint-space step → a joint step with the friction
+//! observer on → the same size of step with it off → task-space move →
+//! push and release. Every input is scheduled at a fixed device time and
+//! every figure read at one, so two runs print the same figures to the
+//! last digit. The goals come from the robot package's home pose and its
+//! `[demo]` table (computed before the run: the joint steps come while a
+//! joint goal is in force, so each starts where the last one left the
+//! arm), the bounds from its gains and plant, so the same demo runs on any
+//! arm. At 1 kHz:
+//!
+//! | device time, s | input | figures read |
+//! |---|---|---|
+//! | 0.2 .. 2.2 | none: the controller holds its start pose | `hold_drift` |
+//! | 2.2 | joint goal home + `demo.joint_step` | `step_err`, `step_ratio` at 6.2 |
+//! | 6.2 | joint goal: that ± `demo.observer_step` (+ even, − odd joints) | `obs_err`, `obs_ratio` at 10.2 |
+//! | 10.2 | the friction observer off (`[gains] kl = 0.0`, a scheduled change) | |
+//! | 12.7 | joint goal: the joint step's again | `obs_off_err` against `obs_on_err` at 16.7 |
+//! | 16.7 | the observer on again (the start configuration) | |
+//! | 19.2 | pose goal: the end frame at the joint step's goal, moved by `demo.task_move` | `task_pos_err`, `task_rot_err` at 23.2 |
+//! | 23.2 | push `demo.push_force` N along world x on the end frame, 2 s | `push_dx`, `push_k_ratio` at 25.0; `release_err` at 30.2 |
+//!
+//! A change's step waits out the change's longest blend (2.01 s at
+//! 1 kHz). `pliant sim batch` runs the first three phases and then the
+//! task move and the push at once ([`phases`]). The bounds: the friction
+//! observer's static bound F_s / (K_r K_l K_lp) plus five encoder quanta
+//! per joint, carried to the end frame through the Jacobian for task
+//! figures; the apparent push stiffness within 0.7..1.3 of the configured
+//! K_tp,x; with the observer off, a larger motor-side static error than
+//! with it on.
 
-use std::time::{Duration, Instant};
-
-use anyhow::Result;
-use controller::ControllerConfig;
-use model::math::{Jacobian, JointVector, Vector3};
-use model::{Data, Model, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement};
-use node::TimingMode;
-use sim_plant::PlantParams;
-use wire::{Setpoint, Wrench};
+use anyhow::{Result, bail};
+use controller_node::{MAX_BLEND_PERIODS, MIN_BLEND_PERIODS};
+use model::Model;
+use model::math::{Isometry3, Vector3};
 
 use crate::client::RobotArgs;
-use crate::session::Session;
-use crate::system::SystemOptions;
+use crate::scenario::{self, Input, MS, Metric, Phase, Reader, Scenario, Target};
 
+pub use crate::scenario::observer_bound;
 pub use crate::session::Trace;
 
-/// One line of the summary table.
-#[derive(Debug, Clone)]
-pub struct Check {
-    /// Phase name.
-    pub phase: String,
-    /// What was measured.
-    pub what: String,
-    /// Measured value.
-    pub value: f64,
-    /// Bound it must meet.
-    pub bound: f64,
-    /// `true`: value <= bound; `false`: value >= bound.
-    pub at_most: bool,
-    /// Unit.
-    pub unit: &'static str,
-}
-
-impl Check {
-    /// Whether the bound is met.
-    pub fn ok(&self) -> bool {
-        if self.at_most {
-            self.value <= self.bound
-        } else {
-            self.value >= self.bound
-        }
-    }
-}
+/// Start of the hold window, ns of device time.
+pub const HOLD_FROM_NS: u64 = 200 * MS;
+/// The joint step, ns.
+pub const STEP_AT_NS: u64 = 2_200 * MS;
+/// The observer's step (observer on), ns.
+pub const OBS_AT_NS: u64 = 6_200 * MS;
+/// How long a step is given to settle before its figures, ns.
+pub const SETTLE_NS: u64 = 4_000 * MS;
+/// The end of the observer-on step: the batch's task move, the demo's
+/// observer off, ns.
+pub const OBS_END_NS: u64 = OBS_AT_NS + SETTLE_NS;
+/// The batch's push, ns.
+pub const BATCH_PUSH_AT_NS: u64 = OBS_END_NS + SETTLE_NS;
+/// How long the push lasts, ns.
+pub const PUSH_FOR_NS: u64 = 2_000 * MS;
+/// Where the pushed pose is read, after the push began, ns.
+pub const PUSHED_AFTER_NS: u64 = 1_800 * MS;
+/// Where the release is read, after the push began (5 s after it ends), ns.
+pub const RELEASED_AFTER_NS: u64 = 7_000 * MS;
+/// The batch's end, ns.
+pub const BATCH_END_NS: u64 = BATCH_PUSH_AT_NS + RELEASED_AFTER_NS;
+/// Spacing of a trace's points, ns of device time.
+pub const TRACE_EVERY_NS: u64 = 5 * MS;
 
 /// What the demo printed and decided.
 pub struct DemoResult {
-    /// Every check.
-    pub checks: Vec<Check>,
-    /// Recorded trace.
+    /// Every figure, in phase order.
+    pub metrics: Vec<Metric>,
+    /// One point per [`TRACE_EVERY_NS`] of device time.
     pub trace: Vec<Trace>,
-    /// Controller compute time per cycle, ns.
+    /// Controller compute time per period, ns (wall-clock: differs per run).
     pub compute_ns: Vec<u64>,
-    /// Simulated seconds run.
-    pub sim_time: f64,
-    /// Wall-clock seconds.
-    pub wall_time: f64,
     /// Where each phase begins: simulated time (s) and name, for the plot.
     pub phases: Vec<(f64, String)>,
+    /// The scenario's end, s of device time.
+    pub sim_time: f64,
+    /// The run's wall-clock seconds (start to stop).
+    pub wall_time: f64,
+    /// Periods the HAL gave up waiting for the controller (0: the figures
+    /// are those of every other run).
+    pub hal_misses: u64,
 }
 
-/// Static friction bound of the observer per joint: F_s / (K_r K_l K_lp), rad.
-pub fn observer_bound(
-    cfg: &ControllerConfig,
+/// The demo's joint goals, from the home pose and `[demo]` table.
+struct Goals {
+    q_step: Vec<f64>,
+    q_obs: Vec<f64>,
+}
+
+fn goals(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result<Goals> {
+    let n = model.nq();
+    if home.len() != n || spec.joint_step.len() != n {
+        bail!(
+            "the package's home ({}) and demo.joint_step ({}) need one value per joint ({n})",
+            home.len(),
+            spec.joint_step.len()
+        );
+    }
+    let q_step: Vec<f64> = (0..n).map(|i| home[i] + spec.joint_step[i]).collect();
+    let q_obs: Vec<f64> = (0..n)
+        .map(|i| {
+            let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+            q_step[i] + s * spec.observer_step
+        })
+        .collect();
+    Ok(Goals { q_step, q_obs })
+}
+
+/// The end frame's pose at `q`.
+fn pose(model: &Model, q: &[f64]) -> Isometry3 {
+    let mut data = model::Data::new(model);
+    model::forward_kinematics(
+        model,
+        &mut data,
+        &model::math::JointVector::from_column_slice(q),
+    );
+    model::frame_placement(model, &data, model.end_frame())
+}
+
+fn max(v: impl IntoIterator<Item = f64>) -> f64 {
+    v.into_iter().fold(0.0, f64::max)
+}
+
+/// The hold, the joint step and the observer's step with the observer on:
+/// the phases the batch and the demo share, ending at [`OBS_END_NS`].
+fn joint_phases(g: &Goals) -> Result<Vec<Phase>> {
+    Ok(vec![hold(), joint_step(g)?, observer(g)?])
+}
+
+/// `pliant sim batch`'s phases for `model` from its package's home pose
+/// and `[demo]` table: [`joint_phases`], then the task move from the
+/// observer step's goal at [`OBS_END_NS`] and the push at
+/// [`BATCH_PUSH_AT_NS`]; the run ends at [`BATCH_END_NS`].
+pub fn phases(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result<Vec<Phase>> {
+    let g = goals(model, home, spec)?;
+    let mut all = joint_phases(&g)?;
+    all.push(task_move(model, spec.task_move, &g.q_obs, OBS_END_NS)?);
+    all.push(push(model, spec.push_force, BATCH_PUSH_AT_NS)?);
+    Ok(all)
+}
+
+/// The demo's scenario: [`joint_phases`]; the friction observer off (K_l =
+/// 0 from [`OBS_END_NS`]) and, once the change's longest blend at control
+/// period `dt` (s) is over, the step back to the joint step's goal,
+/// settled [`SETTLE_NS`]: its motor-side static error against the
+/// observer-on step's; the observer on again, and after its blend the task
+/// move from the joint step's goal and the push.
+pub fn scenario(
     model: &Model,
-    plant: &PlantParams,
-) -> Result<Vec<f64>> {
-    let p = cfg.validate(model)?;
-    Ok((0..model.nq())
-        .map(|i| plant.joint[i].breakaway / (p.kr[(i, i)] * p.kl[(i, i)] * p.klp[(i, i)]))
-        .collect())
+    home: &[f64],
+    spec: &robots::DemoSection,
+    dt: f64,
+) -> Result<Scenario> {
+    let g = goals(model, home, spec)?;
+    let blend_ns = (f64::from(MAX_BLEND_PERIODS + MIN_BLEND_PERIODS) * dt * 1e9) as u64;
+    // The longest blend and 0.4 s, in whole tenths of a second.
+    let wait = (blend_ns + 400 * MS).div_ceil(100 * MS) * 100 * MS;
+    let off_end = OBS_END_NS + wait + SETTLE_NS;
+    let task_at = off_end + wait;
+    let push_at = task_at + SETTLE_NS;
+    let mut all = joint_phases(&g)?;
+    all.push(observer_off(&g, OBS_END_NS + wait, off_end)?);
+    all.push(Phase::new("observer on", off_end).with(Input::change(off_end, "")));
+    all.push(task_move(model, spec.task_move, &g.q_step, task_at)?);
+    all.push(push(model, spec.push_force, push_at)?);
+    Scenario::new(all, push_at + RELEASED_AFTER_NS)
 }
 
-/// Run the demo for the robot and namespace `robot` names.
+fn hold() -> Phase {
+    Phase::new("hold", 0).measuring(|r| {
+        let drift = r.drift(HOLD_FROM_NS, STEP_AT_NS)?;
+        Ok(vec![
+            Metric::new(
+                "hold",
+                "hold_drift",
+                "max link drift over 2 s",
+                "rad",
+                drift,
+            )
+            .at_most(1e-3),
+        ])
+    })
+}
+
+fn joint_step(g: &Goals) -> Result<Phase> {
+    let q_d = g.q_step.clone();
+    Ok(Phase::new("joint step", STEP_AT_NS)
+        .with(Input::joint(STEP_AT_NS, &q_d)?)
+        .measuring(move |r| {
+            let b = r.static_bound()?;
+            let q = r.q_at(STEP_AT_NS + SETTLE_NS)?;
+            let err: Vec<f64> = (0..r.n()).map(|i| (q[i] - q_d[i]).abs()).collect();
+            Ok(vec![
+                Metric::new(
+                    "joint step",
+                    "step_err",
+                    "max |q - q_d|",
+                    "rad",
+                    max(err.clone()),
+                )
+                .at_most(max(b.clone())),
+                Metric::new(
+                    "joint step",
+                    "step_ratio",
+                    "max |q - q_d| / (F_s/(Kr Kl Klp) + noise)",
+                    "",
+                    max(err.iter().zip(&b).map(|(e, b)| e / b)),
+                )
+                .at_most(1.0),
+            ])
+        }))
+}
+
+fn observer(g: &Goals) -> Result<Phase> {
+    Ok(Phase::new("observer", OBS_AT_NS)
+        .with(Input::joint(OBS_AT_NS, &g.q_obs)?)
+        .measuring(|r| {
+            let b = r.static_bound()?;
+            let e = r.motor_error(OBS_END_NS)?;
+            Ok(vec![
+                Metric::new(
+                    "observer",
+                    "obs_err",
+                    "observer on: max |θ_n - θ|",
+                    "rad",
+                    max(e.clone()),
+                ),
+                Metric::new(
+                    "observer",
+                    "obs_ratio",
+                    "observer on: max |θ_n - θ| / (F_s/(Kr Kl Klp) + noise)",
+                    "",
+                    max(e.iter().zip(&b).map(|(e, b)| e / b)),
+                )
+                .at_most(1.0),
+            ])
+        }))
+}
+
+/// K_l = 0 at the phase's start, the step back to the joint step's goal
+/// at `step_at`, its motor-side error at `end` against the observer-on
+/// step's at [`OBS_END_NS`].
+fn observer_off(g: &Goals, step_at: u64, end: u64) -> Result<Phase> {
+    Ok(Phase::new("observer off", OBS_END_NS)
+        .with(Input::change(OBS_END_NS, "[gains]\nkl = 0.0\n"))
+        .with(Input::joint(step_at, &g.q_step)?)
+        .measuring(move |r| {
+            let on = max(r.motor_error(OBS_END_NS)?);
+            let off = max(r.motor_error(end)?);
+            Ok(vec![
+                Metric::new(
+                    "observer",
+                    "obs_off_err",
+                    "observer off: max |θ_n - θ|",
+                    "rad",
+                    off,
+                )
+                .at_least(on),
+                Metric::new(
+                    "observer",
+                    "obs_on_err",
+                    "observer on: max |θ_n - θ|",
+                    "rad",
+                    on,
+                )
+                .at_most(off),
+            ])
+        }))
+}
+
+/// A pose goal at `at`: the end frame at joint goal `from`, moved by
+/// `by` (m, world axes), same orientation; its error after [`SETTLE_NS`].
+fn task_move(model: &Model, by: [f64; 3], from: &[f64], at: u64) -> Result<Phase> {
+    let x = pose(model, from);
+    let p_d = x.translation.vector + Vector3::new(by[0], by[1], by[2]);
+    let r_d = x.rotation;
+    let q = r_d.quaternion();
+    let n = model.nq();
+    let goal = Input::pose(at, [p_d.x, p_d.y, p_d.z], [q.w, q.i, q.j, q.k], n)?;
+    Ok(Phase::new("task move", at).with(goal).measuring(move |r| {
+        let q = r.q_at(at + SETTLE_NS)?;
+        let x = r.pose(&q);
+        // The friction bound carried to the frame: Σ_j |J_j| b_j.
+        let (b_lin, b_ang) = r.frame_bound(&q, &r.static_bound()?);
+        let e_pos = (x.translation.vector - p_d).norm();
+        let e_rot = (x.rotation * r_d.inverse()).angle();
+        Ok(vec![
+            Metric::new("task move", "task_pos_err", "|p - p_d|", "m", e_pos).at_most(b_lin),
+            Metric::new(
+                "task move",
+                "task_rot_err",
+                "orientation error",
+                "rad",
+                e_rot,
+            )
+            .at_most(b_ang),
+        ])
+    }))
+}
+
+/// `force` N along world x on the end frame from `at` for [`PUSH_FOR_NS`];
+/// the apparent stiffness [`PUSHED_AFTER_NS`] in, the return
+/// [`RELEASED_AFTER_NS`] after `at`.
+fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
+    let frame = &model.frames()[model.end_frame().0].name;
+    Ok(Phase::new("push", at)
+        .with(Input::push(at, frame, [force, 0.0, 0.0], PUSH_FOR_NS)?)
+        .measuring(move |r| {
+            let q = r.q_at(at)?;
+            let before = r.pose(&q).translation.vector;
+            let (b_lin, _) = r.frame_bound(&q, &r.static_bound()?);
+            let dx = r.pose_at(at + PUSHED_AFTER_NS)?.translation.vector.x - before.x;
+            let k_cfg = r.system.controller.validate(r.model)?.ktp[(0, 0)];
+            let back = r.pose_at(at + RELEASED_AFTER_NS)?.translation.vector;
+            let what = "apparent stiffness / configured Ktp_x";
+            Ok(vec![
+                Metric::new("push", "push_dx", "x displacement after 1.8 s", "m", dx),
+                Metric::new("push", "push_k_ratio", what, "", force / dx / k_cfg)
+                    .at_least(0.7)
+                    .at_most(1.3),
+                Metric::new(
+                    "release",
+                    "release_err",
+                    "|p - p_before| after release",
+                    "m",
+                    (back - before).norm(),
+                )
+                .at_most(b_lin),
+            ])
+        }))
+}
+
+/// Runs the demo for the robot and namespace `robot` names.
 pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
     let pkg = robot.package()?;
     let model = crate::config::package_model(&pkg)?;
-    let n = model.nq();
     let system = crate::config::package_config(&pkg, &model)?;
-    let cfg = system.controller;
-    let plant_params = system.plant;
-    let spec = pkg.demo.clone();
-    let bound = observer_bound(&cfg, &model, &plant_params)?;
-    // Sensor noise on θ: encoder quantum; add a margin of a few quanta.
-    let noise: Vec<f64> = plant_params
-        .joint
-        .iter()
-        .map(|j| 5.0 * j.position_resolution)
-        .collect();
-
-    let opts = SystemOptions {
-        robot: robot.clone(),
-        timing: TimingMode::Lockstep,
-        config: None,
-        law: None,
-        pin: None,
-        fifo: None,
-        mlock: false,
-        extra: crate::session::lockstep_patience(),
-        controller_cmd: None,
-    };
-    let scratch = tempfile::tempdir()?;
-    let wall = Instant::now();
-    let mut r = Session::start(&opts, robot, n, scratch.path())?;
-    let mut checks = Vec::new();
-    let mut check =
-        |phase: &str, what: &str, value: f64, bound: f64, at_most: bool, unit: &'static str| {
-            checks.push(Check {
-                phase: phase.into(),
-                what: what.into(),
-                value,
-                bound,
-                at_most,
-                unit,
-            });
-        };
-
-    let mut phases: Vec<(f64, String)> = Vec::new();
-    // 1. Hold under gravity.
-    phases.push((r.t(), "hold".into()));
-    r.advance(0.2)?;
-    let q0: Vec<f64> = r.truth().q[..n].to_vec();
-    r.goal = q0.clone();
-    let t_hold = r.t();
-    let mut drift: f64 = 0.0;
-    while r.t() < t_hold + 2.0 {
-        r.advance(0.01)?;
-        let q = r.truth().q;
-        drift = drift.max((0..n).map(|i| (q[i] - q0[i]).abs()).fold(0.0, f64::max));
-    }
-    check("hold", "max link drift over 2 s", drift, 1e-3, true, "rad");
-
-    // 2. Joint-space step.
-    phases.push((r.t(), "joint step".into()));
-    let q_d: Vec<f64> = (0..n).map(|i| q0[i] + spec.joint_step[i]).collect();
-    r.set(Setpoint::joint(&q_d, None)?, q_d.clone())?;
-    r.advance(4.0)?;
-    let q = r.truth().q;
-    let (worst, ratio) = (0..n)
-        .map(|i| {
-            (
-                (q[i] - q_d[i]).abs(),
-                (q[i] - q_d[i]).abs() / (bound[i] + noise[i]),
-            )
-        })
-        .fold((0.0, 0.0), |a: (f64, f64), b| (a.0.max(b.0), a.1.max(b.1)));
-    check(
-        "joint step",
-        "max |q - q_d| / (F_s/(Kr Kl Klp) + noise)",
-        ratio,
-        1.0,
-        true,
-        "",
-    );
-    check(
-        "joint step",
-        "max |q - q_d|",
-        worst,
-        bound
-            .iter()
-            .zip(&noise)
-            .map(|(a, b)| a + b)
-            .fold(0.0, f64::max),
-        true,
-        "rad",
-    );
-
-    // 3. Task-space move from where the tool is, same orientation.
-    phases.push((r.t(), "task move".into()));
-    let frame = model.end_frame();
-    let mut data = Data::new(&model);
-    let tool_pose = |q: &[f64], data: &mut Data| {
-        forward_kinematics(&model, data, &JointVector::from_column_slice(q));
-        frame_placement(&model, data, frame)
-    };
-    let x0 = tool_pose(&r.truth().q[..n], &mut data);
-    let [mx, my, mz] = spec.task_move;
-    let p_d = x0.translation.vector + Vector3::new(mx, my, mz);
-    let rq = x0.rotation.quaternion();
-    r.set(
-        Setpoint::pose([p_d.x, p_d.y, p_d.z], [rq.w, rq.i, rq.j, rq.k])?,
-        vec![f64::NAN; n],
-    )?;
-    r.advance(4.0)?;
-    let q_now = r.truth().q[..n].to_vec();
-    let x = tool_pose(&q_now, &mut data);
-    let mut jac = Jacobian::zeros(n);
-    frame_jacobian(
+    let sc = scenario(
         &model,
-        &data,
-        frame,
-        ReferenceFrame::LocalWorldAligned,
-        &mut jac,
-    );
-    // Friction bound carried to the tool: Σ_j |J_j| (bound_j + noise_j).
-    let (mut b_lin, mut b_ang) = (0.0, 0.0);
-    for j in 0..n {
-        let c = jac.column(j);
-        b_lin += Vector3::new(c[0], c[1], c[2]).norm() * (bound[j] + noise[j]);
-        b_ang += Vector3::new(c[3], c[4], c[5]).norm() * (bound[j] + noise[j]);
-    }
-    let e_pos = (x.translation.vector - p_d).norm();
-    let e_rot = (x.rotation * x0.rotation.inverse()).angle();
-    check("task move", "|p - p_d|", e_pos, b_lin, true, "m");
-    check("task move", "orientation error", e_rot, b_ang, true, "rad");
-
-    // 4. Push along world x for 2 s, then release.
-    phases.push((r.t(), "push".into()));
-    let before = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
-    let force = spec.push_force;
-    let frame_name = model.frames()[frame.0].name.clone();
-    let w = Wrench::new(&frame_name, [force, 0.0, 0.0], [0.0; 3], 2_000_000_000)?;
-    r.push(w)?;
-    r.advance(1.8)?;
-    let pushed = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
-    let dx = pushed.x - before.x;
-    let k_app = force / dx;
-    let k_cfg = cfg.validate(&model)?.ktp[(0, 0)];
-    check(
-        "push",
-        "apparent stiffness / configured Ktp_x",
-        k_app / k_cfg,
-        0.7,
-        false,
-        "",
-    );
-    check(
-        "push",
-        "apparent stiffness / configured Ktp_x",
-        k_app / k_cfg,
-        1.3,
-        true,
-        "",
-    );
-    r.advance(2.2 + 3.0)?;
-    let back = tool_pose(&r.truth().q[..n], &mut data).translation.vector;
-    check(
-        "release",
-        "|p - p_before| after release",
-        (back - before).norm(),
-        b_lin,
-        true,
-        "m",
-    );
-
-    // 5. Friction observer off vs on: the same joint step, static motor-side error |θ_n - θ|.
-    phases.push((r.t(), "observer off/on".into()));
-    let mut static_err = Vec::new();
-    for (label, extra) in [
-        ("off", ["--friction-observer", "off"]),
-        ("on", ["--friction-observer", "on"]),
-    ] {
-        r.restart_controller(&extra)?;
-        r.last_status = None;
-        r.wait_status(
-            &format!("the restarted controller (observer {label})"),
-            Duration::from_secs(30),
-        )?;
-        r.advance(0.5)?;
-        let here = r.truth().q[..n].to_vec();
-        let target: Vec<f64> = (0..n)
-            .map(|i| {
-                here[i]
-                    + if i % 2 == 0 {
-                        spec.observer_step
-                    } else {
-                        -spec.observer_step
-                    }
-            })
-            .collect();
-        r.set(Setpoint::joint(&target, None)?, target.clone())?;
-        r.advance(4.0)?;
-        let (th, st) = (r.truth(), r.last_status.expect("status"));
-        let ratio = (0..n)
-            .map(|i| (st.q_n[i] - th.theta[i]).abs() / (bound[i] + noise[i]))
-            .fold(0.0, f64::max);
-        let abs = (0..n)
-            .map(|i| (st.q_n[i] - th.theta[i]).abs())
-            .fold(0.0, f64::max);
-        static_err.push((label, ratio, abs));
-    }
-    let (_, on_ratio, on_abs) = static_err[1];
-    let (_, _, off_abs) = static_err[0];
-    check(
-        "observer",
-        "observer off: max |θ_n - θ|",
-        off_abs,
-        on_abs,
-        false,
-        "rad",
-    );
-    check(
-        "observer",
-        "observer on: max |θ_n - θ|",
-        on_abs,
-        off_abs,
-        true,
-        "rad",
-    );
-    check(
-        "observer",
-        "observer on: max |θ_n - θ| / (F_s/(Kr Kl Klp) + noise)",
-        on_ratio,
-        1.0,
-        true,
-        "",
-    );
-
-    let sim_time = r.t();
-    r.stop();
+        &pkg.robot.home,
+        &pkg.demo,
+        system.plant.control_period,
+    )?;
+    let target = Target {
+        robot,
+        system: &system,
+        output: None,
+    };
+    let out = scenario::run(&model, &sc, &target, &mut 0)?;
+    let r = Reader::new(&model, &system, &out);
     Ok(DemoResult {
-        checks,
-        trace: std::mem::take(&mut r.trace),
-        compute_ns: std::mem::take(&mut r.compute_ns),
-        sim_time,
-        wall_time: wall.elapsed().as_secs_f64(),
-        phases,
+        metrics: sc.measure(&r)?,
+        trace: r.trace(TRACE_EVERY_NS),
+        compute_ns: r.compute_ns(),
+        phases: sc.marks(),
+        sim_time: sc.end_ns as f64 * 1e-9,
+        wall_time: out.wall_s,
+        hal_misses: out.hal_misses,
     })
 }
 
@@ -338,15 +374,132 @@ pub fn percentile(v: &mut [u64], p: f64) -> u64 {
     v[idx]
 }
 
+/// The lines of a table of `m`: one per bound, (`<=` or `>=`, the bound,
+/// met); none for a figure without a bound.
+pub fn checks(m: &Metric) -> Vec<(&'static str, f64, bool)> {
+    let mut out = Vec::new();
+    if let Some(min) = m.min {
+        out.push((">=", min, !m.value.is_nan() && m.value >= min));
+    }
+    if let Some(max) = m.max {
+        out.push(("<=", max, !m.value.is_nan() && m.value <= max));
+    }
+    out
+}
+
 /// Context for errors of the demo's own checks.
-pub fn describe(c: &Check) -> String {
+pub fn describe(m: &Metric, op: &str, bound: f64) -> String {
     format!(
-        "{} {} {:.4e} {} {:.4e} {}",
-        c.phase,
-        c.what,
-        c.value,
-        if c.at_most { "<=" } else { ">=" },
-        c.bound,
-        c.unit
+        "{} {} {:.4e} {op} {bound:.4e} {}",
+        m.phase, m.what, m.value, m.unit
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_demo_shares_the_batch_joint_phases_and_adds_the_observer_off() {
+        let pkg = robots::Package::gen3();
+        let model = Model::from_package(&pkg).unwrap();
+        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
+        let names: Vec<&str> = sc.phases.iter().map(|p| p.name).collect();
+        assert_eq!(
+            names,
+            [
+                "hold",
+                "joint step",
+                "observer",
+                "observer off",
+                "observer on",
+                "task move",
+                "push"
+            ]
+        );
+        let s = sc.schedules(7).unwrap();
+        let at = |v: Vec<u64>| v.into_iter().map(|t| t / (100 * MS)).collect::<Vec<_>>();
+        // Each change's step waits out the longest blend (2.01 s at 1 kHz).
+        let goals: Vec<u64> = s.setpoints.iter().map(|e| e.at_device_time_ns).collect();
+        assert_eq!(at(goals), [22, 62, 127, 192]);
+        let changes: Vec<u64> = s.changes.iter().map(|e| e.at_device_time_ns).collect();
+        assert_eq!(at(changes), [102, 167]);
+        assert_eq!(s.changes[1].controller, "");
+        assert_eq!(s.wrenches[0].at_device_time_ns, 23_200 * MS);
+        assert_eq!(sc.end_ns, 30_200 * MS);
+        // At 2 ms the blend is twice as long.
+        let slow = scenario(&model, &pkg.robot.home, &pkg.demo, 0.002).unwrap();
+        let slow: Vec<u64> = slow
+            .schedules(7)
+            .unwrap()
+            .setpoints
+            .iter()
+            .map(|e| e.at_device_time_ns)
+            .collect();
+        assert_eq!(at(slow), [22, 62, 147, 232]);
+        let batch = Scenario::new(
+            phases(&model, &pkg.robot.home, &pkg.demo).unwrap(),
+            BATCH_END_NS,
+        )
+        .unwrap();
+        let s = batch.schedules(7).unwrap();
+        let goals: Vec<u64> = s.setpoints.iter().map(|e| e.at_device_time_ns).collect();
+        assert_eq!(at(goals), [22, 62, 102]);
+        assert_eq!(s.wrenches[0].at_device_time_ns, 14_200 * MS);
+        assert!(s.changes.is_empty());
+        assert_eq!(BATCH_END_NS, 21_200 * MS);
+    }
+
+    #[test]
+    fn every_phase_measures_a_still_run() {
+        let pkg = robots::Package::gen3();
+        let model = Model::from_package(&pkg).unwrap();
+        let system = crate::config::package_config(&pkg, &model).unwrap();
+        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
+        let out = crate::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
+        let r = Reader::new(&model, &system, &out);
+        let m = sc.measure(&r).unwrap();
+        let names: Vec<&str> = m.iter().map(|m| m.name).collect();
+        assert_eq!(
+            names,
+            [
+                "hold_drift",
+                "step_err",
+                "step_ratio",
+                "obs_err",
+                "obs_ratio",
+                "obs_off_err",
+                "obs_on_err",
+                "task_pos_err",
+                "task_rot_err",
+                "push_dx",
+                "push_k_ratio",
+                "release_err"
+            ]
+        );
+        // The arm never left home: no drift, the joint step's whole size
+        // as its error.
+        assert_eq!(m[0].value, 0.0);
+        assert!(m[0].ok());
+        assert!((m[1].value - 0.3).abs() < 1e-12, "{:?}", m[1]);
+        assert!(!m[1].ok());
+        let trace = r.trace(TRACE_EVERY_NS);
+        assert_eq!(trace.len(), 303);
+        assert!(trace[0].q_d[0].is_nan());
+        assert_eq!(
+            trace[22].q_d,
+            goals(&model, &pkg.robot.home, &pkg.demo).unwrap().q_step
+        );
+        assert_eq!(sc.marks().len(), 7);
+    }
+
+    #[test]
+    fn a_figure_prints_a_line_per_bound() {
+        let m = Metric::new("push", "k", "k", "", 1.5)
+            .at_least(0.7)
+            .at_most(1.3);
+        assert_eq!(checks(&m), vec![(">=", 0.7, true), ("<=", 1.3, false)]);
+        assert!(checks(&Metric::new("push", "dx", "dx", "m", 0.1)).is_empty());
+        assert!(!checks(&Metric::new("p", "x", "x", "", f64::NAN).at_most(1.0))[0].2);
+    }
 }

@@ -13,6 +13,7 @@ pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod robot_init;
+pub mod scenario;
 pub mod session;
 pub mod supervise;
 pub mod swap;

@@ -1,5 +1,6 @@
 //! Inputs taken at given device times: setpoints for the controller
-//! (`controller --setpoints FILE`) and wrenches for the simulated plant
+//! (`controller --setpoints FILE`), changes of its configuration
+//! (`controller --changes FILE`) and wrenches for the simulated plant
 //! (`sim-plant --wrenches FILE`).
 //!
 //! A lockstep system is deterministic in everything but *when* a tool's
@@ -14,6 +15,7 @@
 //! {"at_device_time_ns":500000000,"seq":7,"mode":"joint","q_d":[0.1,0.2],"qd_d":[0,0]}
 //! {"at_device_time_ns":900000000,"seq":8,"mode":"task","x_d_position":[0.5,0,0.4],"x_d_orientation":[1,0,0,0]}
 //! {"at_device_time_ns":700000000,"seq":1,"link":"end_effector_link","force":[0,0,-20],"torque":[0,0,0],"duration_ns":200000000}
+//! {"at_device_time_ns":800000000,"controller":"[gains]\nkl = 0.0\n"}
 //! ```
 //! Floats are written with enough digits to read back bit for bit.
 //!
@@ -23,7 +25,10 @@
 //!   if it had arrived on `tools/setpoint` then (checked, answered on
 //!   `controller/setpoint_reply`, counted in the status);
 //! - a wrench by the plant just before the step that starts at device time
-//!   ≥ `at_device_time_ns`, as if it had arrived on `tools/wrench` then.
+//!   ≥ `at_device_time_ns`, as if it had arrived on `tools/wrench` then;
+//! - a configuration change at the same point as a setpoint (before it, when
+//!   both are due), handed over as a live change (`pliant set gains`) is:
+//!   the new law takes over at that period and is blended in.
 //!
 //! At most one entry is taken per period; entries with equal times go in
 //! consecutive periods.
@@ -90,6 +95,22 @@ pub struct ScheduledWrench {
     pub duration_ns: u64,
 }
 
+/// A change of the controller's configuration and the device time it is
+/// taken at. The controller builds every entry's law when it starts (a bad
+/// entry stops it there, naming the line), so taking one costs the loop
+/// what a live change costs it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduledChange {
+    /// Device time of the controller period that takes it, ns.
+    pub at_device_time_ns: u64,
+    /// The `[controller]` keys to replace, TOML text as `pliant set gains`
+    /// sends it (`"[gains]\nkl = 0.0\n"`), merged over the configuration
+    /// the controller started with (not over the previous entry): an empty
+    /// text goes back to that configuration.
+    pub controller: String,
+}
+
 /// Why a schedule could not be read or an entry not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScheduleError {
@@ -150,6 +171,16 @@ impl Timed for ScheduledWrench {
     }
     fn check(&self) -> Result<(), String> {
         self.to_wrench().map(|_| ())
+    }
+}
+
+impl Timed for ScheduledChange {
+    fn at_ns(&self) -> u64 {
+        self.at_device_time_ns
+    }
+    /// The TOML is checked by the controller, which knows the keys.
+    fn check(&self) -> Result<(), String> {
+        Ok(())
     }
 }
 
@@ -343,9 +374,37 @@ pub fn load_wrenches(path: &Path) -> Result<Schedule<Wrench>, ScheduleError> {
     ))
 }
 
+/// Loads a schedule of configuration changes, in time order.
+pub fn load_changes(path: &Path) -> Result<Vec<ScheduledChange>, ScheduleError> {
+    load(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn changes_round_trip_and_keep_their_order() {
+        let e = vec![
+            ScheduledChange {
+                at_device_time_ns: 5,
+                controller: "[gains]\nkl = 0.0\n".into(),
+            },
+            ScheduledChange {
+                at_device_time_ns: 9,
+                controller: String::new(),
+            },
+        ];
+        let back: Vec<ScheduledChange> = parse("c", &to_lines(&e)).unwrap();
+        assert_eq!(back, e);
+        let err = parse::<ScheduledChange>("c.jsonl", &to_lines(&[e[1].clone(), e[0].clone()]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("c.jsonl:2:") && err.contains("= 5 is before"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn setpoints_round_trip_bit_for_bit() {

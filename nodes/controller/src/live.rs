@@ -248,47 +248,8 @@ where
         text: &str,
         lanes: &mut WorkerLanes<L>,
     ) -> Result<Option<HandoverReport>, String> {
-        let new_config = self
-            .config
-            .merged_with_toml(text)
-            .map_err(|e| e.to_string())?;
-        if new_config.dt != self.config.dt {
-            return Err(format!(
-                "controller.dt = {} s: fixed while the controller runs (it is the system's control period); accepted {} s (restart the system to change it)",
-                new_config.dt, self.config.dt
-            ));
-        }
-        if new_config.law != self.config.law {
-            if self.laws.is_empty() {
-                return Err(format!(
-                    "controller.law = {:?}: this controller binary runs one law, {:?}; accepted {:?}",
-                    new_config.law, self.config.law, self.config.law
-                ));
-            }
-            if !self.laws.contains(&new_config.law.as_str()) {
-                return Err(format!(
-                    "controller.law = {:?}: accepted {}",
-                    new_config.law,
-                    self.laws
-                        .iter()
-                        .map(|l| format!("{l:?}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ));
-            }
-        }
-        let law = (self.make)(&new_config, self.model.clone()).map_err(|e| {
-            let text = e.to_string();
-            // The validation's messages start with the field's path within
-            // [controller]; name the table as a file's check does.
-            let top = toml::Table::try_from(&self.config).unwrap_or_default();
-            let field = text.split(['.', '[', ' ', ':']).next().unwrap_or("");
-            if top.contains_key(field) {
-                format!("controller.{text}")
-            } else {
-                text
-            }
-        })?;
+        let (new_config, law) =
+            build_change(&self.make, &self.model, &self.config, self.laws, text)?;
         if lanes.offers.push(Box::new(law)).is_err() {
             return Err("a change is being handed over; try again when it is done".into());
         }
@@ -322,4 +283,61 @@ where
             }
         }
     }
+}
+
+/// A change `text` (TOML of `[controller]` keys) merged over `config`,
+/// checked as a live change is (`controller.dt` fixed, `controller.law`
+/// one of `laws`, or the one law of a binary whose `laws` is empty) and
+/// built by `make`: the configuration and its law, or why not, naming the
+/// key. Allocates: call it off the loop. The live-configuration thread
+/// and the scheduled changes (`--changes`) both build through it.
+pub(crate) fn build_change<L, E, F>(
+    make: &F,
+    model: &Model,
+    config: &ControllerConfig,
+    laws: &[&str],
+    text: &str,
+) -> Result<(ControllerConfig, L), String>
+where
+    F: Fn(&ControllerConfig, Model) -> Result<L, E>,
+    E: std::fmt::Display,
+{
+    let new_config = config.merged_with_toml(text).map_err(|e| e.to_string())?;
+    if new_config.dt != config.dt {
+        return Err(format!(
+            "controller.dt = {} s: fixed while the controller runs (it is the system's control period); accepted {} s (restart the system to change it)",
+            new_config.dt, config.dt
+        ));
+    }
+    if new_config.law != config.law {
+        if laws.is_empty() {
+            return Err(format!(
+                "controller.law = {:?}: this controller binary runs one law, {:?}; accepted {:?}",
+                new_config.law, config.law, config.law
+            ));
+        }
+        if !laws.contains(&new_config.law.as_str()) {
+            return Err(format!(
+                "controller.law = {:?}: accepted {}",
+                new_config.law,
+                laws.iter()
+                    .map(|l| format!("{l:?}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+    }
+    let law = make(&new_config, model.clone()).map_err(|e| {
+        let text = e.to_string();
+        // The validation's messages start with the field's path within
+        // [controller]; name the table as a file's check does.
+        let top = toml::Table::try_from(config).unwrap_or_default();
+        let field = text.split(['.', '[', ' ', ':']).next().unwrap_or("");
+        if top.contains_key(field) {
+            format!("controller.{text}")
+        } else {
+            text
+        }
+    })?;
+    Ok((new_config, law))
 }

@@ -27,6 +27,7 @@ use model::Model;
 use node::{CommonArgs, Exit, RunOptions};
 use recording::black_box::{self, BlackBox, BlackBoxArgs, FaultKind};
 
+use crate::changes::Changes;
 use crate::live;
 use crate::run::{Fault, Loop, LoopStats, Ports};
 use crate::wait::WaitPlan;
@@ -64,6 +65,15 @@ pub struct Cli {
     /// `tools/setpoint` then. `pliant replay` writes these.
     #[arg(long, value_name = "FILE")]
     setpoints: Option<PathBuf>,
+    /// Configuration changes to take at given device times (JSON Lines of
+    /// `wire::schedule::ScheduledChange`: at_device_time_ns (ns),
+    /// controller (TOML of `[controller]` keys, as `pliant set gains`
+    /// sends, over the configuration the process starts with)); every
+    /// entry is checked and its law built at start, and each is handed
+    /// over in the period whose sensor sample reaches its time, as a live
+    /// change is. Not shown by `pliant config show --live`.
+    #[arg(long, value_name = "FILE")]
+    changes: Option<PathBuf>,
     /// Print the effective configuration (defaults merged with --config and
     /// the switches above) as TOML and exit.
     #[arg(long)]
@@ -157,6 +167,10 @@ where
         // A custom law's binary: the live configuration names what it runs.
         config.law = ctl.name().to_string();
     }
+    let changes = match &cli.changes {
+        Some(path) => Changes::load(path, &make, &model, &config, laws).context("--changes")?,
+        None => Changes::none(),
+    };
     let period_ns = (ctl.dt() * 1e9).round() as u64;
     let black_box_periods = cli
         .black_box
@@ -228,9 +242,18 @@ where
     );
 
     let plan = WaitPlan::new(cli.common.busy_poll, cli.common.spin_us, cli.common.timing);
-    let mut lp = Loop::new(ports, cn, loop_lanes, plan, black_box, schedule);
+    let mut lp = Loop::new(ports, cn, loop_lanes, plan, black_box, schedule, changes);
     let outcome = node::run(&mut lp, &node, &RunOptions::new(cli.common.busy_poll)).outcome;
-    let text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
+    let mut text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
+    if cli.changes.is_some() {
+        let c = &lp.changes;
+        text.push_str(&format!(
+            "; scheduled changes {} taken, {} refused, {} not reached",
+            c.taken,
+            c.refused,
+            c.remaining()
+        ));
+    }
     stop.store(true, Ordering::Relaxed);
     let _ = worker.join();
     // The process stops: a fault's black box is written before exit.

@@ -17,6 +17,7 @@ use std::time::Duration;
 
 use controller::Law;
 
+use crate::changes::Changes;
 use crate::live::LoopLanes;
 use crate::{ControlNode, Cycle, NodeFault};
 use node::{Input, Next, Node, Woke};
@@ -115,6 +116,8 @@ pub(crate) struct Loop<L: Law> {
     pub(crate) black_box: BlackBox,
     /// Setpoints due at given device times (`--setpoints`).
     schedule: Schedule<Setpoint>,
+    /// Configuration changes due at given device times (`--changes`).
+    pub(crate) changes: Changes<L>,
 }
 
 impl<L: Law> Loop<L> {
@@ -125,6 +128,7 @@ impl<L: Law> Loop<L> {
         plan: WaitPlan,
         black_box: BlackBox,
         schedule: Schedule<Setpoint>,
+        changes: Changes<L>,
     ) -> Self {
         Self {
             ports,
@@ -136,6 +140,7 @@ impl<L: Law> Loop<L> {
             ls: LoopStats::default(),
             black_box,
             schedule,
+            changes,
         }
     }
 
@@ -196,6 +201,11 @@ impl<L: Law> Loop<L> {
         // A period boundary: a law built by the live-configuration thread
         // is offered before this sample is answered.
         self.lanes.offer(&mut self.cn);
+        if let Some(s) = &sample {
+            // Before the setpoint due at the same time: the new law takes
+            // the goal over with the handover, as a live change's does.
+            self.changes.offer(&mut self.cn, s.device_time_ns);
+        }
         self.take_setpoint()?;
         if let Some(s) = &sample
             && let Some(sp) = self.schedule.due(s.device_time_ns)
@@ -251,6 +261,7 @@ impl<L: Law> Loop<L> {
         if let Some(reply) = self.cn.take_reply() {
             self.ports.setpoint_reply.send(reply)?;
         }
+        self.changes.collect(&mut self.cn);
         self.lanes.collect(&mut self.cn);
         Ok(Next::Again)
     }

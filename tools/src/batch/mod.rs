@@ -7,9 +7,10 @@
 //!   a system file goes through ([`crate::config::load_str_over`]), the
 //!   namespaces and prefixes of every run, the output folder.
 //! - [`run`] runs the plan: a run is the scheduled demo scenario of
-//!   [`scenario`] in namespace `<ns>-<k>` under iceoryx2 prefix
-//!   `<prefix>r<k>_` (k = the run's index), so runs never see each other;
-//!   the prefix is given back when the run ends, however it ends.
+//!   [`scenario`], run by the scenario engine ([`crate::scenario`]), in
+//!   namespace `<ns>-<k>` under iceoryx2 prefix `<prefix>r<k>_` (k = the
+//!   run's index), so runs never see each other; the prefix is given back
+//!   when the run ends, however it ends.
 //! - In lockstep with scheduled inputs a run is deterministic: the same
 //!   variant and seed give the same CSV, bit for bit. Not covered: a HAL
 //!   that gave up waiting for the controller (its 100 ms lockstep answer
@@ -19,26 +20,21 @@
 pub mod scenario;
 pub mod variant;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use model::Model;
-use node::TimingMode;
-use wire::ipc::{PrefixGuard, Receiver};
-use wire::service::{self, Buffer, RobotName};
+use wire::service::RobotName;
 
 use crate::client::RobotArgs;
 use crate::config::SystemConfig;
-use crate::session::{Session, SessionOptions, lockstep_patience};
-use crate::system::SystemOptions;
-use scenario::{END_NS, Log, Metric, Scenario};
+use crate::scenario::{Metric, Reader, Scenario, Target};
 use variant::Variant;
 
-/// Starts of one run at most (see [`RunResult::attempts`]).
-pub const MAX_ATTEMPTS: u32 = 3;
+pub use crate::scenario::MAX_ATTEMPTS;
 
 /// What `pliant sim batch` was asked for.
 #[derive(Debug, Clone)]
@@ -109,7 +105,7 @@ pub struct RunResult {
     /// bit-reproducible.
     pub hal_misses: u64,
     /// Times the run was started: a run whose samples the batch lost
-    /// ([`scenario::SamplesLost`]) is run again, up to [`MAX_ATTEMPTS`].
+    /// ([`crate::scenario::SamplesLost`]) is run again, up to [`MAX_ATTEMPTS`].
     pub attempts: u32,
     /// The run's CSV.
     pub csv: PathBuf,
@@ -148,7 +144,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
         }
         None => crate::config::package_config(&pkg, &model)?,
     };
-    let scenario = Scenario::new(&model, &pkg.robot.home, &pkg.demo)?;
+    let scenario = scenario::scenario(&model, &pkg.robot.home, &pkg.demo)?;
     let ns_base = opts.robot.robot_name()?;
     let prefix_base = opts
         .robot
@@ -256,32 +252,21 @@ fn run_one(plan: &Plan, r: &Run) -> RunResult {
         csv: r.csv.clone(),
     };
     let outcome = (|| -> Result<()> {
-        let (log, misses, sim_s) = loop {
-            result.attempts += 1;
-            let attempt = (|| {
-                // Gives the run's prefix back once its processes and nodes
-                // are gone (declared first: dropped last), however it ends.
-                let _owned = PrefixGuard::new(&r.robot.iceoryx2()?);
-                drive(plan, r)
-            })();
-            match attempt {
-                Err(e) if e.is::<scenario::SamplesLost>() && result.attempts < MAX_ATTEMPTS => {
-                    continue;
-                }
-                other => break other?,
-            }
+        let target = Target {
+            robot: &r.robot,
+            system: &r.system,
+            output: Some(r.log.clone()),
         };
-        result.wall_s = wall.elapsed().as_secs_f64();
-        result.sim_s = sim_s;
-        result.hal_misses = misses;
+        let out = crate::scenario::run(&plan.model, &plan.scenario, &target, &mut result.attempts)?;
+        result.wall_s = out.wall_s;
+        result.sim_s = out.sim_s;
+        result.hal_misses = out.hal_misses;
         // Over the whole wall time, a repeated attempt's included.
-        result.cycles_per_s = log.truth.len() as f64 / result.wall_s;
-        result.metrics = scenario::metrics(&plan.model, &r.system, &plan.scenario, &log)?;
-        std::fs::write(
-            &r.csv,
-            scenario::trace_csv(plan.model.nq(), &plan.scenario, &log),
-        )
-        .with_context(|| format!("cannot write {}", r.csv.display()))?;
+        result.cycles_per_s = out.log.truth.len() as f64 / result.wall_s;
+        let reader = Reader::new(&plan.model, &r.system, &out);
+        result.metrics = scenario::in_column_order(plan.scenario.measure(&reader)?);
+        std::fs::write(&r.csv, scenario::trace_csv(&reader))
+            .with_context(|| format!("cannot write {}", r.csv.display()))?;
         Ok(())
     })();
     if result.wall_s == 0.0 {
@@ -291,89 +276,6 @@ fn run_one(plan: &Plan, r: &Run) -> RunResult {
         result.error = Some(format!("{e:#} (process output: {})", r.log.display()));
     }
     result
-}
-
-/// Starts the run's system, runs the scenario to its end, stops it:
-/// the samples, the HAL's missed periods, the simulated seconds.
-fn drive(plan: &Plan, r: &Run) -> Result<(Log, u64, f64)> {
-    let scratch = tempfile::tempdir()?;
-    let dir = scratch.path();
-    let system_file = dir.join("system.toml");
-    std::fs::write(&system_file, toml::to_string(&r.system.to_table())?)?;
-    let setpoints = dir.join("setpoints.jsonl");
-    std::fs::write(
-        &setpoints,
-        wire::schedule::to_lines(&plan.scenario.setpoints),
-    )?;
-    let wrenches = dir.join("wrenches.jsonl");
-    std::fs::write(&wrenches, wire::schedule::to_lines(&plan.scenario.wrenches))?;
-    let _ = std::fs::remove_file(&r.log);
-    let mut extra = lockstep_patience();
-    let path = |p: &Path| p.display().to_string();
-    extra.push((
-        "controller".into(),
-        vec!["--setpoints".into(), path(&setpoints)],
-    ));
-    extra.push((
-        "sim-plant".into(),
-        vec!["--wrenches".into(), path(&wrenches)],
-    ));
-    let opts = SystemOptions {
-        robot: r.robot.clone(),
-        timing: TimingMode::Lockstep,
-        config: Some(system_file),
-        law: None,
-        pin: None,
-        fifo: None,
-        mlock: false,
-        extra,
-        controller_cmd: None,
-    };
-    let period = r.system.plant.control_period;
-    let session_opts = SessionOptions {
-        keep_all: true,
-        // The whole run and its stop, with room to spare.
-        reserve: (END_NS as f64 * 1e-9 / period) as usize + 2_000,
-        log: Some(r.log.clone()),
-    };
-    let n = plan.model.nq();
-    let mut s = Session::start_with(&opts, &r.robot, n, dir, &session_opts)?;
-    let client = r.robot.connect("pliant-batch")?;
-    let sensors = Receiver::create(
-        &client.node,
-        &service::sensors(&client.robot),
-        Buffer::Latest,
-    )?;
-    let end = END_NS as f64 * 1e-9;
-    // One period past the end, so the last figures' period is in.
-    while s.t() < end + period {
-        s.advance((end + period - s.t()).max(period))?;
-    }
-    let misses = wait_sensors(&sensors)?;
-    let sim_s = s.t();
-    s.stop();
-    let dt_ns = (period * 1e9).round() as u64;
-    let log = Log::new(
-        dt_ns,
-        s.all_truth.as_deref().unwrap_or_default(),
-        s.all_status.as_deref().unwrap_or_default(),
-    )?;
-    Ok((log, misses, sim_s))
-}
-
-/// The HAL's count of periods without the controller's answer in time,
-/// from its newest sensor sample.
-fn wait_sensors(sensors: &Receiver<wire::Sensors>) -> Result<u64> {
-    let end = Instant::now() + Duration::from_secs(5);
-    loop {
-        if let Some(s) = sensors.take_latest()? {
-            return Ok(s.deadline_misses);
-        }
-        if Instant::now() > end {
-            bail!("no sensor sample from the HAL within 5 s");
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
 }
 
 /// The summary as CSV: `variant,seed`, each metric as `<name>_<unit>`

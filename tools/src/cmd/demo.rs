@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 use tools::client::RobotArgs;
-use tools::demo::{self, DemoResult, describe, percentile};
+use tools::demo::{self, DemoResult, checks, describe, percentile};
 use tools::plot::{Panel, Series, color, svg};
 
 /// `pliant demo`.
@@ -75,27 +75,30 @@ pub fn run(a: DemoArgs) -> ExitCode {
     }
 }
 
+/// The table on stdout (device-time figures only: the same in every run);
+/// the loop's wall-clock figures on stderr.
 fn report(r: &DemoResult) -> bool {
     println!(
         "{:<11} {:<58} {:>12}     {:>12} {:<4} ok",
         "phase", "measured", "value", "bound", "unit"
     );
     let mut ok = true;
-    for c in &r.checks {
-        let pass = c.ok();
-        ok &= pass;
-        println!(
-            "{:<11} {:<58} {:>12.4e} {:>3} {:>12.4e} {:<4} {}",
-            c.phase,
-            c.what,
-            c.value,
-            if c.at_most { "<=" } else { ">=" },
-            c.bound,
-            c.unit,
-            if pass { "yes" } else { "NO" }
-        );
-        if !pass {
-            eprintln!("missed: {}", describe(c));
+    for m in &r.metrics {
+        for (op, bound, pass) in checks(m) {
+            ok &= pass;
+            println!(
+                "{:<11} {:<58} {:>12.4e} {:>3} {:>12.4e} {:<4} {}",
+                m.phase,
+                m.what,
+                m.value,
+                op,
+                bound,
+                m.unit,
+                if pass { "yes" } else { "NO" }
+            );
+            if !pass {
+                eprintln!("missed: {}", describe(m, op, bound));
+            }
         }
     }
     let mut v = r.compute_ns.clone();
@@ -105,11 +108,17 @@ fn report(r: &DemoResult) -> bool {
         percentile(&mut v, 99.0),
         percentile(&mut v, 100.0),
     );
-    println!(
-        "loop: {n} control cycles seen, {:.1} s simulated in {:.1} s wall ({:.1}x real time); controller compute p50 {:.2} µs, p99 {:.2} µs, max {:.2} µs",
+    eprintln!(
+        "loop: {n} control periods, {:.1} s simulated in {:.1} s wall ({:.1}x real time), {} HAL misses{}; controller compute p50 {:.2} µs, p99 {:.2} µs, max {:.2} µs",
         r.sim_time,
         r.wall_time,
         r.sim_time / r.wall_time,
+        r.hal_misses,
+        if r.hal_misses > 0 {
+            " (the controller was late: these figures may differ from another run's)"
+        } else {
+            ""
+        },
         p50 as f64 * 1e-3,
         p99 as f64 * 1e-3,
         max as f64 * 1e-3
@@ -142,7 +151,7 @@ fn plot(r: &DemoResult) -> anyhow::Result<String> {
         });
     }
     svg(
-        "pliant demo: hold, joint step, task move, push, observer off/on",
+        "pliant demo: hold, joint step, observer on/off, task move, push",
         "simulated time [s]",
         &[
             Panel {

@@ -47,10 +47,10 @@ pub struct BatchArgs {
 fn after_help() -> String {
     let mut s = String::from(
         "Each run: sim-plant, hal and controller in lockstep, in namespace <ns>-<k> under an \
-         iceoryx2 prefix of its own, through the demo's phases with inputs at fixed simulated \
-         times (hold 0-2.2 s, joint step at 2.2 s, task move at 6.2 s, push along x at 10.2 s \
-         for 2 s, observer step at 17.2 s, end at 21.2 s): the same variant and seed give the \
-         same CSV bit for bit.\n\nSummary columns (one row per run; the bounds are the demo's, \
+         iceoryx2 prefix of its own, through the demo's phases but its observer off, with inputs \
+         at fixed simulated times (hold 0-2.2 s, joint step at 2.2 s, observer step at 6.2 s, \
+         task move at 10.2 s, push along x at 14.2 s for 2 s, end at 21.2 s): the same variant \
+         and seed give the same CSV bit for bit.\n\nSummary columns (one row per run; the bounds are the demo's, \
          from the variant's gains and the plant):\n",
     );
     for (name, unit, what) in METRICS {

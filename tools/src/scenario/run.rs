@@ -1,0 +1,230 @@
+//! Running a scenario: a lockstep session with the scenario's schedules,
+//! run to the scenario's end, every truth and status sample kept.
+//!
+//! The loop runs some 40 000 periods a second in lockstep and nothing
+//! waits for the tool that records it, so the recorder's queues are what
+//! lets it fall behind for a while (a thread off the CPU on a loaded
+//! machine): the run's truth and status services are created here, before
+//! any process, with queues of [`QUEUE`] samples (about 0.1 s of the loop;
+//! the iceoryx2 segments then hold 8 × that many samples, some 60 MB for
+//! both services, touched as they are used). A run that lost samples all
+//! the same is started again ([`super::SamplesLost`]).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use model::Model;
+use node::TimingMode;
+use wire::ipc::{PrefixGuard, Receiver};
+use wire::service::{self, Buffer};
+use wire::{Status, Truth};
+
+use super::log::{Log, SamplesLost};
+use super::{Scenario, Schedules};
+use crate::client::RobotArgs;
+use crate::config::SystemConfig;
+use crate::session::{Session, SessionOptions, lockstep_patience};
+use crate::system::SystemOptions;
+
+/// Starts of one run at most (see [`Outcome::attempts`]).
+pub const MAX_ATTEMPTS: u32 = 3;
+
+/// Samples the run's recorder may fall behind by, per service (see the
+/// module docs).
+pub const QUEUE: usize = 4096;
+
+/// Where and how a scenario runs.
+pub struct Target<'a> {
+    /// Robot package, namespace and iceoryx2 prefix (the run's own: it is
+    /// given back when the run ends, however it ends).
+    pub robot: &'a RobotArgs,
+    /// The whole configuration (the run's system file).
+    pub system: &'a SystemConfig,
+    /// Append the processes' output to this file (None: inherited).
+    pub output: Option<PathBuf>,
+}
+
+/// What a run gave.
+pub struct Outcome {
+    /// Its samples.
+    pub log: Log,
+    /// The inputs it ran with.
+    pub schedules: Schedules,
+    /// The scenario's end, ns of device time.
+    pub end_ns: u64,
+    /// Periods the HAL held the previous current (the controller was late
+    /// past the HAL's lockstep answer timeout); 0 = bit-reproducible.
+    pub hal_misses: u64,
+    /// Simulated time when the run stopped, s.
+    pub sim_s: f64,
+    /// Wall-clock time from the first start to the last stop, s.
+    pub wall_s: f64,
+    /// Times the run was started: one whose samples the session lost
+    /// ([`SamplesLost`]) is started again, up to [`MAX_ATTEMPTS`].
+    pub attempts: u32,
+}
+
+/// Runs `sc` on `target` (a robot of `model`); `attempts` counts the
+/// starts, also when the run fails.
+pub fn run(model: &Model, sc: &Scenario, target: &Target, attempts: &mut u32) -> Result<Outcome> {
+    let wall = Instant::now();
+    let schedules = sc.schedules(model.nq())?;
+    let (log, hal_misses, sim_s) = loop {
+        *attempts += 1;
+        let attempt = (|| {
+            // Gives the run's prefix back once its processes and nodes
+            // are gone (declared first: dropped last), however it ends.
+            let _owned = PrefixGuard::new(&target.robot.iceoryx2()?);
+            drive(model, sc, &schedules, target)
+        })();
+        match attempt {
+            Err(e) if e.is::<SamplesLost>() && *attempts < MAX_ATTEMPTS => continue,
+            other => break other?,
+        }
+    };
+    Ok(Outcome {
+        log,
+        schedules,
+        end_ns: sc.end_ns,
+        hal_misses,
+        sim_s,
+        wall_s: wall.elapsed().as_secs_f64(),
+        attempts: *attempts,
+    })
+}
+
+/// Every truth and status sample of a run, taken from subscribers of
+/// its own whose services it created (queues of [`QUEUE`]).
+struct Recorder {
+    truth: Receiver<Truth>,
+    status: Receiver<Status>,
+    all_truth: Vec<Truth>,
+    all_status: Vec<Status>,
+}
+
+impl Recorder {
+    /// Subscribes on `client`'s node before any process of the run exists
+    /// (its first period is seen too), room for `reserve` samples of each:
+    /// a vector that grows copies itself at every power of two, which
+    /// stalls the recorder longer than its queues last.
+    fn open(client: &crate::client::Client, reserve: usize) -> Result<Recorder> {
+        let mut truth = service::truth(&client.robot);
+        truth.max_buffer = QUEUE;
+        let mut status = service::status(&client.robot);
+        status.max_buffer = QUEUE;
+        Ok(Recorder {
+            truth: Receiver::create(&client.node, &truth, Buffer::All)?,
+            status: Receiver::create(&client.node, &status, Buffer::All)?,
+            all_truth: Vec::with_capacity(reserve),
+            all_status: Vec::with_capacity(reserve),
+        })
+    }
+
+    /// Takes every sample that arrived.
+    fn pump(&mut self) -> Result<()> {
+        while let Some(s) = self.status.take_next()? {
+            self.all_status.push(s);
+        }
+        while let Some(s) = self.truth.take_next()? {
+            self.all_truth.push(s);
+        }
+        Ok(())
+    }
+}
+
+/// Starts the system, runs it to the scenario's end, stops it: the
+/// samples, the HAL's missed periods, the simulated seconds.
+fn drive(
+    model: &Model,
+    sc: &Scenario,
+    sched: &Schedules,
+    target: &Target,
+) -> Result<(Log, u64, f64)> {
+    let scratch = tempfile::tempdir()?;
+    let dir = scratch.path();
+    let opts = system_options(sched, target, dir)?;
+    let period = target.system.plant.control_period;
+    let end = sc.end_ns as f64 * 1e-9;
+    let session_opts = SessionOptions {
+        keep_all: false,
+        reserve: 0,
+        log: target.output.clone(),
+    };
+    let robot = target.robot;
+    let client = robot.connect("pliant-scenario")?;
+    // The whole run and its stop, with room to spare.
+    let mut rec = Recorder::open(&client, (end / period) as usize + 2_000)?;
+    let mut s = Session::start_with(&opts, robot, model.nq(), dir, &session_opts)?;
+    let sensors = Receiver::create(
+        &client.node,
+        &service::sensors(&client.robot),
+        Buffer::Latest,
+    )?;
+    // One period past the end, so the last figures' period is in; the
+    // session watches the processes and the loop's progress meanwhile.
+    while s.t() < end + period {
+        s.advance(period)?;
+        rec.pump()?;
+    }
+    let misses = wait_sensors(&sensors)?;
+    let sim_s = s.t();
+    s.stop();
+    rec.pump()?;
+    let dt_ns = (period * 1e9).round() as u64;
+    let log = Log::new(dt_ns, &rec.all_truth, &rec.all_status, sc.end_ns)?;
+    Ok((log, misses, sim_s))
+}
+
+/// The run's system: the configuration as a system file, the schedules as
+/// the controller's and the plant's inputs, in `dir`.
+fn system_options(sched: &Schedules, target: &Target, dir: &Path) -> Result<SystemOptions> {
+    let system_file = dir.join("system.toml");
+    std::fs::write(&system_file, toml::to_string(&target.system.to_table())?)?;
+    let setpoints = dir.join("setpoints.jsonl");
+    std::fs::write(&setpoints, wire::schedule::to_lines(&sched.setpoints))?;
+    let wrenches = dir.join("wrenches.jsonl");
+    std::fs::write(&wrenches, wire::schedule::to_lines(&sched.wrenches))?;
+    if let Some(out) = &target.output {
+        let _ = std::fs::remove_file(out);
+    }
+    let path = |p: &Path| p.display().to_string();
+    let mut extra = lockstep_patience();
+    let mut controller = vec!["--setpoints".into(), path(&setpoints)];
+    if !sched.changes.is_empty() {
+        let changes = dir.join("changes.jsonl");
+        std::fs::write(&changes, wire::schedule::to_lines(&sched.changes))?;
+        controller.extend(["--changes".into(), path(&changes)]);
+    }
+    extra.push(("controller".into(), controller));
+    extra.push((
+        "sim-plant".into(),
+        vec!["--wrenches".into(), path(&wrenches)],
+    ));
+    Ok(SystemOptions {
+        robot: target.robot.clone(),
+        timing: TimingMode::Lockstep,
+        config: Some(system_file),
+        law: None,
+        pin: None,
+        fifo: None,
+        mlock: false,
+        extra,
+        controller_cmd: None,
+    })
+}
+
+/// The HAL's count of periods without the controller's answer in time,
+/// from its newest sensor sample.
+fn wait_sensors(sensors: &Receiver<wire::Sensors>) -> Result<u64> {
+    let end = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let Some(s) = sensors.take_latest()? {
+            return Ok(s.deadline_misses);
+        }
+        if Instant::now() > end {
+            bail!("no sensor sample from the HAL within 5 s");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
