@@ -1,7 +1,7 @@
 //! `pliant demo`: the whole system as separate processes, in lockstep,
 //! through its phases, each checked against a bound it prints.
 //!
-//! Phases ([`scenario`], run by the scenario engine, [`crate::scenario`]):
+//! Phases ([`scenario()`], run by the scenario engine, [`crate::scenario`]):
 //! hold under gravity → joint-space step → a joint step with the friction
 //! observer on → the same size of step with it off → task-space move →
 //! push and release. Every input is scheduled at a fixed device time and
@@ -133,8 +133,8 @@ fn joint_phases(g: &Goals) -> Result<Vec<Phase>> {
 }
 
 /// `pliant sim batch`'s phases for `model` from its package's home pose
-/// and `[demo]` table: [`joint_phases`], then the task move from the
-/// observer step's goal at [`OBS_END_NS`] and the push at
+/// and `[demo]` table: hold, joint step, observer step, then the task
+/// move from the observer step's goal at [`OBS_END_NS`] and the push at
 /// [`BATCH_PUSH_AT_NS`]; the run ends at [`BATCH_END_NS`].
 pub fn phases(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result<Vec<Phase>> {
     let g = goals(model, home, spec)?;
@@ -144,8 +144,9 @@ pub fn phases(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result
     Ok(all)
 }
 
-/// The demo's scenario: [`joint_phases`]; the friction observer off (K_l =
-/// 0 from [`OBS_END_NS`]) and, once the change's longest blend at control
+/// The demo's scenario: hold, joint step, observer step; the friction
+/// observer off (K_l = 0 from [`OBS_END_NS`]) and, once the change's
+/// longest blend at control
 /// period `dt` (s) is over, the step back to the joint step's goal,
 /// settled [`SETTLE_NS`]: its motor-side static error against the
 /// observer-on step's; the observer on again, and after its blend the task

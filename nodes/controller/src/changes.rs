@@ -70,6 +70,37 @@ impl<L: Law> Changes<L> {
         Ok(out)
     }
 
+    /// [`Changes::load`] of `path` (`--changes`), none without one.
+    pub(crate) fn from_file<E, F>(
+        path: Option<&std::path::Path>,
+        make: &F,
+        model: &Model,
+        config: &ControllerConfig,
+        laws: &[&str],
+    ) -> anyhow::Result<Self>
+    where
+        F: Fn(&ControllerConfig, Model) -> Result<L, E>,
+        E: std::fmt::Display,
+    {
+        match path {
+            Some(p) => {
+                use anyhow::Context as _;
+                Self::load(p, make, model, config, laws).context("--changes")
+            }
+            None => Ok(Self::none()),
+        }
+    }
+
+    /// What became of the changes, for the process's last line.
+    pub(crate) fn summary(&self) -> String {
+        format!(
+            "; scheduled changes {} taken, {} refused, {} not reached",
+            self.taken,
+            self.refused,
+            self.remaining()
+        )
+    }
+
     /// Entries not yet taken over.
     pub(crate) fn remaining(&self) -> usize {
         self.entries.len() - self.next
@@ -168,7 +199,7 @@ mod tests {
             Changes::load(&path, &Controller::new, &model, &config, &[]).unwrap();
         assert_eq!(c.remaining(), 2);
         let mut cn = ControlNode::new(Controller::new(&config, model).unwrap(), 50).unwrap();
-        let q = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57];
+        let q = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.5];
         for k in 1..5 {
             period(&mut c, &mut cn, k, &q);
             assert!(!cn.handover_pending(), "period {k}");

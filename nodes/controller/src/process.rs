@@ -144,6 +144,9 @@ fn summary<L: Law>(stats: &NodeStats, ls: &LoopStats, cn: &ControlNode<L>) -> St
     s
 }
 
+// Long (about 130 lines): the process's start-up in its order
+// (configuration, law, schedules, black box, ports, the live thread,
+// real-time settings), the loop, and the shutdown that must follow it.
 fn run<L, E, F>(cli: &Cli, laws: &'static [&'static str], make: F) -> anyhow::Result<ExitCode>
 where
     L: Law + Send + 'static,
@@ -167,10 +170,7 @@ where
         // A custom law's binary: the live configuration names what it runs.
         config.law = ctl.name().to_string();
     }
-    let changes = match &cli.changes {
-        Some(path) => Changes::load(path, &make, &model, &config, laws).context("--changes")?,
-        None => Changes::none(),
-    };
+    let changes = Changes::from_file(cli.changes.as_deref(), &make, &model, &config, laws)?;
     let period_ns = (ctl.dt() * 1e9).round() as u64;
     let black_box_periods = cli
         .black_box
@@ -246,13 +246,7 @@ where
     let outcome = node::run(&mut lp, &node, &RunOptions::new(cli.common.busy_poll)).outcome;
     let mut text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
     if cli.changes.is_some() {
-        let c = &lp.changes;
-        text.push_str(&format!(
-            "; scheduled changes {} taken, {} refused, {} not reached",
-            c.taken,
-            c.refused,
-            c.remaining()
-        ));
+        text.push_str(&lp.changes.summary());
     }
     stop.store(true, Ordering::Relaxed);
     let _ = worker.join();
