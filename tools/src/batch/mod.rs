@@ -13,9 +13,9 @@
 //!   when the run ends, however it ends.
 //! - In lockstep with scheduled inputs a run is deterministic: the same
 //!   variant and seed give the same CSV, bit for bit. Not covered: a HAL
-//!   that gave up waiting for the controller (its 100 ms lockstep answer
-//!   timeout, on an overloaded machine) held the previous current for a
-//!   period; the run's `hal_misses` counts those periods (0 = reproducible).
+//!   that gave up waiting for the controller (its lockstep answer timeout,
+//!   10 s in these runs) held the previous current for a period; the run's
+//!   `hal_misses` counts those periods (0 = reproducible).
 
 pub mod scenario;
 pub mod variant;

@@ -54,7 +54,8 @@ pub struct Outcome {
     /// The scenario's end, ns of device time.
     pub end_ns: u64,
     /// Periods the HAL held the previous current (the controller was late
-    /// past the HAL's lockstep answer timeout); 0 = bit-reproducible.
+    /// past the HAL's lockstep answer timeout, 10 s here); 0 =
+    /// bit-reproducible.
     pub hal_misses: u64,
     /// Simulated time when the run stopped, s.
     pub sim_s: f64,
@@ -190,6 +191,15 @@ fn system_options(sched: &Schedules, target: &Target, dir: &Path) -> Result<Syst
     }
     let path = |p: &Path| p.display().to_string();
     let mut extra = lockstep_patience();
+    // The HAL's answer timeout too (10 s, not 100 ms): a controller late
+    // past it costs a period without a new command, and the run then
+    // differs from every other. It no longer slows the loop (a demo ran
+    // 0.96-1.97 s wall with it, the same as with 100 ms); the session's
+    // note that it did predates the spin-then-block waits.
+    extra.push((
+        "hal".into(),
+        vec!["--lockstep-timeout".into(), "10000".into()],
+    ));
     let mut controller = vec!["--setpoints".into(), path(&setpoints)];
     if !sched.changes.is_empty() {
         let changes = dir.join("changes.jsonl");
