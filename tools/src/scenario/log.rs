@@ -2,6 +2,7 @@
 //! where the controller answered.
 
 use std::collections::BTreeMap;
+use std::collections::btree_map::Entry;
 
 use anyhow::{Context, Result, bail};
 use wire::{Status, Truth};
@@ -28,7 +29,7 @@ pub struct Log {
     pub dt_ns: u64,
     /// Truth samples, one per period from device time 0, in order.
     pub truth: Vec<Truth>,
-    /// Status samples by device time (the first of a period).
+    /// Status samples by device time (the one of the period's command).
     pub status: BTreeMap<u64, Status>,
 }
 
@@ -82,7 +83,18 @@ impl Log {
                 .into());
             }
             prev = Some(s);
-            st.entry(s.device_time_ns).or_insert(*s);
+            // Per period the status of its command: before the first
+            // sensor sample the controller sends idle statuses stamped
+            // with device time 0 too, how many depends on the wall clock.
+            match st.entry(s.device_time_ns) {
+                Entry::Vacant(e) => {
+                    e.insert(*s);
+                }
+                Entry::Occupied(mut e) if s.commands > e.get().commands => {
+                    e.insert(*s);
+                }
+                Entry::Occupied(_) => {}
+            }
         }
         Ok(Log {
             dt_ns,
@@ -169,6 +181,15 @@ mod tests {
         };
         let log = Log::new(MS, &t, &status(&[1, 2, 3, 4]), END_NS).unwrap();
         assert_eq!(log.status_at(3 * MS).unwrap().seq, 3);
+        // Idle statuses at device time 0 before the first command: the
+        // command's status is the period's, however many came first.
+        let mut first = status(&[1, 2, 3, 4]);
+        for (k, s) in first.iter_mut().enumerate() {
+            s.device_time_ns = 0;
+            s.commands = u64::from(k == 3);
+        }
+        let log = Log::new(MS, &t, &first, END_NS).unwrap();
+        assert_eq!(log.status_at(0).unwrap().seq, 4);
         assert!(log.status_at(5 * MS).is_err());
         let e = Log::new(MS, &t, &status(&[1, 2, 5, 6]), END_NS)
             .err()
