@@ -1,10 +1,14 @@
-//! The `sim` backend against a stand-in plant over real iceoryx2 services.
+//! The `sim` backend against a stand-in plant over real iceoryx2 services,
+//! driven as the HAL loop drives it (behind [`hal::Checked`]). The command
+//! checks themselves (each rejection by cause, counted, never reaching the
+//! backend) are the loop's, tested once in `hal/src/runner/checked.rs` and
+//! for every backend by `hal::conformance`.
 
 use std::time::Duration;
 
 use hal::sim::{SimHal, SimHalError};
-use hal::{Actuators, CommandError, CommandRejected, Hal};
-use test_support::Namespace;
+use hal::{Actuators, Checked, Hal};
+use test_support::TestNamespace;
 use wire::ipc::{self, PortError, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, Currents, Readings, Sensors, Torques};
@@ -23,7 +27,7 @@ fn readings(seq: u64) -> Readings {
     r
 }
 
-fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
+fn command(hal: &Checked<SimHal>, sensor_seq: u64, tau: [f64; 7]) -> Torques {
     let mut t = Torques::new(7, ControlMode::Joint).unwrap();
     t.seq = sensor_seq;
     t.stamp_ns = wire::monotonic_ns();
@@ -34,25 +38,24 @@ fn command(hal: &SimHal, sensor_seq: u64, tau: [f64; 7]) -> Torques {
 }
 
 #[test]
-fn sim_backend_reads_converts_rejects_holds_and_brakes() {
-    let env = Namespace::new("simhal");
+fn sim_backend_reads_sends_currents_holds_and_brakes() {
+    let env = TestNamespace::new("simhal");
     {
         let node = ipc::open_node("hal-under-test", &env.config).unwrap();
         let plant = ipc::open_node("plant", &env.config).unwrap();
-        let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 42).unwrap();
-        let readings_tx = Sender::create(&plant, &service::readings(&env.robot_name())).unwrap();
-        let currents_rx = Receiver::<Currents>::create(
-            &plant,
-            &service::currents(&env.robot_name()),
-            Buffer::All,
-        )
-        .unwrap();
+        let mut hal = Checked::new(
+            SimHal::with_instance_id(&node, &env.namespace(), Actuators::gen3(), 42).unwrap(),
+        );
+        let readings_tx = Sender::create(&plant, &service::readings(&env.namespace())).unwrap();
+        let currents_rx =
+            Receiver::<Currents>::create(&plant, &service::currents(&env.namespace()), Buffer::All)
+                .unwrap();
 
         // Nothing published yet: a read times out without touching `out`.
-        let mut s = Sensors::default();
+        let mut s = Sensors::new(7, BackendKind::Sim).unwrap();
+        let untouched = s;
         assert!(!hal.read_sensors(Duration::from_millis(1), &mut s).unwrap());
-        assert_eq!(s, Sensors::default());
+        assert_eq!(s, untouched);
 
         // A reading becomes a sensor sample stamped with the HAL identity.
         let r = readings(1);
@@ -81,57 +84,6 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
             (1, 1, 42, 0)
         );
 
-        // Invalid commands: rejected, counted, nothing sent.
-        let mut nan = tau;
-        nan[3] = f64::NAN;
-        let err = hal.write_command(&command(&hal, 2, nan), 0).unwrap_err();
-        assert!(matches!(
-            err,
-            CommandError::Rejected(CommandRejected::NonFinite { joint: 3, .. })
-        ));
-        let mut big = tau;
-        big[5] = 40.0;
-        assert!(matches!(
-            hal.write_command(&command(&hal, 2, big), 0),
-            Err(CommandError::Rejected(CommandRejected::OutOfLimit {
-                joint: 5,
-                ..
-            }))
-        ));
-        let mut foreign = command(&hal, 2, tau);
-        foreign.hal_instance_id = 7;
-        assert!(matches!(
-            hal.write_command(&foreign, 0),
-            Err(CommandError::Rejected(CommandRejected::OtherInstance {
-                expected: 42,
-                got: 7
-            }))
-        ));
-        let mut short = command(&hal, 2, tau);
-        short.n_joints = 6;
-        assert!(matches!(
-            hal.write_command(&short, 0),
-            Err(CommandError::Rejected(CommandRejected::WrongLength {
-                expected: 7,
-                got: 6
-            }))
-        ));
-        assert!(
-            currents_rx.take_next().unwrap().is_none(),
-            "a rejected command sends nothing"
-        );
-        let st = hal.stats();
-        assert_eq!((st.commands, st.commands_rejected), (1, 4));
-        assert_eq!(
-            (
-                st.rejected_non_finite,
-                st.rejected_out_of_limit,
-                st.rejected_wrong_length,
-                st.rejected_other
-            ),
-            (1, 1, 1, 1)
-        );
-
         // Hold repeats the last valid current, flagged and counted.
         hal.hold().unwrap();
         let held = currents_rx.recv_timeout(WATCHDOG).unwrap().unwrap();
@@ -140,7 +92,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
         assert_eq!(held.seq, 2);
 
         // Safe state: brakes, zero current; the next sensor sample says so
-        // and carries the HAL's counters.
+        // and carries the HAL's counters (no rejection here: one miss).
         hal.safe_state().unwrap();
         let safe = currents_rx.recv_timeout(WATCHDOG).unwrap().unwrap();
         assert!(safe.has(Currents::BRAKE));
@@ -148,7 +100,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
         readings_tx.send(&readings(2)).unwrap();
         assert!(hal.read_sensors(WATCHDOG, &mut s).unwrap());
         assert!(s.has(Sensors::SAFE_STATE));
-        assert_eq!((s.commands_rejected, s.deadline_misses), (4, 1));
+        assert_eq!((s.commands_rejected, s.deadline_misses), (0, 1));
         assert_eq!(
             (s.last_command_sensor_seq, s.last_command_arrival_ns),
             (1, 123)
@@ -161,7 +113,7 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
 
         // A second HAL cannot take the currents service while this one holds it.
         let other = ipc::open_node("second-hal", &env.config).unwrap();
-        match SimHal::new(&other, &env.robot_name(), Actuators::gen3()) {
+        match SimHal::new(&other, &env.namespace(), Actuators::gen3()) {
             Err(SimHalError::Port(PortError::PublisherTaken { service, .. })) => {
                 assert!(service.ends_with("/hal/currents"));
             }
@@ -173,13 +125,13 @@ fn sim_backend_reads_converts_rejects_holds_and_brakes() {
 
 #[test]
 fn device_with_other_joint_count_is_reported() {
-    let env = Namespace::new("simcount");
+    let env = TestNamespace::new("simcount");
     {
         let node = ipc::open_node("hal", &env.config).unwrap();
         let three = Actuators::new(&[1.0; 3], &[1.0; 3]).unwrap();
-        let mut hal = SimHal::with_instance_id(&node, &env.robot_name(), three, 1).unwrap();
+        let mut hal = SimHal::with_instance_id(&node, &env.namespace(), three, 1).unwrap();
         assert_eq!(hal.n_joints(), 3);
-        let tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
+        let tx = Sender::create(&node, &service::readings(&env.namespace())).unwrap();
         tx.send(&readings(1)).unwrap();
         let err = hal
             .read_sensors(WATCHDOG, &mut Sensors::default())

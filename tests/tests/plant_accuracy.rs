@@ -30,8 +30,8 @@ struct Run {
 impl Run {
     fn new(integrator: Integrator) -> Run {
         let pkg = robots::Package::gen3();
-        let model = tools::config::package_model(&pkg).unwrap();
-        let system = tools::config::package_config(&pkg, &model).unwrap();
+        let model = system::config::package_model(&pkg).unwrap();
+        let system = system::config::package_config(&pkg, &model).unwrap();
         let mut params = system.plant;
         params.integrator = integrator;
         let mut plant = Plant::new(model.clone(), params).unwrap();
@@ -85,6 +85,7 @@ impl Run {
 
 #[test]
 fn multi_rate_matches_the_per_substep_aba_within_1e_4_rad_over_2_s() {
+    let _machine = tests::shared();
     let pkg = robots::Package::gen3();
     let mut fast = Run::new(Integrator::MultiRate);
     let mut reference = Run::new(Integrator::AbaPerSubstep);

@@ -32,12 +32,11 @@ use anyhow::Result;
 use controller::{AnyLaw, Law, Reading, SetpointError};
 use model::Model;
 use model::math::Vector3;
-use nalgebra::Quaternion;
 
-use crate::client::RobotArgs;
-use crate::config::SystemConfig;
 use crate::scenario::{self, Input, MS, Phase, Reader, Scenario, Target};
-use crate::session::Trace;
+use system::TargetArgs as RobotArgs;
+use system::config::SystemConfig;
+use system::session::Trace;
 
 const HOLD_FROM_NS: u64 = 200 * MS;
 const STEP_AT_NS: u64 = 1_200 * MS;
@@ -113,10 +112,9 @@ fn takes(
         !matches!(r, Err(SetpointError::NotSupported { .. }))
     };
     let joint = kind(law.set_setpoint(&controller::Setpoint::Joint { q_d, qd_d: None }));
-    let q = pose.rotation.quaternion();
     let task = kind(law.set_setpoint(&controller::Setpoint::Task {
         position: pose.translation.vector,
-        orientation: Quaternion::new(q.w, q.i, q.j, q.k),
+        orientation: pose.rotation.into_inner(),
     }));
     Ok((joint, task))
 }
@@ -364,10 +362,10 @@ fn stiction(r: &Reader<'_>, trace: &[Trace], g: &Goals) -> Result<PhaseResult> {
 /// Runs the scenario under `law` for the robot `robot` names.
 pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
     let pkg = robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
-    let base = crate::config::package_config(&pkg, &model)?;
+    let model = system::config::package_model(&pkg)?;
+    let base = system::config::package_config(&pkg, &model)?;
     let over = format!("[controller]\nlaw = {law:?}\n");
-    let system = crate::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
+    let system = system::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
     let g = goals(&model, &system, &pkg.robot.home, &pkg.demo)?;
     let sc = phases(&model, &g, pkg.demo.push_force)?;
     let target = Target {

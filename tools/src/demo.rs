@@ -37,11 +37,11 @@ use controller_node::{MAX_BLEND_PERIODS, MIN_BLEND_PERIODS};
 use model::Model;
 use model::math::{Isometry3, Vector3};
 
-use crate::client::RobotArgs;
 use crate::scenario::{self, Input, MS, Metric, Phase, Reader, Scenario, Target};
+use system::TargetArgs as RobotArgs;
 
 pub use crate::scenario::observer_bound;
-pub use crate::session::Trace;
+pub use system::session::Trace;
 
 /// Start of the hold window, ns of device time.
 pub const HOLD_FROM_NS: u64 = 200 * MS;
@@ -339,8 +339,8 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
 /// Runs the demo for the robot and namespace `robot` names.
 pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
     let pkg = robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
-    let system = crate::config::package_config(&pkg, &model)?;
+    let model = system::config::package_model(&pkg)?;
+    let system = system::config::package_config(&pkg, &model)?;
     let sc = scenario(
         &model,
         &pkg.robot.home,
@@ -455,7 +455,7 @@ mod tests {
     fn every_phase_measures_a_still_run() {
         let pkg = robots::Package::gen3();
         let model = Model::from_package(&pkg).unwrap();
-        let system = crate::config::package_config(&pkg, &model).unwrap();
+        let system = system::config::package_config(&pkg, &model).unwrap();
         let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
         let out = crate::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
         let r = Reader::new(&model, &system, &out);

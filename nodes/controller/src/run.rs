@@ -44,7 +44,7 @@ pub(crate) struct Ports {
 }
 
 impl Ports {
-    pub(crate) fn open(node: &IpcNode, robot: &service::RobotName) -> anyhow::Result<Ports> {
+    pub(crate) fn open(node: &IpcNode, robot: &service::Namespace) -> anyhow::Result<Ports> {
         // Torques first: a second controller for this robot is refused here
         // (one publisher), before it subscribes to anything.
         let torques = Sender::create(node, &service::torques(robot))?;
@@ -68,6 +68,16 @@ pub(crate) enum Fault {
     Law(NodeFault),
     /// iceoryx2 failed (receive or send).
     Ipc(anyhow::Error),
+    /// The HAL ticks at another period than the law's `dt`: the law would
+    /// integrate the wrong step (the system has one control period).
+    Period {
+        /// The sample's `period_ns`.
+        sensor_period_ns: u64,
+        /// The law's dt, ns.
+        dt_ns: u64,
+        /// The HAL instance that sent it.
+        hal_instance_id: u64,
+    },
 }
 
 impl From<RecvError> for Fault {
@@ -118,6 +128,9 @@ pub(crate) struct Loop<L: Law> {
     schedule: Schedule<Setpoint>,
     /// Configuration changes due at given device times (`--changes`).
     pub(crate) changes: Changes<L>,
+    /// The law's control period, ns: a sensor sample stamped with another
+    /// period stops the loop ([`Fault::Period`]).
+    dt_ns: u64,
 }
 
 impl<L: Law> Loop<L> {
@@ -130,7 +143,9 @@ impl<L: Law> Loop<L> {
         schedule: Schedule<Setpoint>,
         changes: Changes<L>,
     ) -> Self {
+        let dt_ns = (cn.controller().dt() * 1e9).round() as u64;
         Self {
+            dt_ns,
             ports,
             cn,
             lanes,
@@ -213,6 +228,15 @@ impl<L: Law> Loop<L> {
             self.cn.on_setpoint(&sp);
         }
         if let Some(s) = &sample {
+            // 0: a HAL that stamps no period (an older or a custom one).
+            if s.period_ns != 0 && s.period_ns != self.dt_ns {
+                let _ = self.publish(false, false);
+                return Err(Fault::Period {
+                    sensor_period_ns: s.period_ns,
+                    dt_ns: self.dt_ns,
+                    hal_instance_id: s.hal_instance_id,
+                });
+            }
             self.grid
                 .on_sample(s.stamp_ns, s.period_ns, s.hal_instance_id);
         }

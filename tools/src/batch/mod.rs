@@ -4,7 +4,7 @@
 //!
 //! - [`plan`] checks everything before any process starts: every variant
 //!   over the package (and `--config`) with every seed, through the loader
-//!   a system file goes through ([`crate::config::load_str_over`]), the
+//!   a system file goes through ([`system::config::load_str_over`]), the
 //!   namespaces and prefixes of every run, the output folder.
 //! - [`run`] runs the plan: a run is the scheduled demo scenario of
 //!   [`scenario`], run by the scenario engine ([`crate::scenario`]), in
@@ -27,11 +27,11 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use model::Model;
-use wire::service::RobotName;
+use wire::service::Namespace;
 
-use crate::client::RobotArgs;
-use crate::config::SystemConfig;
 use crate::scenario::{Metric, Reader, Scenario, Target};
+use system::TargetArgs as RobotArgs;
+use system::config::SystemConfig;
 use variant::Variant;
 
 pub use crate::scenario::MAX_ATTEMPTS;
@@ -137,15 +137,15 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
         bail!("a batch needs at least one variant and one seed");
     }
     let pkg = opts.robot.package()?;
-    let model = crate::config::package_model(&pkg)?;
+    let model = system::config::package_model(&pkg)?;
     let base = match &opts.config {
         Some(p) => {
-            crate::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
+            system::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
         }
-        None => crate::config::package_config(&pkg, &model)?,
+        None => system::config::package_config(&pkg, &model)?,
     };
     let scenario = scenario::scenario(&model, &pkg.robot.home, &pkg.demo)?;
-    let ns_base = opts.robot.robot_name()?;
+    let ns_base = opts.robot.namespace()?;
     let prefix_base = opts
         .robot
         .iceoryx2_prefix
@@ -162,7 +162,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
                 t.insert("seed".into(), toml::Value::Integer(seed as i64));
             }
             let text = toml::to_string(&doc)?;
-            let system = crate::config::load_str_over(&text, "", &model, &base).map_err(|e| {
+            let system = system::config::load_str_over(&text, "", &model, &base).map_err(|e| {
                 anyhow::anyhow!(
                     "--variant {}:{} (seed {seed}): {}",
                     v.name,
@@ -172,7 +172,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
             })?;
             let index = runs.len();
             let ns = format!("{}-{index}", ns_base.as_str());
-            RobotName::new(&ns).map_err(|e| {
+            Namespace::new(&ns).map_err(|e| {
                 anyhow::anyhow!(
                     "--ns {}: run {index}'s namespace {ns:?}: {e}",
                     ns_base.as_str()

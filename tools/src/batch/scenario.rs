@@ -144,7 +144,7 @@ mod tests {
         assert_eq!(s.wrenches[0].at_device_time_ns, 14_200_000_000);
         assert!(s.changes.is_empty());
         // What the phases measure are the summary's columns, in order.
-        let system = crate::config::package_config(&pkg, &model).unwrap();
+        let system = system::config::package_config(&pkg, &model).unwrap();
         let out = crate::scenario::still_outcome(&sc, &pkg.robot.home, 100_000_000);
         let r = Reader::new(&model, &system, &out);
         let m = in_column_order(sc.measure(&r).unwrap());

@@ -22,10 +22,11 @@ use wire::{Status, Truth};
 
 use super::log::{Log, SamplesLost};
 use super::{Scenario, Schedules};
-use crate::client::RobotArgs;
-use crate::config::SystemConfig;
-use crate::session::{Session, SessionOptions, lockstep_patience};
-use crate::system::SystemOptions;
+use system::Connect;
+use system::SystemOptions;
+use system::TargetArgs as RobotArgs;
+use system::config::SystemConfig;
+use system::session::{Session, SessionOptions, lockstep_patience};
 
 /// Starts of one run at most (see [`Outcome::attempts`]).
 pub const MAX_ATTEMPTS: u32 = 3;
@@ -109,10 +110,10 @@ impl Recorder {
     /// (its first period is seen too), room for `reserve` samples of each:
     /// a vector that grows copies itself at every power of two, which
     /// stalls the recorder longer than its queues last.
-    fn open(client: &crate::client::Client, reserve: usize) -> Result<Recorder> {
-        let mut truth = service::truth(&client.robot);
+    fn open(client: &system::Client, reserve: usize) -> Result<Recorder> {
+        let mut truth = service::truth(&client.ns);
         truth.max_buffer = QUEUE;
-        let mut status = service::status(&client.robot);
+        let mut status = service::status(&client.ns);
         status.max_buffer = QUEUE;
         Ok(Recorder {
             truth: Receiver::create(&client.node, &truth, Buffer::All)?,
@@ -157,11 +158,7 @@ fn drive(
     // The whole run and its stop, with room to spare.
     let mut rec = Recorder::open(&client, (end / period) as usize + 2_000)?;
     let mut s = Session::start_with(&opts, robot, model.nq(), dir, &session_opts)?;
-    let sensors = Receiver::create(
-        &client.node,
-        &service::sensors(&client.robot),
-        Buffer::Latest,
-    )?;
+    let sensors = Receiver::create(&client.node, &service::sensors(&client.ns), Buffer::Latest)?;
     // One period past the end, so the last figures' period is in; the
     // session watches the processes and the loop's progress meanwhile.
     while s.t() < end + period {
