@@ -10,6 +10,9 @@
 //! - [`swap`]: the HAL handover, its cost, and the requester's side;
 //! - [`session`]: a running system driven through its ports, timed by the
 //!   plant's clock (scenarios and tests);
+//! - [`scenario`]: the scenario engine, phases with inputs at fixed device
+//!   times run on a lockstep session and their figures (`pliant demo`,
+//!   `compare` and `sim batch` are phase lists for it);
 //! - [`client`]: a tool's node in a running system, named by the target
 //!   arguments every process and tool shares ([`TargetArgs`]);
 //! - [`status`]: what lives in a namespace.
@@ -19,6 +22,7 @@
 pub mod client;
 pub mod config;
 pub mod plan;
+pub mod scenario;
 pub mod session;
 pub mod status;
 pub mod supervise;

@@ -2,7 +2,7 @@
 //! in lockstep, so the laws differ in nothing but the law.
 //!
 //! The scenario ([`phases`], run by the scenario engine,
-//! [`crate::scenario`]; sizes from the robot package's `[demo]` table,
+//! [`system::scenario`]; sizes from the robot package's `[demo]` table,
 //! every input at a fixed device time, every goal computed from the home
 //! pose before the run; the joint goals come while a joint goal is in
 //! force, so each starts where the last one left the arm):
@@ -33,9 +33,9 @@ use controller::{AnyLaw, Law, Reading, SetpointError};
 use model::Model;
 use model::math::Vector3;
 
-use crate::scenario::{self, Input, MS, Phase, Reader, Scenario, Target};
 use system::TargetArgs as RobotArgs;
 use system::config::SystemConfig;
+use system::scenario::{self, Input, MS, Phase, Reader, Scenario, Target};
 use system::session::Trace;
 
 const HOLD_FROM_NS: u64 = 200 * MS;

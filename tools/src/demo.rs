@@ -1,7 +1,7 @@
 //! `pliant demo`: the whole system as separate processes, in lockstep,
 //! through its phases, each checked against a bound it prints.
 //!
-//! Phases ([`scenario()`], run by the scenario engine, [`crate::scenario`]):
+//! Phases ([`scenario()`], run by the scenario engine, [`system::scenario`]):
 //! hold under gravity → joint-space step → a joint step with the friction
 //! observer on → the same size of step with it off → task-space move →
 //! push and release. Every input is scheduled at a fixed device time and
@@ -37,10 +37,10 @@ use controller_node::{MAX_BLEND_PERIODS, MIN_BLEND_PERIODS};
 use model::Model;
 use model::math::{Isometry3, Vector3};
 
-use crate::scenario::{self, Input, MS, Metric, Phase, Reader, Scenario, Target};
 use system::TargetArgs as RobotArgs;
+use system::scenario::{self, Input, MS, Metric, Phase, Reader, Scenario, Target};
 
-pub use crate::scenario::observer_bound;
+pub use system::scenario::observer_bound;
 pub use system::session::Trace;
 
 /// Start of the hold window, ns of device time.
@@ -457,7 +457,7 @@ mod tests {
         let model = Model::from_package(&pkg).unwrap();
         let system = system::config::package_config(&pkg, &model).unwrap();
         let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
-        let out = crate::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
+        let out = system::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
         let r = Reader::new(&model, &system, &out);
         let m = sc.measure(&r).unwrap();
         let names: Vec<&str> = m.iter().map(|m| m.name).collect();

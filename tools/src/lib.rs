@@ -11,5 +11,4 @@ pub mod plot;
 pub mod record;
 pub mod replay;
 pub mod robot_init;
-pub mod scenario;
 pub mod view;

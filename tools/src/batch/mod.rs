@@ -7,7 +7,7 @@
 //!   a system file goes through ([`system::config::load_str_over`]), the
 //!   namespaces and prefixes of every run, the output folder.
 //! - [`run`] runs the plan: a run is the scheduled demo scenario of
-//!   [`scenario`], run by the scenario engine ([`crate::scenario`]), in
+//!   [`scenario`], run by the scenario engine ([`system::scenario`]), in
 //!   namespace `<ns>-<k>` under iceoryx2 prefix `<prefix>r<k>_` (k = the
 //!   run's index), so runs never see each other; the prefix is given back
 //!   when the run ends, however it ends.
@@ -29,12 +29,12 @@ use anyhow::{Context, Result, bail};
 use model::Model;
 use wire::service::Namespace;
 
-use crate::scenario::{Metric, Reader, Scenario, Target};
 use system::TargetArgs as RobotArgs;
 use system::config::SystemConfig;
+use system::scenario::{Metric, Reader, Scenario, Target};
 use variant::Variant;
 
-pub use crate::scenario::MAX_ATTEMPTS;
+pub use system::scenario::MAX_ATTEMPTS;
 
 /// What `pliant sim batch` was asked for.
 #[derive(Debug, Clone)]
@@ -105,7 +105,7 @@ pub struct RunResult {
     /// bit-reproducible.
     pub hal_misses: u64,
     /// Times the run was started: a run whose samples the batch lost
-    /// ([`crate::scenario::SamplesLost`]) is run again, up to [`MAX_ATTEMPTS`].
+    /// ([`system::scenario::SamplesLost`]) is run again, up to [`MAX_ATTEMPTS`].
     pub attempts: u32,
     /// The run's CSV.
     pub csv: PathBuf,
@@ -257,7 +257,8 @@ fn run_one(plan: &Plan, r: &Run) -> RunResult {
             system: &r.system,
             output: Some(r.log.clone()),
         };
-        let out = crate::scenario::run(&plan.model, &plan.scenario, &target, &mut result.attempts)?;
+        let out =
+            system::scenario::run(&plan.model, &plan.scenario, &target, &mut result.attempts)?;
         result.wall_s = out.wall_s;
         result.sim_s = out.sim_s;
         result.hal_misses = out.hal_misses;

@@ -1,7 +1,7 @@
 //! The batch's scenario: the phases of `pliant demo` but its observer
 //! off ([`crate::demo::phases`]: hold, joint step, the observer's joint
 //! step, task move, push and release), run by the scenario engine
-//! ([`crate::scenario`]) with every input at a fixed device time and every
+//! ([`system::scenario`]) with every input at a fixed device time and every
 //! figure read at one, so a run is a function of its configuration and
 //! seed alone:
 //!
@@ -21,7 +21,7 @@ use anyhow::Result;
 use model::Model;
 
 use crate::demo::{BATCH_END_NS, TRACE_EVERY_NS};
-use crate::scenario::{Metric, Reader, Scenario};
+use system::scenario::{Metric, Reader, Scenario};
 
 /// The end of a run (the observer figures), ns of device time.
 pub const END_NS: u64 = BATCH_END_NS;
@@ -145,7 +145,7 @@ mod tests {
         assert!(s.changes.is_empty());
         // What the phases measure are the summary's columns, in order.
         let system = system::config::package_config(&pkg, &model).unwrap();
-        let out = crate::scenario::still_outcome(&sc, &pkg.robot.home, 100_000_000);
+        let out = system::scenario::still_outcome(&sc, &pkg.robot.home, 100_000_000);
         let r = Reader::new(&model, &system, &out);
         let m = in_column_order(sc.measure(&r).unwrap());
         let names: Vec<(&str, &str)> = m.iter().map(|m| (m.name, m.unit)).collect();

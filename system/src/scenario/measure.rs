@@ -13,8 +13,8 @@ use sim_plant::PlantParams;
 
 use super::log::Log;
 use super::run::Outcome;
-use system::config::SystemConfig;
-use system::session::Trace;
+use crate::config::SystemConfig;
+use crate::session::Trace;
 
 /// One figure of a run and its bounds.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -22,11 +22,11 @@ use wire::{Status, Truth};
 
 use super::log::{Log, SamplesLost};
 use super::{Scenario, Schedules};
-use system::Connect;
-use system::SystemOptions;
-use system::TargetArgs as RobotArgs;
-use system::config::SystemConfig;
-use system::session::{Session, SessionOptions, lockstep_patience};
+use crate::Connect;
+use crate::SystemOptions;
+use crate::TargetArgs;
+use crate::config::SystemConfig;
+use crate::session::{Session, SessionOptions, lockstep_patience};
 
 /// Starts of one run at most (see [`Outcome::attempts`]).
 pub const MAX_ATTEMPTS: u32 = 3;
@@ -39,7 +39,7 @@ pub const QUEUE: usize = 4096;
 pub struct Target<'a> {
     /// Robot package, namespace and iceoryx2 prefix (the run's own: it is
     /// given back when the run ends, however it ends).
-    pub robot: &'a RobotArgs,
+    pub robot: &'a TargetArgs,
     /// The whole configuration (the run's system file).
     pub system: &'a SystemConfig,
     /// Append the processes' output to this file (None: inherited).
@@ -110,7 +110,7 @@ impl Recorder {
     /// (its first period is seen too), room for `reserve` samples of each:
     /// a vector that grows copies itself at every power of two, which
     /// stalls the recorder longer than its queues last.
-    fn open(client: &system::Client, reserve: usize) -> Result<Recorder> {
+    fn open(client: &crate::Client, reserve: usize) -> Result<Recorder> {
         let mut truth = service::truth(&client.ns);
         truth.max_buffer = QUEUE;
         let mut status = service::status(&client.ns);

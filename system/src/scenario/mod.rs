@@ -1,4 +1,5 @@
-//! The scenario engine: `pliant demo`, `pliant compare` and `pliant sim
+//! The scenario engine, a running system driven through a scheduled
+//! scenario: `pliant demo`, `pliant compare` and `pliant sim
 //! batch` each run a [`Scenario`] through it.
 //!
 //! A scenario is a list of [`Phase`]s, each with its inputs at fixed device
@@ -15,8 +16,8 @@
 //! HAL gave up waiting for a late controller ([`Outcome::hal_misses`]).
 //! Nothing in a figure is wall-clock time.
 //!
-//! The engine knows no phase: each tool's list (`crate::demo::phases`,
-//! `crate::compare::phases`) computes its goals from the robot package
+//! The engine knows no phase: each tool's list (`tools::demo::phases`,
+//! `tools::compare::phases`, `tools::batch::scenario`) computes its goals from the robot package
 //! before the run and its figures from the [`Reader`] after it. The engine
 //! depends on the session, the configuration, `wire` and `model` only.
 
@@ -284,9 +285,9 @@ impl Scenario {
 
 /// A run of `sc` in which nothing moved, every `dt_ns`: the arm at `q`
 /// (links and motors), the controller's nominal motors there too, each
-/// scheduled goal taken at its time; for the phases' tests.
-#[cfg(test)]
-pub(crate) fn still_outcome(sc: &Scenario, q: &[f64], dt_ns: u64) -> Outcome {
+/// scheduled goal taken at its time: what a tool's phase list reads from
+/// an arm that stays put, for the tests of its figures.
+pub fn still_outcome(sc: &Scenario, q: &[f64], dt_ns: u64) -> Outcome {
     let n = q.len();
     let schedules = sc.schedules(n).unwrap();
     let (mut truth, mut status) = (Vec::new(), Vec::new());
