@@ -262,7 +262,7 @@ fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox>
     if black_box_periods == 0 {
         return Ok(BlackBox::disabled());
     }
-    Ok(BlackBox::new(
+    BlackBox::new(
         black_box_periods,
         black_box::Context {
             role: "controller".into(),
@@ -273,7 +273,7 @@ fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox>
             timing: cli.common.timing.as_str().into(),
             dir: cli.black_box.dir(robot.as_str()),
         },
-    )?)
+    )
 }
 
 /// The start-up line: law, robot, timing, period, observer, timeout and
