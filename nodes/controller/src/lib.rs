@@ -45,7 +45,7 @@
 //!   flip back and forth.
 //! - `Running` → `SensorsLost` when no accepted sample arrived for
 //!   `sensor_timeout_periods × dt`: the law stops and nothing is commanded.
-//!   Samples flagged [`Sensors::DEVICE_LOST`] (the HAL has no fresh device
+//!   Samples flagged [`wire::Sensors::DEVICE_LOST`] (the HAL has no fresh device
 //!   readings) are not accepted: a stale measurement is no measurement.
 //! - `SensorsLost` → `Running` on a sample from any instance (retired ones
 //!   included): start again from the measurement.

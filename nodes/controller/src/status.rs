@@ -10,7 +10,7 @@ use wire::{ControlMode, Sensors, Status, Torques};
 use crate::ControlNode;
 
 impl<L: Law> ControlNode<L> {
-    /// The command of the last [`Cycle::Command`].
+    /// The command of the last [`crate::Cycle::Command`].
     pub fn torques(&self) -> &Torques {
         &self.torques
     }
