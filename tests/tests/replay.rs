@@ -26,7 +26,19 @@ fn messages(bytes: &[u8], topic: &str) -> Vec<(u64, Value)> {
 fn a_replay_equals_its_recording_bit_for_bit() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();
-    let mut s = tests::start("replay", &Extra::default());
+    // The processes sleep for their inputs (`--spin-us 0`): a lockstep
+    // system then runs at about 13 000 rather than 40 000 periods per
+    // second, so the 4 s recorded last about 0.3 s of wall time and the
+    // push and setpoint sent once the recorder is attached are taken well
+    // inside its window (at full speed the window could close within the
+    // setpoint's round trip, leaving a setpoint taken but not recorded).
+    let slow = || args(&["--spin-us", "0"]);
+    let extra = Extra {
+        plant: slow(),
+        hal: slow(),
+        controller: slow(),
+    };
+    let mut s = tests::start("replay", &extra);
     s.wait_running(tests::STARTUP).unwrap();
     // Outlives the system's own directory.
     let work = tempfile::tempdir().unwrap();
