@@ -9,6 +9,7 @@
 //! parameter of any law, no per-parameter codes.
 
 use super::{WireError, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bytes available for the TOML text of a request or a reply, UTF-8,
@@ -16,24 +17,26 @@ use iceoryx2::prelude::ZeroCopySend;
 /// gain matrices fits.
 pub const CONFIG_TEXT_CAPACITY: usize = 16384;
 
-/// A request to the controller's configuration service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/ConfigRequest/v1")]
-pub struct ConfigRequest {
-    /// Counter of the requesting tool, never 0: the reply carries it back.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the request was published, ns.
-    pub stamp_ns: u64,
-    /// Identifies the requesting tool (e.g. its pid and start time), so it
-    /// can pick its reply among those of other tools.
-    pub client_id: u64,
-    /// [`ConfigRequest::SHOW`] or [`ConfigRequest::CHANGE`].
-    pub op: u32,
-    /// Bytes of `text` in use.
-    pub text_len: u32,
-    /// CHANGE: the `[controller]` keys to replace, TOML; SHOW: empty.
-    pub text: [u8; CONFIG_TEXT_CAPACITY],
+sample! {
+    /// A request to the controller's configuration service.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("pliant/ConfigRequest/v1")]
+    pub struct ConfigRequest {
+        /// Counter of the requesting tool, never 0: the reply carries it back.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the request was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// Identifies the requesting tool (e.g. its pid and start time), so it
+        /// can pick its reply among those of other tools.
+        pub client_id: u64,
+        /// [`ConfigRequest::SHOW`] (1) or [`ConfigRequest::CHANGE`] (2).
+        pub op: u32,
+        /// Bytes of `text` in use.
+        pub text_len: u32,
+        /// CHANGE: the `[controller]` keys to replace, TOML; SHOW: empty.
+        pub text: [u8; CONFIG_TEXT_CAPACITY],
+    }
 }
 
 impl Default for ConfigRequest {
@@ -49,7 +52,7 @@ impl Default for ConfigRequest {
     }
 }
 
-wire_sample!(ConfigRequest, "pliant/ConfigRequest/v1", |s| {
+wire_sample!(ConfigRequest, |s| {
     let sample = <ConfigRequest as super::WireSample>::TYPE_NAME;
     if s.op != ConfigRequest::SHOW && s.op != ConfigRequest::CHANGE {
         return Err(WireError::UnknownCode {
@@ -99,52 +102,58 @@ impl ConfigRequest {
     }
 }
 
-/// The controller's answer to one [`ConfigRequest`].
-///
-/// An accepted change applied while the controller runs carries the torque
-/// figures of the handover: the new law is blended in over `blend_periods`
-/// periods, and the largest period-to-period change of τ_c during the blend
-/// (`tau_step_max`) is reported next to the largest one in the
-/// `window_periods` periods before the change (`tau_step_normal`).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/ConfigReply/v1")]
-pub struct ConfigReply {
-    /// Reply counter of the controller, 1 for its first reply.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the reply was published, ns.
-    pub stamp_ns: u64,
-    /// `client_id` of the request answered.
-    pub client_id: u64,
-    /// `seq` of the request answered.
-    pub request_seq: u64,
-    /// The first sensor sample the new law answered (0: not applied while
-    /// running; it runs from the next start).
-    pub sensor_seq: u64,
-    /// Largest |τ_c,i(t) − τ_c,i(t−1)| over joints and the blend's periods, Nm.
-    pub tau_step_max: f64,
-    /// Largest |τ_c,i(t) − τ_c,i(t−1)| over joints in the `window_periods`
-    /// periods before the change, Nm.
-    pub tau_step_normal: f64,
-    /// Largest |τ_new,i − τ_old,i| at the change, Nm: what the blend spread.
-    pub tau_gap: f64,
-    /// [`ConfigReply::ACCEPTED`] or [`ConfigReply::REFUSED`].
-    pub verdict: u32,
-    /// [`ConfigReply::APPLIED`] (running: handed over at a period boundary),
-    /// [`ConfigReply::DEFERRED`] (not running: from the next start) or 0
-    /// (a SHOW, or refused).
-    pub applied: u32,
-    /// Periods over which the new law's command was blended in.
-    pub blend_periods: u32,
-    /// Periods of the window before the change that `tau_step_normal` covers.
-    pub window_periods: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
-    /// Bytes of `text` in use.
-    pub text_len: u32,
-    /// Accepted: the configuration the controller runs now, complete, TOML;
-    /// refused: why (the key, the value, the accepted range).
-    pub text: [u8; CONFIG_TEXT_CAPACITY],
+sample! {
+    /// The controller's answer to one [`ConfigRequest`].
+    ///
+    /// An accepted change applied while the controller runs carries the torque
+    /// figures of the handover: the new law is blended in over `blend_periods`
+    /// periods, and the largest period-to-period change of τ_c during the blend
+    /// (`tau_step_max`) is reported next to the largest one in the
+    /// `window_periods` periods before the change (`tau_step_normal`).
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("pliant/ConfigReply/v1")]
+    pub struct ConfigReply {
+        /// Reply counter of the controller, 1 for its first reply.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the reply was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// `client_id` of the request answered.
+        pub client_id: u64,
+        /// `seq` of the request answered.
+        pub request_seq: u64,
+        /// The first sensor sample the new law answered (0: not applied while
+        /// running; it runs from the next start).
+        pub sensor_seq: u64,
+        /// Largest |τ_c,i(t) − τ_c,i(t−1)| over joints and the blend's periods, Nm.
+        #[unit = "Nm"]
+        pub tau_step_max: f64,
+        /// Largest |τ_c,i(t) − τ_c,i(t−1)| over joints in the `window_periods`
+        /// periods before the change, Nm.
+        #[unit = "Nm"]
+        pub tau_step_normal: f64,
+        /// Largest |τ_new,i − τ_old,i| at the change, Nm: what the blend spread.
+        #[unit = "Nm"]
+        pub tau_gap: f64,
+        /// [`ConfigReply::ACCEPTED`] (1) or [`ConfigReply::REFUSED`] (2).
+        pub verdict: u32,
+        /// [`ConfigReply::APPLIED`] (1; running: handed over at a period
+        /// boundary), [`ConfigReply::DEFERRED`] (2; not running: from the next
+        /// start) or 0
+        /// (a SHOW, or refused).
+        pub applied: u32,
+        /// Periods over which the new law's command was blended in.
+        pub blend_periods: u32,
+        /// Periods of the window before the change that `tau_step_normal` covers.
+        pub window_periods: u32,
+        /// Reserved, 0.
+        pub reserved: u32,
+        /// Bytes of `text` in use.
+        pub text_len: u32,
+        /// Accepted: the configuration the controller runs now, complete, TOML;
+        /// refused: why (the key, the value, the accepted range).
+        pub text: [u8; CONFIG_TEXT_CAPACITY],
+    }
 }
 
 impl Default for ConfigReply {
@@ -169,7 +178,7 @@ impl Default for ConfigReply {
     }
 }
 
-wire_sample!(ConfigReply, "pliant/ConfigReply/v1", |s| {
+wire_sample!(ConfigReply, |s| {
     let sample = <ConfigReply as super::WireSample>::TYPE_NAME;
     if s.verdict != ConfigReply::ACCEPTED && s.verdict != ConfigReply::REFUSED {
         return Err(WireError::UnknownCode {

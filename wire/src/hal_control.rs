@@ -1,29 +1,32 @@
 //! `HalControl`: a request to one running HAL instance, tools → HAL.
 
 use super::{WireError, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
-/// A request addressed to one HAL instance (by its
-/// [`Sensors::hal_instance_id`](super::Sensors::hal_instance_id)). The HAL
-/// loop looks for it without blocking once per period; a HAL ignores a
-/// request that names another instance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/HalControl/v1")]
-pub struct HalControl {
-    /// Counter of the requesting tool, 1 for its first request.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the request was published, ns.
-    pub stamp_ns: u64,
-    /// The HAL instance the request is for.
-    pub instance_id: u64,
-    /// What is asked: [`HalControl::RELEASE`].
-    pub request: u32,
-    /// Zero (keeps the size a multiple of 8 without implicit padding).
-    pub reserved: u32,
+sample! {
+    /// A request addressed to one HAL instance (by its
+    /// [`Sensors::hal_instance_id`](super::Sensors::hal_instance_id)). The HAL
+    /// loop looks for it without blocking once per period; a HAL ignores a
+    /// request that names another instance.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+    #[type_name("pliant/HalControl/v1")]
+    pub struct HalControl {
+        /// Counter of the requesting tool, 1 for its first request.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the request was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// The HAL instance the request is for.
+        pub instance_id: u64,
+        /// What is asked: [`HalControl::RELEASE`] (1).
+        pub request: u32,
+        /// Zero (keeps the size a multiple of 8 without implicit padding).
+        pub reserved: u32,
+    }
 }
 
-wire_sample!(HalControl, "pliant/HalControl/v1", |s| {
+wire_sample!(HalControl, |s| {
     match s.request {
         HalControl::RELEASE => Ok(()),
         value => Err(WireError::UnknownCode {

@@ -13,14 +13,17 @@
 //! ```
 //!
 //! Modules:
-//! - the crate root: one `#[repr(C)]` sample struct per file, with a
-//!   versioned iceoryx2 type name (table below);
+//! - the crate root: one `#[repr(C)]` sample struct per file, each declared
+//!   in the `layout::sample!` form (every field with its doc and unit), with
+//!   a versioned iceoryx2 type name (table below);
 //! - [`service`]: robot namespaces, and one function per service giving its
 //!   name and settings to both sides;
 //! - [`ipc`]: node with an explicit config, typed [`ipc::Sender`] /
 //!   [`ipc::Receiver`] pairs that wake on events, dead-node clean-up;
-//! - [`layout`]: every sample's name, size, alignment and field offsets, as
-//!   data (`pliant wire layout --json`), for clients in other languages;
+//! - [`layout`]: every sample's fields as data (name, offset, size, type,
+//!   array length, unit, doc), declared once with the struct: what
+//!   `pliant wire layout --json`, the recordings' JSON Schema and encoding
+//!   and the Python mirrors (`pliant wire python`) follow from;
 //! - [`schedule`]: setpoints and wrenches taken at given device times
 //!   (exact repetition of a lockstep run: `pliant replay`);
 //! - [`log_line!`]: one stderr line in one write.
@@ -66,8 +69,11 @@
 //! - Every sample carries `seq` (per-publisher counter starting at 1) and
 //!   `stamp_ns` (CLOCK_MONOTONIC when the sample was written, see
 //!   [`monotonic_ns`]); stamps are comparable across processes of one host.
-//! - No implicit padding (tests check size = sum of the fields), so two builds
-//!   that agree on the type name agree on every byte.
+//! - No implicit padding (the build checks size = sum of the fields), so two
+//!   builds that agree on the type name agree on every byte.
+//! - Every field has a doc that names its unit, and declares that unit
+//!   (`#[unit = "rad"]`; none for counters, codes, masks and text): a test
+//!   checks the two agree and that exactly the `*_ns` fields are in ns.
 
 #![warn(missing_docs)]
 
@@ -328,12 +334,13 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// Implements [`WireSample`] for a sample with `seq`, `stamp_ns` and
-/// `n_joints` fields; `$check` adds the sample's own code checks.
+/// Implements [`WireSample`] for a sample declared with `layout::sample!`
+/// (which has its type name) with `seq` and `stamp_ns` fields; `$check` is
+/// the sample's own checks.
 macro_rules! wire_sample {
-    ($ty:ty, $name:literal, |$s:ident| $check:block) => {
+    ($ty:ty, |$s:ident| $check:block) => {
         impl $crate::WireSample for $ty {
-            const TYPE_NAME: &'static str = $name;
+            const TYPE_NAME: &'static str = <$ty as $crate::layout::Sample>::LAYOUT.type_name;
             #[inline]
             fn seq(&self) -> u64 {
                 self.seq

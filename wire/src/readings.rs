@@ -1,56 +1,66 @@
 //! `Readings`: the raw device view, plant (or robot) → HAL.
 
 use super::{JointArray, JointCountError, joint_count, joint_slices, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
-/// One measurement of the whole arm as the device reports it, before the HAL
-/// turns it into [`Sensors`](super::Sensors).
-///
-/// Joint values are in each joint's frame (positive about the joint axis of
-/// the URDF). Position and velocity are measured on the motor side of the
-/// joint spring, expressed on the link side of the gear (rad, rad/s), as the
-/// Gen3 encoders do.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/Readings/v2")]
-pub struct Readings {
-    /// Device sample counter, 1 for the first sample.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the device (plant) published this sample, ns.
-    pub stamp_ns: u64,
-    /// Device time of the measurement, ns since the device started: the
-    /// simulated time in `sim-plant` (deterministic in lockstep), the robot's
-    /// own clock on hardware.
-    pub device_time_ns: u64,
-    /// `seq` of the [`Currents`](super::Currents) sample applied before this
-    /// measurement was taken (0 = none yet): in lockstep, the command this
-    /// reading answers.
-    pub currents_seq: u64,
-    /// CLOCK_MONOTONIC when the device took that currents sample from its
-    /// queue, ns (0 = none yet, or a device that does not say). New in v2:
-    /// HAL → plant transport is `currents_taken_ns` minus the currents'
-    /// `stamp_ns`, the plant's step `stamp_ns - currents_taken_ns`.
-    pub currents_taken_ns: u64,
-    /// Active joint count, 1..=[`MAX_JOINTS`](super::MAX_JOINTS).
-    pub n_joints: u32,
-    /// Device-level flags: [`Readings::FAULT`], [`Readings::BRAKES_ENGAGED`],
-    /// [`Readings::COMMAND_TIMEOUT`].
-    pub flags: u32,
-    /// Bit j set: the brake of joint j is engaged.
-    pub brake_mask: u32,
-    /// Bit j set: joint j's actuator reports a fault.
-    pub fault_mask: u32,
-    /// Joint position, motor side of the spring, rad.
-    pub position: JointArray,
-    /// Joint velocity, motor side of the spring, rad/s.
-    pub velocity: JointArray,
-    /// Joint torque sensor (torque through the spring), Nm.
-    pub torque: JointArray,
-    /// Measured motor current, A.
-    pub current: JointArray,
+sample! {
+    /// One measurement of the whole arm as the device reports it, before the HAL
+    /// turns it into [`Sensors`](super::Sensors).
+    ///
+    /// Joint values are in each joint's frame (positive about the joint axis of
+    /// the URDF). Position and velocity are measured on the motor side of the
+    /// joint spring, expressed on the link side of the gear (rad, rad/s), as the
+    /// Gen3 encoders do.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("pliant/Readings/v2")]
+    pub struct Readings {
+        /// Device sample counter, 1 for the first sample.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the device (plant) published this sample, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// Device time of the measurement, ns since the device started: the
+        /// simulated time in `sim-plant` (deterministic in lockstep), the robot's
+        /// own clock on hardware.
+        #[unit = "ns"]
+        pub device_time_ns: u64,
+        /// `seq` of the [`Currents`](super::Currents) sample applied before this
+        /// measurement was taken (0 = none yet): in lockstep, the command this
+        /// reading answers.
+        pub currents_seq: u64,
+        /// CLOCK_MONOTONIC when the device took that currents sample from its
+        /// queue, ns (0 = none yet, or a device that does not say). New in v2:
+        /// HAL → plant transport is `currents_taken_ns` minus the currents'
+        /// `stamp_ns`, the plant's step `stamp_ns - currents_taken_ns`.
+        #[unit = "ns"]
+        pub currents_taken_ns: u64,
+        /// Active joint count, 1..=[`MAX_JOINTS`](super::MAX_JOINTS).
+        pub n_joints: u32,
+        /// Device-level flags: bit 0 [`Readings::FAULT`], bit 1
+        /// [`Readings::BRAKES_ENGAGED`], bit 2 [`Readings::COMMAND_TIMEOUT`],
+        /// bit 3 [`Readings::UNCOMMANDED`].
+        pub flags: u32,
+        /// Bit j set: the brake of joint j is engaged.
+        pub brake_mask: u32,
+        /// Bit j set: joint j's actuator reports a fault.
+        pub fault_mask: u32,
+        /// Joint position, motor side of the spring, rad.
+        #[unit = "rad"]
+        pub position: JointArray,
+        /// Joint velocity, motor side of the spring, rad/s.
+        #[unit = "rad/s"]
+        pub velocity: JointArray,
+        /// Joint torque sensor (torque through the spring), Nm.
+        #[unit = "Nm"]
+        pub torque: JointArray,
+        /// Measured motor current, A.
+        #[unit = "A"]
+        pub current: JointArray,
+    }
 }
 
-wire_sample!(Readings, "pliant/Readings/v2", |s| {
+wire_sample!(Readings, |s| {
     super::check_joint_count(<Readings as super::WireSample>::TYPE_NAME, s.n_joints)
 });
 

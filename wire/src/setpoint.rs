@@ -3,6 +3,7 @@
 use super::{
     ControlMode, JointArray, JointCountError, WireError, joint_count, joint_slices, wire_sample,
 };
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Largest accepted deviation of |quaternion| from 1 in a task setpoint.
@@ -10,38 +11,44 @@ use iceoryx2::prelude::ZeroCopySend;
 /// renormalised silently), loose enough for values typed with 9 digits.
 pub const UNIT_QUATERNION_TOLERANCE: f64 = 1e-6;
 
-/// A joint-space or task-space goal for the controller.
-///
-/// Joint mode uses `q_d`, `qd_d` (the first `n_joints` entries); task mode uses
-/// `x_d_position` and `x_d_orientation`, and `n_joints` is 0.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/Setpoint/v1")]
-pub struct Setpoint {
-    /// Counter of the publishing tool, 1 for its first setpoint.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the setpoint was published, ns; a restarted
-    /// controller compares it with its own start to tell a new goal from one
-    /// replayed by the service history.
-    pub stamp_ns: u64,
-    /// [`ControlMode`] code: 1 = joint, 2 = task.
-    pub mode: u32,
-    /// Active joint count in joint mode (must equal the robot's), 0 in task mode.
-    pub n_joints: u32,
-    /// q_d: desired joint position, rad, about each joint axis.
-    pub q_d: JointArray,
-    /// qd_d: desired joint velocity, rad/s.
-    pub qd_d: JointArray,
-    /// x_d position: desired end-frame origin in the robot base (world) frame, m.
-    pub x_d_position: [f64; 3],
-    /// x_d orientation: desired end-frame orientation, unit quaternion from
-    /// the end frame to the base frame, stored **w, x, y, z** (scalar first,
-    /// the order of nalgebra's `Quaternion::new(w, x, y, z)`, not of its
-    /// `coords` storage which is x, y, z, w).
-    pub x_d_orientation: [f64; 4],
+sample! {
+    /// A joint-space or task-space goal for the controller.
+    ///
+    /// Joint mode uses `q_d`, `qd_d` (the first `n_joints` entries); task mode uses
+    /// `x_d_position` and `x_d_orientation`, and `n_joints` is 0.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("pliant/Setpoint/v1")]
+    pub struct Setpoint {
+        /// Counter of the publishing tool, 1 for its first setpoint.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the setpoint was published, ns; a restarted
+        /// controller compares it with its own start to tell a new goal from one
+        /// replayed by the service history.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// [`ControlMode`] code: 1 = joint, 2 = task.
+        pub mode: u32,
+        /// Active joint count in joint mode (must equal the robot's), 0 in task mode.
+        pub n_joints: u32,
+        /// q_d: desired joint position, rad, about each joint axis.
+        #[unit = "rad"]
+        pub q_d: JointArray,
+        /// qd_d: desired joint velocity, rad/s.
+        #[unit = "rad/s"]
+        pub qd_d: JointArray,
+        /// x_d position: desired end-frame origin in the robot base (world) frame, m.
+        #[unit = "m"]
+        pub x_d_position: [f64; 3],
+        /// x_d orientation: desired end-frame orientation, unit quaternion from
+        /// the end frame to the base frame, stored **w, x, y, z** (scalar first,
+        /// the order of nalgebra's `Quaternion::new(w, x, y, z)`, not of its
+        /// `coords` storage which is x, y, z, w).
+        #[unit = "1"]
+        pub x_d_orientation: [f64; 4],
+    }
 }
 
-wire_sample!(Setpoint, "pliant/Setpoint/v1", |s| {
+wire_sample!(Setpoint, |s| {
     super::check_joint_count(<Setpoint as super::WireSample>::TYPE_NAME, s.n_joints)?;
     s.control_mode().map(|_| ())
 });

@@ -2,31 +2,34 @@
 //! tools.
 
 use super::{WireError, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bytes available for the refusal message, UTF-8, NUL-padded.
 pub const SETPOINT_REPLY_MESSAGE_CAPACITY: usize = 480;
 
-/// Whether the controller took a setpoint, and if not, why: the message
-/// names the bound (field, value, accepted range). A tool that published
-/// the setpoint waits for the reply whose [`Self::setpoint_seq`] is its
-/// setpoint's `seq`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/SetpointReply/v1")]
-pub struct SetpointReply {
-    /// Reply counter of the controller, 1 for its first reply.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the reply was published, ns.
-    pub stamp_ns: u64,
-    /// `seq` of the setpoint answered (0: a sample that could not be decoded).
-    pub setpoint_seq: u64,
-    /// [`Self::ACCEPTED`] or [`Self::REFUSED`].
-    pub verdict: u32,
-    /// Bytes of `message` in use.
-    pub message_len: u32,
-    /// Why it was refused (empty when accepted), UTF-8, NUL-padded.
-    pub message: [u8; SETPOINT_REPLY_MESSAGE_CAPACITY],
+sample! {
+    /// Whether the controller took a setpoint, and if not, why: the message
+    /// names the bound (field, value, accepted range). A tool that published
+    /// the setpoint waits for the reply whose [`SetpointReply::setpoint_seq`] is its
+    /// setpoint's `seq`.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("pliant/SetpointReply/v1")]
+    pub struct SetpointReply {
+        /// Reply counter of the controller, 1 for its first reply.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the reply was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// `seq` of the setpoint answered (0: a sample that could not be decoded).
+        pub setpoint_seq: u64,
+        /// [`SetpointReply::ACCEPTED`] (1) or [`SetpointReply::REFUSED`] (2).
+        pub verdict: u32,
+        /// Bytes of `message` in use.
+        pub message_len: u32,
+        /// Why it was refused (empty when accepted), UTF-8, NUL-padded.
+        pub message: [u8; SETPOINT_REPLY_MESSAGE_CAPACITY],
+    }
 }
 
 impl Default for SetpointReply {
@@ -42,7 +45,7 @@ impl Default for SetpointReply {
     }
 }
 
-wire_sample!(SetpointReply, "pliant/SetpointReply/v1", |s| {
+wire_sample!(SetpointReply, |s| {
     if s.verdict != SetpointReply::ACCEPTED && s.verdict != SetpointReply::REFUSED {
         return Err(WireError::UnknownCode {
             sample: <SetpointReply as super::WireSample>::TYPE_NAME,

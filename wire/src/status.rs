@@ -4,63 +4,77 @@ use super::{
     ControlMode, ControllerState, JointArray, JointCountError, WireError, joint_count,
     joint_slices, wire_sample,
 };
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
-/// One control period of the controller as seen from outside: its nominal
-/// state, the two torque terms, timing and state machine, for tools, logs
-/// and plots. Published once per command.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/Status/v1")]
-pub struct Status {
-    /// Controller status counter, 1 for the first sample.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the status was published, ns.
-    pub stamp_ns: u64,
-    /// [`Sensors::seq`](super::Sensors::seq) of the sample the last command answered.
-    pub sensor_seq: u64,
-    /// Device time of that sensor sample, ns (deterministic in lockstep: use
-    /// it, not `stamp_ns`, as the time axis of logs).
-    pub device_time_ns: u64,
-    /// HAL instance the controller follows (0 = none yet).
-    pub hal_instance_id: u64,
-    /// Time the control law took this period (sensor read to command
-    /// published), ns.
-    pub compute_ns: u64,
-    /// Commands published since start.
-    pub commands: u64,
-    /// `seq` of the last setpoint accepted (0 = none; holding).
-    pub setpoint_seq: u64,
-    /// Setpoints refused since start (invalid, wrong joint count, out of limits).
-    pub setpoints_rejected: u64,
-    /// Times the sensor stream was lost (entered [`ControllerState::SensorsLost`]).
-    pub sensor_losses: u64,
-    /// Active joint count, 1..=[`MAX_JOINTS`](super::MAX_JOINTS).
-    pub n_joints: u32,
-    /// [`ControllerState`] code.
-    pub state: u32,
-    /// [`ControlMode`] code of the active law.
-    pub mode: u32,
-    /// [`BackendKind`](super::BackendKind) code of the HAL followed (0 = none).
-    pub backend_kind: u32,
-    /// q_n: nominal motor position, rad.
-    pub q_n: JointArray,
-    /// qd_n: nominal motor velocity, rad/s.
-    pub qd_n: JointArray,
-    /// f: friction-observer torque (equation 6), Nm.
-    pub f: JointArray,
-    /// tau_task: task torque (equation 2 or its task-space form), Nm.
-    pub tau_task: JointArray,
-    /// tau_c: commanded torque sent (tau_task + f, after any optional limits), Nm.
-    pub tau_c: JointArray,
-    /// x_n position: end-frame origin at q_n in the base frame, m.
-    pub x_n_position: [f64; 3],
-    /// x_n orientation: end-frame orientation at q_n, unit quaternion
-    /// **(w, x, y, z)**, end frame to base frame.
-    pub x_n_orientation: [f64; 4],
+sample! {
+    /// One control period of the controller as seen from outside: its nominal
+    /// state, the two torque terms, timing and state machine, for tools, logs
+    /// and plots. Published once per command.
+    #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+    #[type_name("pliant/Status/v1")]
+    pub struct Status {
+        /// Controller status counter, 1 for the first sample.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the status was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// [`Sensors::seq`](super::Sensors::seq) of the sample the last command answered.
+        pub sensor_seq: u64,
+        /// Device time of that sensor sample, ns (deterministic in lockstep: use
+        /// it, not `stamp_ns`, as the time axis of logs).
+        #[unit = "ns"]
+        pub device_time_ns: u64,
+        /// HAL instance the controller follows (0 = none yet).
+        pub hal_instance_id: u64,
+        /// Time the control law took this period (sensor read to command
+        /// published), ns.
+        #[unit = "ns"]
+        pub compute_ns: u64,
+        /// Commands published since start.
+        pub commands: u64,
+        /// `seq` of the last setpoint accepted (0 = none; holding).
+        pub setpoint_seq: u64,
+        /// Setpoints refused since start (invalid, wrong joint count, out of limits).
+        pub setpoints_rejected: u64,
+        /// Times the sensor stream was lost (entered [`ControllerState::SensorsLost`]).
+        pub sensor_losses: u64,
+        /// Active joint count, 1..=[`MAX_JOINTS`](super::MAX_JOINTS).
+        pub n_joints: u32,
+        /// [`ControllerState`] code: 1 waiting for sensors, 2 running, 3 sensors
+        /// lost, 4 fault.
+        pub state: u32,
+        /// [`ControlMode`] code of the active law: 1 joint, 2 task.
+        pub mode: u32,
+        /// [`BackendKind`](super::BackendKind) code of the HAL followed: 1 sim,
+        /// 2 real, 0 none.
+        pub backend_kind: u32,
+        /// q_n: nominal motor position, rad.
+        #[unit = "rad"]
+        pub q_n: JointArray,
+        /// qd_n: nominal motor velocity, rad/s.
+        #[unit = "rad/s"]
+        pub qd_n: JointArray,
+        /// f: friction-observer torque (equation 6), Nm.
+        #[unit = "Nm"]
+        pub f: JointArray,
+        /// tau_task: task torque (equation 2 or its task-space form), Nm.
+        #[unit = "Nm"]
+        pub tau_task: JointArray,
+        /// tau_c: commanded torque sent (tau_task + f, after any optional limits), Nm.
+        #[unit = "Nm"]
+        pub tau_c: JointArray,
+        /// x_n position: end-frame origin at q_n in the base frame, m.
+        #[unit = "m"]
+        pub x_n_position: [f64; 3],
+        /// x_n orientation: end-frame orientation at q_n, unit quaternion
+        /// **(w, x, y, z)**, end frame to base frame.
+        #[unit = "1"]
+        pub x_n_orientation: [f64; 4],
+    }
 }
 
-wire_sample!(Status, "pliant/Status/v1", |s| {
+wire_sample!(Status, |s| {
     super::check_joint_count(<Status as super::WireSample>::TYPE_NAME, s.n_joints)?;
     s.controller_state()?;
     s.control_mode().map(|_| ())

@@ -2,35 +2,38 @@
 //! tools → supervisor.
 
 use super::{WireError, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bytes available for the extra HAL arguments, NUL-separated UTF-8.
 pub const SUPERVISOR_ARGS_CAPACITY: usize = 1024;
 
-/// Ask the supervisor to replace the running HAL: it starts a new HAL of
-/// backend [`SupervisorRequest::backend`] with the extra `args` as its own
-/// child, then asks the old instance to release its ports
-/// ([`HalControl::RELEASE`](super::HalControl::RELEASE)), and does not count
-/// the old HAL's exit as a crash.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/SupervisorRequest/v1")]
-pub struct SupervisorRequest {
-    /// Counter of the requesting tool (unique per request: tools use the
-    /// monotonic clock), never 0.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the request was published, ns.
-    pub stamp_ns: u64,
-    /// The HAL instance to replace (0: whichever runs).
-    pub old_instance_id: u64,
-    /// What is asked: [`SupervisorRequest::SWAP_HAL`].
-    pub request: u32,
-    /// Bytes of `args` in use.
-    pub args_len: u32,
-    /// The new HAL's backend name (`sim`, later `kortex`), NUL-padded UTF-8.
-    pub backend: [u8; 16],
-    /// Extra arguments for the new HAL, NUL-separated UTF-8.
-    pub args: [u8; SUPERVISOR_ARGS_CAPACITY],
+sample! {
+    /// Ask the supervisor to replace the running HAL: it starts a new HAL of
+    /// backend [`SupervisorRequest::backend`] with the extra `args` as its own
+    /// child, then asks the old instance to release its ports
+    /// ([`HalControl::RELEASE`](super::HalControl::RELEASE)), and does not count
+    /// the old HAL's exit as a crash.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("pliant/SupervisorRequest/v1")]
+    pub struct SupervisorRequest {
+        /// Counter of the requesting tool (unique per request: tools use the
+        /// monotonic clock), never 0.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the request was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// The HAL instance to replace (0: whichever runs).
+        pub old_instance_id: u64,
+        /// What is asked: [`SupervisorRequest::SWAP_HAL`] (1).
+        pub request: u32,
+        /// Bytes of `args` in use.
+        pub args_len: u32,
+        /// The new HAL's backend name (`sim`, later `kortex`), NUL-padded UTF-8.
+        pub backend: [u8; 16],
+        /// Extra arguments for the new HAL, NUL-separated UTF-8.
+        pub args: [u8; SUPERVISOR_ARGS_CAPACITY],
+    }
 }
 
 impl Default for SupervisorRequest {
@@ -47,7 +50,7 @@ impl Default for SupervisorRequest {
     }
 }
 
-wire_sample!(SupervisorRequest, "pliant/SupervisorRequest/v1", |s| {
+wire_sample!(SupervisorRequest, |s| {
     let sample = <SupervisorRequest as super::WireSample>::TYPE_NAME;
     if s.request != SupervisorRequest::SWAP_HAL {
         return Err(WireError::UnknownCode {

@@ -1,34 +1,40 @@
 //! `Wrench`: an external push on the simulated robot, tools → plant.
 
 use super::{WireError, wire_sample};
+use crate::layout::sample;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bytes available for the link name, NUL-padded UTF-8.
 pub const LINK_NAME_CAPACITY: usize = 64;
 
-/// An external wrench applied to a named link of the simulated robot for a
-/// duration of device (simulated) time. A new sample replaces the previous
-/// one; a sample with zero duration releases the push.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[repr(C)]
-#[type_name("pliant/Wrench/v1")]
-pub struct Wrench {
-    /// Counter of the publishing tool, 1 for its first wrench.
-    pub seq: u64,
-    /// CLOCK_MONOTONIC when the wrench was published, ns.
-    pub stamp_ns: u64,
-    /// How long the plant applies the wrench, ns of device time from the
-    /// moment it receives it; 0 releases any active push.
-    pub duration_ns: u64,
-    /// Name of the link (URDF link or frame name), NUL-padded UTF-8.
-    pub link_name: [u8; LINK_NAME_CAPACITY],
-    /// Force at the link frame's origin, base (world) frame axes, N.
-    pub force: [f64; 3],
-    /// Torque, base (world) frame axes, Nm.
-    pub torque: [f64; 3],
+sample! {
+    /// An external wrench applied to a named link of the simulated robot for a
+    /// duration of device (simulated) time. A new sample replaces the previous
+    /// one; a sample with zero duration releases the push.
+    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[type_name("pliant/Wrench/v1")]
+    pub struct Wrench {
+        /// Counter of the publishing tool, 1 for its first wrench.
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when the wrench was published, ns.
+        #[unit = "ns"]
+        pub stamp_ns: u64,
+        /// How long the plant applies the wrench, ns of device time from the
+        /// moment it receives it; 0 releases any active push.
+        #[unit = "ns"]
+        pub duration_ns: u64,
+        /// Name of the link (URDF link or frame name), NUL-padded UTF-8.
+        pub link_name: [u8; LINK_NAME_CAPACITY],
+        /// Force at the link frame's origin, base (world) frame axes, N.
+        #[unit = "N"]
+        pub force: [f64; 3],
+        /// Torque, base (world) frame axes, Nm.
+        #[unit = "Nm"]
+        pub torque: [f64; 3],
+    }
 }
 
-wire_sample!(Wrench, "pliant/Wrench/v1", |s| { s.link().map(|_| ()) });
+wire_sample!(Wrench, |s| { s.link().map(|_| ()) });
 
 /// Why a wrench could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,6 +1,8 @@
 //! `pliant wire layout [--json]`: the byte layout of every wire sample
 //! (`wire::layout`), for clients in other languages to check their mirrors
-//! against (the Python package's tests do).
+//! against (the Python package's tests do); `pliant wire python`: the same
+//! table with every field's unit and doc, as the Python module the
+//! package's ctypes mirrors are built from (`python/pliant/_layout.py`).
 
 use std::process::ExitCode;
 
@@ -16,6 +18,9 @@ pub enum WireCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The layout table (names, offsets, types, array lengths, units,
+    /// docs) as the Python module `python/pliant/_layout.py`.
+    Python,
 }
 
 /// The layout as JSON: `{"schema", "constants": {NAME: value},
@@ -23,14 +28,14 @@ pub enum WireCommand {
 /// [{"name", "offset", "size", "kind"}]}]}`.
 pub fn layout_json() -> serde_json::Value {
     let types: Vec<_> = wire::layout::all()
-        .into_iter()
+        .iter()
         .map(|t| {
             let fields: Vec<_> = t
                 .fields
                 .iter()
                 .map(|f| {
                     serde_json::json!({
-                        "name": f.name, "offset": f.offset, "size": f.size, "kind": f.kind,
+                        "name": f.name, "offset": f.offset, "size": f.size, "kind": f.kind(),
                     })
                 })
                 .collect();
@@ -66,14 +71,22 @@ pub fn run(c: WireCommand) -> ExitCode {
                     "{} ({}): size {} B, align {} B",
                     t.type_name, t.rust_name, t.size, t.align
                 );
-                for f in &t.fields {
-                    println!("  {:>5}  {:<26} {}", f.offset, f.name, f.kind);
+                for f in t.fields {
+                    let line = format!(
+                        "  {:>5}  {:<26} {:<8} {}",
+                        f.offset,
+                        f.name,
+                        f.kind(),
+                        f.unit
+                    );
+                    println!("{}", line.trim_end());
                 }
             }
             for (k, v) in wire::layout::constants() {
                 println!("{k} = {v}");
             }
         }
+        WireCommand::Python => print!("{}", wire::layout::python::module()),
     }
     ExitCode::SUCCESS
 }
@@ -92,5 +105,11 @@ mod tests {
         assert_eq!(status["size"], core::mem::size_of::<wire::Status>());
         assert_eq!(status["fields"][0]["name"], "seq");
         assert_eq!(v["constants"]["MAX_JOINTS"], wire::MAX_JOINTS);
+        let field = &status["fields"][14];
+        assert_eq!(field["name"], "q_n");
+        assert_eq!(field["kind"], "f64[16]");
+        assert_eq!(field["size"], 128);
+        let keys: Vec<_> = field.as_object().unwrap().keys().cloned().collect();
+        assert_eq!(keys.len(), 4, "name, offset, size, kind: {keys:?}");
     }
 }
