@@ -9,7 +9,7 @@ use wire::{
     SupervisorRequest, Torques, Truth, Wrench,
 };
 
-use crate::schema::{self, Field, Recordable};
+use crate::schema::{self, Recordable};
 
 /// Which way a service's log time is found (see the crate docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,18 +45,6 @@ macro_rules! samples {
             }
         )*
 
-        /// The field tables of every sample type, built once.
-        #[allow(non_snake_case)]
-        pub struct Codecs {
-            $( $var: Vec<Field<$ty>>, )*
-        }
-
-        impl Default for Codecs {
-            fn default() -> Self {
-                Self { $( $var: <$ty as Recordable>::fields(), )* }
-            }
-        }
-
         impl AnySample {
             /// The per-publisher sequence number.
             pub fn seq(&self) -> u64 {
@@ -71,8 +59,8 @@ macro_rules! samples {
                 match self { $( AnySample::$var(s) => Recordable::device_time(s), )* }
             }
             /// The sample as one JSON message (see [`schema`]).
-            pub fn encode(&self, codecs: &Codecs, joints: &[String], out: &mut Vec<u8>) {
-                match self { $( AnySample::$var(s) => schema::encode(s, &codecs.$var, joints, out), )* }
+            pub fn encode(&self, _codecs: &Codecs, joints: &[String], out: &mut Vec<u8>) {
+                match self { $( AnySample::$var(s) => schema::encode(s, joints, out), )* }
             }
         }
 
@@ -108,6 +96,12 @@ samples! {
     HalControl: HalControl = service::hal_control, Timing::Newest, false;
     SupervisorRequest: SupervisorRequest = service::supervisor, Timing::Newest, false;
 }
+
+/// What encoding a sample needed before the field tables were constants of
+/// `wire` (each sample's `wire::layout::Sample::LAYOUT`): nothing now. Kept
+/// so that the callers of [`AnySample::encode`] need no change.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Codecs;
 
 /// A service the recorder can take, and how.
 pub struct ChannelDef {

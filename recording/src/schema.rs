@@ -1,528 +1,86 @@
 //! How each wire sample is written into a recording: one JSON Schema per
 //! sample type (a Foxglove `jsonschema` schema, so Foxglove plots every
-//! field without a plugin) and its JSON message encoding, both made from
-//! one field table per type, so the schema, the encoder and the decoder
-//! cannot disagree.
+//! field without a plugin) and its JSON message encoding. Both walk the
+//! sample's layout table in `wire` ([`wire::layout`], where each sample's
+//! fields, units and docs are declared once), so the schema, the encoder
+//! and the decoder cannot disagree, and a field added to a sample is
+//! recorded with no edit here.
 //!
-//! A message holds every field of the sample. Joint arrays become objects
-//! keyed by the robot's joint names, active joints only (`{"q_s":
-//! {"joint_1": 0.1, …}}`); 3- and 4-vectors objects keyed by component
-//! (`x y z`, `w x y z`); text fields strings. Numbers are written in the
-//! shortest form that parses back to the same f64, so decoding a message
-//! gives the sample bit for bit (non-finite values, which the loop refuses,
-//! become `null` and decode as NaN). Counters and stamps are integers: a
-//! reader in JavaScript (Foxglove) sees stamps above 2^53 ns rounded.
+//! A message holds every field of the sample, as its [`Shape`] says. Joint
+//! arrays become objects keyed by the robot's joint names, active joints
+//! only (`{"q_s": {"joint_1": 0.1, …}}`); 3- and 4-vectors objects keyed by
+//! component (`x y z`, `w x y z`); text fields strings. Numbers are written
+//! in the shortest form that parses back to the same f64, so decoding a
+//! message gives the sample bit for bit (non-finite values, which the loop
+//! refuses, become `null` and decode as NaN). Counters and stamps are
+//! integers: a reader in JavaScript (Foxglove) sees stamps above 2^53 ns
+//! rounded. A field's schema description is its doc, which names its unit.
 
 use std::io::Write as _;
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Map, Value, json};
-use wire::{
-    Currents, HalControl, HalOwner, JointArray, MAX_JOINTS, Readings, Sensors, Setpoint,
-    SetpointReply, Status, SupervisorRequest, Torques, Truth, WireSample, Wrench,
-};
+use wire::MAX_JOINTS;
+use wire::layout::{FieldLayout, Sample, Scalar, Shape};
 
 /// The MCAP schema encoding of every channel.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// The MCAP message encoding of every channel.
 pub const MESSAGE_ENCODING: &str = "json";
 
-/// How one field is read from and written into a sample.
-pub enum Kind<T> {
-    /// An unsigned counter, stamp (ns) or code.
-    U64(fn(&T) -> u64, fn(&mut T, u64)),
-    /// A 32-bit count, code or bit mask.
-    U32(fn(&T) -> u32, fn(&mut T, u32)),
-    /// One value per active joint, keyed by joint name.
-    Joints(fn(&T) -> &JointArray, fn(&mut T) -> &mut JointArray),
-    /// A short vector, keyed by the component names.
-    Vector(
-        &'static [&'static str],
-        fn(&T) -> &[f64],
-        fn(&mut T) -> &mut [f64],
-    ),
-    /// NUL-padded UTF-8 text.
-    Text(fn(&T) -> &[u8], fn(&mut T) -> &mut [u8]),
-}
+/// A wire sample that can be recorded: any sample of the contract, through
+/// its layout table ([`Sample::LAYOUT`]).
+pub trait Recordable: Sample {
+    /// What the sample is (the schema's description): the first paragraph
+    /// of its doc.
+    fn description() -> String {
+        Self::LAYOUT.summary()
+    }
 
-/// One field of a sample type: its JSON name, its description with unit
-/// and frame, and its accessors.
-pub struct Field<T> {
-    /// Name in the JSON message and schema (the wire struct's field name).
-    pub name: &'static str,
-    /// What it is, its unit and frame (the schema's `description`).
-    pub description: &'static str,
-    /// How it is read and written.
-    pub kind: Kind<T>,
-}
+    /// Active joints of the joint arrays: its `n_joints` (0 for samples
+    /// without one).
+    fn active_joints(&self) -> usize {
+        Self::LAYOUT
+            .field("n_joints")
+            .map_or(0, |f| integer(self.as_bytes(), f) as usize)
+    }
 
-macro_rules! u64f {
-    ($f:ident, $d:expr) => {
-        Field {
-            name: stringify!($f),
-            description: $d,
-            kind: Kind::U64(|s| s.$f, |s, v| s.$f = v),
-        }
-    };
-}
-macro_rules! u32f {
-    ($f:ident, $d:expr) => {
-        Field {
-            name: stringify!($f),
-            description: $d,
-            kind: Kind::U32(|s| s.$f, |s, v| s.$f = v),
-        }
-    };
-}
-macro_rules! joints {
-    ($f:ident, $d:expr) => {
-        Field {
-            name: stringify!($f),
-            description: $d,
-            kind: Kind::Joints(|s| &s.$f, |s| &mut s.$f),
-        }
-    };
-}
-macro_rules! vector {
-    ($f:ident, $c:expr, $d:expr) => {
-        Field {
-            name: stringify!($f),
-            description: $d,
-            kind: Kind::Vector($c, |s| &s.$f[..], |s| &mut s.$f[..]),
-        }
-    };
-}
-macro_rules! text {
-    ($f:ident, $d:expr) => {
-        Field {
-            name: stringify!($f),
-            description: $d,
-            kind: Kind::Text(|s| &s.$f[..], |s| &mut s.$f[..]),
-        }
-    };
-}
-
-const XYZ: &[&str] = &["x", "y", "z"];
-const WXYZ: &[&str] = &["w", "x", "y", "z"];
-
-/// A wire sample that can be recorded: its field table and where its
-/// device time comes from.
-pub trait Recordable: WireSample {
-    /// What the sample is (the schema's description).
-    const DESCRIPTION: &'static str;
-    /// Every field, in struct order.
-    fn fields() -> Vec<Field<Self>>;
-    /// A sample with every field zero (the decoder's start).
-    fn blank() -> Self;
-    /// Active joints of the joint arrays (0 for samples without any).
-    fn active_joints(&self) -> usize;
-    /// The device time the sample itself carries, ns (None: the recorder
-    /// derives it from the sample it answers, or the newest one seen).
+    /// The device time the sample itself carries (its `device_time_ns`),
+    /// ns; None: the recorder derives it from the sample it answers, or
+    /// the newest one seen.
     fn device_time(&self) -> Option<u64> {
-        None
+        Self::LAYOUT
+            .field("device_time_ns")
+            .map(|f| integer(self.as_bytes(), f))
     }
 }
 
-const SEQ: &str = "per-publisher sample counter, 1 for the first";
-const STAMP: &str = "CLOCK_MONOTONIC when published, ns";
+impl<T: Sample> Recordable for T {}
 
-impl Recordable for Readings {
-    const DESCRIPTION: &'static str = "device readings, plant -> HAL";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(device_time_ns, "device time of the measurement, ns"),
-            u64f!(
-                currents_seq,
-                "seq of the currents applied before this measurement (0 = none)"
-            ),
-            u64f!(
-                currents_taken_ns,
-                "CLOCK_MONOTONIC when the device took those currents, ns"
-            ),
-            u32f!(n_joints, "active joints"),
-            u32f!(
-                flags,
-                "bit 0 fault, 1 brakes engaged, 2 command timeout, 3 uncommanded step"
-            ),
-            u32f!(brake_mask, "bit j: brake of joint j engaged"),
-            u32f!(fault_mask, "bit j: actuator j reports a fault"),
-            joints!(position, "joint position, motor side of the spring, rad"),
-            joints!(velocity, "joint velocity, motor side of the spring, rad/s"),
-            joints!(
-                torque,
-                "joint torque sensor (torque through the spring), Nm"
-            ),
-            joints!(current, "measured motor current, A"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-    fn device_time(&self) -> Option<u64> {
-        Some(self.device_time_ns)
+/// The `N` bytes of a sample at `at`.
+fn bytes_at<const N: usize>(b: &[u8], at: usize) -> [u8; N] {
+    b[at..at + N]
+        .try_into()
+        .expect("a field lies inside its sample")
+}
+
+/// An integer field's value (a u32 or u64 scalar).
+fn integer(b: &[u8], f: &FieldLayout) -> u64 {
+    match f.scalar {
+        Scalar::U32 => u64::from(u32::from_ne_bytes(bytes_at(b, f.offset))),
+        _ => u64::from_ne_bytes(bytes_at(b, f.offset)),
     }
 }
 
-impl Recordable for Truth {
-    const DESCRIPTION: &'static str = "true plant state, plant -> tools (evaluation only)";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(device_time_ns, "simulated time, ns since the plant started"),
-            u32f!(n_joints, "active joints"),
-            u32f!(flags, "device flags (as readings.flags)"),
-            joints!(q, "q: link position, rad"),
-            joints!(qd, "qd: link velocity, rad/s"),
-            joints!(theta, "theta: motor position, rad"),
-            joints!(thetad, "thetad: motor velocity, rad/s"),
-            joints!(tau_j, "tau_j: true torque through the joint spring, Nm"),
-            joints!(tau_f, "tau_f: motor-side friction torque, Nm"),
-            joints!(
-                tau_ext,
-                "tau_ext: joint torque of the external wrench, J^T F_ext, Nm"
-            ),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-    fn device_time(&self) -> Option<u64> {
-        Some(self.device_time_ns)
-    }
+/// Entry `i` of an f64 field.
+fn real(b: &[u8], f: &FieldLayout, i: usize) -> f64 {
+    f64::from_ne_bytes(bytes_at(b, f.offset + 8 * i))
 }
 
-impl Recordable for Currents {
-    const DESCRIPTION: &'static str =
-        "motor current commands, HAL -> plant (log time: device time of the readings answered)";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(
-                readings_seq,
-                "seq of the readings this command answers (0 = none)"
-            ),
-            u64f!(
-                source_stamp_ns,
-                "stamp_ns of the torques converted (0 = held or safe state), ns"
-            ),
-            u64f!(hal_instance_id, "HAL instance that sent it"),
-            u32f!(n_joints, "active joints"),
-            u32f!(flags, "bit 0 brake requested, bit 1 previous current held"),
-            joints!(current, "motor current command, A"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-}
-
-impl Recordable for Sensors {
-    const DESCRIPTION: &'static str = "the measurement the control law reads, HAL -> controller";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(
-                seq,
-                "HAL sensor counter, 1 for the first sample of the HAL instance"
-            ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(
-                source_stamp_ns,
-                "stamp_ns of the readings it was made from, ns"
-            ),
-            u64f!(device_time_ns, "device time of the measurement, ns"),
-            u64f!(hal_instance_id, "HAL instance that published it"),
-            u64f!(period_ns, "the HAL's control period, ns"),
-            u64f!(
-                commands_rejected,
-                "commands the HAL instance rejected so far"
-            ),
-            u64f!(
-                deadline_misses,
-                "periods the HAL instance ended without a new valid command"
-            ),
-            u64f!(
-                last_command_sensor_seq,
-                "sensor seq the last applied command answered"
-            ),
-            u64f!(
-                last_command_arrival_ns,
-                "CLOCK_MONOTONIC when that command arrived, ns"
-            ),
-            u64f!(
-                source_ready_ns,
-                "CLOCK_MONOTONIC when the HAL started the device read, ns"
-            ),
-            u64f!(
-                source_taken_ns,
-                "CLOCK_MONOTONIC when that read returned, ns"
-            ),
-            u64f!(
-                flags,
-                "bit 0 device fault, 1 brakes engaged, 2 safe state, 3 device lost"
-            ),
-            u32f!(n_joints, "active joints"),
-            u32f!(backend_kind, "1 sim, 2 real"),
-            joints!(q_s, "q_s: joint position, motor side of the spring, rad"),
-            joints!(
-                qd_s,
-                "qd_s: joint velocity, motor side of the spring, rad/s"
-            ),
-            joints!(tau_s, "tau_s: joint torque sensor, Nm"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-    fn device_time(&self) -> Option<u64> {
-        Some(self.device_time_ns)
-    }
-}
-
-impl Recordable for Torques {
-    const DESCRIPTION: &'static str =
-        "torque commands, controller -> HAL (log time: device time of the sensors answered)";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, "CLOCK_MONOTONIC when the law finished, ns"),
-            u64f!(sensor_seq, "sensor seq this command was computed from"),
-            u64f!(sensor_stamp_ns, "stamp_ns of that sensor sample, ns"),
-            u64f!(hal_instance_id, "HAL instance of that sensor sample"),
-            u64f!(
-                sensor_taken_ns,
-                "CLOCK_MONOTONIC when the controller took it, ns"
-            ),
-            u64f!(
-                sent_ns,
-                "CLOCK_MONOTONIC right before the command was handed over, ns"
-            ),
-            u32f!(n_joints, "active joints"),
-            u32f!(mode, "1 joint, 2 task"),
-            joints!(tau_c, "tau_c: commanded joint torque, Nm"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-}
-
-impl Recordable for Status {
-    const DESCRIPTION: &'static str = "the controller's state each period, controller -> tools";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(sensor_seq, "sensor seq the last command answered"),
-            u64f!(device_time_ns, "device time of that sensor sample, ns"),
-            u64f!(hal_instance_id, "HAL instance followed (0 = none)"),
-            u64f!(compute_ns, "time the control law took, ns"),
-            u64f!(commands, "commands published since start"),
-            u64f!(setpoint_seq, "seq of the last setpoint accepted (0 = none)"),
-            u64f!(setpoints_rejected, "setpoints refused since start"),
-            u64f!(sensor_losses, "times the sensor stream was lost"),
-            u32f!(n_joints, "active joints"),
-            u32f!(
-                state,
-                "1 waiting for sensors, 2 running, 3 sensors lost, 4 fault"
-            ),
-            u32f!(mode, "1 joint, 2 task"),
-            u32f!(
-                backend_kind,
-                "backend of the HAL followed: 1 sim, 2 real, 0 none"
-            ),
-            joints!(q_n, "q_n: nominal motor position, rad"),
-            joints!(qd_n, "qd_n: nominal motor velocity, rad/s"),
-            joints!(f, "f: friction-observer torque, Nm"),
-            joints!(tau_task, "tau_task: task torque, Nm"),
-            joints!(tau_c, "tau_c: commanded torque, Nm"),
-            vector!(
-                x_n_position,
-                XYZ,
-                "x_n: end-frame origin at q_n, base frame, m"
-            ),
-            vector!(
-                x_n_orientation,
-                WXYZ,
-                "x_n: end-frame orientation at q_n, unit quaternion, end frame to base frame"
-            ),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-    fn device_time(&self) -> Option<u64> {
-        Some(self.device_time_ns)
-    }
-}
-
-impl Recordable for Setpoint {
-    const DESCRIPTION: &'static str =
-        "goals, tools -> controller (log time: device time of the newest sensors when taken)";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u32f!(mode, "1 joint, 2 task"),
-            u32f!(n_joints, "active joints in joint mode, 0 in task mode"),
-            joints!(q_d, "q_d: desired joint position, rad"),
-            joints!(qd_d, "qd_d: desired joint velocity, rad/s"),
-            vector!(
-                x_d_position,
-                XYZ,
-                "x_d: desired end-frame origin, base frame, m"
-            ),
-            vector!(
-                x_d_orientation,
-                WXYZ,
-                "x_d: desired end-frame orientation, unit quaternion, end frame to base frame"
-            ),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        self.n_joints as usize
-    }
-}
-
-impl Recordable for SetpointReply {
-    const DESCRIPTION: &'static str = "the answer to each setpoint, controller -> tools";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(setpoint_seq, "seq of the setpoint answered"),
-            u32f!(verdict, "1 accepted, 2 refused"),
-            u32f!(message_len, "bytes of message in use"),
-            text!(message, "why it was refused (empty when accepted)"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        0
-    }
-}
-
-impl Recordable for Wrench {
-    const DESCRIPTION: &'static str =
-        "external pushes, tools -> plant (log time: device time of the newest sensors when taken)";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(
-                duration_ns,
-                "how long the plant applies it, ns of device time (0 releases)"
-            ),
-            text!(link_name, "the link or frame pushed"),
-            vector!(
-                force,
-                XYZ,
-                "force at the link frame's origin, base frame axes, N"
-            ),
-            vector!(torque, XYZ, "torque, base frame axes, Nm"),
-        ]
-    }
-    fn blank() -> Self {
-        Wrench {
-            seq: 0,
-            stamp_ns: 0,
-            duration_ns: 0,
-            link_name: [0; wire::LINK_NAME_CAPACITY],
-            force: [0.0; 3],
-            torque: [0.0; 3],
-        }
-    }
-    fn active_joints(&self) -> usize {
-        0
-    }
-}
-
-impl Recordable for HalOwner {
-    const DESCRIPTION: &'static str = "the HAL that owns the arm, HAL -> tools";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, "CLOCK_MONOTONIC when ownership was taken, ns"),
-            u64f!(instance_id, "the owning HAL's instance id"),
-            u32f!(pid, "its process id"),
-            u32f!(backend_kind, "1 sim, 2 real"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        0
-    }
-}
-
-impl Recordable for HalControl {
-    const DESCRIPTION: &'static str = "requests to a HAL instance, tools -> HAL";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(instance_id, "the HAL instance the request is for"),
-            u32f!(request, "1 release"),
-            u32f!(reserved, "zero"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        0
-    }
-}
-
-impl Recordable for SupervisorRequest {
-    const DESCRIPTION: &'static str = "requests to the supervising pliant up, tools -> supervisor";
-    fn fields() -> Vec<Field<Self>> {
-        vec![
-            u64f!(seq, SEQ),
-            u64f!(stamp_ns, STAMP),
-            u64f!(
-                old_instance_id,
-                "the HAL instance to replace (0: whichever runs)"
-            ),
-            u32f!(request, "1 swap the HAL"),
-            u32f!(args_len, "bytes of args in use"),
-            text!(backend, "the new HAL's backend name"),
-            text!(args, "extra arguments for the new HAL, NUL-separated"),
-        ]
-    }
-    fn blank() -> Self {
-        Self::default()
-    }
-    fn active_joints(&self) -> usize {
-        0
-    }
+/// Writes entry `i` of an f64 field.
+fn set_real(b: &mut [u8], f: &FieldLayout, i: usize, v: f64) {
+    let at = f.offset + 8 * i;
+    b[at..at + 8].copy_from_slice(&v.to_ne_bytes());
 }
 
 /// The name of joint `i` in messages: the robot's, or `joint<i+1>` past them.
@@ -533,43 +91,40 @@ fn joint_name(joints: &[String], i: usize) -> std::borrow::Cow<'_, str> {
     }
 }
 
+/// A field's schema description: its doc as plain text, without the
+/// closing full stop.
+fn description(f: &FieldLayout) -> String {
+    let text = f.text();
+    text.strip_suffix('.').map(str::to_string).unwrap_or(text)
+}
+
 /// The JSON Schema of `T`'s messages for a robot with `joints` (active
 /// joints, in order).
 pub fn schema<T: Recordable>(joints: &[String]) -> Value {
     let mut props = Map::new();
-    for f in T::fields() {
-        let v = match f.kind {
-            Kind::U64(..) | Kind::U32(..) => {
-                json!({"type": "integer", "description": f.description})
+    for f in T::LAYOUT.fields {
+        let d = description(f);
+        let numbers = |keys: &mut dyn Iterator<Item = String>| {
+            let mut p = Map::new();
+            for k in keys {
+                let v = json!({"type": ["number", "null"], "description": format!("{d} ({k})")});
+                p.insert(k, v);
             }
-            Kind::Joints(..) => {
-                let mut jp = Map::new();
-                for j in joints {
-                    jp.insert(
-                        j.clone(),
-                        json!({"type": ["number", "null"], "description": format!("{} ({j})", f.description)}),
-                    );
-                }
-                json!({"type": "object", "description": f.description, "properties": jp})
-            }
-            Kind::Vector(c, ..) => {
-                let mut cp = Map::new();
-                for k in c {
-                    cp.insert(
-                        (*k).to_string(),
-                        json!({"type": ["number", "null"], "description": format!("{} ({k})", f.description)}),
-                    );
-                }
-                json!({"type": "object", "description": f.description, "properties": cp})
-            }
-            Kind::Text(..) => json!({"type": "string", "description": f.description}),
+            json!({"type": "object", "description": d, "properties": p})
+        };
+        let v = match f.shape() {
+            Shape::Integer => json!({"type": "integer", "description": d}),
+            Shape::Number => json!({"type": ["number", "null"], "description": d}),
+            Shape::Joints => numbers(&mut joints.iter().cloned()),
+            Shape::Vector(c) => numbers(&mut c.iter().map(|k| (*k).to_string())),
+            Shape::Text => json!({"type": "string", "description": d}),
         };
         props.insert(f.name.to_string(), v);
     }
     json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": T::TYPE_NAME,
-        "description": T::DESCRIPTION,
+        "description": T::description(),
         "type": "object",
         "properties": props,
     })
@@ -581,50 +136,48 @@ fn number(out: &mut Vec<u8>, v: f64) {
 }
 
 /// Writes `s` as one JSON message (see the module docs) into `out`.
-pub fn encode<T: Recordable>(s: &T, fields: &[Field<T>], joints: &[String], out: &mut Vec<u8>) {
+pub fn encode<T: Recordable>(s: &T, joints: &[String], out: &mut Vec<u8>) {
+    let b = s.as_bytes();
     let n = s.active_joints().min(MAX_JOINTS);
     out.push(b'{');
-    for (k, f) in fields.iter().enumerate() {
+    for (k, f) in T::LAYOUT.fields.iter().enumerate() {
         if k > 0 {
             out.push(b',');
         }
         let _ = write!(out, "\"{}\":", f.name);
-        match &f.kind {
-            Kind::U64(get, _) => {
-                let _ = write!(out, "{}", get(s));
+        match f.shape() {
+            Shape::Integer => {
+                let _ = write!(out, "{}", integer(b, f));
             }
-            Kind::U32(get, _) => {
-                let _ = write!(out, "{}", get(s));
-            }
-            Kind::Joints(get, _) => {
-                let a = get(s);
+            Shape::Number => number(out, real(b, f, 0)),
+            Shape::Joints => {
                 out.push(b'{');
-                for (i, v) in a.iter().enumerate().take(n) {
+                for i in 0..n {
                     if i > 0 {
                         out.push(b',');
                     }
                     serde_json::to_writer(&mut *out, joint_name(joints, i).as_ref())
                         .expect("writing to a Vec");
                     out.push(b':');
-                    number(out, *v);
+                    number(out, real(b, f, i));
                 }
                 out.push(b'}');
             }
-            Kind::Vector(c, get, _) => {
+            Shape::Vector(c) => {
                 out.push(b'{');
-                for (i, (name, v)) in c.iter().zip(get(s)).enumerate() {
+                for (i, name) in c.iter().enumerate() {
                     if i > 0 {
                         out.push(b',');
                     }
                     let _ = write!(out, "\"{name}\":");
-                    number(out, *v);
+                    number(out, real(b, f, i));
                 }
                 out.push(b'}');
             }
-            Kind::Text(get, _) => {
-                let b = get(s);
-                let end = b.iter().rposition(|&c| c != 0).map_or(0, |i| i + 1);
-                serde_json::to_writer(&mut *out, &*String::from_utf8_lossy(&b[..end]))
+            Shape::Text => {
+                let t = &b[f.offset..f.offset + f.size];
+                let end = t.iter().rposition(|&c| c != 0).map_or(0, |i| i + 1);
+                serde_json::to_writer(&mut *out, &*String::from_utf8_lossy(&t[..end]))
                     .expect("writing to a Vec");
             }
         }
@@ -646,26 +199,27 @@ fn f64_of(v: &Value, what: &str) -> Result<f64> {
 pub fn decode<T: Recordable>(data: &[u8], joints: &[String]) -> Result<T> {
     let v: Value = serde_json::from_slice(data).context("not a JSON message")?;
     let obj = v.as_object().context("a message is a JSON object")?;
-    let mut s = T::blank();
-    for f in T::fields() {
+    let mut s = T::zeroed();
+    let b = s.as_bytes_mut();
+    for f in T::LAYOUT.fields {
         let what = format!("{}.{}", T::TYPE_NAME, f.name);
         let Some(x) = obj.get(f.name) else {
             bail!("{what} is missing");
         };
-        match f.kind {
-            Kind::U64(_, set) => set(
-                &mut s,
-                x.as_u64()
-                    .with_context(|| format!("{what}: {x} is not a u64"))?,
-            ),
-            Kind::U32(_, set) => {
-                let n = x.as_u64().and_then(|n| u32::try_from(n).ok());
-                set(
-                    &mut s,
-                    n.with_context(|| format!("{what}: {x} is not a u32"))?,
-                )
+        match f.shape() {
+            Shape::Integer => {
+                let n = x.as_u64();
+                if f.scalar == Scalar::U32 {
+                    let n = n.and_then(|n| u32::try_from(n).ok());
+                    let n = n.with_context(|| format!("{what}: {x} is not a u32"))?;
+                    b[f.offset..f.offset + 4].copy_from_slice(&n.to_ne_bytes());
+                } else {
+                    let n = n.with_context(|| format!("{what}: {x} is not a u64"))?;
+                    b[f.offset..f.offset + 8].copy_from_slice(&n.to_ne_bytes());
+                }
             }
-            Kind::Joints(_, set) => {
+            Shape::Number => set_real(b, f, 0, f64_of(x, &what)?),
+            Shape::Joints => {
                 let o = x
                     .as_object()
                     .with_context(|| format!("{what} is not an object"))?;
@@ -675,38 +229,33 @@ pub fn decode<T: Recordable>(data: &[u8], joints: &[String]) -> Result<T> {
                         o.len()
                     );
                 }
-                for (i, slot) in set(&mut s).iter_mut().enumerate().take(o.len()) {
+                for i in 0..o.len() {
                     let name = joint_name(joints, i);
                     let y = o
                         .get(name.as_ref())
                         .with_context(|| format!("{what}: joint {name} is missing"))?;
-                    *slot = f64_of(y, &what)?;
+                    set_real(b, f, i, f64_of(y, &what)?);
                 }
             }
-            Kind::Vector(c, _, set) => {
+            Shape::Vector(c) => {
                 let o = x
                     .as_object()
                     .with_context(|| format!("{what} is not an object"))?;
-                for (slot, name) in set(&mut s).iter_mut().zip(c) {
+                for (i, name) in c.iter().enumerate() {
                     let y = o
                         .get(*name)
                         .with_context(|| format!("{what}: component {name} is missing"))?;
-                    *slot = f64_of(y, &what)?;
+                    set_real(b, f, i, f64_of(y, &what)?);
                 }
             }
-            Kind::Text(_, set) => {
+            Shape::Text => {
                 let t = x
                     .as_str()
                     .with_context(|| format!("{what} is not a string"))?;
-                let buf = set(&mut s);
-                if t.len() > buf.len() {
-                    bail!(
-                        "{what} has {} bytes: at most {} accepted",
-                        t.len(),
-                        buf.len()
-                    );
+                if t.len() > f.size {
+                    bail!("{what} has {} bytes: at most {} accepted", t.len(), f.size);
                 }
-                buf[..t.len()].copy_from_slice(t.as_bytes());
+                b[f.offset..f.offset + t.len()].copy_from_slice(t.as_bytes());
             }
         }
     }
@@ -716,16 +265,162 @@ pub fn decode<T: Recordable>(data: &[u8], joints: &[String]) -> Result<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use wire::{
+        ConfigReply, ConfigRequest, Currents, HalControl, HalOwner, Readings, Sensors, Setpoint,
+        SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
+    };
+
+    fn joints7() -> Vec<String> {
+        (1..=7).map(|i| format!("joint_{i}")).collect()
+    }
 
     fn roundtrip<T: Recordable + PartialEq>(s: &T, joints: &[String]) -> T {
         let mut out = Vec::new();
-        encode(s, &T::fields(), joints, &mut out);
+        encode(s, joints, &mut out);
         decode(&out, joints).unwrap()
+    }
+
+    /// A sample with every field set through the table, from the field's
+    /// index and shape (7 active joints; NaN, -0, subnormal and extreme
+    /// values; text with a quote, a backslash, a control character, an
+    /// interior NUL and non-ASCII).
+    fn filled<T: Recordable>() -> T {
+        let mut s = T::zeroed();
+        let b = s.as_bytes_mut();
+        for (k, f) in T::LAYOUT.fields.iter().enumerate() {
+            let at = f.offset;
+            match f.shape() {
+                Shape::Integer if f.scalar == Scalar::U32 => {
+                    let v = if f.name == "n_joints" {
+                        7
+                    } else {
+                        4_000_000_000 + k as u32
+                    };
+                    b[at..at + 4].copy_from_slice(&v.to_ne_bytes());
+                }
+                Shape::Integer => {
+                    let v = if k % 2 == 0 {
+                        u64::MAX - k as u64
+                    } else {
+                        1_000_000_007 * k as u64
+                    };
+                    b[at..at + 8].copy_from_slice(&v.to_ne_bytes());
+                }
+                Shape::Number => set_real(b, f, 0, 1.0 / 7.0 - k as f64),
+                Shape::Joints => {
+                    let v = [
+                        1.0 / 3.0 + k as f64,
+                        -0.0,
+                        5e-324,
+                        1e300,
+                        -2.5e-7,
+                        123456789.125,
+                        f64::NAN,
+                    ];
+                    for (i, v) in v.into_iter().enumerate() {
+                        set_real(b, f, i, v);
+                    }
+                }
+                Shape::Vector(c) => {
+                    for i in 0..c.len() {
+                        set_real(b, f, i, (i as f64 + 0.1) * 1e-3 - k as f64);
+                    }
+                }
+                Shape::Text => {
+                    let t = "h\u{e9}\"llo\\\u{1}\0x\0".as_bytes();
+                    b[at..at + t.len()].copy_from_slice(t);
+                }
+            }
+        }
+        s
+    }
+
+    /// Encodes, checks the message's keys are the table's fields in order,
+    /// decodes and compares the bytes (NaN included: it decodes as the
+    /// canonical NaN, which is what `filled` wrote).
+    fn bit_for_bit<T: Recordable>() -> String {
+        let joints = joints7();
+        let s = filled::<T>();
+        let mut out = Vec::new();
+        encode(&s, &joints, &mut out);
+        let text = String::from_utf8(out.clone()).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+        let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut names: Vec<&str> = T::LAYOUT.fields.iter().map(|f| f.name).collect();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        names.sort_unstable();
+        assert_eq!(sorted, names, "{}: one key per field", T::TYPE_NAME);
+        let back: T = decode(&out, &joints).unwrap();
+        assert_eq!(back.as_bytes(), s.as_bytes(), "{}: {text}", T::TYPE_NAME);
+        let schema = schema::<T>(&joints);
+        let props = schema["properties"].as_object().unwrap();
+        assert_eq!(props.len(), T::LAYOUT.fields.len(), "{}", T::TYPE_NAME);
+        text
+    }
+
+    #[test]
+    fn every_field_of_every_sample_round_trips_bit_for_bit() {
+        bit_for_bit::<Readings>();
+        bit_for_bit::<Truth>();
+        bit_for_bit::<Currents>();
+        bit_for_bit::<Sensors>();
+        bit_for_bit::<Torques>();
+        bit_for_bit::<Status>();
+        bit_for_bit::<Setpoint>();
+        bit_for_bit::<SetpointReply>();
+        bit_for_bit::<Wrench>();
+        bit_for_bit::<HalOwner>();
+        bit_for_bit::<HalControl>();
+        bit_for_bit::<SupervisorRequest>();
+        bit_for_bit::<ConfigRequest>();
+        bit_for_bit::<ConfigReply>();
+    }
+
+    #[test]
+    fn messages_are_byte_for_byte_those_of_earlier_recordings() {
+        // Written by the encoder before the layout table existed (per-type
+        // field lists in this file): keys, order and number forms are kept.
+        let j = |k: f64| {
+            format!(
+                "\"joint_1\":{},\"joint_2\":-0.0,\"joint_3\":5e-324,\"joint_4\":1e+300,\
+                 \"joint_5\":-2.5e-7,\"joint_6\":123456789.125,\"joint_7\":null",
+                1.0 / 3.0 + k
+            )
+        };
+        let sensors = format!(
+            "{{\"seq\":18446744073709551615,\"stamp_ns\":1000000007,\
+             \"source_stamp_ns\":18446744073709551613,\"device_time_ns\":3000000021,\
+             \"hal_instance_id\":18446744073709551611,\"period_ns\":5000000035,\
+             \"commands_rejected\":18446744073709551609,\"deadline_misses\":7000000049,\
+             \"last_command_sensor_seq\":18446744073709551607,\
+             \"last_command_arrival_ns\":9000000063,\"source_ready_ns\":18446744073709551605,\
+             \"source_taken_ns\":11000000077,\"flags\":18446744073709551603,\"n_joints\":7,\
+             \"backend_kind\":4000000014,\"q_s\":{{{}}},\"qd_s\":{{{}}},\"tau_s\":{{{}}}}}",
+            j(15.0),
+            j(16.0),
+            j(17.0)
+        );
+        assert_eq!(bit_for_bit::<Sensors>(), sensors);
+        assert!(
+            bit_for_bit::<Status>().ends_with(
+                ",\"x_n_position\":{\"x\":-18.9999,\"y\":-18.9989,\"z\":-18.9979},\
+                 \"x_n_orientation\":{\"w\":-19.9999,\"x\":-19.9989,\"y\":-19.9979,\"z\":-19.9969}}"
+            ),
+            "Status vectors"
+        );
+        assert_eq!(
+            bit_for_bit::<SupervisorRequest>(),
+            "{\"seq\":18446744073709551615,\"stamp_ns\":1000000007,\
+             \"old_instance_id\":18446744073709551613,\"request\":4000000003,\
+             \"args_len\":4000000004,\"backend\":\"h\u{e9}\\\"llo\\\\\\u0001\\u0000x\",\
+             \"args\":\"h\u{e9}\\\"llo\\\\\\u0001\\u0000x\"}"
+        );
     }
 
     #[test]
     fn wrench_setpoint_and_sensors_decode_to_the_same_bits() {
-        let joints: Vec<String> = (1..=7).map(|i| format!("joint_{i}")).collect();
+        let joints = joints7();
         let mut w = Wrench::new(
             "end_effector_link",
             [1.5e-300, -2.0, 3.25],
@@ -753,6 +448,31 @@ mod tests {
         assert!(q["description"].as_str().unwrap().ends_with("rad"));
         assert_eq!(q["properties"].as_object().unwrap().len(), 2);
         assert!(q["properties"]["b"].is_object());
+        assert_eq!(js["title"], "pliant/Sensors/v2");
+        let d = js["description"].as_str().unwrap();
+        assert!(
+            d.starts_with("The measurement the control law reads"),
+            "{d}"
+        );
+        let o = &schema::<Status>(&joints)["properties"]["x_n_orientation"]["properties"];
+        assert_eq!(o.as_object().unwrap().len(), 4);
+        assert!(o["w"]["type"].as_array().is_some());
+        let stamp = &js["properties"]["stamp_ns"];
+        assert_eq!(stamp["type"], "integer");
+        assert!(
+            stamp["description"].as_str().unwrap().ends_with("ns"),
+            "{stamp}"
+        );
+    }
+
+    #[test]
+    fn device_time_and_joints_come_from_the_fields_of_those_names() {
+        let mut s = Sensors::new(5, wire::BackendKind::Sim).unwrap();
+        s.device_time_ns = 42;
+        assert_eq!((s.device_time(), s.active_joints()), (Some(42), 5));
+        let t = Torques::new(3, wire::ControlMode::Joint).unwrap();
+        assert_eq!((t.device_time(), t.active_joints()), (None, 3));
+        assert_eq!(HalOwner::default().active_joints(), 0);
     }
 
     #[test]
@@ -760,5 +480,14 @@ mod tests {
         let joints = vec!["a".to_string()];
         let e = decode::<HalOwner>(br#"{"seq":1}"#, &joints).unwrap_err();
         assert!(e.to_string().contains("pliant/HalOwner/v1.stamp_ns"), "{e}");
+        let e = decode::<HalOwner>(
+            br#"{"seq":1,"stamp_ns":2,"instance_id":3,"pid":4294967296,"backend_kind":1}"#,
+            &joints,
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("HalOwner/v1.pid") && e.to_string().contains("u32"),
+            "{e}"
+        );
     }
 }

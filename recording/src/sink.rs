@@ -20,7 +20,6 @@ pub struct Sink {
     writer: mcap::Writer<BufWriter<File>>,
     channel_ids: Vec<u16>,
     sequence: Vec<u32>,
-    codecs: Codecs,
     joints: Vec<String>,
     buf: Vec<u8>,
 }
@@ -83,7 +82,6 @@ impl Sink {
             writer,
             sequence: vec![0; channel_ids.len()],
             channel_ids,
-            codecs: Codecs::default(),
             joints: info.joints.clone(),
             buf: Vec::with_capacity(4096),
         })
@@ -92,8 +90,7 @@ impl Sink {
     /// Writes one message.
     pub fn write(&mut self, item: &Item) -> Result<()> {
         self.buf.clear();
-        item.sample
-            .encode(&self.codecs, &self.joints, &mut self.buf);
+        item.sample.encode(&Codecs, &self.joints, &mut self.buf);
         let seq = &mut self.sequence[item.channel];
         *seq = seq.wrapping_add(1);
         self.writer.write_to_known_channel(
