@@ -3,8 +3,9 @@ truth as NumPy arrays, send it joint and pose goals and pushes, or run a
 control law as its controller process, over the same iceoryx2 services
 the Rust processes use.
 
-Modules: :mod:`pliant.wire` (ctypes mirrors of every sample, checked
-against ``pliant wire layout --json``), :mod:`pliant.ipc` (services,
+Modules: :mod:`pliant.wire` (ctypes mirrors of every sample, built from
+``wire``'s layout table in :mod:`pliant._layout` and checked against
+``pliant wire layout --json``), :mod:`pliant.ipc` (services,
 config, typed ports that wake on the paired event service),
 :mod:`pliant.client` (:class:`Robot`), :mod:`pliant.package` (robot
 packages).

@@ -1,13 +1,18 @@
 """ctypes mirrors of Pliant's wire samples (the Rust crate ``wire``).
 
-Each class has the field names, order and C types of its ``#[repr(C)]``
-Rust struct, and ``type_name()`` returns the struct's iceoryx2 type name
-with its layout version, so iceoryx2 (which compares type name, size and
-alignment) connects a Python port to a Rust one only when they agree.
-The test suite compares every class here with ``pliant wire layout --json``
-(name, size, alignment and every field's offset, size and kind), so a
-mirror cannot drift from the Rust types unnoticed; :func:`check_layout`
-is that comparison.
+Each class is built from ``wire``'s layout table, where every sample is
+declared once: :mod:`pliant._layout`, which ``pliant wire python``
+generates, holds every field's name, offset, type, array length, unit and
+doc. A class gets the field names, order and C types of its
+``#[repr(C)]`` Rust struct, its doc with the fields' units, ``unit(field)``
+and ``doc(field)``, and ``type_name()`` returns the struct's iceoryx2 type
+name with its layout version, so iceoryx2 (which compares type name, size
+and alignment) connects a Python port to a Rust one only when they agree.
+Building a class checks its ctypes offsets against the table; the test
+suite compares every class with ``pliant wire layout --json`` (name, size,
+alignment and every field's offset, size and kind) and the table with
+``pliant wire python``, so a mirror cannot drift from the Rust types
+unnoticed; :func:`check_layout` is the first comparison.
 
 Units are SI (rad, rad/s, Nm, A, m, N; times in ns of CLOCK_MONOTONIC as
 u64). Joint arrays hold :data:`MAX_JOINTS` entries; ``n_joints`` says how
@@ -17,35 +22,40 @@ many are active.
 from __future__ import annotations
 
 import ctypes
-from typing import Any, Dict, List, Mapping, Type
+from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Tuple, Type
+
+from . import _layout
+
+#: The contract's constants, as ``pliant wire layout --json`` lists them.
+CONSTANTS: Dict[str, int] = dict(_layout.CONSTANTS)
 
 #: Largest joint count a sample carries (``wire::MAX_JOINTS``).
-MAX_JOINTS = 16
+MAX_JOINTS = CONSTANTS["MAX_JOINTS"]
 #: Bytes of :class:`Wrench` ``link_name`` (``wire::LINK_NAME_CAPACITY``).
-LINK_NAME_CAPACITY = 64
+LINK_NAME_CAPACITY = CONSTANTS["LINK_NAME_CAPACITY"]
 #: Bytes of :class:`SetpointReply` ``message``.
-SETPOINT_REPLY_MESSAGE_CAPACITY = 480
+SETPOINT_REPLY_MESSAGE_CAPACITY = CONSTANTS["SETPOINT_REPLY_MESSAGE_CAPACITY"]
 #: Bytes of :class:`SupervisorRequest` ``args``.
-SUPERVISOR_ARGS_CAPACITY = 1024
+SUPERVISOR_ARGS_CAPACITY = CONSTANTS["SUPERVISOR_ARGS_CAPACITY"]
 #: Bytes of the TOML text of :class:`ConfigRequest` and :class:`ConfigReply`.
-CONFIG_TEXT_CAPACITY = 16384
+CONFIG_TEXT_CAPACITY = CONSTANTS["CONFIG_TEXT_CAPACITY"]
 #: :class:`ConfigRequest` ops and :class:`ConfigReply` codes.
-CONFIG_REQUEST_SHOW = 1
-CONFIG_REQUEST_CHANGE = 2
-CONFIG_REPLY_ACCEPTED = 1
-CONFIG_REPLY_REFUSED = 2
-CONFIG_REPLY_APPLIED = 1
-CONFIG_REPLY_DEFERRED = 2
+CONFIG_REQUEST_SHOW = CONSTANTS["CONFIG_REQUEST_SHOW"]
+CONFIG_REQUEST_CHANGE = CONSTANTS["CONFIG_REQUEST_CHANGE"]
+CONFIG_REPLY_ACCEPTED = CONSTANTS["CONFIG_REPLY_ACCEPTED"]
+CONFIG_REPLY_REFUSED = CONSTANTS["CONFIG_REPLY_REFUSED"]
+CONFIG_REPLY_APPLIED = CONSTANTS["CONFIG_REPLY_APPLIED"]
+CONFIG_REPLY_DEFERRED = CONSTANTS["CONFIG_REPLY_DEFERRED"]
 
 #: Event ids on every paired event service (``wire::service::event_id``).
-EVENT_DATA = 0
-EVENT_PUBLISHER_JOINED = 1
-EVENT_PUBLISHER_LEFT = 2
-EVENT_PUBLISHER_DEAD = 3
+EVENT_DATA = CONSTANTS["EVENT_DATA"]
+EVENT_PUBLISHER_JOINED = CONSTANTS["EVENT_PUBLISHER_JOINED"]
+EVENT_PUBLISHER_LEFT = CONSTANTS["EVENT_PUBLISHER_LEFT"]
+EVENT_PUBLISHER_DEAD = CONSTANTS["EVENT_PUBLISHER_DEAD"]
 
 #: :class:`SetpointReply` verdicts.
-SETPOINT_REPLY_ACCEPTED = 1
-SETPOINT_REPLY_REFUSED = 2
+SETPOINT_REPLY_ACCEPTED = CONSTANTS["SETPOINT_REPLY_ACCEPTED"]
+SETPOINT_REPLY_REFUSED = CONSTANTS["SETPOINT_REPLY_REFUSED"]
 
 #: ``Setpoint.mode`` / ``Status.mode`` / ``Torques.mode`` codes.
 MODE_JOINT = 1
@@ -68,21 +78,108 @@ SENSORS_DEVICE_LOST = 1 << 3
 BACKEND_SIM = 1
 BACKEND_REAL = 2
 
-_u32 = ctypes.c_uint32
-_u64 = ctypes.c_uint64
-_f64 = ctypes.c_double
-_J = ctypes.c_double * MAX_JOINTS
+
+class Field(NamedTuple):
+    """One field of a sample, as ``wire``'s layout table declares it."""
+
+    #: Name, as in the Rust struct.
+    name: str
+    #: Offset from the start of the struct, bytes.
+    offset: int
+    #: Element type: ``u8``, ``u32``, ``u64`` or ``f64``.
+    scalar: str
+    #: Entries of an array field, None for a scalar.
+    array_len: Optional[int]
+    #: SI unit (``ns``, ``rad``, ``rad/s``, ``Nm``, ``A``, ``m``, ``N``),
+    #: ``1`` when dimensionless, empty when no quantity (counter, code, text).
+    unit: str
+    #: What it is, with its frame.
+    doc: str
 
 
-class _Sample(ctypes.Structure):
-    """Base of every mirror: the iceoryx2 type name and a readable repr."""
+#: ``rust_name -> (type_name, doc, fields)``, in the order of ``wire::layout::all``.
+_TABLE: Dict[str, Tuple[str, str, List[Field]]] = {
+    rust_name: (type_name, doc, [Field(*f) for f in fields])
+    for rust_name, type_name, doc, fields in _layout.SAMPLES
+}
 
+_SCALAR_CTYPES = {
+    "u8": ctypes.c_uint8,
+    "u32": ctypes.c_uint32,
+    "u64": ctypes.c_uint64,
+    "f64": ctypes.c_double,
+}
+
+#: Every class built so far, by name.
+_BUILT: Dict[str, Type["_Sample"]] = {}
+
+
+def _ctype(f: Field) -> Any:
+    c = _SCALAR_CTYPES[f.scalar]
+    return c if f.array_len is None else c * f.array_len
+
+
+def _docstring(doc: str, fields: List[Field]) -> str:
+    lines = [doc, "", "Fields (unit):", ""]
+    for f in fields:
+        unit = f" [{f.unit}]" if f.unit else ""
+        lines.append(f"- ``{f.name}``{unit}: {f.doc}")
+    return "\n".join(lines)
+
+
+class _SampleType(type(ctypes.Structure)):  # type: ignore[misc]
+    """Metaclass of the mirrors: a class named like a sample of the layout
+    table gets that sample's type name, ctypes fields and doc from it, and
+    its offsets are checked against the table."""
+
+    def __new__(mcs, name: str, bases: Tuple[type, ...], ns: Dict[str, Any]) -> Any:
+        if any(b.__dict__.get("_IS_BASE") for b in bases):
+            if name not in _TABLE:
+                raise TypeError(f"{name}: no sample of this name in wire's layout table (pliant._layout)")
+            type_name, doc, fields = _TABLE[name]
+            ns["_TYPE_NAME"] = type_name
+            ns["_FIELDS"] = {f.name: f for f in fields}
+            ns["_fields_"] = [(f.name, _ctype(f)) for f in fields]
+            if ns.get("__doc__") is None:
+                ns["__doc__"] = _docstring(doc, fields)
+        return super().__new__(mcs, name, bases, ns)
+
+    def __init__(cls, name: str, bases: Tuple[type, ...], ns: Dict[str, Any]) -> None:
+        super().__init__(name, bases, ns)
+        if "_FIELDS" in cls.__dict__:
+            for f in cls.__dict__["_FIELDS"].values():
+                if getattr(cls, f.name).offset != f.offset:
+                    raise TypeError(f"{name}.{f.name}: ctypes puts it at {getattr(cls, f.name).offset}, wire at {f.offset}")
+            _BUILT[name] = cls  # type: ignore[assignment]
+
+
+class _Sample(ctypes.Structure, metaclass=_SampleType):
+    """Base of every mirror: the iceoryx2 type name, the fields' units and
+    docs, and a readable repr."""
+
+    _IS_BASE = True
     _TYPE_NAME = ""
+    _FIELDS: Dict[str, Field] = {}
 
     @classmethod
     def type_name(cls) -> str:
         """The iceoryx2 type name, layout version included."""
         return cls._TYPE_NAME
+
+    @classmethod
+    def fields(cls) -> List[Field]:
+        """Every field as the layout table declares it, in order."""
+        return list(cls._FIELDS.values())
+
+    @classmethod
+    def unit(cls, field: str) -> str:
+        """The SI unit of ``field`` (empty: no quantity; ``1``: dimensionless)."""
+        return cls._FIELDS[field].unit
+
+    @classmethod
+    def doc(cls, field: str) -> str:
+        """What ``field`` is."""
+        return cls._FIELDS[field].doc
 
     def __repr__(self) -> str:
         n = getattr(self, "n_joints", MAX_JOINTS)
@@ -95,119 +192,31 @@ class _Sample(ctypes.Structure):
         return f"{type(self).__name__}({', '.join(parts)})"
 
 
-class Readings(_Sample):
-    """Device readings, sim-plant → HAL (``pliant/Readings/v2``)."""
+# One class per sample: the fields, the type name and the doc come from
+# the layout table by the class's name; what a class adds is its methods.
 
-    _TYPE_NAME = "pliant/Readings/v2"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("device_time_ns", _u64),
-        ("currents_seq", _u64),
-        ("currents_taken_ns", _u64),
-        ("n_joints", _u32),
-        ("flags", _u32),
-        ("brake_mask", _u32),
-        ("fault_mask", _u32),
-        ("position", _J),
-        ("velocity", _J),
-        ("torque", _J),
-        ("current", _J),
-    ]
+
+class Readings(_Sample):
+    pass
 
 
 class Currents(_Sample):
-    """Motor currents, HAL → sim-plant (``pliant/Currents/v1``)."""
-
-    _TYPE_NAME = "pliant/Currents/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("readings_seq", _u64),
-        ("source_stamp_ns", _u64),
-        ("hal_instance_id", _u64),
-        ("n_joints", _u32),
-        ("flags", _u32),
-        ("current", _J),
-    ]
+    pass
 
 
 class Sensors(_Sample):
-    """Sensor sample, HAL → controller (``pliant/Sensors/v2``): q_s (rad),
-    qd_s (rad/s), tau_s (Nm) in joint axes."""
-
-    _TYPE_NAME = "pliant/Sensors/v2"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("source_stamp_ns", _u64),
-        ("device_time_ns", _u64),
-        ("hal_instance_id", _u64),
-        ("period_ns", _u64),
-        ("commands_rejected", _u64),
-        ("deadline_misses", _u64),
-        ("last_command_sensor_seq", _u64),
-        ("last_command_arrival_ns", _u64),
-        ("source_ready_ns", _u64),
-        ("source_taken_ns", _u64),
-        ("flags", _u64),
-        ("n_joints", _u32),
-        ("backend_kind", _u32),
-        ("q_s", _J),
-        ("qd_s", _J),
-        ("tau_s", _J),
-    ]
+    pass
 
 
 class Torques(_Sample):
-    """Torque command, controller → HAL (``pliant/Torques/v2``): tau_c, Nm,
-    answering the sensor sample ``sensor_seq`` of HAL ``hal_instance_id``."""
-
-    _TYPE_NAME = "pliant/Torques/v2"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("sensor_seq", _u64),
-        ("sensor_stamp_ns", _u64),
-        ("hal_instance_id", _u64),
-        ("sensor_taken_ns", _u64),
-        ("sent_ns", _u64),
-        ("n_joints", _u32),
-        ("mode", _u32),
-        ("tau_c", _J),
-    ]
+    pass
 
 
 class Setpoint(_Sample):
-    """Goal, tools → controller (``pliant/Setpoint/v1``): joint (q_d rad,
-    qd_d rad/s) or task (position m, base frame; unit quaternion w, x, y, z)."""
-
-    _TYPE_NAME = "pliant/Setpoint/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("mode", _u32),
-        ("n_joints", _u32),
-        ("q_d", _J),
-        ("qd_d", _J),
-        ("x_d_position", _f64 * 3),
-        ("x_d_orientation", _f64 * 4),
-    ]
+    pass
 
 
 class SetpointReply(_Sample):
-    """The controller's answer to one setpoint (``pliant/SetpointReply/v1``)."""
-
-    _TYPE_NAME = "pliant/SetpointReply/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("setpoint_seq", _u64),
-        ("verdict", _u32),
-        ("message_len", _u32),
-        ("message", ctypes.c_uint8 * SETPOINT_REPLY_MESSAGE_CAPACITY),
-    ]
-
     def text(self) -> str:
         """The refusal message (empty when accepted)."""
         n = min(int(self.message_len), SETPOINT_REPLY_MESSAGE_CAPACITY)
@@ -215,130 +224,30 @@ class SetpointReply(_Sample):
 
 
 class Status(_Sample):
-    """Controller status, controller → tools (``pliant/Status/v1``), one per
-    command: q_n (rad), qd_n (rad/s), f, tau_task, tau_c (Nm), x_n (m, and
-    unit quaternion w, x, y, z; base frame), compute time (ns), state."""
-
-    _TYPE_NAME = "pliant/Status/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("sensor_seq", _u64),
-        ("device_time_ns", _u64),
-        ("hal_instance_id", _u64),
-        ("compute_ns", _u64),
-        ("commands", _u64),
-        ("setpoint_seq", _u64),
-        ("setpoints_rejected", _u64),
-        ("sensor_losses", _u64),
-        ("n_joints", _u32),
-        ("state", _u32),
-        ("mode", _u32),
-        ("backend_kind", _u32),
-        ("q_n", _J),
-        ("qd_n", _J),
-        ("f", _J),
-        ("tau_task", _J),
-        ("tau_c", _J),
-        ("x_n_position", _f64 * 3),
-        ("x_n_orientation", _f64 * 4),
-    ]
+    pass
 
 
 class Wrench(_Sample):
-    """External wrench on a link of the simulated robot, tools → sim-plant
-    (``pliant/Wrench/v1``): force (N) and torque (Nm) in base axes at the
-    link's origin, for ``duration_ns`` of device time (0 releases)."""
-
-    _TYPE_NAME = "pliant/Wrench/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("duration_ns", _u64),
-        ("link_name", ctypes.c_uint8 * LINK_NAME_CAPACITY),
-        ("force", _f64 * 3),
-        ("torque", _f64 * 3),
-    ]
+    pass
 
 
 class Truth(_Sample):
-    """True plant state, sim-plant → tools (``pliant/Truth/v1``): link q
-    (rad), qd (rad/s), motor theta, thetad, joint torque tau_j, friction
-    tau_f and external tau_ext (Nm). For evaluation only."""
-
-    _TYPE_NAME = "pliant/Truth/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("device_time_ns", _u64),
-        ("n_joints", _u32),
-        ("flags", _u32),
-        ("q", _J),
-        ("qd", _J),
-        ("theta", _J),
-        ("thetad", _J),
-        ("tau_j", _J),
-        ("tau_f", _J),
-        ("tau_ext", _J),
-    ]
+    pass
 
 
 class HalControl(_Sample):
-    """Request to a HAL instance, tools → HAL (``pliant/HalControl/v1``)."""
-
-    _TYPE_NAME = "pliant/HalControl/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("instance_id", _u64),
-        ("request", _u32),
-        ("reserved", _u32),
-    ]
+    pass
 
 
 class HalOwner(_Sample):
-    """The HAL that drives the arm (``pliant/HalOwner/v1``)."""
-
-    _TYPE_NAME = "pliant/HalOwner/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("instance_id", _u64),
-        ("pid", _u32),
-        ("backend_kind", _u32),
-    ]
+    pass
 
 
 class SupervisorRequest(_Sample):
-    """Request to the supervising ``pliant up`` (``pliant/SupervisorRequest/v1``)."""
-
-    _TYPE_NAME = "pliant/SupervisorRequest/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("old_instance_id", _u64),
-        ("request", _u32),
-        ("args_len", _u32),
-        ("backend", ctypes.c_uint8 * 16),
-        ("args", ctypes.c_uint8 * SUPERVISOR_ARGS_CAPACITY),
-    ]
+    pass
 
 
 class ConfigRequest(_Sample):
-    """A live-configuration request, tools → controller
-    (``pliant/ConfigRequest/v1``): show, or change the ``[controller]``
-    keys given as TOML text."""
-
-    _TYPE_NAME = "pliant/ConfigRequest/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("client_id", _u64),
-        ("op", _u32),
-        ("text_len", _u32),
-        ("text", ctypes.c_uint8 * CONFIG_TEXT_CAPACITY),
-    ]
-
     def set_text(self, text: str) -> None:
         """Writes ``text`` (UTF-8) into the request; ValueError when it
         does not fit."""
@@ -353,74 +262,21 @@ class ConfigRequest(_Sample):
 
 
 class ConfigReply(_Sample):
-    """The controller's answer to a :class:`ConfigRequest`
-    (``pliant/ConfigReply/v1``): the configuration it runs now (TOML) or
-    why it refused; for a change applied while running, the torque step
-    across it (Nm), the normal step before it and the blend's length."""
-
-    _TYPE_NAME = "pliant/ConfigReply/v1"
-    _fields_ = [
-        ("seq", _u64),
-        ("stamp_ns", _u64),
-        ("client_id", _u64),
-        ("request_seq", _u64),
-        ("sensor_seq", _u64),
-        ("tau_step_max", ctypes.c_double),
-        ("tau_step_normal", ctypes.c_double),
-        ("tau_gap", ctypes.c_double),
-        ("verdict", _u32),
-        ("applied", _u32),
-        ("blend_periods", _u32),
-        ("window_periods", _u32),
-        ("reserved", _u32),
-        ("text_len", _u32),
-        ("text", ctypes.c_uint8 * CONFIG_TEXT_CAPACITY),
-    ]
-
     def text_str(self) -> str:
         """The reply's text."""
         n = min(int(self.text_len), CONFIG_TEXT_CAPACITY)
         return bytes(self.text[:n]).decode("utf-8", errors="replace")
 
 
-#: Every mirror, in the order of ``wire::layout::all``.
-ALL_TYPES: List[Type[_Sample]] = [
-    Readings,
-    Currents,
-    Sensors,
-    Torques,
-    Setpoint,
-    SetpointReply,
-    Status,
-    Wrench,
-    Truth,
-    HalControl,
-    HalOwner,
-    SupervisorRequest,
-    ConfigRequest,
-    ConfigReply,
-]
+def _all_types() -> List[Type[_Sample]]:
+    missing = [name for name in _TABLE if name not in _BUILT]
+    if missing:
+        raise TypeError(f"wire's layout table has samples without a class in pliant.wire: {missing}")
+    return [_BUILT[name] for name in _TABLE]
 
-#: Module constants that ``pliant wire layout --json`` also lists.
-CONSTANTS: Dict[str, int] = {
-    "MAX_JOINTS": MAX_JOINTS,
-    "LINK_NAME_CAPACITY": LINK_NAME_CAPACITY,
-    "SETPOINT_REPLY_MESSAGE_CAPACITY": SETPOINT_REPLY_MESSAGE_CAPACITY,
-    "SUPERVISOR_ARGS_CAPACITY": SUPERVISOR_ARGS_CAPACITY,
-    "CONFIG_TEXT_CAPACITY": CONFIG_TEXT_CAPACITY,
-    "CONFIG_REQUEST_SHOW": CONFIG_REQUEST_SHOW,
-    "CONFIG_REQUEST_CHANGE": CONFIG_REQUEST_CHANGE,
-    "CONFIG_REPLY_ACCEPTED": CONFIG_REPLY_ACCEPTED,
-    "CONFIG_REPLY_REFUSED": CONFIG_REPLY_REFUSED,
-    "CONFIG_REPLY_APPLIED": CONFIG_REPLY_APPLIED,
-    "CONFIG_REPLY_DEFERRED": CONFIG_REPLY_DEFERRED,
-    "EVENT_DATA": EVENT_DATA,
-    "EVENT_PUBLISHER_JOINED": EVENT_PUBLISHER_JOINED,
-    "EVENT_PUBLISHER_LEFT": EVENT_PUBLISHER_LEFT,
-    "EVENT_PUBLISHER_DEAD": EVENT_PUBLISHER_DEAD,
-    "SETPOINT_REPLY_ACCEPTED": SETPOINT_REPLY_ACCEPTED,
-    "SETPOINT_REPLY_REFUSED": SETPOINT_REPLY_REFUSED,
-}
+
+#: Every mirror, in the order of ``wire::layout::all``.
+ALL_TYPES: List[Type[_Sample]] = _all_types()
 
 _SCALARS = {
     ctypes.c_uint8: "u8",
