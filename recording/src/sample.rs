@@ -101,7 +101,9 @@ samples! {
 /// `wire` (each sample's `wire::layout::Sample::LAYOUT`): nothing now. Kept
 /// so that the callers of [`AnySample::encode`] need no change.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Codecs;
+pub struct Codecs {
+    _nothing: (),
+}
 
 /// A service the recorder can take, and how.
 pub struct ChannelDef {

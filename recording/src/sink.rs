@@ -90,7 +90,8 @@ impl Sink {
     /// Writes one message.
     pub fn write(&mut self, item: &Item) -> Result<()> {
         self.buf.clear();
-        item.sample.encode(&Codecs, &self.joints, &mut self.buf);
+        item.sample
+            .encode(&Codecs::default(), &self.joints, &mut self.buf);
         let seq = &mut self.sequence[item.channel];
         *seq = seq.wrapping_add(1);
         self.writer.write_to_known_channel(
