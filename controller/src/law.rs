@@ -1,212 +1,135 @@
-//! The compliant control law, equation by equation, as in "The control law"
-//! of the design (the formulation's equations (1)–(7), (2') and (2.1')).
+//! The [`Law`] trait: what a control law provides to run as the controller
+//! process (`controller_node::ControlNode` drives it; one per robot).
 //!
-//! Each function computes one quantity, is named for it and writes into a
-//! buffer the caller owns, so nothing here allocates. Joint vectors have
-//! length n (rad, rad/s, rad/s², Nm; m and N for prismatic joints); matrices
-//! are n×n. [`crate::Controller::step`] composes them in this order:
+//! The node calls, in this order: [`Law::start`] on the first valid sensor
+//! sample (and again after a lost sensor stream), [`Law::set_setpoint`]
+//! whenever a setpoint arrives (and to re-apply the goal after a start),
+//! [`Law::step`] once per sensor sample, [`Law::stop`] when the stream is
+//! lost. Every vector is in joint-vector order (the model's joints), length
+//! [`Model::nq`], SI units (rad, rad/s, Nm; m, m/s, N for prismatic joints);
+//! poses are in the world frame (the URDF root).
 //!
-//! | eq. | function | quantity |
-//! |---|---|---|
-//! | (1) | [`tau_s_f`] | τ_s^f(t) = α τ_s^f(t-1) + (1-α) τ_s(t) |
-//! | (2) | [`tau_task_joint`] | τ_task(t+1) = -K_p (q_n(t) - q_d - K_s⁻¹ g(q_s(t))) - K_d (q̇_n(t) - q̇_d) + g(q_s(t)) |
-//! | (2') | [`x_n`] | x_n = FK(q_n), with J_n |
-//! | | [`x_e`] | task error between x_n and x_d |
-//! | (2.1') | [`tau_task_task`] | τ_task(t+1) = -J_nᵀ (K_tp x_e + K_td J_n q̇_n(t)) + g(q_s(t)) |
-//! | (3) | [`qdd_n`] | q̈_n(t+1) = K_r⁻¹ (τ_task(t+1) - τ_s^f(t)) |
-//! | (4) | [`qd_n`] | q̇_n(t+1) = q̇_n(t) + q̈_n(t+1) Δt |
-//! | (5) | [`q_n`] | q_n(t+1) = q_n(t) + q̇_n(t+1) Δt |
-//! | (6) | [`f`] | f(t+1) = K_r K_l ((q̇_n(t+1) - q̇_s(t)) + K_lp (q_n(t+1) - q_s(t))) |
-//! | (7) | [`tau_c`] | τ_c(t+1) = τ_task(t+1) + f(t+1) |
+//! The formulation's laws are the first implementations:
+//! [`crate::JointSpaceLaw`] (eqs. (1)–(7)), [`crate::TaskSpaceLaw`] (eqs.
+//! (1), (2'), (2.1'), (3)–(7)) and [`crate::Controller`], both in one,
+//! switched by the setpoint's kind: the law the `controller` binary runs.
 //!
-//! # Task-space error
-//!
-//! x_e = (p_n - p_d, log(R_n R_dᵀ)): the position difference of the task
-//! frame's origin in world axes (m) and the rotation vector (axis × angle,
-//! rad, angle in [0, π]) of the orientation error, also in world axes. It is
-//! the rotation vector of R_dᵀ R_n mapped to world axes, since
-//! log(R_n R_dᵀ) = R_d log(R_dᵀ R_n). J_n is the frame Jacobian at the task
-//! frame origin in world-aligned axes (`ReferenceFrame::LocalWorldAligned`),
-//! the axes x_e is in, so for small errors d(x_e)/dt = J_n q̇_n.
-//!
-//! With the rotation vector, the rotational block of K_tp is the true
-//! rotational stiffness: a small rotation by θ about a world axis gives the
-//! restoring moment K_tp θ. The quaternion-vector error used in franka_ros-
-//! style controllers (the vector part of the error quaternion, sin(θ/2) times
-//! the axis) is θ/2 at small angles, so the same K_tp there gives half the
-//! stiffness; it also saturates, peaking at θ = π, where the rotation vector
-//! keeps growing up to π.
+//! A law with no nominal plant (a plain PD, say) implements the required
+//! methods only: the status sample then shows the measurement where the
+//! nominal state would be ([`LawStatus`]'s defaults).
 
-use model::math::{
-    Isometry3, Jacobian, JointMatrix, JointVector, Matrix6, Real, UnitQuaternion, Vector3, Vector6,
-};
-use model::{
-    Data, FrameId, Model, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement,
-};
+use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError};
+use model::math::{Isometry3, Real};
+use model::{FrameId, Model};
 
-/// Eq. (1): the filtered joint torque τ_s^f(t) = α τ_s^f(t-1) + (1-α) τ_s(t), Nm.
+/// What the status sample shows of the last step. `None` fields take the
+/// documented default, so a law reports only what it has.
+#[derive(Debug, Clone, Copy)]
+pub struct LawStatus<'a> {
+    /// The law of the last step (joint or task space).
+    pub mode: Mode,
+    /// q_n(t+1), nominal joint positions, rad. `None`: the law has no
+    /// nominal plant; the status shows the measured q_s(t).
+    pub q_n: Option<&'a [Real]>,
+    /// q̇_n(t+1), nominal joint velocities, rad/s. `None`: the measured q̇_s(t).
+    pub qd_n: Option<&'a [Real]>,
+    /// τ_task(t+1), the torque the law asks of the arm before friction
+    /// compensation, Nm. `None`: τ_c.
+    pub tau_task: Option<&'a [Real]>,
+    /// f(t+1), the friction estimate, Nm. `None`: zero (no observer).
+    pub f: Option<&'a [Real]>,
+    /// x_n, the task frame's pose, world from frame. `None`: FK of the
+    /// joint positions shown (q_n or q_s) at [`Law::task_frame`].
+    pub x_n: Option<Isometry3>,
+}
+
+impl LawStatus<'_> {
+    /// A joint-space law with nothing to report but τ_c: every field defaults.
+    pub const JOINT: LawStatus<'static> = LawStatus {
+        mode: Mode::Joint,
+        q_n: None,
+        qd_n: None,
+        tau_task: None,
+        f: None,
+        x_n: None,
+    };
+}
+
+/// A control law that can run as the controller process.
 ///
-/// `tau_s_f` holds τ_s^f(t-1) on entry and τ_s^f(t) on return.
-#[inline]
-pub fn tau_s_f(alpha: Real, tau_s: &JointVector, tau_s_f: &mut JointVector) {
-    tau_s_f.axpy(1.0 - alpha, tau_s, alpha);
-}
+/// Contract:
+/// - [`Law::step`] and [`Law::set_setpoint`] (when it accepts) allocate
+///   nothing, take no locks and do no I/O: they run in the 1 kHz loop.
+/// - A refused setpoint changes nothing: the previous target stays.
+/// - After [`Law::start`] and before any setpoint the law holds the arm
+///   where the reading says it is.
+/// - A reading is finite and of length n when the node hands it over; a
+///   law may still check it (an error of kind [`StepError::WrongLength`] or
+///   [`StepError::NonFinite`] makes the node ignore the sample).
+/// - Any other step error, and a non-finite τ_c, is a fault: the node stops
+///   commanding for good.
+pub trait Law {
+    /// Short name for logs (`controller: ... law <name>`).
+    fn name(&self) -> &str;
 
-/// Eq. (2): the joint-space task torque, Nm,
-/// τ_task(t+1) = -K_p (q_n(t) - q_d - K_s⁻¹ g(q_s(t))) - K_d (q̇_n(t) - q̇_d) + g(q_s(t)).
-///
-/// `g` is g(q_s(t)); `ks_inv` is K_s⁻¹; `e` is scratch of length n.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-pub fn tau_task_joint(
-    kp: &JointMatrix,
-    kd: &JointMatrix,
-    ks_inv: &JointMatrix,
-    q_n: &JointVector,
-    qd_n: &JointVector,
-    q_d: &JointVector,
-    qd_d: &JointVector,
-    g: &JointVector,
-    e: &mut JointVector,
-    tau_task: &mut JointVector,
-) {
-    // e = q_n - q_d - K_s⁻¹ g
-    e.copy_from(q_n);
-    e.axpy(-1.0, q_d, 1.0);
-    e.gemv(-1.0, ks_inv, g, 1.0);
-    tau_task.copy_from(g);
-    tau_task.gemv(-1.0, kp, e, 1.0);
-    // e = q̇_n - q̇_d
-    e.copy_from(qd_n);
-    e.axpy(-1.0, qd_d, 1.0);
-    tau_task.gemv(-1.0, kd, e, 1.0);
-}
+    /// The robot model; its joint count [`Model::nq`] is the length of
+    /// every vector in and out.
+    fn model(&self) -> &Model;
 
-/// Eq. (2'): the nominal pose x_n = FK(q_n) of `frame` (world from frame) and
-/// the Jacobian J_n (6×n, rows linear then angular, world-aligned axes at the
-/// frame origin) into `j_n`. Uses `data` for the kinematics.
-#[inline]
-pub fn x_n(
-    model: &Model,
-    data: &mut Data,
-    frame: FrameId,
-    q_n: &JointVector,
-    j_n: &mut Jacobian,
-) -> Isometry3 {
-    forward_kinematics(model, data, q_n);
-    frame_jacobian(model, data, frame, ReferenceFrame::LocalWorldAligned, j_n);
-    frame_placement(model, data, frame)
-}
+    /// Δt, the control period the law is designed for, s (the sensor
+    /// timeout counts in these periods).
+    fn dt(&self) -> Real;
 
-/// The task-space error x_e = (p_n - p_d in m, log(R_n R_dᵀ) in rad), world axes;
-/// see the module docs for why the rotation vector.
-#[inline]
-pub fn x_e(x_n: &Isometry3, x_d: &Isometry3) -> Vector6 {
-    let p = x_n.translation.vector - x_d.translation.vector;
-    let r = rotation_vector(&(x_n.rotation * x_d.rotation.inverse()));
-    Vector6::new(p.x, p.y, p.z, r.x, r.y, r.z)
-}
-
-/// Eq. (2.1'): the task-space task torque, Nm,
-/// τ_task(t+1) = -J_nᵀ (K_tp x_e + K_td J_n q̇_n(t)) + g(q_s(t)).
-#[inline]
-pub fn tau_task_task(
-    j_n: &Jacobian,
-    ktp: &Matrix6,
-    ktd: &Matrix6,
-    x_e: &Vector6,
-    qd_n: &JointVector,
-    g: &JointVector,
-    tau_task: &mut JointVector,
-) {
-    let mut xd_n = Vector6::zeros();
-    xd_n.gemv(1.0, j_n, qd_n, 0.0);
-    let w = ktp * x_e + ktd * xd_n;
-    tau_task.copy_from(g);
-    tau_task.gemv_tr(-1.0, j_n, &w, 1.0);
-}
-
-/// Eq. (3): the nominal motor acceleration q̈_n(t+1) = K_r⁻¹ (τ_task(t+1) - τ_s^f(t)), rad/s².
-///
-/// `e` is scratch of length n.
-#[inline]
-pub fn qdd_n(
-    kr_inv: &JointMatrix,
-    tau_task: &JointVector,
-    tau_s_f: &JointVector,
-    e: &mut JointVector,
-    qdd_n: &mut JointVector,
-) {
-    e.copy_from(tau_task);
-    e.axpy(-1.0, tau_s_f, 1.0);
-    qdd_n.gemv(1.0, kr_inv, e, 0.0);
-}
-
-/// Eq. (4): q̇_n(t+1) = q̇_n(t) + q̈_n(t+1) Δt, rad/s. `qd_n` holds q̇_n(t) on entry.
-#[inline]
-pub fn qd_n(dt: Real, qdd_n: &JointVector, qd_n: &mut JointVector) {
-    qd_n.axpy(dt, qdd_n, 1.0);
-}
-
-/// Eq. (5): q_n(t+1) = q_n(t) + q̇_n(t+1) Δt, rad. `q_n` holds q_n(t) on entry;
-/// `qd_n` is q̇_n(t+1) (semi-implicit Euler, as the formulation writes it).
-#[inline]
-pub fn q_n(dt: Real, qd_n: &JointVector, q_n: &mut JointVector) {
-    q_n.axpy(dt, qd_n, 1.0);
-}
-
-/// Eq. (6): the nominal friction, Nm,
-/// f(t+1) = K_r K_l ((q̇_n(t+1) - q̇_s(t)) + K_lp (q_n(t+1) - q_s(t))).
-///
-/// `e1`, `e2` are scratch of length n.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-pub fn f(
-    kr: &JointMatrix,
-    kl: &JointMatrix,
-    klp: &JointMatrix,
-    qd_n: &JointVector,
-    qd_s: &JointVector,
-    q_n: &JointVector,
-    q_s: &JointVector,
-    e1: &mut JointVector,
-    e2: &mut JointVector,
-    f: &mut JointVector,
-) {
-    // e1 = q_n - q_s; e2 = (q̇_n - q̇_s) + K_lp e1
-    e1.copy_from(q_n);
-    e1.axpy(-1.0, q_s, 1.0);
-    e2.copy_from(qd_n);
-    e2.axpy(-1.0, qd_s, 1.0);
-    e2.gemv(1.0, klp, e1, 1.0);
-    // f = K_r (K_l e2)
-    e1.gemv(1.0, kl, e2, 0.0);
-    f.gemv(1.0, kr, e1, 0.0);
-}
-
-/// Eq. (7): the joint torque command τ_c(t+1) = τ_task(t+1) + f(t+1), Nm.
-#[inline]
-pub fn tau_c(tau_task: &JointVector, f: &JointVector, tau_c: &mut JointVector) {
-    tau_c.copy_from(tau_task);
-    *tau_c += f;
-}
-
-/// The rotation vector (axis × angle, rad, angle in [0, π]) of `q`: SO(3)'s
-/// log map. Uses atan2 of the half angle, accurate at small angles where
-/// `2 acos(w)` loses half the digits.
-#[inline]
-pub fn rotation_vector(q: &UnitQuaternion) -> Vector3 {
-    let (mut w, mut v) = (q.w, q.imag());
-    // q and -q are one rotation; w >= 0 picks the angle in [0, π].
-    if w < 0.0 {
-        w = -w;
-        v = -v;
+    /// The frame whose pose the status sample reports (x_n). Default: the
+    /// model's end frame (the last link).
+    fn task_frame(&self) -> FrameId {
+        self.model().end_frame()
     }
-    let s = v.norm();
-    if s < Real::EPSILON {
-        // θ ≈ 2 s / w: first order, the next term is O(s³).
-        v * (2.0 / w)
-    } else {
-        v * (2.0 * s.atan2(w) / s)
+
+    /// Start or restart from `reading`: initialise the law's state from the
+    /// measurement and hold where the arm is until a setpoint arrives.
+    /// Called on the first reading and after every lost sensor stream.
+    fn start(&mut self, reading: &Reading<'_>) -> Result<(), StepError>;
+
+    /// Validate and take a setpoint (joint q_d, q̇_d or task x_d). Refuse it
+    /// with an error naming the bound broken (e.g.
+    /// [`SetpointError::NotSupported`] for a kind the law does not take);
+    /// on error the previous target stays.
+    fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError>;
+
+    /// One control period: the reading (q_s, q̇_s, τ_s)(t) in, the joint
+    /// torque command τ_c(t+1), Nm, written into `tau_c` (length n,
+    /// preallocated by the caller: the wire sample itself).
+    fn step(&mut self, reading: &Reading<'_>, tau_c: &mut [Real]) -> Result<(), StepError>;
+
+    /// Stop: no step until the next [`Law::start`].
+    fn stop(&mut self);
+
+    /// Start from `reading` in place of `previous`, the law running until
+    /// now (a live change of gains or of the law: the node blends the two
+    /// commands, see `controller_node`). A law that can continue
+    /// `previous`'s internal state (a nominal plant, a filter) takes it over
+    /// here; the default starts afresh from the measurement.
+    fn take_over(&mut self, previous: &Self, reading: &Reading<'_>) -> Result<(), StepError>
+    where
+        Self: Sized,
+    {
+        let _ = previous;
+        self.start(reading)
+    }
+
+    /// Whether the HAL followed drives real hardware (`true`) or a
+    /// simulation, told on every start and hot swap. Default: ignored. The
+    /// formulation's law turns its trajectory on for real hardware when
+    /// `trajectory.enabled = "auto"`. Allocates nothing.
+    fn set_real_hardware(&mut self, real: bool) {
+        let _ = real;
+    }
+
+    /// What the status sample shows of the last step. Default:
+    /// [`LawStatus::JOINT`] (measurement for the nominal state, τ_c for
+    /// τ_task, no friction estimate).
+    fn status(&self) -> LawStatus<'_> {
+        LawStatus::JOINT
     }
 }

@@ -1,6 +1,6 @@
 //! What the per-cycle path allocates, counted by a global allocator after
-//! set-up: receiving, waking, reading sensors and converting a command
-//! allocate nothing; sending allocates only what iceoryx2 0.10 itself does
+//! set-up: receiving, waking, reading sensors, and checking and converting
+//! a command (the loop's checks in front of the backend) allocate nothing; sending allocates only what iceoryx2 0.10 itself does
 //! per loaned sample (one 48-byte `Rc` for the sample's shared state in
 //! `SampleMutUninit::new`, freed on send), nothing on top from Pliant.
 
@@ -8,14 +8,11 @@ use std::cell::Cell;
 use std::time::Duration;
 
 use hal::sim::SimHal;
-use hal::{Actuators, Hal};
-use test_support::Namespace;
+use hal::{Actuators, Checked};
+use test_support::TestNamespace;
 use wire::ipc::{self, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{ControlMode, Currents, Readings, Sensors, Torques};
-
-#[global_allocator]
-static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 thread_local! {
     /// Allocations counted since the last `take_count`.
@@ -36,25 +33,23 @@ fn take_count() -> u64 {
 
 #[test]
 fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
-    let env = Namespace::new("noalloc");
+    let env = TestNamespace::new("noalloc");
     {
         let node = ipc::open_node("loop", &env.config).unwrap();
-        let mut hal =
-            SimHal::with_instance_id(&node, &env.robot_name(), Actuators::gen3(), 9).unwrap();
-        let readings_tx = Sender::create(&node, &service::readings(&env.robot_name())).unwrap();
+        let mut hal = Checked::new(
+            SimHal::with_instance_id(&node, &env.namespace(), Actuators::gen3(), 9).unwrap(),
+        );
+        let readings_tx = Sender::create(&node, &service::readings(&env.namespace())).unwrap();
         let currents_rx = Receiver::<Currents>::create(
             &node,
-            &service::currents(&env.robot_name()),
+            &service::currents(&env.namespace()),
             Buffer::Latest,
         )
         .unwrap();
-        let sensors_tx = Sender::create(&node, &service::sensors(&env.robot_name())).unwrap();
-        let sensors_rx = Receiver::<Sensors>::create(
-            &node,
-            &service::sensors(&env.robot_name()),
-            Buffer::Latest,
-        )
-        .unwrap();
+        let sensors_tx = Sender::create(&node, &service::sensors(&env.namespace())).unwrap();
+        let sensors_rx =
+            Receiver::<Sensors>::create(&node, &service::sensors(&env.namespace()), Buffer::Latest)
+                .unwrap();
         let mut readings = Readings::new(7).unwrap();
         let mut sensors = Sensors::default();
         let mut torques = Torques::new(7, ControlMode::Joint).unwrap();
@@ -88,7 +83,8 @@ fn loop_cycle_allocates_only_iceoryx2s_loan_per_send() {
             torques.sensor_seq = s.seq;
             torques.tau_c[0] = (k % 10) as f64;
             rest += take_count();
-            // write_command converts (no allocation) and sends one sample.
+            // write_command checks and converts (no allocation) and sends
+            // one sample.
             counted(|| hal.write_command(&torques, wire::monotonic_ns()).unwrap());
             sent += take_count();
             let c = counted(|| {

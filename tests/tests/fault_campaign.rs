@@ -32,8 +32,9 @@
 use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 
+use system::Connect;
 use tests::{
-    ChildGuard, Namespace, System, args, assert_clean, bin, child_processes, run_with_timeout,
+    ChildGuard, TestNamespace, args, assert_clean, bin, child_processes, run_with_timeout,
 };
 use wire::ipc::Receiver;
 use wire::service::{self, Buffer};
@@ -129,19 +130,15 @@ struct Observer {
 }
 
 impl Observer {
-    fn new(client: &tools::client::Client, lockstep: bool) -> Observer {
+    fn new(client: &system::Client, lockstep: bool) -> Observer {
         let node = &client.node;
         Observer {
-            truth: Receiver::create(node, &service::truth(&client.robot), Buffer::All)
+            truth: Receiver::create(node, &service::truth(&client.ns), Buffer::All)
                 .expect("truth subscriber"),
-            status: Receiver::create(node, &service::status(&client.robot), Buffer::All)
+            status: Receiver::create(node, &service::status(&client.ns), Buffer::All)
                 .expect("status subscriber"),
-            currents: Receiver::create(
-                &client.node,
-                &service::currents(&client.robot),
-                Buffer::All,
-            )
-            .expect("currents subscriber"),
+            currents: Receiver::create(&client.node, &service::currents(&client.ns), Buffer::All)
+                .expect("currents subscriber"),
             lockstep,
             q_start: None,
             last_truth: None,
@@ -446,18 +443,18 @@ impl Observer {
 
 /// A `pliant up --restart` in its own namespace, watched by an [`Observer`].
 struct Up {
-    ns: Namespace,
+    ns: TestNamespace,
     dir: tempfile::TempDir,
     up: ChildGuard,
-    client: tools::client::Client,
+    client: system::Client,
     obs: Observer,
 }
 
 impl Up {
     fn start(tag: &str, timing: &str) -> Up {
-        let ns = Namespace::new(tag);
+        let ns = TestNamespace::new(tag);
         let dir = tempfile::tempdir().unwrap();
-        let client = System::robot_args(&ns).connect("test").expect("test node");
+        let client = tests::target(&ns).connect("test").expect("test node");
         let obs = Observer::new(&client, timing == "--lockstep");
         let a = args(&[
             "up",
@@ -465,7 +462,7 @@ impl Up {
             "--restart",
             "-q",
             "--ns",
-            &ns.robot,
+            &ns.ns,
             "--iceoryx2-prefix",
             &ns.prefix,
         ]);
@@ -596,7 +593,7 @@ impl Up {
                 "{} files of killed HALs' nodes left after `pliant up` stopped",
                 files.len()
             );
-            let next = System::robot_args(&ns).connect("next-start").unwrap();
+            let next = tests::target(&ns).connect("next-start").unwrap();
             drop(next);
             // Left even so: a HAL killed while iceoryx2 created or removed
             // its node (killed right after its start, or while exiting
@@ -632,7 +629,7 @@ impl Up {
 
     /// Checks the invariants a last time, stops `pliant up` (SIGINT),
     /// checks it exits 0, drops the test's ports.
-    fn stop_processes(mut self) -> Namespace {
+    fn stop_processes(mut self) -> TestNamespace {
         self.pump();
         // The commands of the last steps taken.
         std::thread::sleep(Duration::from_millis(20));
@@ -745,6 +742,8 @@ impl Rng {
 
 #[test]
 fn hundred_kill_9_under_pliant_up_restart_recover_and_hold() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let seed: u64 = std::env::var("PLIANT_FAULT_SEED")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -835,11 +834,13 @@ fn print_table(title: &str, rows: &[(String, Figures)]) {
 /// dead processes), then resumed: the system recovers.
 #[test]
 fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     const RUNS: usize = 2;
     let mut sys = Up::start("stop", "--realtime");
     let control = Receiver::<HalControl>::create(
         &sys.client.node,
-        &service::hal_control(&sys.client.robot),
+        &service::hal_control(&sys.client.ns),
         Buffer::All,
     )
     .unwrap();
@@ -863,7 +864,7 @@ fn sigstop_beyond_the_peers_watchdog_then_sigcont_recovers() {
         });
         let out = run_with_timeout(
             &bin("controller"),
-            &System::common(&sys.ns, "realtime"),
+            &tests::common(&sys.ns, "realtime"),
             Duration::from_secs(60),
         );
         let err = String::from_utf8_lossy(&out.stderr).to_string();
@@ -1051,7 +1052,7 @@ fn spawn_swap(sys: &Up) -> ChildGuard {
         "--to",
         "sim",
         "--ns",
-        &sys.ns.robot,
+        &sys.ns.ns,
         "--iceoryx2-prefix",
         &sys.ns.prefix,
     ]);
@@ -1063,6 +1064,8 @@ fn spawn_swap(sys: &Up) -> ChildGuard {
 /// up` restarts what died, and one HAL drives the arm again.
 #[test]
 fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     swap_kills(
         "swapkill",
         &[("new", "started"), ("new", "released"), ("old", "started")],
@@ -1076,6 +1079,8 @@ fn a_hal_killed_in_the_middle_of_a_swap_recovers() {
 /// --restart` restarts it forever (the issue 12 fault-campaign report).
 #[test]
 fn the_old_hal_killed_once_released_recovers() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     swap_kills("swapkillold", &[("old", "released")]);
 }
 
@@ -1086,7 +1091,7 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
     let mut sys = Up::start(tag, "--lockstep");
     let control = Receiver::<HalControl>::create(
         &sys.client.node,
-        &service::hal_control(&sys.client.robot),
+        &service::hal_control(&sys.client.ns),
         Buffer::All,
     )
     .unwrap();
@@ -1168,6 +1173,8 @@ fn swap_kills(tag: &str, cases: &[(&str, &str)]) {
 /// restarted and drives the new plant.
 #[test]
 fn the_plant_restarted_under_a_running_controller() {
+    // Real time, or a recorder that must keep up: the machine alone.
+    let _machine = tests::exclusive();
     let mut sys = Up::start("plantrestart", "--lockstep");
     let ctl = sys.pid("controller");
     let mut f = Figures::default();

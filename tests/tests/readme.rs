@@ -25,7 +25,7 @@
 //!   `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
-//! - Two `cargo` commands are known: `cargo build --release --workspace`
+//! - Two `cargo` commands are known: `cargo build --release`
 //!   is the build `cargo test` has just made (the test checks its binaries
 //!   are there), and `cargo test --workspace --locked` would run this test
 //!   again, so it is only checked to be the command `.ci/run` runs; the
@@ -37,7 +37,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tests::readme::{self, Block, COMMAND_LANGS, Command};
-use tests::{ChildGuard, Namespace, assert_clean, bin_dir};
+use tests::{ChildGuard, TestNamespace, assert_clean, bin_dir};
 
 /// Longest a foreground command may take before it counts as hung (the
 /// debug-build demo is the longest).
@@ -72,6 +72,7 @@ fn handling(lang: &str) -> Option<&'static str> {
 
 #[test]
 fn every_block_has_a_language_the_test_handles() {
+    let _machine = tests::shared();
     let all = readme::all_blocks();
     assert!(
         all.iter().any(|b| b.lang == "sh"),
@@ -91,6 +92,7 @@ fn every_block_has_a_language_the_test_handles() {
 
 #[test]
 fn every_file_the_readme_names_exists() {
+    let _machine = tests::shared();
     let root = readme::workspace_root();
     // Top-level entries of the workspace (crates, .ci, ...) and target/.
     let mut roots: Vec<String> = std::fs::read_dir(&root)
@@ -122,6 +124,8 @@ fn every_file_the_readme_names_exists() {
 
 #[test]
 fn every_sh_block_runs_as_written() {
+    // The blocks run real-time systems and recorders: the machine alone.
+    let _machine = tests::exclusive();
     let blocks: Vec<Block> = readme::all_blocks()
         .into_iter()
         .filter(|b| COMMAND_LANGS.contains(&b.lang.as_str()))
@@ -155,7 +159,7 @@ fn every_sh_block_runs_as_written() {
 
 /// One block's scratch: namespace, directory, environment, background jobs.
 struct Shell {
-    ns: Namespace,
+    ns: TestNamespace,
     dir: tempfile::TempDir,
     jobs: Vec<(String, ChildGuard)>,
     n: usize,
@@ -300,7 +304,7 @@ fn run_block(block: &Block) -> Result<String, String> {
         return Err("an empty sh block".to_string());
     }
     let mut sh = Shell {
-        ns: Namespace::new("readme"),
+        ns: TestNamespace::new("readme"),
         dir: tempfile::tempdir().unwrap(),
         jobs: Vec::new(),
         n: 0,
@@ -407,7 +411,7 @@ fn run_simple(sh: &mut Shell, words: &[String], log: &mut String) -> Result<(), 
 /// The two cargo commands the README shows (see the module docs).
 fn known_cargo(line: &str) -> Result<(), String> {
     match line {
-        "cargo build --release --workspace" => {
+        "cargo build --release" => {
             for b in BINARIES {
                 resolve(b)?;
             }

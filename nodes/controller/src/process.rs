@@ -140,8 +140,8 @@ where
     E: std::error::Error + Send + Sync + 'static,
     F: Fn(&ControllerConfig, Model) -> Result<L, E> + Send + 'static,
 {
-    let pkg = cli.common.package()?;
-    let robot = cli.common.robot_name()?;
+    let pkg = cli.common.target.package()?;
+    let robot = cli.common.target.namespace()?;
     let mut config = effective_config(cli, &pkg)?;
     if cli.print_config {
         print!("{}", config.to_toml_string()?);
@@ -157,27 +157,7 @@ where
         // A custom law's binary: the live configuration names what it runs.
         config.law = ctl.name().to_string();
     }
-    let period_ns = (ctl.dt() * 1e9).round() as u64;
-    let black_box_periods = cli
-        .black_box
-        .periods(period_ns)
-        .map_err(anyhow::Error::msg)?;
-    let black_box = if black_box_periods == 0 {
-        BlackBox::disabled()
-    } else {
-        BlackBox::new(
-            black_box_periods,
-            black_box::Context {
-                role: "controller".into(),
-                robot: cli.common.robot.clone(),
-                ns: robot.clone(),
-                joints: model.joints().iter().map(|j| j.name.clone()).collect(),
-                period_ns,
-                timing: cli.common.timing.as_str().into(),
-                dir: cli.black_box.dir(robot.as_str()),
-            },
-        )?
-    };
+    let black_box = open_black_box(cli, &model, ctl.dt())?;
     let cn = ControlNode::new(ctl, cli.sensor_timeout).context("--sensor-timeout")?;
     let node = cli.common.open_node("controller")?;
     let ports = Ports::open(&node, &robot)?;
@@ -197,12 +177,94 @@ where
     let worker = worker
         .spawn(worker_lanes, move || {
             let node = common.open_node("controller.live")?;
-            Ok((node, common.robot_name()?))
+            Ok((node, common.target.namespace()?))
         })
         .context("--live configuration")?;
     // After the second thread exists: --pin and --fifo are the loop's.
     cli.common.apply_realtime()?;
+    log_start(cli, &robot, &cn, &ports);
 
+    let plan = WaitPlan::new(cli.common.busy_poll, cli.common.spin_us, cli.common.timing);
+    let mut lp = Loop::new(ports, cn, loop_lanes, plan, black_box, schedule);
+    let outcome = node::run(&mut lp, &node, &RunOptions::new(cli.common.busy_poll)).outcome;
+    let text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
+    stop.store(true, Ordering::Relaxed);
+    let _ = worker.join();
+    // The process stops: a fault's black box is written before exit.
+    let fault_time_ns = lp.cn.status().device_time_ns;
+    let mut black_box = std::mem::replace(&mut lp.black_box, BlackBox::disabled());
+    match &outcome {
+        Err(Fault::Law(fault)) => {
+            black_box.trigger(FaultKind::LawFault, fault_time_ns, fault.to_string());
+        }
+        Err(Fault::Ipc(e)) => {
+            black_box.trigger(FaultKind::Ipc, fault_time_ns, format!("{e:#}"));
+        }
+        // Refused on the first sample: nothing was commanded to record.
+        Err(Fault::Period { .. }) | Ok(_) => {}
+    }
+    black_box.close();
+    // Ports before the node: release the torque service cleanly.
+    drop(lp);
+    drop(node);
+    Ok(match outcome {
+        Ok(Exit::Signal) => {
+            wire::log_line!("controller: stopped on request: {text}");
+            ExitCode::SUCCESS
+        }
+        Ok(Exit::Node(never)) => match never {},
+        Err(Fault::Law(fault)) => {
+            wire::log_line!("controller: stopped by a fault: {fault}; {text}");
+            ExitCode::from(3)
+        }
+        Err(Fault::Ipc(e)) => {
+            wire::log_line!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
+            ExitCode::from(3)
+        }
+        Err(Fault::Period {
+            sensor_period_ns,
+            dt_ns,
+            hal_instance_id,
+        }) => {
+            wire::log_line!(
+                "controller: refused: the HAL (instance {hal_instance_id:#x}) ticks every {} µs but dt = {} s: accepted equal (the system has one control period: give it in one system file, `pliant up --config`); {text}",
+                sensor_period_ns as f64 / 1e3,
+                dt_ns as f64 / 1e9
+            );
+            ExitCode::from(1)
+        }
+    })
+}
+
+/// The black box of the last `--black-box-seconds` of control periods of
+/// `dt` s (disabled at 0).
+fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox> {
+    let robot = cli.common.target.namespace()?;
+    let period_ns = (dt * 1e9).round() as u64;
+    let black_box_periods = cli
+        .black_box
+        .periods(period_ns)
+        .map_err(anyhow::Error::msg)?;
+    if black_box_periods == 0 {
+        return Ok(BlackBox::disabled());
+    }
+    Ok(BlackBox::new(
+        black_box_periods,
+        black_box::Context {
+            role: "controller".into(),
+            robot: cli.common.target.robot.clone(),
+            ns: robot.clone(),
+            joints: model.joints().iter().map(|j| j.name.clone()).collect(),
+            period_ns,
+            timing: cli.common.timing.as_str().into(),
+            dir: cli.black_box.dir(robot.as_str()),
+        },
+    )?)
+}
+
+/// The start-up line: law, robot, timing, period, observer, timeout and
+/// the sensor service waited on.
+fn log_start<L: Law>(cli: &Cli, robot: impl std::fmt::Display, cn: &ControlNode<L>, ports: &Ports) {
     let ctl = cn.controller();
     let frame = &ctl.model().frames()[ctl.task_frame().0].name;
     wire::log_line!(
@@ -226,44 +288,6 @@ where
         cn.sensor_timeout_ns() as f64 / 1e6,
         ports.sensors.service_name(),
     );
-
-    let plan = WaitPlan::new(cli.common.busy_poll, cli.common.spin_us, cli.common.timing);
-    let mut lp = Loop::new(ports, cn, loop_lanes, plan, black_box, schedule);
-    let outcome = node::run(&mut lp, &node, &RunOptions::new(cli.common.busy_poll)).outcome;
-    let text = summary(lp.cn.stats(), &lp.ls, &lp.cn);
-    stop.store(true, Ordering::Relaxed);
-    let _ = worker.join();
-    // The process stops: a fault's black box is written before exit.
-    let fault_time_ns = lp.cn.status().device_time_ns;
-    let mut black_box = std::mem::replace(&mut lp.black_box, BlackBox::disabled());
-    match &outcome {
-        Err(Fault::Law(fault)) => {
-            black_box.trigger(FaultKind::LawFault, fault_time_ns, fault.to_string());
-        }
-        Err(Fault::Ipc(e)) => {
-            black_box.trigger(FaultKind::Ipc, fault_time_ns, format!("{e:#}"));
-        }
-        Ok(_) => {}
-    }
-    black_box.close();
-    // Ports before the node: release the torque service cleanly.
-    drop(lp);
-    drop(node);
-    Ok(match outcome {
-        Ok(Exit::Signal) => {
-            wire::log_line!("controller: stopped on request: {text}");
-            ExitCode::SUCCESS
-        }
-        Ok(Exit::Node(never)) => match never {},
-        Err(Fault::Law(fault)) => {
-            wire::log_line!("controller: stopped by a fault: {fault}; {text}");
-            ExitCode::from(3)
-        }
-        Err(Fault::Ipc(e)) => {
-            wire::log_line!("controller: stopped by an iceoryx2 failure: {e:#}; {text}");
-            ExitCode::from(3)
-        }
-    })
 }
 
 /// The whole controller process around the law `make` builds from the
