@@ -134,6 +134,9 @@ fn summary<L: Law>(stats: &NodeStats, ls: &LoopStats, cn: &ControlNode<L>) -> St
     s
 }
 
+// Long because it is the controller process's start-up in order
+// (configuration, model, law, ports, black box, loop); each step uses
+// what the previous one made.
 fn run<L, E, F>(cli: &Cli, laws: &'static [&'static str], make: F) -> anyhow::Result<ExitCode>
 where
     L: Law + Send + 'static,
@@ -248,7 +251,7 @@ fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox>
     if black_box_periods == 0 {
         return Ok(BlackBox::disabled());
     }
-    Ok(BlackBox::new(
+    BlackBox::new(
         black_box_periods,
         black_box::Context {
             role: "controller".into(),
@@ -259,7 +262,7 @@ fn open_black_box(cli: &Cli, model: &Model, dt: f64) -> anyhow::Result<BlackBox>
             timing: cli.common.timing.as_str().into(),
             dir: cli.black_box.dir(robot.as_str()),
         },
-    )?)
+    )
 }
 
 /// The start-up line: law, robot, timing, period, observer, timeout and
