@@ -23,7 +23,7 @@ from . import wire
 T = TypeVar("T", bound=wire._Sample)
 
 #: Defaults shared by every service (``wire::service``).
-MAX_BUFFER = 1024
+MAX_BUFFER = 256
 LATEST_BUFFER = 2
 MAX_SUBSCRIBERS = 8
 MAX_NODES = 20

@@ -28,7 +28,7 @@ def test_read_iterate_set_refuse_push(start_system):
     assert status.x_n_position.shape == (3,) and abs(np.linalg.norm(status.x_n_orientation) - 1) < 1e-9
 
     # Iterate: samples in publication order (a reader slower than the
-    # loop loses the oldest of its 1024-sample queue, never the order).
+    # loop loses the oldest of its 256-sample queue, never the order).
     seqs = []
     for st in robot.iterate("status", timeout=5.0):
         seqs.append(st.seq)

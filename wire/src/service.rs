@@ -3,18 +3,18 @@
 //!
 //! | service | sample | publisher → subscribers | history | max buffer | max pub | max sub |
 //! |---|---|---|---|---|---|---|
-//! | `pliant/<ns>/plant/readings` | [`Readings`] | sim-plant → hal | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/plant/truth` | [`Truth`] | sim-plant → tools | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/hal/currents` | [`Currents`] | hal → sim-plant | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/hal/sensors` | [`Sensors`] | hal → controller | 0 | 1024 | 2 | 8 |
-//! | `pliant/<ns>/controller/torques` | [`Torques`] | controller → hal | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/controller/status` | [`Status`] | controller → tools | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 1024 | 4 | 8 |
-//! | `pliant/<ns>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 1024 | 4 | 8 |
-//! | `pliant/<ns>/hal/control` | [`HalControl`] | tools → hal | 0 | 1024 | 4 | 8 |
-//! | `pliant/<ns>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 1024 | 1 | 8 |
-//! | `pliant/<ns>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 1024 | 4 | 8 |
+//! | `pliant/<ns>/plant/readings` | [`Readings`] | sim-plant → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/plant/truth` | [`Truth`] | sim-plant → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/hal/currents` | [`Currents`] | hal → sim-plant | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/hal/sensors` | [`Sensors`] | hal → controller | 0 | 256 | 2 | 8 |
+//! | `pliant/<ns>/controller/torques` | [`Torques`] | controller → hal | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/controller/status` | [`Status`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/setpoint` | [`Setpoint`] | tools → controller | 1 | 256 | 4 | 8 |
+//! | `pliant/<ns>/controller/setpoint_reply` | [`SetpointReply`] | controller → tools | 0 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/wrench` | [`Wrench`] | tools → sim-plant | 0 | 256 | 4 | 8 |
+//! | `pliant/<ns>/hal/control` | [`HalControl`] | tools → hal | 0 | 256 | 4 | 8 |
+//! | `pliant/<ns>/hal/owner` | [`HalOwner`] | hal → tools | 1 | 256 | 1 | 8 |
+//! | `pliant/<ns>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
 //! | `pliant/<ns>/tools/config_request` | [`ConfigRequest`] | tools → controller | 0 | 8 | 4 | 8 |
 //! | `pliant/<ns>/controller/config_reply` | [`ConfigReply`] | controller → tools | 0 | 8 | 1 | 8 |
 //!
@@ -252,12 +252,8 @@ pub struct ServiceInfo {
     pub history: usize,
 }
 
-/// Defaults shared by every service; the table in the module doc. A reader
-/// that takes every sample (`pliant record`, `pliant latency`) polls: a
-/// lockstep system at 40 000–50 000 periods per second filled a 256-sample
-/// queue in 5 ms, which a reader descheduled on a 2-CPU machine overran;
-/// 1024 give it 20 ms (and 1 s at 1 kHz).
-const MAX_BUFFER: usize = 1024;
+/// Defaults shared by every service; the table in the module doc.
+const MAX_BUFFER: usize = 256;
 const LATEST_BUFFER: usize = 2;
 const MAX_SUBSCRIBERS: usize = 8;
 const MAX_NODES: usize = 20;

@@ -30,7 +30,7 @@ pub const SCHEMA: &str = "pliant-latency/v1";
 /// is not running.
 pub const FIRST_SAMPLE_TIMEOUT: Duration = Duration::from_secs(3);
 
-/// Interval between polls of the queues. 1024 samples per queue give 1024 ms
+/// Interval between polls of the queues. 256 samples per queue give 256 ms
 /// of slack at 1 kHz.
 const POLL: Duration = Duration::from_millis(1);
 
@@ -191,7 +191,7 @@ pub struct Window {
     pub commands_last: u64,
     /// Currents seqs never seen.
     pub currents_lost: u64,
-    /// Torques seqs never seen (the tool was not scheduled for > 1024 samples).
+    /// Torques seqs never seen (the tool was not scheduled for > 256 samples).
     pub torques_lost: u64,
     /// Status seqs never seen.
     pub status_lost: u64,
