@@ -33,7 +33,7 @@ use controller::{AnyLaw, Law, Reading, SetpointError};
 use model::Model;
 use model::math::Vector3;
 
-use system::TargetArgs as RobotArgs;
+use system::TargetArgs;
 use system::config::SystemConfig;
 use system::scenario::{self, Input, MS, Phase, Reader, Scenario, Target};
 use system::session::Trace;
@@ -360,7 +360,7 @@ fn stiction(r: &Reader<'_>, trace: &[Trace], g: &Goals) -> Result<PhaseResult> {
 }
 
 /// Runs the scenario under `law` for the robot `robot` names.
-pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
+pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
     let base = system::config::package_config(&pkg, &model)?;
@@ -409,4 +409,60 @@ pub fn run_law(robot: &RobotArgs, law: &str) -> Result<LawResult> {
         trace,
         times: (s(END_NS), out.wall_s),
     })
+}
+
+/// The comparison's plot (SVG): per law, the largest joint error against
+/// a joint goal and the largest commanded torque, against simulated time.
+pub fn plot(rs: &[LawResult]) -> anyhow::Result<String> {
+    let mut err = Vec::new();
+    let mut tau = Vec::new();
+    for (k, r) in rs.iter().enumerate() {
+        // Largest joint error against the joint goal (where there is one).
+        err.push(crate::plot::Series {
+            label: format!("{} max |q - q_d|", r.law),
+            color: crate::plot::color(k),
+            points: r
+                .trace
+                .iter()
+                .filter(|p| p.q_d.iter().all(|v| v.is_finite()))
+                .map(|p| {
+                    (
+                        p.t,
+                        p.q.iter()
+                            .zip(&p.q_d)
+                            .map(|(a, b)| (a - b).abs())
+                            .fold(0.0, f64::max),
+                    )
+                })
+                .collect(),
+            dashed: false,
+        });
+        tau.push(crate::plot::Series {
+            label: format!("{} max |tau_c|", r.law),
+            color: crate::plot::color(k),
+            points: r
+                .trace
+                .iter()
+                .map(|p| (p.t, p.tau_c.iter().map(|v| v.abs()).fold(0.0, f64::max)))
+                .collect(),
+            dashed: false,
+        });
+    }
+    crate::plot::svg(
+        "pliant compare: hold, joint step, task move, push and release, stiction",
+        "simulated time [s]",
+        &[
+            crate::plot::Panel {
+                title: "largest joint error against a joint goal".into(),
+                y_label: "rad".into(),
+                series: err,
+            },
+            crate::plot::Panel {
+                title: "largest commanded joint torque".into(),
+                y_label: "Nm".into(),
+                series: tau,
+            },
+        ],
+        &[],
+    )
 }

@@ -37,7 +37,7 @@ use controller_node::{MAX_BLEND_PERIODS, MIN_BLEND_PERIODS};
 use model::Model;
 use model::math::{Isometry3, Vector3};
 
-use system::TargetArgs as RobotArgs;
+use system::TargetArgs;
 use system::scenario::{self, Input, MS, Metric, Phase, Reader, Scenario, Target};
 
 pub use system::scenario::observer_bound;
@@ -337,7 +337,7 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
 }
 
 /// Runs the demo for the robot and namespace `robot` names.
-pub fn run(robot: &RobotArgs) -> Result<DemoResult> {
+pub fn run(robot: &TargetArgs) -> Result<DemoResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
     let system = system::config::package_config(&pkg, &model)?;

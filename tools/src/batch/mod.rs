@@ -29,7 +29,7 @@ use anyhow::{Context, Result, bail};
 use model::Model;
 use wire::service::Namespace;
 
-use system::TargetArgs as RobotArgs;
+use system::TargetArgs;
 use system::config::SystemConfig;
 use system::scenario::{Metric, Reader, Scenario, Target};
 use variant::Variant;
@@ -40,7 +40,7 @@ pub use system::scenario::MAX_ATTEMPTS;
 #[derive(Debug, Clone)]
 pub struct BatchOptions {
     /// Robot, base namespace, iceoryx2 settings (the prefix as a base).
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
     /// System file every variant goes over (over the package).
     pub config: Option<PathBuf>,
     /// The variants (checked: names unique, at least one).
@@ -65,7 +65,7 @@ pub struct Run {
     /// The whole configuration, validated.
     pub system: SystemConfig,
     /// Its namespace and prefix.
-    pub robot: RobotArgs,
+    pub robot: TargetArgs,
     /// Its CSV.
     pub csv: PathBuf,
     /// Its processes' output.
@@ -178,7 +178,7 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
                     ns_base.as_str()
                 )
             })?;
-            let robot = RobotArgs {
+            let robot = TargetArgs {
                 robot: opts.robot.robot.clone(),
                 ns: Some(ns),
                 iceoryx2_config: opts.robot.iceoryx2_config.clone(),

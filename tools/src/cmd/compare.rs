@@ -7,8 +7,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 use system::TargetArgs;
-use tools::compare::{LawResult, PhaseResult, run_law};
-use tools::plot::{Panel, Series, color, svg};
+use tools::compare::{LawResult, PhaseResult, plot, run_law};
 
 /// `pliant compare`.
 #[derive(Debug, Args)]
@@ -189,58 +188,4 @@ fn summary(rs: &[LawResult]) {
             ej / ec
         );
     }
-}
-
-fn plot(rs: &[LawResult]) -> anyhow::Result<String> {
-    let mut err = Vec::new();
-    let mut tau = Vec::new();
-    for (k, r) in rs.iter().enumerate() {
-        // Largest joint error against the joint goal (where there is one).
-        err.push(Series {
-            label: format!("{} max |q - q_d|", r.law),
-            color: color(k),
-            points: r
-                .trace
-                .iter()
-                .filter(|p| p.q_d.iter().all(|v| v.is_finite()))
-                .map(|p| {
-                    (
-                        p.t,
-                        p.q.iter()
-                            .zip(&p.q_d)
-                            .map(|(a, b)| (a - b).abs())
-                            .fold(0.0, f64::max),
-                    )
-                })
-                .collect(),
-            dashed: false,
-        });
-        tau.push(Series {
-            label: format!("{} max |tau_c|", r.law),
-            color: color(k),
-            points: r
-                .trace
-                .iter()
-                .map(|p| (p.t, p.tau_c.iter().map(|v| v.abs()).fold(0.0, f64::max)))
-                .collect(),
-            dashed: false,
-        });
-    }
-    svg(
-        "pliant compare: hold, joint step, task move, push and release, stiction",
-        "simulated time [s]",
-        &[
-            Panel {
-                title: "largest joint error against a joint goal".into(),
-                y_label: "rad".into(),
-                series: err,
-            },
-            Panel {
-                title: "largest commanded joint torque".into(),
-                y_label: "Nm".into(),
-                series: tau,
-            },
-        ],
-        &[],
-    )
 }
