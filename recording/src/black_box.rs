@@ -11,7 +11,7 @@
 //!   wake, which never blocks). While the writer still holds the spare, a
 //!   further trigger is counted ([`BlackBox::skipped`]) and dropped: the
 //!   loop never waits for the disk.
-//! - **The writer thread** encodes, compresses (zstd) and writes the file,
+//! - **The writer thread** encodes, compresses (LZ4) and writes the file,
 //!   prints `<role>: black box: <path>` on stderr and hands the ring back.
 //! - **A stopping process** triggers and then [`BlackBox::close`]s, which
 //!   waits for every file handed over to be written.

@@ -1,4 +1,4 @@
-//! The MCAP side: one schema and one channel per service, zstd-compressed
+//! The MCAP side: one schema and one channel per service, LZ4-compressed
 //! chunks, the system's description as an attachment and a metadata record.
 
 use std::collections::BTreeMap;
@@ -45,9 +45,9 @@ impl Sink {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            // Compress in the writer's own thread: the loop's CPUs are not ours.
-            .compression_threads(0)
+            // LZ4 compresses in the writer's own thread (no worker
+            // threads): the loop's CPUs are not ours.
+            .compression(Some(mcap::Compression::Lz4))
             .chunk_size(Some(CHUNK_SIZE))
             .library(concat!("pliant-record ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))?;

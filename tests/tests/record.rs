@@ -5,7 +5,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use tests::{ChildGuard, Extra, bin};
+use tests::{ChildGuard, Extra, args, bin};
 
 /// Loop channels: one message per control period.
 const LOOP: [&str; 6] = [
@@ -63,7 +63,17 @@ fn record(
 fn records_a_lockstep_system_into_mcap() {
     // Real time, or a recorder that must keep up: the machine alone.
     let _machine = tests::exclusive();
-    let mut s = tests::start("record", &Extra::default());
+    // The processes sleep for their inputs (`--spin-us 0`), as the README
+    // says for recording a lockstep system: three processes spinning on a
+    // 2-CPU machine leave the recorder too little of it to drain its
+    // 256-sample queues.
+    let slow = || args(&["--spin-us", "0"]);
+    let extra = Extra {
+        plant: slow(),
+        hal: slow(),
+        controller: slow(),
+    };
+    let mut s = tests::start("record", &extra);
     s.wait_running(tests::STARTUP).unwrap();
     let out = s.processes.dir.path().join("run.mcap");
     let (stdout, seen) = record(&mut s, "2", &out);
@@ -102,7 +112,7 @@ fn records_a_lockstep_system_into_mcap() {
     }
     assert!(!summary.chunk_indexes.is_empty());
     for c in &summary.chunk_indexes {
-        assert_eq!(c.compression, "zstd");
+        assert_eq!(c.compression, "lz4");
         assert!(c.compressed_size < c.uncompressed_size);
     }
     let att = summary

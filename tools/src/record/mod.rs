@@ -22,7 +22,7 @@
 //!   joints, timing).
 //! - **Without disturbing the loop**: plain subscribers with the service's
 //!   largest queue (256) and no event listener, drained in a poll loop
-//!   every 100 µs when idle; a separate thread encodes, compresses (zstd,
+//!   every 100 µs when idle; a separate thread encodes, compresses (LZ4,
 //!   4 MiB chunks) and writes, so taking never waits for the disk. Gaps in
 //!   the sequence numbers of a loop channel are counted as lost
 //!   ([`ChannelCount::lost`]).
