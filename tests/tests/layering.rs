@@ -75,6 +75,7 @@ const OURS_ABOVE_WIRE: &[&str] = &[
     "recording",
     "system",
     "robot-init",
+    "latency",
 ];
 
 #[test]
@@ -187,6 +188,16 @@ fn examples_link_the_wire_contract_only_and_test_support_stays_a_dev_dependency(
     for package in OURS_ABOVE_WIRE.iter().chain(&["wire"]) {
         assert_none_of(package, &["test-support"]);
     }
+}
+
+#[test]
+fn latency_measures_from_the_wire_without_the_processes_or_the_tools() {
+    // The latency tool reads the samples' own stamps: a library below the
+    // `pliant` command (which plots its histograms), so that a lab's own
+    // tool measures the same way without the command's plotting and its
+    // live view.
+    assert_none_of("latency", &["tools", "plotters", "foxglove"]);
+    assert!(tree("latency").contains("wire"));
 }
 
 #[test]

@@ -5,7 +5,7 @@
 pub mod batch;
 pub mod compare;
 pub mod demo;
-pub mod latency;
+pub mod latency_plot;
 pub mod live;
 pub mod plot;
 pub mod record;

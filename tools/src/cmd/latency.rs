@@ -1,6 +1,6 @@
 //! `pliant latency`: per-hop and end-to-end latency of a running system,
 //! and `pliant latency bench`, the transport benchmark. See
-//! [`tools::latency`] for what is measured and the JSON schemas.
+//! [`latency`] for what is measured and the JSON schemas.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -11,8 +11,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use latency::{attach, stats};
 use system::TargetArgs;
-use tools::latency::{self, attach, stats};
 
 #[path = "latency_bench.rs"]
 mod bench;
@@ -124,7 +124,7 @@ fn attach_run(a: &LatencyArgs) -> Result<()> {
     if let Some(p) = &a.plot {
         let series: Vec<_> = m.histograms.iter().map(|(k, h)| (*k, h)).collect();
         let title = format!("pliant latency, robot '{}', {} cycles", r.robot, w.cycles);
-        std::fs::write(p, latency::plot::svg(&title, &series)?)
+        std::fs::write(p, tools::latency_plot::svg(&title, &series)?)
             .with_context(|| format!("cannot write --plot {}", p.display()))?;
         println!("wrote {}", p.display());
     }

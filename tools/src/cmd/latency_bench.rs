@@ -1,13 +1,13 @@
 //! `pliant latency bench`: two processes in ping-pong over Pliant's ports
 //! and over plain iceoryx2, plus a 1 kHz timer baseline (and `echo`, its
-//! answering side). See [`tools::latency::bench`].
+//! answering side). See [`latency::bench`].
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
 
-use tools::latency::{self, BenchOptions, stats};
+use latency::{BenchOptions, stats};
 
 use super::progress_bar;
 

@@ -152,7 +152,7 @@ struct Who {
 }
 
 /// What `pliant latency` measured; the JSON document (see the module docs
-/// of [`crate::latency`] for the schema).
+/// of [the crate docs](crate) for the schema).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Report {
     /// Always [`SCHEMA`].

@@ -97,9 +97,10 @@
 //! }
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod attach;
 pub mod bench;
-pub mod plot;
 pub mod ports;
 pub mod record;
 pub mod stats;

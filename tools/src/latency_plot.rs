@@ -5,7 +5,7 @@
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use super::stats::LatencyHistogram;
+use latency::stats::LatencyHistogram;
 
 /// Bins per decade of latency.
 const BINS_PER_DECADE: f64 = 20.0;
