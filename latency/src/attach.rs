@@ -21,7 +21,7 @@ use wire::service::{self, ServiceSpec};
 
 use super::record::Recorder;
 use super::stats::{LatencyHistogram, Summary};
-use system::TargetArgs;
+use node::TargetArgs;
 
 /// Schema name written in [`Report::schema`].
 pub const SCHEMA: &str = "pliant-latency/v1";

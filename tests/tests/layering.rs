@@ -192,11 +192,11 @@ fn examples_link_the_wire_contract_only_and_test_support_stays_a_dev_dependency(
 
 #[test]
 fn latency_measures_from_the_wire_without_the_processes_or_the_tools() {
-    // The latency tool reads the samples' own stamps: a library below the
-    // `pliant` command (which plots its histograms), so that a lab's own
-    // tool measures the same way without the command's plotting and its
-    // live view.
-    assert_none_of("latency", &["tools", "plotters", "foxglove"]);
+    // The latency tool reads the samples' own stamps: a library on the wire
+    // contract and the node helpers only, so that a lab's own tool measures
+    // the same way without the command's plotting, its live view or the
+    // system's loader (and it builds beside the processes, not after them).
+    assert_none_of("latency", &["tools", "system", "plotters", "foxglove"]);
     assert!(tree("latency").contains("wire"));
 }
 
