@@ -1,7 +1,9 @@
 //! One full controller step on the Gen3 (`cargo bench -p controller`).
 //! Goals on this machine kind: joint_step <= 1 µs, task_step <= 2 µs.
+//! `*_goal_every_period`: the trajectory generator's worst case, a new goal
+//! (with a velocity) planned in every period, then the step.
 
-use controller::{Controller, ControllerConfig, Law, Reading, Setpoint};
+use controller::{Controller, ControllerConfig, Goal, Law, Reading, Setpoint};
 use criterion::{Criterion, criterion_group, criterion_main};
 use model::Model;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -40,7 +42,8 @@ fn bench(cr: &mut Criterion) {
     let extended = defaults
         .merged_with_toml(
             "[torque_rate_limit]\nenabled = true\n[null_space]\nenabled = true\nstiffness = 5.0\n\
-             [setpoint_filter]\nenabled = true\n[joint_limit_push]\nenabled = true\n",
+             [setpoint_filter]\nenabled = true\n[trajectory]\nenabled = false\n\
+             [joint_limit_push]\nenabled = true\n",
         )
         .unwrap();
     let reading = Reading {
@@ -106,6 +109,47 @@ fn bench(cr: &mut Criterion) {
     task_setpoint(&mut c);
     g.bench_function("task_step_all_extensions", |b| {
         b.iter(|| c.step(black_box(&reading)).unwrap().tau_c[0])
+    });
+    // A stream's worst case: a new goal in every period, each planned from
+    // the moving target's state (two goals alternating, with velocities).
+    let mut c = started(&defaults);
+    let q_b = [0.25, 0.55, -0.25, 1.25, 0.45, -0.75, 0.95];
+    let (v_a, v_b) = ([0.1; 7], [-0.1; 7]);
+    let mut flip = false;
+    g.bench_function("joint_goal_every_period", |b| {
+        b.iter(|| {
+            flip = !flip;
+            let (q, v) = if flip { (&q_d, &v_a) } else { (&q_b, &v_b) };
+            c.set_goal(&Goal {
+                reach_in: 0.01,
+                ..Goal::now(Setpoint::Joint {
+                    q_d: q,
+                    qd_d: Some(v),
+                })
+            })
+            .unwrap();
+            c.step(black_box(&reading)).unwrap().tau_c[0]
+        })
+    });
+
+    let mut c = started(&defaults);
+    task_setpoint(&mut c);
+    let orientation = *UnitQuaternion::from_euler_angles(3.0, 0.1, 0.2).quaternion();
+    g.bench_function("task_goal_every_period", |b| {
+        b.iter(|| {
+            flip = !flip;
+            let (y, v) = if flip { (0.05, 0.05) } else { (0.06, -0.05) };
+            c.set_goal(&Goal {
+                task_velocity: Some((Vector3::new(0.0, v, 0.0), Vector3::zeros())),
+                reach_in: 0.01,
+                ..Goal::now(Setpoint::Task {
+                    position: Vector3::new(0.45, y, 0.35),
+                    orientation,
+                })
+            })
+            .unwrap();
+            c.step(black_box(&reading)).unwrap().tau_c[0]
+        })
     });
     g.finish();
 }

@@ -23,7 +23,7 @@
 //! [null_space]
 //! [setpoint_filter]
 //! [setpoint_step]       # largest step of one setpoint while filter and trajectory are off
-//! [trajectory]          # minimum-jerk interpolation to a new setpoint ("auto": real hardware only)
+//! [trajectory]          # the online trajectory generator behind every goal (on by default)
 //! [shortest_path]
 //! [joint_limit_push]
 //! ```
@@ -179,72 +179,63 @@ impl Default for SetpointStepConfig {
     }
 }
 
-/// Extension: minimum-jerk setpoint trajectories (`[trajectory]`, see
-/// [`crate::trajectory`]). A new setpoint is reached along a quintic from
-/// the current target, as fast as these limits allow. Exclusive with
+/// Extension: the online trajectory generator behind every goal
+/// (`[trajectory]`, see [`crate::trajectory`]). A goal is reached along the
+/// time-optimal motion from the target's current position, velocity and
+/// acceleration within these per-axis limits. Exclusive with
 /// `[setpoint_filter]`. Omitted: the defaults below (see
 /// `config/defaults.toml` for why).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryConfig {
-    /// Interpolate setpoints: `true`, `false`, or `"auto"` (the default:
-    /// on while the HAL followed is real hardware, off in simulation, where
-    /// a step is what a test wants to see).
-    pub enabled: TrajectorySwitch,
+    /// Shape goals with the generator. Default `true`, on real hardware and
+    /// in simulation alike; `false` hands each goal to the law as a step
+    /// (what the demo's and `pliant compare`'s step phases measure).
+    pub enabled: bool,
     /// Peak joint velocity, rad/s (m/s for prismatic joints), > 0, scalar
-    /// or per joint. Default 0.5.
+    /// or per joint. Default 1.0.
     pub max_joint_velocity: VectorSpec,
     /// Peak joint acceleration, rad/s² (m/s²), > 0, scalar or per joint.
-    /// Default 1.0.
+    /// Default 3.0.
     pub max_joint_acceleration: VectorSpec,
-    /// Peak speed of the task frame's origin, m/s, > 0. Default 0.1.
+    /// Peak joint jerk, rad/s³ (m/s³), > 0, scalar or per joint. Default 30.
+    pub max_joint_jerk: VectorSpec,
+    /// Peak speed of the task frame's origin along each world axis, m/s,
+    /// > 0. Default 0.25.
     pub max_linear_velocity: Real,
-    /// Peak acceleration of the task frame's origin, m/s², > 0. Default 0.5.
+    /// Peak acceleration of the origin along each world axis, m/s², > 0.
+    /// Default 1.0.
     pub max_linear_acceleration: Real,
-    /// Peak angular speed of the task frame, rad/s, > 0. Default 0.5.
+    /// Peak jerk of the origin along each world axis, m/s³, > 0. Default 10.
+    pub max_linear_jerk: Real,
+    /// Peak angular speed of the frame about each world axis, rad/s, > 0.
+    /// Default 1.0.
     pub max_angular_velocity: Real,
-    /// Peak angular acceleration of the task frame, rad/s², > 0. Default 1.0.
+    /// Peak angular acceleration about each world axis, rad/s², > 0.
+    /// Default 3.0.
     pub max_angular_acceleration: Real,
-}
-
-/// `trajectory.enabled`: on, off, or on for real hardware only.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum TrajectorySwitch {
-    /// `true` or `false`: on or off whatever the backend.
-    Fixed(bool),
-    /// `"auto"`: on while the HAL followed drives real hardware.
-    Auto(Auto),
-}
-
-/// The word `"auto"` of a switch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Auto {
-    /// `"auto"`.
-    Auto,
-}
-
-impl TrajectorySwitch {
-    /// `"auto"`.
-    pub const AUTO: Self = Self::Auto(Auto::Auto);
-
-    /// Whether the trajectory may run at all (`true` or `"auto"`).
-    pub fn allowed(self) -> bool {
-        self != Self::Fixed(false)
-    }
+    /// Peak angular jerk about each world axis, rad/s³, > 0. Default 30.
+    pub max_angular_jerk: Real,
+    /// A target moving at a goal's velocity with no new goal for this long
+    /// comes to rest at the last goal, s, > 0. Default 0.2 (two periods of
+    /// a 10 Hz stream).
+    pub stream_timeout: Real,
 }
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
         Self {
-            enabled: TrajectorySwitch::AUTO,
-            max_joint_velocity: VectorSpec::Scalar(0.5),
-            max_joint_acceleration: VectorSpec::Scalar(1.0),
-            max_linear_velocity: 0.1,
-            max_linear_acceleration: 0.5,
-            max_angular_velocity: 0.5,
-            max_angular_acceleration: 1.0,
+            enabled: true,
+            max_joint_velocity: VectorSpec::Scalar(1.0),
+            max_joint_acceleration: VectorSpec::Scalar(3.0),
+            max_joint_jerk: VectorSpec::Scalar(30.0),
+            max_linear_velocity: 0.25,
+            max_linear_acceleration: 1.0,
+            max_linear_jerk: 10.0,
+            max_angular_velocity: 1.0,
+            max_angular_acceleration: 3.0,
+            max_angular_jerk: 30.0,
+            stream_timeout: 0.2,
         }
     }
 }
@@ -398,7 +389,7 @@ mod tests {
         assert!(!c.torque_rate_limit.enabled && !c.null_space.enabled);
         assert!(!c.setpoint_filter.enabled && !c.joint_limit_push.enabled);
         assert_eq!(c.trajectory, TrajectoryConfig::default());
-        assert_eq!(c.trajectory.enabled, TrajectorySwitch::AUTO);
+        assert!(c.trajectory.enabled);
     }
 
     #[test]

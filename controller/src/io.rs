@@ -37,6 +37,42 @@ pub enum Setpoint<'a> {
     },
 }
 
+/// A setpoint and how to reach it: what the controller node hands a law
+/// ([`crate::Law::set_goal`]). A law with a trajectory generator (the
+/// formulation's, `[trajectory]` on) follows the timing; one without
+/// reaches every goal as a step and uses only the setpoint (its q̇_d in
+/// joint space).
+#[derive(Debug, Clone, Copy)]
+pub struct Goal<'a> {
+    /// The target: q_d (and q̇_d, the velocity to arrive with, rad/s) or
+    /// the pose x_d.
+    pub setpoint: Setpoint<'a>,
+    /// Task space: the frame's velocity to arrive with, (linear m/s,
+    /// angular rad/s), world axes (the stream's feed-forward); `None`: at
+    /// rest. Ignored in joint space (q̇_d says it there).
+    pub task_velocity: Option<(Vector3, Vector3)>,
+    /// Reach the goal this long after it is taken, s, 0 ..= [`MAX_REACH_IN`]
+    /// (0: as soon as the limits allow; the limits may make it later,
+    /// never earlier).
+    pub reach_in: Real,
+}
+
+/// Largest accepted [`Goal::reach_in`], s: a goal further away in time is
+/// a plan, not a stream's point.
+pub const MAX_REACH_IN: Real = 600.0;
+
+impl<'a> Goal<'a> {
+    /// `setpoint`, as soon as the limits allow, at rest (task space) or at
+    /// its q̇_d (joint space).
+    pub fn now(setpoint: Setpoint<'a>) -> Self {
+        Self {
+            setpoint,
+            task_velocity: None,
+            reach_in: 0.0,
+        }
+    }
+}
+
 /// Which law the current setpoint selects.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -272,6 +308,35 @@ pub enum SetpointError {
         /// The kinds it accepts.
         accepted: &'static str,
     },
+    /// A goal's velocity beyond the trajectory's limit (the generator
+    /// cannot arrive faster than it may move).
+    #[error(
+        "setpoint {field}[{index}] = {value}; accepted: |value| <= {key} = {limit} while the trajectory is on"
+    )]
+    OverTrajectoryLimit {
+        /// `qd_d` (rad/s), `linear_velocity` (m/s) or `angular_velocity`
+        /// (rad/s, about the world axes).
+        field: &'static str,
+        /// Index (joint, or world axis).
+        index: usize,
+        /// The value.
+        value: Real,
+        /// The configuration key of the limit.
+        key: &'static str,
+        /// The limit.
+        limit: Real,
+    },
+    /// A goal's time to be reached in out of range.
+    #[error("setpoint reach_in = {value} s; accepted: 0 ..= {max} s, finite")]
+    ReachIn {
+        /// The value, s.
+        value: Real,
+        /// The largest accepted, s.
+        max: Real,
+    },
+    /// The trajectory generator found no motion to the goal.
+    #[error(transparent)]
+    Plan(#[from] crate::trajectory::PlanError),
     /// A quaternion whose norm is not 1.
     #[error(
         "setpoint orientation has norm {norm}; accepted: a unit quaternion (|norm - 1| <= {tolerance})"

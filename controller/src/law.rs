@@ -18,7 +18,7 @@
 //! methods only: the status sample then shows the measurement where the
 //! nominal state would be ([`LawStatus`]'s defaults).
 
-use crate::io::{Mode, Reading, Setpoint, SetpointError, StepError};
+use crate::io::{Goal, Mode, Reading, Setpoint, SetpointError, StepError};
 use model::math::{Isometry3, Real};
 use model::{FrameId, Model};
 
@@ -97,6 +97,16 @@ pub trait Law {
     /// on error the previous target stays.
     fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError>;
 
+    /// Validate and take a goal: a setpoint with the velocity to arrive
+    /// with and the time to reach it in ([`Goal`]), what the node hands
+    /// over for every setpoint sample. Default: [`Law::set_setpoint`] of
+    /// `goal.setpoint` (its q̇_d included); a law without a trajectory
+    /// generator reaches every goal as a step, so it has no use for
+    /// `reach_in` and `task_velocity`.
+    fn set_goal(&mut self, goal: &Goal<'_>) -> Result<(), SetpointError> {
+        self.set_setpoint(&goal.setpoint)
+    }
+
     /// One control period: the reading (q_s, q̇_s, τ_s)(t) in, the joint
     /// torque command τ_c(t+1), Nm, written into `tau_c` (length n,
     /// preallocated by the caller: the wire sample itself).
@@ -119,9 +129,9 @@ pub trait Law {
     }
 
     /// Whether the HAL followed drives real hardware (`true`) or a
-    /// simulation, told on every start and hot swap. Default: ignored. The
-    /// formulation's law turns its trajectory on for real hardware when
-    /// `trajectory.enabled = "auto"`. Allocates nothing.
+    /// simulation, told on every start and hot swap. Default: ignored (the
+    /// built-in laws behave the same on both; a lab's law may want to
+    /// know). Allocates nothing.
     fn set_real_hardware(&mut self, real: bool) {
         let _ = real;
     }

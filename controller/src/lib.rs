@@ -56,8 +56,8 @@
 //!   torque-rate limit, null-space term, setpoint filter, shortest path for
 //!   continuous joints (on by default), joint-limit push; each documented
 //!   with its default.
-//! - [`trajectory`] (`trajectory.rs`): minimum-jerk setpoint trajectories
-//!   (`[trajectory]`, "auto" by default: on for real hardware).
+//! - [`trajectory`] (`trajectory.rs`): the online trajectory generator
+//!   (Ruckig) behind every goal (`[trajectory]`, on by default).
 //!
 //! Units are SI: rad, rad/s, Nm (m, N for prismatic joints), s. Cartesian
 //! quantities are in the world frame (the URDF root).
@@ -79,11 +79,11 @@ mod validate;
 
 pub use config::{
     ConfigParseError, ControllerConfig, HoldMode, MatrixSpec, SetpointStepConfig, TrajectoryConfig,
-    TrajectorySwitch, VectorSpec,
+    VectorSpec,
 };
 pub use io::{
-    Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint, SetpointError, StepError,
-    StepOutput,
+    Goal, MAX_REACH_IN, Mode, NominalState, QUATERNION_NORM_TOLERANCE, Reading, Setpoint,
+    SetpointError, StepError, StepOutput,
 };
 pub use law::{Law, LawStatus};
 pub use laws::impedance::{

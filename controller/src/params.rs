@@ -5,7 +5,7 @@
 //! configuration cannot become them.
 
 use crate::config::HoldMode;
-use crate::trajectory::TaskLimits;
+use crate::trajectory::{AxisLimits, TaskLimits};
 use model::math::{JointMatrix, JointVector, Matrix6, Real, Vector3};
 use model::{FrameId, JointKind, Model, ModelError};
 use thiserror::Error;
@@ -137,26 +137,23 @@ pub struct Params {
     /// Where the task frame can be at all, from the kinematic chain.
     pub reach: Reach,
     /// Largest setpoint step; `None` when `[setpoint_step]` is off or the
-    /// setpoint filter is on (then a step is spread over time). A law that
-    /// interpolates (the trajectory) does not apply it.
+    /// setpoint filter is on (then a step is spread over time). A law with
+    /// the trajectory on does not apply it.
     pub setpoint_step: Option<SetpointStepParams>,
-    /// Extension: minimum-jerk setpoint trajectories; `None` = off (also
-    /// `"auto"` with the setpoint filter on).
+    /// Extension: the online trajectory generator; `None` = off.
     pub trajectory: Option<TrajectoryParams>,
 }
 
 /// Trajectory limits, validated (`[trajectory]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrajectoryParams {
-    /// Peak joint velocity per joint, rad/s (m/s).
-    pub max_joint_velocity: JointVector,
-    /// Peak joint acceleration per joint, rad/s² (m/s²).
-    pub max_joint_acceleration: JointVector,
-    /// Peak task-frame speeds and accelerations.
+    /// Peak joint velocity, acceleration and jerk per joint, rad/s, rad/s²,
+    /// rad/s³ (m for prismatic joints).
+    pub joint: AxisLimits,
+    /// Peak task-frame speeds, accelerations and jerks per world axis.
     pub task: TaskLimits,
-    /// `"auto"`: interpolate only while the backend is real hardware
-    /// ([`crate::Law::set_real_hardware`]); `false`: always.
-    pub auto: bool,
+    /// A moving target without a goal for this long comes to rest, s.
+    pub stream_timeout: Real,
 }
 
 /// A ball that holds every position the task frame's origin can take:

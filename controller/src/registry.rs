@@ -2,7 +2,7 @@
 //! controller binary's `--law`).
 
 use crate::config::ControllerConfig;
-use crate::io::{Reading, Setpoint, SetpointError, StepError};
+use crate::io::{Goal, Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
 use crate::laws::Controller;
 use crate::laws::impedance::{
@@ -114,6 +114,10 @@ impl Law for AnyLaw {
 
     fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
         self.inner_mut().set_setpoint(setpoint)
+    }
+
+    fn set_goal(&mut self, goal: &Goal<'_>) -> Result<(), SetpointError> {
+        self.inner_mut().set_goal(goal)
     }
 
     fn step(&mut self, reading: &Reading<'_>, tau_c: &mut [Real]) -> Result<(), StepError> {

@@ -1,311 +1,551 @@
-//! Extension: minimum-jerk setpoint trajectories (`[trajectory]`, off by
-//! default).
+//! Extension: the online trajectory generator behind every goal
+//! (`[trajectory]`, on by default).
 //!
-//! A far setpoint given to the law as it is makes eq. (2) or (2.1') jump its
-//! target, which steps τ_c by K_p Δq (or K_tp Δx) in one period. With the
-//! trajectory on, a new goal is instead reached along the minimum-jerk
-//! (quintic) profile from the current target,
+//! A goal given to the law as it is makes eq. (2) or (2.1') jump its target,
+//! which steps τ_c by K_p Δq (or K_tp Δx) in one period; a stream of goals
+//! at 10–100 Hz (teleoperation, a learned policy, a ROS 2 planner) is then a
+//! train of torque steps. With the trajectory on, the law tracks the output
+//! of an online trajectory generator instead: Ruckig (the `rsruckig` crate,
+//! a Rust port of Berscheid and Kröger's Ruckig), which plans, whenever a
+//! goal arrives, the time-optimal motion **from the target's current
+//! position, velocity and acceleration** to the goal's position and
+//! velocity within per-axis velocity, acceleration and jerk limits. A new
+//! goal while moving bends the motion, it does not restart it: position,
+//! velocity and acceleration of the target stay continuous and its jerk
+//! bounded, so τ_c changes by about the link inertia × the jerk limit × Δt
+//! per period at most.
 //!
-//! s(τ) = 10 τ³ − 15 τ⁴ + 6 τ⁵, τ = t / T ∈ [0, 1],
+//! What a goal may say ([`crate::Goal`]):
+//! - the position (q_d, or the pose x_d);
+//! - a target velocity (q̇_d, or the frame's linear and angular velocity):
+//!   the stream's feed-forward. The target arrives with it and, if no next
+//!   goal comes, goes on at it (Ruckig extrapolates at constant velocity
+//!   after the planned motion) until the stream timeout;
+//! - a time to be reached in, s: the motion takes at least this long (a
+//!   goal of a stream sent at f Hz reaches its point in 1/f, not at once);
+//!   the limits may make it longer, never shorter.
 //!
-//! which starts and ends with zero velocity and acceleration. Its peaks
-//! are ṡ = 15/8 at τ = ½ ([`PEAK_VELOCITY`]) and |s̈| = 10/√3 at
-//! τ = ½ ∓ √3/6 ([`PEAK_ACCELERATION`]), so a move of Δ over T has peak
-//! velocity 15/8 · Δ/T and peak acceleration 10/√3 · Δ/T². The duration
-//! is the smallest T that keeps both within the limits ([`duration`]).
+//! A stream that stops: once no goal came for `trajectory.stream_timeout`
+//! seconds while the target moves at a goal's velocity, the generator
+//! re-plans to the last goal's position at rest, so the arm comes back to
+//! rest there smoothly (a goal without velocity ends at rest anyway).
 //!
-//! - [`JointTrajectory`]: every joint on the profile with one T, the
-//!   slowest joint's, so the joints start and arrive together (the path is
-//!   the straight line in joint space). Continuous joints with
+//! - [`JointTrajectory`]: one degree of freedom per joint, phase
+//!   synchronised (a far goal from rest is the straight line in joint
+//!   space, the joints arriving together). Continuous joints with
 //!   `[shortest_path]` on take the shorter way round.
-//! - [`TaskTrajectory`]: the task frame's origin on the straight line from
-//!   start to goal, its orientation on the slerp from start to goal
-//!   (R(s) = exp(s r) R_0 with r = log(R_goal R_0ᵀ), the rotation vector of
-//!   [`crate::equations::rotation_vector`], angle ≤ π), one T for both.
+//! - [`TaskTrajectory`]: the task frame's origin (3 axes, world) and its
+//!   orientation as a rotation vector φ about a reference R_ref
+//!   (R = exp(φ) R_ref, world axes, 3 axes). Each goal re-anchors R_ref at
+//!   the current orientation, so φ starts at zero, where φ̇ is the angular
+//!   velocity ω exactly (ω = J_l(φ) φ̇ with J_l the left Jacobian of SO(3),
+//!   the identity at zero): the orientation and ω stay continuous across a
+//!   goal; the angular acceleration takes J_l φ̈, dropping the J̇_l φ̇ term
+//!   (of order |φ| |φ̇|², zero at φ = 0). The limits are per world axis: the
+//!   speed of the origin can reach √3 × `max_linear_velocity` on a
+//!   diagonal.
 //!
-//! # A new goal while moving
+//! Cost: planning (Ruckig's time-optimal profile per degree of freedom and
+//! their synchronisation) runs when a goal arrives, twice (once to check
+//! it, once in the next step); every other period samples the plan. The
+//! worst case, a goal in every period, is in the controller bench
+//! (`cargo bench -p controller --bench step`).
 //!
-//! A new goal starts a new profile from the current interpolated point, at
-//! rest: the position of the target is continuous, its velocity steps from
-//! the old profile's (at most the velocity limit) to zero and its
-//! acceleration likewise. In joint space the law uses the velocity as q̇_d,
-//! so the step shows as at most K_d · max_joint_velocity in τ_task (the
-//! Gen3 defaults: 2 Nm·s/rad · 0.5 rad/s = 1 Nm), once; the task law
-//! (2.1') uses no ẋ_d, so there only the target's derivative is
-//! discontinuous, never the target. Chosen over a blend (a quintic from the
-//! current velocity and acceleration) because a blend bends the task path
-//! off the straight line and the slerp, and its peaks have no closed form,
-//! so its duration needs a search; restarting keeps the duration exact and
-//! within the limits for every segment.
-//!
-//! # Where it acts
-//!
-//! [`crate::Controller`] samples the trajectory each step, before eq. (2)
-//! or (2.1'): the point is the q_d (with its velocity as q̇_d) or the x_d
-//! the law tracks. A setpoint's own q̇_d is checked but not used while the
-//! trajectory is on (the trajectory arrives at rest). With it on,
-//! `[setpoint_step]` refuses no far setpoint (the reach and joint-limit
-//! checks stay), and `[setpoint_filter]` must be off (both shape a far
-//! setpoint; configuring both is refused).
-//!
-//! Off by default in the library; the controller node turns it on for real
-//! hardware backends, where a target step would jerk the arm.
-//!
-//! Construction allocates; planning and sampling allocate nothing.
+//! Construction allocates; planning and sampling allocate nothing (a
+//! counting-allocator test covers streams of goals). One exception: when
+//! Ruckig fails to plan it formats its message before our handler drops
+//! it; such a goal is refused and the previous motion goes on.
 
 use crate::equations::rotation_vector;
 use crate::extensions::wrap_to_pi;
-use model::math::{Isometry3, JointVector, Real, UnitQuaternion, Vector3};
+use model::math::{Isometry3, JointVector, Matrix3, Real, UnitQuaternion, Vector3};
+use rsruckig::prelude::{
+    InputParameter, OutputParameter, Ruckig, RuckigError, RuckigErrorHandler, RuckigResult,
+    Synchronization, Trajectory,
+};
 
-/// Peak of ṡ over τ ∈ [0, 1] (at τ = ½), dimensionless: a move of Δ in T
-/// peaks at `PEAK_VELOCITY * Δ / T`.
-pub const PEAK_VELOCITY: Real = 15.0 / 8.0;
+/// Ruckig's failures as errors whose message is dropped: the goal is
+/// refused ([`PlanError`]) and the running motion continues. (Ruckig's own
+/// `IgnoreErrorHandler` would let an invalid input through; its
+/// `ThrowErrorHandler` copies the message, an allocation.)
+#[derive(Debug, Default, Clone, Copy)]
+struct Refuse;
 
-/// Peak of |s̈| over τ ∈ [0, 1] (at τ = ½ ∓ √3/6), 10/√3, dimensionless:
-/// a move of Δ in T peaks at `PEAK_ACCELERATION * Δ / T²`.
-pub const PEAK_ACCELERATION: Real = 5.773_502_691_896_258;
-
-/// The normalised minimum-jerk profile at τ (clamped to [0, 1]):
-/// (s, ds/dτ, d²s/dτ²).
-#[inline]
-pub fn profile(tau: Real) -> (Real, Real, Real) {
-    let t = tau.clamp(0.0, 1.0);
-    let t2 = t * t;
-    let t3 = t2 * t;
-    let s = t3 * (10.0 + t * (-15.0 + 6.0 * t));
-    let ds = 30.0 * t2 * (1.0 - t) * (1.0 - t);
-    let dds = 60.0 * t * (1.0 + t * (-3.0 + 2.0 * t));
-    (s, ds, dds)
-}
-
-/// The smallest duration T, s, of a minimum-jerk move of `distance` (rad
-/// or m, sign ignored) whose peak velocity is at most `max_velocity` and
-/// peak acceleration at most `max_acceleration` (units per s and s², > 0):
-/// max(15/8 · Δ/v, √(10/√3 · Δ/a)).
-#[inline]
-pub fn duration(distance: Real, max_velocity: Real, max_acceleration: Real) -> Real {
-    let d = distance.abs();
-    let t_v = PEAK_VELOCITY * d / max_velocity;
-    let t_a = (PEAK_ACCELERATION * d / max_acceleration).sqrt();
-    t_v.max(t_a)
-}
-
-/// Where a profile of duration `duration` is after `elapsed` seconds:
-/// (s, ṡ in 1/s). A zero duration is finished.
-#[inline]
-fn scale(elapsed: Real, duration: Real) -> (Real, Real) {
-    if elapsed >= duration {
-        return (1.0, 0.0);
+impl RuckigErrorHandler for Refuse {
+    fn handle_validation_error(_message: &str) -> Result<(), RuckigError> {
+        Err(RuckigError::ValidationError(String::new()))
     }
-    let (s, ds, _) = profile(elapsed / duration);
-    (s, ds / duration)
+
+    fn handle_calculator_error(_message: &str) -> Result<(), RuckigError> {
+        Err(RuckigError::CalculatorError(String::new()))
+    }
 }
 
-/// A synchronised minimum-jerk joint trajectory: q(t) = q_0 + Δ s(t/T),
-/// q̇(t) = Δ ṡ(t/T) / T, per joint rad (m for prismatic joints).
+/// The generator found no motion to a goal (a numerical corner Ruckig
+/// reports rather than violating a limit); the goal is refused and the
+/// motion under way continues.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "the trajectory generator (Ruckig) found no motion to this goal within the [trajectory] limits ({result}); the previous motion goes on"
+)]
+pub struct PlanError {
+    /// What Ruckig returned.
+    pub result: &'static str,
+}
+
+fn plan_error(r: Result<RuckigResult, RuckigError>) -> Result<(), PlanError> {
+    let result = match r {
+        Ok(RuckigResult::Working | RuckigResult::Finished) => return Ok(()),
+        Ok(RuckigResult::ErrorInvalidInput) | Err(RuckigError::ValidationError(_)) => {
+            "invalid input"
+        }
+        Ok(RuckigResult::ErrorTrajectoryDuration) => "duration beyond its numerical range",
+        Ok(RuckigResult::ErrorPositionalLimits) => "position limits",
+        Ok(_) | Err(RuckigError::CalculatorError(_)) => "calculation failed",
+    };
+    Err(PlanError { result })
+}
+
+/// Per-axis limits of one generator, each > 0 (validated by the caller).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisLimits {
+    /// Peak velocity per axis (rad/s or m/s).
+    pub velocity: JointVector,
+    /// Peak acceleration per axis (rad/s² or m/s²).
+    pub acceleration: JointVector,
+    /// Peak jerk per axis (rad/s³ or m/s³).
+    pub jerk: JointVector,
+}
+
+/// Limits of a task-space trajectory of the task frame, per world axis,
+/// each > 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskLimits {
+    /// Peak speed of the frame's origin along each world axis, m/s.
+    pub linear_velocity: Real,
+    /// Peak acceleration of the origin along each world axis, m/s².
+    pub linear_acceleration: Real,
+    /// Peak jerk of the origin along each world axis, m/s³.
+    pub linear_jerk: Real,
+    /// Peak angular speed of the frame about each world axis, rad/s.
+    pub angular_velocity: Real,
+    /// Peak angular acceleration about each world axis, rad/s².
+    pub angular_acceleration: Real,
+    /// Peak angular jerk about each world axis, rad/s³.
+    pub angular_jerk: Real,
+}
+
+/// The generator of one space: Ruckig, its input (current state, target,
+/// limits) and output, a scratch plan to check a goal with, and the
+/// stream's clock.
+#[derive(Debug, Clone)]
+struct Otg<const DOF: usize> {
+    otg: Ruckig<DOF, Refuse>,
+    input: InputParameter<DOF>,
+    output: OutputParameter<DOF>,
+    check: Trajectory<DOF>,
+    n: usize,
+    /// The target before the goal being checked ([`Otg::save`]).
+    saved_p: Vec<Real>,
+    saved_v: Vec<Real>,
+    saved_d: Option<Real>,
+    /// Held ([`Otg::hold`]) and no goal since.
+    resting: bool,
+    /// The last goal is planned (the output samples its plan).
+    planned: bool,
+    /// Seconds since the last goal.
+    since_goal: Real,
+    /// After this long without a goal a moving target re-plans to rest, s.
+    stream_timeout: Real,
+}
+
+impl<const DOF: usize> Otg<DOF> {
+    /// `DOF` 0: `n` axes on the heap (allocated here, reused after).
+    fn new(n: usize, limits: &AxisLimits, dt: Real, stream_timeout: Real) -> Self {
+        let dofs = (DOF == 0).then_some(n);
+        let mut input = InputParameter::new(dofs);
+        // Phase synchronisation: a rest-to-rest move is a straight line
+        // (Ruckig falls back to time synchronisation where it cannot be).
+        input.synchronization = Synchronization::Phase;
+        for i in 0..n {
+            input.max_velocity[i] = limits.velocity[i];
+            input.max_acceleration[i] = limits.acceleration[i];
+            input.max_jerk[i] = limits.jerk[i];
+        }
+        Self {
+            otg: Ruckig::new(dofs, dt),
+            input,
+            output: OutputParameter::new(dofs),
+            check: Trajectory::new(dofs),
+            n,
+            saved_p: vec![0.0; n],
+            saved_v: vec![0.0; n],
+            saved_d: None,
+            resting: true,
+            planned: false,
+            since_goal: 0.0,
+            stream_timeout,
+        }
+    }
+
+    /// At rest at `x` (target too), or moving at `v` with zero acceleration
+    /// towards a target at rest at `x`.
+    fn hold(&mut self, x: &[Real], v: Option<&[Real]>) {
+        for i in 0..self.n {
+            self.input.current_position[i] = x[i];
+            self.input.current_velocity[i] = v.map_or(0.0, |v| v[i]);
+            self.input.current_acceleration[i] = 0.0;
+            self.input.target_position[i] = x[i];
+            self.input.target_velocity[i] = 0.0;
+            self.input.target_acceleration[i] = 0.0;
+            self.output.new_position[i] = x[i];
+            self.output.new_velocity[i] = self.input.current_velocity[i];
+            self.output.new_acceleration[i] = 0.0;
+        }
+        self.input.minimum_duration = None;
+        self.since_goal = 0.0;
+        self.resting = true;
+    }
+
+    /// Keep the target as now set (position, velocity, minimum duration)
+    /// to restore it if a new one is refused.
+    fn save(&mut self) {
+        for i in 0..self.n {
+            self.saved_p[i] = self.input.target_position[i];
+            self.saved_v[i] = self.input.target_velocity[i];
+        }
+        self.saved_d = self.input.minimum_duration;
+    }
+
+    fn restore(&mut self) {
+        for i in 0..self.n {
+            self.input.target_position[i] = self.saved_p[i];
+            self.input.target_velocity[i] = self.saved_v[i];
+        }
+        self.input.minimum_duration = self.saved_d;
+    }
+
+    /// Check the target now in `input` by planning it into the scratch
+    /// plan; the next [`Otg::step`] plans it for real.
+    fn check(&mut self, reach_in: Real) -> Result<(), PlanError> {
+        for i in 0..self.n {
+            self.input.target_acceleration[i] = 0.0;
+        }
+        self.input.minimum_duration = (reach_in > 0.0).then_some(reach_in);
+        plan_error(self.otg.calculate(&self.input, &mut self.check))?;
+        self.since_goal = 0.0;
+        self.resting = false;
+        self.planned = false;
+        Ok(())
+    }
+
+    /// One period: re-plan if the target changed, sample the plan Δt on,
+    /// and make the sample the current state. A moving target without a
+    /// goal for the stream timeout is sent to rest at the last goal first.
+    fn step(&mut self, dt: Real) {
+        self.since_goal += dt;
+        if self.since_goal >= self.stream_timeout
+            && (0..self.n).any(|i| self.input.target_velocity[i] != 0.0)
+        {
+            self.save();
+            for i in 0..self.n {
+                self.input.target_velocity[i] = 0.0;
+            }
+            self.input.minimum_duration = None;
+            if self.otg.calculate(&self.input, &mut self.check).is_err() {
+                self.restore();
+            }
+        }
+        // A plan checked before cannot fail here; should it, the target
+        // stays where it is (the state is not advanced).
+        if let Ok(RuckigResult::Working | RuckigResult::Finished) =
+            self.otg.update(&self.input, &mut self.output)
+        {
+            self.output.pass_to_input(&mut self.input);
+            self.planned = true;
+        }
+    }
+
+    /// Whether the target is at rest on the goal: held, or the plan of the
+    /// last goal (one without velocity) run out.
+    fn is_done(&self) -> bool {
+        (0..self.n).all(|i| self.input.target_velocity[i] == 0.0)
+            && (self.resting
+                || (self.planned && self.output.time >= self.output.trajectory.get_duration()))
+    }
+}
+
+/// The online trajectory generator of the joint targets: q, q̇, q̈ per
+/// joint, rad (m for prismatic joints), continuous across goals.
 #[derive(Debug, Clone)]
 pub struct JointTrajectory {
-    max_velocity: JointVector,
-    max_acceleration: JointVector,
-    start: JointVector,
-    delta: JointVector,
-    /// The goal as reached: the goal itself, or for a shortest-path joint
-    /// `start + delta` (an equivalent of it).
-    end: JointVector,
-    duration: Real,
-    elapsed: Real,
+    g: Otg<0>,
 }
 
 impl JointTrajectory {
-    /// At rest at zero, with per-joint limits: rad/s (m/s) and rad/s²
-    /// (m/s²), every entry > 0 (validated by the caller). Allocates.
-    pub fn new(max_velocity: JointVector, max_acceleration: JointVector) -> Self {
-        let n = max_velocity.len();
-        assert_eq!(
-            max_acceleration.len(),
-            n,
-            "one acceleration limit per joint"
+    /// At rest at zero, with per-joint limits (one entry per joint, each
+    /// positive, validated by the caller), for periods of `dt` s,
+    /// re-planning to rest after `stream_timeout` s without a goal.
+    /// Allocates.
+    pub fn new(limits: &AxisLimits, dt: Real, stream_timeout: Real) -> Self {
+        let n = limits.velocity.len();
+        assert!(
+            limits.acceleration.len() == n && limits.jerk.len() == n,
+            "one limit per joint"
         );
         Self {
-            max_velocity,
-            max_acceleration,
-            start: JointVector::zeros(n),
-            delta: JointVector::zeros(n),
-            end: JointVector::zeros(n),
-            duration: 0.0,
-            elapsed: 0.0,
+            g: Otg::new(n, limits, dt, stream_timeout),
         }
     }
 
-    /// Stop at `q` (rad), at rest: the next sample is `q`, velocity zero.
-    pub fn hold(&mut self, q: &JointVector) {
-        self.start.copy_from(q);
-        self.end.copy_from(q);
-        self.delta.fill(0.0);
-        self.duration = 0.0;
-        self.elapsed = 0.0;
+    /// Stop at `q` (rad), at rest, or from `q` at `qd` (rad/s) coming to
+    /// rest at `q` within the limits (a law switching to joint space keeps
+    /// the arm's nominal velocity).
+    pub fn hold(&mut self, q: &JointVector, qd: Option<&JointVector>) {
+        self.g.hold(q.as_slice(), qd.map(|v| v.as_slice()));
     }
 
-    /// Plan from the current point (at rest) to `goal` (rad): the joints in
-    /// `shortest` take the way within π. Allocates nothing.
-    pub fn retarget(&mut self, goal: &[Real], shortest: &[bool]) {
-        let (s, _) = scale(self.elapsed, self.duration);
-        let mut t = 0.0;
-        for i in 0..goal.len() {
-            // The current point becomes the start.
-            let from = if s >= 1.0 {
-                self.end[i]
+    /// Plan from the current point, with its velocity and acceleration, to
+    /// `goal` (rad) reached with velocity `velocity` (rad/s; `None`: at
+    /// rest) in at least `reach_in` s (0: as fast as the limits allow). The
+    /// joints in `shortest` take the way within π. Refused (nothing
+    /// changes) when Ruckig finds no motion. Allocates nothing.
+    pub fn retarget(
+        &mut self,
+        goal: &[Real],
+        velocity: Option<&[Real]>,
+        reach_in: Real,
+        shortest: &[bool],
+    ) -> Result<(), PlanError> {
+        self.g.save();
+        for i in 0..self.g.n {
+            let from = self.g.input.current_position[i];
+            self.g.input.target_position[i] = if shortest[i] {
+                from + wrap_to_pi(goal[i] - from)
             } else {
-                self.start[i] + self.delta[i] * s
+                goal[i]
             };
-            self.start[i] = from;
-            let d = if shortest[i] {
-                wrap_to_pi(goal[i] - from)
-            } else {
-                goal[i] - from
-            };
-            self.delta[i] = d;
-            self.end[i] = if shortest[i] { from + d } else { goal[i] };
-            t = duration(d, self.max_velocity[i], self.max_acceleration[i]).max(t);
+            self.g.input.target_velocity[i] = velocity.map_or(0.0, |v| v[i]);
         }
-        self.duration = t;
-        self.elapsed = 0.0;
+        let r = self.g.check(reach_in);
+        if r.is_err() {
+            self.g.restore();
+        }
+        r
     }
 
-    /// The point at the current time: q (rad) and q̇ (rad/s) into `q`, `qd`.
-    pub fn sample(&self, q: &mut JointVector, qd: &mut JointVector) {
-        let (s, sd) = scale(self.elapsed, self.duration);
-        if s >= 1.0 {
-            q.copy_from(&self.end);
-            qd.fill(0.0);
-            return;
-        }
-        for i in 0..q.len() {
-            q[i] = self.start[i] + self.delta[i] * s;
-            qd[i] = self.delta[i] * sd;
+    /// One period on: the next point, q (rad) and q̇ (rad/s), into `q`,
+    /// `qd`.
+    pub fn step(&mut self, dt: Real, q: &mut JointVector, qd: &mut JointVector) {
+        self.g.step(dt);
+        for i in 0..self.g.n {
+            q[i] = self.g.input.current_position[i];
+            qd[i] = self.g.input.current_velocity[i];
         }
     }
 
-    /// Move time on by `dt`, s.
-    pub fn advance(&mut self, dt: Real) {
-        self.elapsed = (self.elapsed + dt).min(self.duration);
+    /// The current point's acceleration, rad/s², joint `i`.
+    pub fn acceleration(&self, i: usize) -> Real {
+        self.g.input.current_acceleration[i]
     }
 
-    /// T of the current move, s (0 when holding).
+    /// Duration of the plan of the last goal, s, from when it was taken.
     pub fn duration(&self) -> Real {
-        self.duration
+        self.g.check.get_duration()
     }
 
-    /// Time since the move began, s (at most T).
-    pub fn elapsed(&self) -> Real {
-        self.elapsed
-    }
-
-    /// Whether the goal is reached (the point is the goal, at rest).
+    /// Whether the goal is reached at rest.
     pub fn is_done(&self) -> bool {
-        self.elapsed >= self.duration
+        self.g.is_done()
     }
 }
 
-/// Limits of a task-space trajectory of the task frame, each > 0.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TaskLimits {
-    /// Peak speed of the frame's origin, m/s.
-    pub linear_velocity: Real,
-    /// Peak acceleration of the frame's origin, m/s².
-    pub linear_acceleration: Real,
-    /// Peak angular speed of the frame, rad/s.
-    pub angular_velocity: Real,
-    /// Peak angular acceleration of the frame, rad/s².
-    pub angular_acceleration: Real,
-}
-
-/// A minimum-jerk pose trajectory of the task frame (world from frame):
-/// p(t) = p_0 + Δp s, R(t) = exp(s r) R_0, one T for both.
+/// The online trajectory generator of the task frame's pose (world from
+/// frame), continuous across goals in position, orientation and their
+/// velocities.
 #[derive(Debug, Clone)]
 pub struct TaskTrajectory {
-    limits: TaskLimits,
-    start: Isometry3,
-    end: Isometry3,
-    /// Δp, m, world axes.
-    dp: Vector3,
-    /// r = log(R_end R_startᵀ), rad, world axes.
-    r: Vector3,
-    duration: Real,
-    elapsed: Real,
+    g: Otg<6>,
+    /// R_ref: the current orientation is exp(φ) R_ref, φ the generator's
+    /// axes 3..6 (world axes).
+    r_ref: UnitQuaternion,
 }
 
 impl TaskTrajectory {
-    /// At rest at the identity pose.
-    pub fn new(limits: TaskLimits) -> Self {
+    /// At rest at the identity pose, for periods of `dt` s, re-planning to
+    /// rest after `stream_timeout` s without a goal. Allocates.
+    pub fn new(limits: TaskLimits, dt: Real, stream_timeout: Real) -> Self {
+        let l = &limits;
+        let axes =
+            |lin: Real, ang: Real| JointVector::from_fn(6, |i, _| if i < 3 { lin } else { ang });
+        let axis_limits = AxisLimits {
+            velocity: axes(l.linear_velocity, l.angular_velocity),
+            acceleration: axes(l.linear_acceleration, l.angular_acceleration),
+            jerk: axes(l.linear_jerk, l.angular_jerk),
+        };
         Self {
-            limits,
-            start: Isometry3::identity(),
-            end: Isometry3::identity(),
-            dp: Vector3::zeros(),
-            r: Vector3::zeros(),
-            duration: 0.0,
-            elapsed: 0.0,
+            g: Otg::new(6, &axis_limits, dt, stream_timeout),
+            r_ref: UnitQuaternion::identity(),
         }
     }
 
     /// Stop at `x`, at rest.
     pub fn hold(&mut self, x: &Isometry3) {
-        self.start = *x;
-        self.end = *x;
-        self.dp = Vector3::zeros();
-        self.r = Vector3::zeros();
-        self.duration = 0.0;
-        self.elapsed = 0.0;
+        self.r_ref = x.rotation;
+        let p = x.translation.vector;
+        self.g.hold(&[p.x, p.y, p.z, 0.0, 0.0, 0.0], None);
     }
 
-    /// Plan from the current pose (at rest) to `goal`.
-    pub fn retarget(&mut self, goal: &Isometry3) {
-        let from = self.pose();
-        self.start = from;
-        self.end = *goal;
-        self.dp = goal.translation.vector - from.translation.vector;
-        self.r = rotation_vector(&(goal.rotation * from.rotation.inverse()));
-        let l = &self.limits;
-        self.duration = duration(self.dp.norm(), l.linear_velocity, l.linear_acceleration).max(
-            duration(self.r.norm(), l.angular_velocity, l.angular_acceleration),
-        );
-        self.elapsed = 0.0;
-    }
-
-    /// The pose at the current time (world from task frame).
-    pub fn pose(&self) -> Isometry3 {
-        let (s, _) = scale(self.elapsed, self.duration);
-        if s >= 1.0 {
-            return self.end;
+    /// Plan from the current pose, with its velocity and acceleration, to
+    /// `goal` reached with `velocity` (linear m/s, angular rad/s, world
+    /// axes; `None`: at rest) in at least `reach_in` s (0: as fast as the
+    /// limits allow). Refused (nothing changes) when Ruckig finds no
+    /// motion. Allocates nothing.
+    pub fn retarget(
+        &mut self,
+        goal: &Isometry3,
+        velocity: Option<(Vector3, Vector3)>,
+        reach_in: Real,
+    ) -> Result<(), PlanError> {
+        self.g.save();
+        let before = (self.g.input.clone_state(), self.r_ref);
+        // Re-anchor at the current orientation: φ = 0, φ̇ = ω, φ̈ ≈ ω̇.
+        let phi = self.axes(3);
+        let jl = left_jacobian(&phi);
+        let w = jl * self.rates(3, Rate::Velocity);
+        let wd = jl * self.rates(3, Rate::Acceleration);
+        self.r_ref = UnitQuaternion::from_scaled_axis(phi) * self.r_ref;
+        let inp = &mut self.g.input;
+        for k in 0..3 {
+            inp.current_position[3 + k] = 0.0;
+            inp.current_velocity[3 + k] = w[k];
+            inp.current_acceleration[3 + k] = wd[k];
         }
-        let mut x = self.start;
-        x.translation.vector += self.dp * s;
-        x.rotation = UnitQuaternion::from_scaled_axis(self.r * s) * self.start.rotation;
-        x
+        let phi_goal = rotation_vector(&(goal.rotation * self.r_ref.inverse()));
+        let (v, w_goal) = velocity.unwrap_or((Vector3::zeros(), Vector3::zeros()));
+        let phid_goal = left_jacobian_inverse(&phi_goal) * w_goal;
+        let p = goal.translation.vector;
+        for k in 0..3 {
+            inp.target_position[k] = p[k];
+            inp.target_velocity[k] = v[k];
+            inp.target_position[3 + k] = phi_goal[k];
+            inp.target_velocity[3 + k] = phid_goal[k];
+        }
+        let r = self.g.check(reach_in);
+        if r.is_err() {
+            self.g.input.restore_state(&before.0);
+            self.r_ref = before.1;
+            self.g.restore();
+        }
+        r
     }
 
-    /// The frame's velocity at the current time: (linear m/s, angular
-    /// rad/s), world axes.
+    /// One period on.
+    pub fn step(&mut self, dt: Real) {
+        self.g.step(dt);
+    }
+
+    /// The pose now (world from task frame).
+    pub fn pose(&self) -> Isometry3 {
+        let p = self.axes(0);
+        let r = UnitQuaternion::from_scaled_axis(self.axes(3)) * self.r_ref;
+        Isometry3::from_parts(p.into(), r)
+    }
+
+    /// The frame's velocity now: (linear m/s, angular rad/s), world axes.
     pub fn velocity(&self) -> (Vector3, Vector3) {
-        let (_, sd) = scale(self.elapsed, self.duration);
-        (self.dp * sd, self.r * sd)
+        let w = left_jacobian(&self.axes(3)) * self.rates(3, Rate::Velocity);
+        (self.rates(0, Rate::Velocity), w)
     }
 
-    /// Move time on by `dt`, s.
-    pub fn advance(&mut self, dt: Real) {
-        self.elapsed = (self.elapsed + dt).min(self.duration);
-    }
-
-    /// T of the current move, s (0 when holding).
+    /// Duration of the plan of the last goal, s, from when it was taken.
     pub fn duration(&self) -> Real {
-        self.duration
+        self.g.check.get_duration()
     }
 
-    /// Whether the goal is reached.
+    /// Whether the goal is reached at rest.
     pub fn is_done(&self) -> bool {
-        self.elapsed >= self.duration
+        self.g.is_done()
     }
+
+    fn axes(&self, from: usize) -> Vector3 {
+        let c = &self.g.input.current_position;
+        Vector3::new(c[from], c[from + 1], c[from + 2])
+    }
+
+    fn rates(&self, from: usize, rate: Rate) -> Vector3 {
+        let c = match rate {
+            Rate::Velocity => &self.g.input.current_velocity,
+            Rate::Acceleration => &self.g.input.current_acceleration,
+        };
+        Vector3::new(c[from], c[from + 1], c[from + 2])
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Rate {
+    Velocity,
+    Acceleration,
+}
+
+/// The current state of a 6-axis input, to undo a refused re-anchoring.
+trait SaveState {
+    fn clone_state(&self) -> [[Real; 6]; 3];
+    fn restore_state(&mut self, s: &[[Real; 6]; 3]);
+}
+
+impl SaveState for InputParameter<6> {
+    fn clone_state(&self) -> [[Real; 6]; 3] {
+        [
+            core::array::from_fn(|i| self.current_position[i]),
+            core::array::from_fn(|i| self.current_velocity[i]),
+            core::array::from_fn(|i| self.current_acceleration[i]),
+        ]
+    }
+
+    fn restore_state(&mut self, s: &[[Real; 6]; 3]) {
+        self.current_position.copy_from_slice(&s[0]);
+        self.current_velocity.copy_from_slice(&s[1]);
+        self.current_acceleration.copy_from_slice(&s[2]);
+    }
+}
+
+/// φ×, the cross-product matrix of φ.
+fn hat(phi: &Vector3) -> Matrix3 {
+    Matrix3::new(
+        0.0, -phi.z, phi.y, //
+        phi.z, 0.0, -phi.x, //
+        -phi.y, phi.x, 0.0,
+    )
+}
+
+/// J_l(φ), the left Jacobian of SO(3): ω = J_l(φ) φ̇ for R = exp(φ) R_ref,
+/// I + (1 − cos θ)/θ² φ× + (θ − sin θ)/θ³ φ×² with φ× the cross-product
+/// matrix of φ (series below 1e-4 rad).
+pub fn left_jacobian(phi: &Vector3) -> Matrix3 {
+    let t = phi.norm();
+    let k = hat(phi);
+    let (a, b) = if t < 1e-4 {
+        (0.5 - t * t / 24.0, 1.0 / 6.0 - t * t / 120.0)
+    } else {
+        ((1.0 - t.cos()) / (t * t), (t - t.sin()) / (t * t * t))
+    };
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// J_l(φ)⁻¹: I − ½ φ× + (1/θ² − (1 + cos θ)/(2 θ sin θ)) φ×² (series
+/// below 1e-4 rad; θ < π, as a rotation vector's angle is at most π).
+pub fn left_jacobian_inverse(phi: &Vector3) -> Matrix3 {
+    let t = phi.norm();
+    let k = hat(phi);
+    let c = if t < 1e-4 {
+        1.0 / 12.0 + t * t / 720.0
+    } else if (std::f64::consts::PI - t).abs() < 1e-9 {
+        1.0 / (t * t)
+    } else {
+        1.0 / (t * t) - (1.0 + t.cos()) / (2.0 * t * t.sin())
+    };
+    Matrix3::identity() - k * 0.5 + k * k * c
 }
 
 #[cfg(test)]
@@ -313,13 +553,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn profile_peaks_are_the_constants() {
-        let (_, v, _) = profile(0.5);
-        assert!((v - PEAK_VELOCITY).abs() < 1e-12);
-        let (_, _, a) = profile(0.5 - 3f64.sqrt() / 6.0);
-        assert!((a - PEAK_ACCELERATION).abs() < 1e-12, "{a}");
-        assert!((PEAK_ACCELERATION - 10.0 / 3f64.sqrt()).abs() < 1e-15);
-        assert_eq!(profile(0.0), (0.0, 0.0, 0.0));
-        assert_eq!(profile(1.0), (1.0, 0.0, 0.0));
+    fn the_left_jacobian_and_its_inverse_are_inverse_and_match_the_derivative() {
+        for phi in [
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(1e-6, -2e-6, 3e-7),
+            Vector3::new(0.3, -0.2, 0.9),
+            Vector3::new(2.0, 1.0, -0.5),
+        ] {
+            let prod = left_jacobian(&phi) * left_jacobian_inverse(&phi);
+            assert!((prod - Matrix3::identity()).norm() < 1e-12, "{phi}: {prod}");
+            // ω from a finite difference of exp(φ + h φ̇) against J_l φ̇.
+            let phid = Vector3::new(0.2, 0.5, -0.1);
+            let h = 1e-6;
+            let r0 = UnitQuaternion::from_scaled_axis(phi);
+            let r1 = UnitQuaternion::from_scaled_axis(phi + phid * h);
+            let w_fd = rotation_vector(&(r1 * r0.inverse())) / h;
+            let w = left_jacobian(&phi) * phid;
+            assert!((w - w_fd).norm() < 1e-5, "{phi}: {w} vs {w_fd}");
+        }
     }
 }

@@ -8,13 +8,13 @@
 use crate::config::{
     ControllerConfig, GainsConfig, JointLimitPushConfig, MatrixSpec, NullSpaceConfig,
     SetpointFilterConfig, SetpointStepConfig, TorqueLimitConfig, TorqueRateLimitConfig,
-    TrajectoryConfig, TrajectorySwitch, VectorSpec,
+    TrajectoryConfig, VectorSpec,
 };
 use crate::params::{
     ConfigError, LimitPushParams, NullSpaceParams, Params, Reach, SetpointStepParams,
     TrajectoryParams,
 };
-use crate::trajectory::TaskLimits;
+use crate::trajectory::{AxisLimits, TaskLimits};
 use model::math::{JointMatrix, JointVector, Matrix6, Real};
 use model::{Joint, JointKind, Model};
 use nalgebra::DMatrix;
@@ -231,14 +231,15 @@ impl ControllerConfig {
         let null_space = self.null_space.validate(n)?;
         let setpoint_filter_beta = self.setpoint_filter.validate(self.dt)?;
         // The filter spreads a step over time: no bound while it is on.
-        // The trajectory does too, but "auto" switches it with the
-        // backend, so the law applies the bound while it does not
-        // interpolate.
+        // The trajectory does too; a law with it (the formulation's) skips
+        // the bound, the impedance laws (no trajectory) keep it.
+        let trajectory = self
+            .trajectory
+            .validate(n, self.dt, self.setpoint_filter.enabled)?;
         let setpoint_step = self
             .setpoint_step
             .validate()?
             .filter(|_| setpoint_filter_beta.is_none());
-        let trajectory = self.trajectory.validate(n, self.setpoint_filter.enabled)?;
         let shortest_path = joints
             .iter()
             .map(|j| self.shortest_path.enabled && j.kind == JointKind::Continuous)
@@ -465,39 +466,47 @@ impl SetpointStepConfig {
 }
 
 impl TrajectoryConfig {
-    /// The trajectory's limits; `None` when off, and when "auto" meets the
-    /// setpoint filter (`filter_on`: the filter shapes setpoints
-    /// everywhere, the trajectory stays off). `true` with the filter on is
-    /// refused.
-    fn validate(&self, n: usize, filter_on: bool) -> Result<Option<TrajectoryParams>, ConfigError> {
-        let fixed_on = self.enabled == TrajectorySwitch::Fixed(true);
-        if !(fixed_on || (self.enabled == TrajectorySwitch::AUTO && !filter_on)) {
+    /// The generator's limits; `None` when off. On with the setpoint filter
+    /// on is refused.
+    fn validate(
+        &self,
+        n: usize,
+        dt: Real,
+        filter_on: bool,
+    ) -> Result<Option<TrajectoryParams>, ConfigError> {
+        if !self.enabled {
             return Ok(None);
         }
         if filter_on {
             return Err(ConfigError::Exclusive {
                 field: "trajectory.enabled",
                 other: "setpoint_filter.enabled",
-                why: "both shape a far setpoint: choose the trajectory (minimum jerk, bounded velocity and acceleration) or the first-order filter",
+                why: "both shape a goal: choose the trajectory (time-optimal within velocity, acceleration and jerk limits) or the first-order filter, and set the other's enabled = false",
             });
         }
         let positive =
             |field: &str, v: Real, accepted: &'static str| check_range(field, v, v > 0.0, accepted);
+        let per_joint = |field: &str, spec: &VectorSpec, accepted: &'static str| {
+            vector(field, spec, n, |x| x > 0.0, accepted)
+        };
         Ok(Some(TrajectoryParams {
-            max_joint_velocity: vector(
-                "trajectory.max_joint_velocity",
-                &self.max_joint_velocity,
-                n,
-                |x| x > 0.0,
-                "> 0 rad/s (m/s for prismatic joints)",
-            )?,
-            max_joint_acceleration: vector(
-                "trajectory.max_joint_acceleration",
-                &self.max_joint_acceleration,
-                n,
-                |x| x > 0.0,
-                "> 0 rad/s^2 (m/s^2 for prismatic joints)",
-            )?,
+            joint: AxisLimits {
+                velocity: per_joint(
+                    "trajectory.max_joint_velocity",
+                    &self.max_joint_velocity,
+                    "> 0 rad/s (m/s for prismatic joints)",
+                )?,
+                acceleration: per_joint(
+                    "trajectory.max_joint_acceleration",
+                    &self.max_joint_acceleration,
+                    "> 0 rad/s^2 (m/s^2 for prismatic joints)",
+                )?,
+                jerk: per_joint(
+                    "trajectory.max_joint_jerk",
+                    &self.max_joint_jerk,
+                    "> 0 rad/s^3 (m/s^3 for prismatic joints)",
+                )?,
+            },
             task: TaskLimits {
                 linear_velocity: positive(
                     "trajectory.max_linear_velocity",
@@ -509,6 +518,11 @@ impl TrajectoryConfig {
                     self.max_linear_acceleration,
                     "> 0 m/s^2",
                 )?,
+                linear_jerk: positive(
+                    "trajectory.max_linear_jerk",
+                    self.max_linear_jerk,
+                    "> 0 m/s^3",
+                )?,
                 angular_velocity: positive(
                     "trajectory.max_angular_velocity",
                     self.max_angular_velocity,
@@ -519,8 +533,18 @@ impl TrajectoryConfig {
                     self.max_angular_acceleration,
                     "> 0 rad/s^2",
                 )?,
+                angular_jerk: positive(
+                    "trajectory.max_angular_jerk",
+                    self.max_angular_jerk,
+                    "> 0 rad/s^3",
+                )?,
             },
-            auto: !fixed_on,
+            stream_timeout: check_range(
+                "trajectory.stream_timeout",
+                self.stream_timeout,
+                self.stream_timeout >= dt && self.stream_timeout.is_finite(),
+                "finite, >= the control period dt s",
+            )?,
         }))
     }
 }

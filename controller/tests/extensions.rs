@@ -22,7 +22,7 @@ fn start(cfg: &ControllerConfig, q_s: &[f64]) -> Controller {
 
 #[test]
 fn torque_limit_is_on_by_default_at_the_urdf_effort() {
-    let cfg = ControllerConfig::gen3_default();
+    let cfg = common::gen3_steps();
     let q_s = [0.0; 7];
     let mut c = start(&cfg, &q_s);
     // A far target with stiff gains asks for far more than 39 / 9 Nm.
@@ -108,7 +108,7 @@ fn shortest_path_for_continuous_joints_is_on_by_default() {
     let q_s = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let q_d = [-3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let z = [0.0; 7];
-    let on = ControllerConfig::gen3_default();
+    let on = common::gen3_steps();
     let off = on
         // The long way round is a 6 rad step, which the step bound refuses.
         .merged_with_toml("[shortest_path]\nenabled = false\n[setpoint_step]\nenabled = false\n")
@@ -232,7 +232,7 @@ fn joint_limit_push_acts_within_the_margin() {
             .all(|(i, &t)| i == 1 || t == 0.0)
     );
     // Off by default.
-    let mut c = start(&ControllerConfig::gen3_default(), &q_s);
+    let mut c = start(&common::gen3_steps(), &q_s);
     assert!(
         c.step(&Reading {
             q_s: &q_s,

@@ -13,5 +13,6 @@ mod gen3_law;
 mod impedance;
 mod laws;
 mod no_alloc;
+mod streaming;
 mod trajectory;
 mod validation;

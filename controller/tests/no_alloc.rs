@@ -69,7 +69,7 @@ fn ten_thousand_steps_allocate_nothing() {
     // step bound refuses (its own allocation-free refusals are counted in
     // node_no_alloc); here they must be taken, so the bound is off.
     let pure = ControllerConfig::gen3_default()
-        .merged_with_toml("[setpoint_step]\nenabled = false\n")
+        .merged_with_toml("[setpoint_step]\nenabled = false\n[trajectory]\nenabled = false\n")
         .unwrap();
     let all = pure.merged_with_toml(ALL_EXTENSIONS).unwrap();
     let trajectory = all

@@ -351,6 +351,8 @@ fn setpoints_with_random_fields_are_validated_or_refused_by_field() {
                 Ok(ControlMode::Task) => {
                     let p = s.x_d_position.iter().chain(&s.x_d_orientation);
                     assert!(p.clone().all(|v| v.is_finite()));
+                    let v = s.x_d_linear_velocity.iter().chain(&s.x_d_angular_velocity);
+                    assert!(v.chain([&s.reach_in]).all(|v| v.is_finite()));
                     let norm = s.x_d_orientation.iter().map(|v| v * v).sum::<f64>().sqrt();
                     // The tolerance of `Setpoint::validate` (1e-6, not re-exported).
                     assert!((norm - 1.0).abs() <= 1e-6);
@@ -364,6 +366,9 @@ fn setpoints_with_random_fields_are_validated_or_refused_by_field() {
                         "qd_d",
                         "x_d_position",
                         "x_d_orientation",
+                        "x_d_linear_velocity",
+                        "x_d_angular_velocity",
+                        "reach_in",
                     ];
                     assert!(named.iter().any(|f| msg.contains(f)), "{msg}");
                     if let SetpointError::NonFinite { value, .. } = e {

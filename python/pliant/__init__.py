@@ -12,7 +12,7 @@ packages).
 """
 
 from . import ipc, package, wire
-from .client import Handover, NoAnswer, Refused, Robot, SensorsState, StatusState, TruthState, connect
+from .client import Handover, NoAnswer, Refused, Robot, SensorsState, StatusState, Stream, TruthState, connect
 from .ipc import MalformedSample, PliantError, PortError, PublisherTaken
 from .package import PackageError, RobotPackage
 
@@ -31,6 +31,7 @@ __all__ = [
     "RobotPackage",
     "SensorsState",
     "StatusState",
+    "Stream",
     "TruthState",
     "connect",
     "ipc",

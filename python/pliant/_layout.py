@@ -91,17 +91,20 @@ SAMPLES = [
     ),
     (
         "Setpoint",
-        "pliant/Setpoint/v1",
-        "A joint-space or task-space goal for the controller.\n\nJoint mode uses q_d, qd_d (the first n_joints entries); task mode uses x_d_position and x_d_orientation, and n_joints is 0.",
+        "pliant/Setpoint/v2",
+        "A joint-space or task-space goal for the controller.\n\nJoint mode uses q_d, qd_d (the first n_joints entries); task mode uses x_d_position, x_d_orientation and the velocities x_d_linear_velocity, x_d_angular_velocity, and n_joints is 0. Both use reach_in. New in v2: the task velocities and reach_in, what a stream of goals says (the controller's trajectory arrives at each goal with its velocity, in reach_in).",
         [
             ("seq", 0, "u64", None, "", "Counter of the publishing tool, 1 for its first setpoint."),
             ("stamp_ns", 8, "u64", None, "ns", "CLOCK_MONOTONIC when the setpoint was published, ns; a restarted controller compares it with its own start to tell a new goal from one replayed by the service history."),
             ("mode", 16, "u32", None, "", "ControlMode code: 1 = joint, 2 = task."),
             ("n_joints", 20, "u32", None, "", "Active joint count in joint mode (must equal the robot's), 0 in task mode."),
             ("q_d", 24, "f64", 16, "rad", "q_d: desired joint position, rad, about each joint axis."),
-            ("qd_d", 152, "f64", 16, "rad/s", "qd_d: desired joint velocity, rad/s."),
+            ("qd_d", 152, "f64", 16, "rad/s", "qd_d: desired joint velocity, rad/s: the velocity to arrive at q_d with (a stream's feed-forward; 0: at rest)."),
             ("x_d_position", 280, "f64", 3, "m", "x_d position: desired end-frame origin in the robot base (world) frame, m."),
             ("x_d_orientation", 304, "f64", 4, "1", "x_d orientation: desired end-frame orientation, unit quaternion from the end frame to the base frame, stored w, x, y, z (scalar first, the order of nalgebra's Quaternion::new(w, x, y, z), not of its coords storage which is x, y, z, w)."),
+            ("x_d_linear_velocity", 336, "f64", 3, "m/s", "Velocity of the end-frame origin to arrive at x_d with, base (world) axes, m/s (a stream's feed-forward; 0: at rest)."),
+            ("x_d_angular_velocity", 360, "f64", 3, "rad/s", "Angular velocity of the end frame to arrive at x_d with, base (world) axes, rad/s (0: at rest)."),
+            ("reach_in", 384, "f64", None, "s", "Reach the goal this long after the controller takes it, s, 0 ..= 600 (0: as soon as the trajectory's limits allow; they may make it later, never earlier). A stream at f Hz sends 1/f."),
         ],
     ),
     (

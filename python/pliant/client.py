@@ -306,10 +306,7 @@ class Robot:
             replies.close()
             status.close()
 
-    def set_joint(self, q: Sequence[float], qd: Optional[Sequence[float]] = None, timeout: float = 3.0) -> None:
-        """A joint-space goal q_d (rad), optional qd_d (rad/s, default 0).
-        Returns once the controller accepted it; raises :class:`Refused`
-        with the bound broken otherwise (the robot keeps its goal)."""
+    def _joint_setpoint(self, q: Sequence[float], qd: Optional[Sequence[float]]) -> wire.Setpoint:
         q = [float(v) for v in np.asarray(q, dtype=np.float64).ravel()]
         if not 1 <= len(q) <= wire.MAX_JOINTS:
             raise Refused(f"q has {len(q)} values; accepted: 1..={wire.MAX_JOINTS}")
@@ -328,14 +325,15 @@ class Robot:
             _finite("qd", qd)
             for i, v in enumerate(qd):
                 sp.qd_d[i] = v
-        self._send_setpoint(sp, timeout)
+        return sp
 
-    def set_pose(
-        self, position: Sequence[float], orientation_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0), timeout: float = 3.0
-    ) -> None:
-        """A task-space goal of the end frame: position (m, base frame) and
-        unit quaternion (w, x, y, z). Accepted or :class:`Refused` as
-        :meth:`set_joint`."""
+    def _pose_setpoint(
+        self,
+        position: Sequence[float],
+        orientation_wxyz: Sequence[float],
+        linear_velocity: Optional[Sequence[float]] = None,
+        angular_velocity: Optional[Sequence[float]] = None,
+    ) -> wire.Setpoint:
         p = [float(v) for v in position]
         o = [float(v) for v in orientation_wxyz]
         if len(p) != 3 or len(o) != 4:
@@ -354,7 +352,46 @@ class Robot:
             sp.x_d_position[i] = v
         for i, v in enumerate(o):
             sp.x_d_orientation[i] = v
-        self._send_setpoint(sp, timeout)
+        for name, vel, field in (
+            ("linear_velocity", linear_velocity, sp.x_d_linear_velocity),
+            ("angular_velocity", angular_velocity, sp.x_d_angular_velocity),
+        ):
+            if vel is None:
+                continue
+            vel = [float(v) for v in vel]
+            if len(vel) != 3:
+                raise Refused(f"{name} has {len(vel)} values; accepted: 3 (base axes)")
+            _finite(name, vel)
+            for i, v in enumerate(vel):
+                field[i] = v
+        return sp
+
+    def set_joint(self, q: Sequence[float], qd: Optional[Sequence[float]] = None, timeout: float = 3.0) -> None:
+        """A joint-space goal q_d (rad), optional qd_d (rad/s, default 0:
+        arrive at rest). Returns once the controller accepted it; raises
+        :class:`Refused` with the bound broken otherwise (the robot keeps
+        its goal). For goals sent again and again (teleoperation, a
+        policy), :meth:`stream` is the way: it does not wait for each
+        answer and tells the controller the stream's velocity and rate."""
+        self._send_setpoint(self._joint_setpoint(q, qd), timeout)
+
+    def set_pose(
+        self, position: Sequence[float], orientation_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0), timeout: float = 3.0
+    ) -> None:
+        """A task-space goal of the end frame: position (m, base frame) and
+        unit quaternion (w, x, y, z), reached at rest. Accepted or
+        :class:`Refused` as :meth:`set_joint`."""
+        self._send_setpoint(self._pose_setpoint(position, orientation_wxyz), timeout)
+
+    def stream(self, rate_hz: float, timeout: float = 3.0) -> "Stream":
+        """A stream of goals sent ``rate_hz`` times a second by the caller
+        (1 ..= 1000 Hz; call :meth:`Stream.joint` or :meth:`Stream.pose` at
+        that rate): each goal is published at once with the velocity the
+        stream implies and ``reach_in = 1 / rate_hz``, so the controller's
+        trajectory passes through the goals instead of stopping at each.
+        Use it as a context manager. Waits up to ``timeout`` s for the
+        controller's status first (:class:`NoAnswer`)."""
+        return Stream(self, rate_hz, timeout)
 
     def push(
         self,
@@ -559,6 +596,151 @@ class Handover:
     window_periods: int
     #: The configuration the controller runs now (TOML).
     config: str
+
+
+class Stream:
+    """Goals streamed at a fixed rate (:meth:`Robot.stream`).
+
+    Each :meth:`joint` (or :meth:`pose`) publishes one goal and returns
+    without waiting; the controller's replies are read as they come and the
+    first refusal raises :class:`Refused` from the next call (the robot
+    keeps following the goals it took). Unless given, the goal's velocity
+    is the stream's own: the difference to the previous goal times the
+    rate (zero for the first goal), the feed-forward the controller's
+    trajectory arrives with; a goal that jumps (a new start, a reset) should
+    say ``qd`` itself (zeros: arrive at rest), or its implied velocity may
+    exceed ``trajectory.max_joint_velocity`` and be refused. Stop calling
+    and the controller brings the arm to rest at the last goal after
+    ``trajectory.stream_timeout``."""
+
+    def __init__(self, robot: Robot, rate_hz: float, timeout: float) -> None:
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
+            raise ValueError(f"rate_hz = {rate_hz}: accepted 1 ..= 1000 Hz")
+        if not (math.isfinite(timeout) and timeout > 0):
+            raise ValueError(f"timeout = {timeout} s: accepted > 0")
+        self.robot = robot
+        #: The rate the caller sends at, Hz.
+        self.rate_hz = float(rate_hz)
+        #: Goals published and refused so far.
+        self.sent = 0
+        self.refused = 0
+        self._prev: Optional[np.ndarray] = None
+        self._prev_pose: Optional[tuple] = None
+        ns = robot.ns
+        status = ipc.Receiver(robot.node, ipc.status(ns), ipc.LATEST_BUFFER)
+        try:
+            if status.recv_timeout(timeout) is None:
+                raise NoAnswer(f"no controller is running for robot '{ns}' (no status within {timeout} s)")
+        finally:
+            status.close()
+        self._replies = ipc.Receiver(robot.node, ipc.setpoint_reply(ns), ipc.MAX_BUFFER)
+        self._tx = ipc.Sender(robot.node, ipc.setpoint(ns))
+        self._first_seq: Optional[int] = None
+        self._refusal: Optional[str] = None
+
+    def __enter__(self) -> "Stream":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Drops the ports; the controller brings the arm to rest at the
+        last goal once the stream timeout passes."""
+        for port in ("_tx", "_replies"):
+            p = getattr(self, port, None)
+            if p is not None:
+                p.close()
+                setattr(self, port, None)
+
+    def _publish(self, sp: wire.Setpoint) -> None:
+        self._check_replies()
+        if self._refusal is not None:
+            why, self._refusal = self._refusal, None
+            raise Refused(why)
+        sp.reach_in = 1.0 / self.rate_hz
+        sp.seq = ipc.monotonic_ns()
+        sp.stamp_ns = sp.seq
+        if self._first_seq is None:
+            self._first_seq = sp.seq
+        self._tx.update_connections()
+        self._tx.send(sp)
+        self.sent += 1
+
+    def _check_replies(self) -> None:
+        if self._first_seq is None:
+            return
+        while (r := self._replies.take_next()) is not None:
+            if r.setpoint_seq >= self._first_seq and r.verdict != wire.SETPOINT_REPLY_ACCEPTED:
+                self.refused += 1
+                if self._refusal is None:
+                    self._refusal = r.text()
+
+    def joint(self, q: Sequence[float], qd: Optional[Sequence[float]] = None) -> None:
+        """The next joint goal q_d (rad); ``qd`` (rad/s) the velocity to pass
+        it with, by default the stream's own (see :class:`Stream`)."""
+        q_arr = np.asarray(q, dtype=np.float64).ravel()
+        if qd is None:
+            if self._prev is not None and self._prev.shape == q_arr.shape:
+                qd = (q_arr - self._prev) * self.rate_hz
+            else:
+                qd = np.zeros_like(q_arr)
+        sp = self.robot._joint_setpoint(q_arr, qd)
+        self._publish(sp)
+        self._prev = q_arr.copy()
+
+    def pose(
+        self,
+        position: Sequence[float],
+        orientation_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+        linear_velocity: Optional[Sequence[float]] = None,
+        angular_velocity: Optional[Sequence[float]] = None,
+    ) -> None:
+        """The next pose goal of the end frame (m, unit quaternion w, x, y,
+        z, base frame); the velocities (m/s, rad/s, base axes) by default
+        the stream's own: the position's difference and the rotation from
+        the previous goal's orientation to this one, times the rate."""
+        p = np.asarray(position, dtype=np.float64).ravel()
+        o = np.asarray(orientation_wxyz, dtype=np.float64).ravel()
+        if self._prev_pose is not None and p.shape == (3,) and o.shape == (4,):
+            p0, o0 = self._prev_pose
+            if linear_velocity is None:
+                linear_velocity = (p - p0) * self.rate_hz
+            if angular_velocity is None:
+                angular_velocity = _rotation_vector(_qmul(o, _qconj(o0))) * self.rate_hz
+        sp = self.robot._pose_setpoint(p, o, linear_velocity, angular_velocity)
+        self._publish(sp)
+        self._prev_pose = (p.copy(), o.copy())
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions (w, x, y, z)."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _qconj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def _rotation_vector(q: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis × angle, rad, angle in [0, π]) of the unit
+    quaternion q (w, x, y, z)."""
+    w, v = q[0], np.asarray(q[1:])
+    if w < 0:
+        w, v = -w, -v
+    s = float(np.linalg.norm(v))
+    if s < 1e-12:
+        return v * (2.0 / w)
+    return v * (2.0 * math.atan2(s, w) / s)
 
 
 def connect(ns: Optional[str] = None, **kwargs) -> Robot:

@@ -46,9 +46,10 @@ def test_read_iterate_set_refuse_push(start_system):
             break
     assert abs(robot.truth().q[3] - goal[3]) < 0.05, robot.truth().q
 
-    # Refusal: the controller's message, and the goal stays.
-    with pytest.raises(pliant.Refused, match="setpoint_step.max_joint"):
-        robot.set_joint(goal + np.array([0.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    # Refusal: the controller's message, and the goal stays (a velocity to
+    # arrive with beyond the trajectory's limit).
+    with pytest.raises(pliant.Refused, match="trajectory.max_joint_velocity"):
+        robot.set_joint(goal, qd=[0.0, 0.0, 0.0, 1.2, 0.0, 0.0, 0.0])
     assert robot.status().setpoint_seq == accepted
     assert robot.status().setpoints_rejected == 1
     # Refused before sending, by the package's limits (as `pliant set`).
@@ -130,3 +131,45 @@ def test_reads_time_out_without_a_system():
         gc.collect()
         ipc.release_prefix(ipc.config(prefix=prefix))
     assert leftovers(prefix) == []
+
+
+def test_a_stream_of_goals_is_followed_and_a_refusal_is_raised(start_system):
+    """``robot.stream``: a 0.2 rad, 0.5 Hz cosine on joint 4 sent at 30 Hz of
+    the system's device time (lockstep runs faster than real time, so the
+    goals are paced by the status' clock): every goal taken, joint 4 moves
+    through its 0.4 rad, the arm comes to rest at the last goal; a goal
+    whose velocity breaks the limit is refused and raised."""
+    s = start_system("stream")
+    robot = s.robot
+    start = robot.status()
+    q0 = start.q_n.copy()
+    rate = 30.0
+    t0 = start.device_time_ns
+    sent = 0
+    lo, hi = np.inf, -np.inf
+    with robot.stream(rate_hz=rate) as stream:
+        for st in robot.iterate("status", timeout=10.0):
+            t = (st.device_time_ns - t0) * 1e-9
+            q4 = robot.truth().q[3]
+            lo, hi = min(lo, q4), max(hi, q4)
+            if t >= 5.5:
+                break
+            if t < 4.5 and t * rate >= sent:
+                goal = q0.copy()
+                goal[3] += 0.2 * (1.0 - np.cos(2.0 * np.pi * 0.5 * sent / rate))
+                stream.joint(goal)
+                sent += 1
+        assert stream.sent == sent >= 130, sent
+        # A goal passed faster than the trajectory's limit: refused, and the
+        # next call raises it (the controller answers after its period).
+        jump = q0.copy()
+        jump[3] += 0.3
+        stream.joint(jump, qd=[0.0, 0.0, 0.0, 1.2, 0.0, 0.0, 0.0])
+        for st in robot.iterate("status", timeout=10.0):
+            if st.setpoints_rejected >= 1:
+                break
+        with pytest.raises(pliant.Refused, match="trajectory.max_joint_velocity"):
+            stream.joint(jump, qd=np.zeros(7))
+    assert stream.refused >= 1
+    assert hi - lo > 0.9 * 0.4, (lo, hi)
+    assert robot.status().setpoints_rejected == stream.refused

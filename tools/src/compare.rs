@@ -364,7 +364,9 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
     let base = system::config::package_config(&pkg, &model)?;
-    let over = format!("[controller]\nlaw = {law:?}\n");
+    // The laws are compared on their answer to a step: goals go to the law
+    // as steps, not through the trajectory generator.
+    let over = format!("[controller]\nlaw = {law:?}\n[controller.trajectory]\nenabled = false\n");
     let system = system::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
     let g = goals(&model, &system, &pkg.robot.home, &pkg.demo)?;
     let sc = phases(&model, &g, pkg.demo.push_force)?;

@@ -340,7 +340,11 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
 pub fn run(robot: &TargetArgs) -> Result<DemoResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
-    let system = system::config::package_config(&pkg, &model)?;
+    let mut system = system::config::package_config(&pkg, &model)?;
+    // The phases measure the law's answer to a step (static error, the
+    // observer's effect, the push's stiffness): goals go to the law as
+    // steps, not through the trajectory generator.
+    system.controller.trajectory.enabled = false;
     let sc = scenario(
         &model,
         &pkg.robot.home,

@@ -5,7 +5,7 @@
 //! (`gains.kp`, `null_space.stiffness`, `trajectory.enabled`), with or
 //! without the `controller.` in front; the eight gain matrices may be named
 //! alone (`kp` is `gains.kp`). `VALUE` is a TOML value: `30`, `[30, 30, 20]`,
-//! `true`, `"auto"`. The change is checked here first, by the loader a
+//! `true`, `"task"`. The change is checked here first, by the loader a
 //! system file goes through ([`system::config::load_str_over`]) over what
 //! the controller runs now, so a refused change is refused with a file's
 //! message before anything is sent; the controller checks again (its law is
@@ -224,13 +224,13 @@ mod tests {
             "kp=30",
             "controller.gains.kd=[1,2,3]",
             "null_space.enabled=true",
-            "trajectory.enabled=\"auto\"",
+            "hold=\"task\"",
         ]))
         .unwrap();
         assert_eq!(t["gains"]["kp"].as_integer(), Some(30));
         assert_eq!(t["gains"]["kd"].as_array().unwrap().len(), 3);
         assert_eq!(t["null_space"]["enabled"].as_bool(), Some(true));
-        assert_eq!(t["trajectory"]["enabled"].as_str(), Some("auto"));
+        assert_eq!(t["hold"].as_str(), Some("task"));
     }
 
     #[test]

@@ -36,7 +36,7 @@
 //! | [`Currents`] | HAL → plant | `pliant/Currents/v1` |
 //! | [`Sensors`] | HAL → controller | `pliant/Sensors/v2` |
 //! | [`Torques`] | controller → HAL | `pliant/Torques/v2` |
-//! | [`Setpoint`] | tools → controller | `pliant/Setpoint/v1` |
+//! | [`Setpoint`] | tools → controller | `pliant/Setpoint/v2` |
 //! | [`SetpointReply`] | controller → tools | `pliant/SetpointReply/v1` |
 //! | [`Status`] | controller → tools | `pliant/Status/v1` |
 //! | [`Wrench`] | tools → plant | `pliant/Wrench/v1` |
@@ -405,7 +405,7 @@ fixed_layout! {
     Currents => 5 * 8 + 2 * 4 + MAX_JOINTS * 8,
     Sensors => 13 * 8 + 2 * 4 + 3 * MAX_JOINTS * 8,
     Torques => 7 * 8 + 2 * 4 + MAX_JOINTS * 8,
-    Setpoint => 2 * 8 + 2 * 4 + 2 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
+    Setpoint => 2 * 8 + 2 * 4 + 2 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8 + 2 * 3 * 8 + 8,
     SetpointReply => 3 * 8 + 2 * 4 + SETPOINT_REPLY_MESSAGE_CAPACITY,
     Status => 10 * 8 + 4 * 4 + 5 * MAX_JOINTS * 8 + 3 * 8 + 4 * 8,
     Wrench => 3 * 8 + LINK_NAME_CAPACITY + 6 * 8,

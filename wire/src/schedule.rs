@@ -61,6 +61,15 @@ pub struct ScheduledSetpoint {
     /// x_d orientation, unit quaternion w, x, y, z (task mode).
     #[serde(default = "identity")]
     pub x_d_orientation: [f64; 4],
+    /// Linear velocity to arrive at x_d with, m/s, base axes (task mode).
+    #[serde(default)]
+    pub x_d_linear_velocity: [f64; 3],
+    /// Angular velocity to arrive at x_d with, rad/s, base axes (task mode).
+    #[serde(default)]
+    pub x_d_angular_velocity: [f64; 3],
+    /// Time to reach the goal in, s (0: as soon as the limits allow).
+    #[serde(default)]
+    pub reach_in: f64,
 }
 
 fn identity() -> [f64; 4] {
@@ -204,6 +213,9 @@ impl ScheduledSetpoint {
             },
             x_d_position: sp.x_d_position,
             x_d_orientation: sp.x_d_orientation,
+            x_d_linear_velocity: sp.x_d_linear_velocity,
+            x_d_angular_velocity: sp.x_d_angular_velocity,
+            reach_in: sp.reach_in,
         })
     }
 
@@ -231,10 +243,16 @@ impl ScheduledSetpoint {
                         "q_d / qd_d given with mode = task: accepted only with mode = joint".into(),
                     );
                 }
-                Setpoint::pose(self.x_d_position, self.x_d_orientation)
-                    .map_err(|e| e.to_string())?
+                let mut sp = Setpoint::pose(self.x_d_position, self.x_d_orientation)
+                    .map_err(|e| e.to_string())?;
+                sp.x_d_linear_velocity = self.x_d_linear_velocity;
+                sp.x_d_angular_velocity = self.x_d_angular_velocity;
+                sp
             }
         };
+        sp.reach_in = self.reach_in;
+        sp.validate(sp.n_joints as usize)
+            .map_err(|e| e.to_string())?;
         sp.seq = self.seq;
         Ok(sp)
     }

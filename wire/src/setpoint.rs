@@ -15,9 +15,13 @@ sample! {
     /// A joint-space or task-space goal for the controller.
     ///
     /// Joint mode uses `q_d`, `qd_d` (the first `n_joints` entries); task mode uses
-    /// `x_d_position` and `x_d_orientation`, and `n_joints` is 0.
+    /// `x_d_position`, `x_d_orientation` and the velocities `x_d_linear_velocity`,
+    /// `x_d_angular_velocity`, and `n_joints` is 0. Both use `reach_in`. New in
+    /// v2: the task velocities and `reach_in`, what a stream of goals says
+    /// (the controller's trajectory arrives at each goal with its velocity, in
+    /// `reach_in`).
     #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-    #[type_name("pliant/Setpoint/v1")]
+    #[type_name("pliant/Setpoint/v2")]
     pub struct Setpoint {
         /// Counter of the publishing tool, 1 for its first setpoint.
         pub seq: u64,
@@ -33,7 +37,8 @@ sample! {
         /// q_d: desired joint position, rad, about each joint axis.
         #[unit = "rad"]
         pub q_d: JointArray,
-        /// qd_d: desired joint velocity, rad/s.
+        /// qd_d: desired joint velocity, rad/s: the velocity to arrive at q_d with
+        /// (a stream's feed-forward; 0: at rest).
         #[unit = "rad/s"]
         pub qd_d: JointArray,
         /// x_d position: desired end-frame origin in the robot base (world) frame, m.
@@ -45,6 +50,19 @@ sample! {
         /// `coords` storage which is x, y, z, w).
         #[unit = "1"]
         pub x_d_orientation: [f64; 4],
+        /// Velocity of the end-frame origin to arrive at x_d with, base (world)
+        /// axes, m/s (a stream's feed-forward; 0: at rest).
+        #[unit = "m/s"]
+        pub x_d_linear_velocity: [f64; 3],
+        /// Angular velocity of the end frame to arrive at x_d with, base (world)
+        /// axes, rad/s (0: at rest).
+        #[unit = "rad/s"]
+        pub x_d_angular_velocity: [f64; 3],
+        /// Reach the goal this long after the controller takes it, s, 0 ..= 600
+        /// (0: as soon as the trajectory's limits allow; they may make it later,
+        /// never earlier). A stream at f Hz sends 1/f.
+        #[unit = "s"]
+        pub reach_in: f64,
     }
 }
 
@@ -74,7 +92,8 @@ pub enum SetpointError {
     /// A value is NaN or infinite.
     #[error("setpoint {field}[{index}] = {value} is not finite")]
     NonFinite {
-        /// The field (`q_d`, `qd_d`, `x_d_position`, `x_d_orientation`).
+        /// The field (`q_d`, `qd_d`, `x_d_position`, `x_d_orientation`,
+        /// `x_d_linear_velocity`, `x_d_angular_velocity`, `reach_in`).
         field: &'static str,
         /// Index in the field.
         index: usize,
@@ -152,6 +171,7 @@ impl Setpoint {
     /// which has the model. Returns the mode.
     pub fn validate(&self, robot_joints: usize) -> Result<ControlMode, SetpointError> {
         let mode = self.control_mode()?;
+        finite("reach_in", &[self.reach_in])?;
         match mode {
             ControlMode::Joint => {
                 if self.n_joints as usize != robot_joints {
@@ -167,6 +187,8 @@ impl Setpoint {
             ControlMode::Task => {
                 finite("x_d_position", &self.x_d_position)?;
                 finite("x_d_orientation", &self.x_d_orientation)?;
+                finite("x_d_linear_velocity", &self.x_d_linear_velocity)?;
+                finite("x_d_angular_velocity", &self.x_d_angular_velocity)?;
                 let norm = self
                     .x_d_orientation
                     .iter()

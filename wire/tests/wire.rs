@@ -35,7 +35,7 @@ fn every_sample_has_its_documented_layout_and_versioned_name() {
         ("pliant/Currents/v1", 176),
         ("pliant/Sensors/v2", 496),
         ("pliant/Torques/v2", 192),
-        ("pliant/Setpoint/v1", 336),
+        ("pliant/Setpoint/v2", 392),
         ("pliant/Status/v1", 792),
         ("pliant/Wrench/v1", 136),
         ("pliant/Truth/v1", 928),

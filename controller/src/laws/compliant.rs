@@ -8,13 +8,27 @@ use crate::checks::{check_joint, check_reading, check_task};
 use crate::config::{ControllerConfig, HoldMode};
 use crate::equations;
 use crate::extensions;
-use crate::io::{Mode, NominalState, Reading, Setpoint, SetpointError, StepError, StepOutput};
+use crate::io::{
+    Goal, MAX_REACH_IN, Mode, NominalState, Reading, Setpoint, SetpointError, StepError, StepOutput,
+};
 use crate::law::{Law, LawStatus};
 use crate::params::{ConfigError, Params};
 use crate::trajectory::{JointTrajectory, TaskTrajectory};
 use model::math::{Isometry3, Jacobian, JointVector, Real, Vector3, Vector6};
 use model::{Data, FrameId, Model, gravity};
 use nalgebra::Quaternion;
+
+/// A task goal's velocity must be finite.
+fn check_finite(field: &'static str, x: &Vector3) -> Result<(), SetpointError> {
+    match (0..3).find(|&k| !x[k].is_finite()) {
+        Some(index) => Err(SetpointError::NonFinite {
+            field,
+            index,
+            value: x[index],
+        }),
+        None => Ok(()),
+    }
+}
 
 /// Preallocated buffers of one step.
 #[derive(Debug, Clone)]
@@ -59,16 +73,12 @@ pub struct Controller {
     q_f: JointVector,
     qd_f: JointVector,
     x_f: Isometry3,
-    /// Trajectory extension: the joint and the task interpolator (both or
+    /// Trajectory extension: the joint and the task generator (both or
     /// neither).
     traj_q: Option<JointTrajectory>,
     traj_x: Option<TaskTrajectory>,
-    /// Whether new setpoints are interpolated (`trajectory.enabled` true,
-    /// or "auto" on real hardware).
-    interpolate: bool,
-    /// Whether the targets follow the interpolators: set by a setpoint
-    /// taken while interpolating, cleared by one taken while not (a motion
-    /// under way when "auto" turns off runs out first).
+    /// Whether the targets follow the generators: set by the first goal
+    /// after a start (until then the law holds where it started).
     traj_active: bool,
     /// Null-space posture, rad.
     posture: JointVector,
@@ -81,16 +91,14 @@ impl Controller {
     pub fn new(config: &ControllerConfig, model: Model) -> Result<Self, ConfigError> {
         let params = config.validate(&model)?;
         let n = model.nq();
-        let traj_q = params.trajectory.as_ref().map(|t| {
-            JointTrajectory::new(
-                t.max_joint_velocity.clone(),
-                t.max_joint_acceleration.clone(),
-            )
-        });
+        let traj_q = params
+            .trajectory
+            .as_ref()
+            .map(|t| JointTrajectory::new(&t.joint, params.dt, t.stream_timeout));
         let traj_x = params
             .trajectory
             .as_ref()
-            .map(|t| TaskTrajectory::new(t.task));
+            .map(|t| TaskTrajectory::new(t.task, params.dt, t.stream_timeout));
         let z = || JointVector::zeros(n);
         Ok(Self {
             data_s: Data::new(&model),
@@ -108,7 +116,6 @@ impl Controller {
             q_f: z(),
             qd_f: z(),
             x_f: Isometry3::identity(),
-            interpolate: params.trajectory.as_ref().is_some_and(|t| !t.auto),
             traj_active: false,
             traj_q,
             traj_x,
@@ -183,7 +190,7 @@ impl Controller {
         self.q_f.copy_from(&ws.q_s);
         self.qd_f.fill(0.0);
         if let Some(t) = &mut self.traj_q {
-            t.hold(&ws.q_s);
+            t.hold(&ws.q_s, None);
         }
         self.traj_active = false;
         // The rate limit starts from the gravity-compensated hold.
@@ -223,21 +230,10 @@ impl Controller {
         self.running = false;
     }
 
-    /// Whether new setpoints are interpolated now (`trajectory.enabled`
-    /// true, or "auto" while the backend is real hardware).
+    /// Whether goals go through the trajectory generator (`[trajectory]`
+    /// on).
     pub fn interpolates(&self) -> bool {
-        self.interpolate
-    }
-
-    /// The backend is real hardware (`true`) or a simulation: with
-    /// `trajectory.enabled = "auto"` new setpoints are interpolated only on
-    /// real hardware. A motion under way is not cut short.
-    pub fn set_real_hardware(&mut self, real: bool) {
-        if let Some(t) = &self.params.trajectory
-            && t.auto
-        {
-            self.interpolate = real;
-        }
+        self.traj_q.is_some()
     }
 
     /// [`Controller::start`] from `reading`, then take over `previous`'s
@@ -260,48 +256,74 @@ impl Controller {
         Ok(())
     }
 
-    /// Validate and take a new setpoint (it also selects the law). On error
-    /// the previous setpoint stays. Allocates nothing on success.
+    /// Validate and take a new setpoint (it also selects the law), as soon
+    /// as the limits allow: [`Controller::set_goal`] of [`Goal::now`].
     pub fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
+        self.set_goal(&Goal::now(*setpoint))
+    }
+
+    /// Validate and take a goal: the setpoint, the velocity to arrive with
+    /// and the time to reach it in (followed with the trajectory on; with
+    /// it off the target steps to the setpoint). On error the previous
+    /// goal and motion stay. Allocates nothing on success.
+    pub fn set_goal(&mut self, goal: &Goal<'_>) -> Result<(), SetpointError> {
         if !self.running {
             return Err(SetpointError::NotRunning);
         }
-        match *setpoint {
-            Setpoint::Joint { q_d, qd_d } => self.set_joint_setpoint(q_d, qd_d),
+        if !(goal.reach_in.is_finite() && (0.0..=MAX_REACH_IN).contains(&goal.reach_in)) {
+            return Err(SetpointError::ReachIn {
+                value: goal.reach_in,
+                max: MAX_REACH_IN,
+            });
+        }
+        match goal.setpoint {
+            Setpoint::Joint { q_d, qd_d } => self.set_joint_setpoint(q_d, qd_d, goal.reach_in),
             Setpoint::Task {
                 position,
                 orientation,
-            } => self.set_task_setpoint(position, orientation),
+            } => self.set_task_setpoint(position, orientation, goal.task_velocity, goal.reach_in),
         }
     }
 
-    /// [`Controller::set_setpoint`] for q_d (rad) and q̇_d (rad/s; `None`:
+    /// [`Controller::set_goal`] for q_d (rad) and q̇_d (rad/s; `None`:
     /// zero): the joint-space law from now on.
     fn set_joint_setpoint(
         &mut self,
         q_d: &[Real],
         qd_d: Option<&[Real]>,
+        reach_in: Real,
     ) -> Result<(), SetpointError> {
         let p = &self.params;
-        let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
+        let bound = p.setpoint_step.as_ref().filter(|_| self.traj_q.is_none());
         check_joint(&self.model, p, bound, &self.state.q_n, q_d, qd_d)?;
-        if self.mode != Mode::Joint || !self.traj_active {
-            // Filter and trajectory restart from where the nominal
-            // arm is (a trajectory that was not followed holds an
-            // old point).
-            if self.mode != Mode::Joint {
-                self.q_f.copy_from(&self.state.q_n);
-            }
-            if let Some(t) = &mut self.traj_q {
-                t.hold(&self.state.q_n);
-            }
-        }
-        if let Some(t) = &mut self.traj_q
-            && self.interpolate
+        if let (Some(t), Some(v)) = (&p.trajectory, qd_d)
+            && let Some(i) = (0..v.len()).find(|&i| v[i].abs() > t.joint.velocity[i])
         {
-            t.retarget(q_d, &p.shortest_path);
+            return Err(SetpointError::OverTrajectoryLimit {
+                field: "qd_d",
+                index: i,
+                value: v[i],
+                key: "trajectory.max_joint_velocity",
+                limit: t.joint.velocity[i],
+            });
         }
-        self.traj_active = self.interpolate;
+        if let Some(t) = &mut self.traj_q {
+            if self.mode != Mode::Joint {
+                // From task space: the generator starts from where the
+                // nominal arm is and how it moves.
+                t.hold(&self.state.q_n, Some(&self.state.qd_n));
+            } else if !self.traj_active {
+                // From the hold: from the target the law holds (q_n has
+                // moved from it by the law's static error since the start,
+                // a step of K_p times that).
+                t.hold(&self.q_f, Some(&self.qd_f));
+            }
+            t.retarget(q_d, qd_d, reach_in, &p.shortest_path)?;
+            self.traj_active = true;
+        } else if self.mode != Mode::Joint {
+            // The filter restarts from where the nominal arm is.
+            self.q_f.copy_from(&self.state.q_n);
+        }
         self.q_d.copy_from_slice(q_d);
         match qd_d {
             Some(v) => self.qd_d.copy_from_slice(v),
@@ -311,15 +333,18 @@ impl Controller {
         Ok(())
     }
 
-    /// [`Controller::set_setpoint`] for x_d (position, m; orientation, a
-    /// unit quaternion; world frame): the task-space law from now on.
+    /// [`Controller::set_goal`] for x_d (position, m; orientation, a unit
+    /// quaternion; world frame) and the velocity to arrive with: the
+    /// task-space law from now on.
     fn set_task_setpoint(
         &mut self,
         position: Vector3,
         orientation: Quaternion<Real>,
+        velocity: Option<(Vector3, Vector3)>,
+        reach_in: Real,
     ) -> Result<(), SetpointError> {
         let p = &self.params;
-        let bound = p.setpoint_step.as_ref().filter(|_| !self.interpolate);
+        let bound = p.setpoint_step.as_ref().filter(|_| self.traj_x.is_none());
         let x_d = check_task(
             p,
             bound,
@@ -335,29 +360,63 @@ impl Controller {
             position,
             orientation,
         )?;
-        if self.mode != Mode::Task || !self.traj_active {
-            let ws = &mut self.ws;
-            let x_n = equations::x_n(
+        if let Some((v, w)) = velocity {
+            check_finite("linear_velocity", &v)?;
+            check_finite("angular_velocity", &w)?;
+            if let Some(t) = &p.trajectory {
+                let over = |field, key, x: &Vector3, limit: Real| match (0..3)
+                    .find(|&k| x[k].abs() > limit)
+                {
+                    Some(k) => Err(SetpointError::OverTrajectoryLimit {
+                        field,
+                        index: k,
+                        value: x[k],
+                        key,
+                        limit,
+                    }),
+                    None => Ok(()),
+                };
+                over(
+                    "linear_velocity",
+                    "trajectory.max_linear_velocity",
+                    &v,
+                    t.task.linear_velocity,
+                )?;
+                over(
+                    "angular_velocity",
+                    "trajectory.max_angular_velocity",
+                    &w,
+                    t.task.angular_velocity,
+                )?;
+            }
+        }
+        let x_n = if self.mode != Mode::Task {
+            Some(equations::x_n(
                 &self.model,
                 &mut self.data_n,
                 p.frame,
                 &self.state.q_n,
-                &mut ws.j_n,
-            );
-            if self.mode != Mode::Task {
-                self.x_f = x_n;
+                &mut self.ws.j_n,
+            ))
+        } else {
+            None
+        };
+        if let Some(t) = &mut self.traj_x {
+            match &x_n {
+                // From joint space: from where the nominal arm is.
+                Some(x_n) => t.hold(x_n),
+                // From the task hold: from the pose the law holds.
+                None if !self.traj_active => t.hold(&self.x_f),
+                None => {}
             }
-            if let Some(t) = &mut self.traj_x {
-                t.hold(&x_n);
-            }
+            t.retarget(&x_d, velocity, reach_in)?;
+            self.traj_active = true;
+        } else if self.mode != Mode::Task
+            && let Some(x_n) = x_n
+        {
+            self.x_f = x_n;
         }
         self.x_d = x_d;
-        if let Some(t) = &mut self.traj_x
-            && self.interpolate
-        {
-            t.retarget(&self.x_d);
-        }
-        self.traj_active = self.interpolate;
         self.mode = Mode::Task;
         Ok(())
     }
@@ -454,8 +513,7 @@ impl Controller {
         let (st, ws, out) = (&self.state, &mut self.ws, &mut self.out);
         if let Some(t) = self.traj_q.as_mut().filter(|_| self.traj_active) {
             // The trajectory's point and velocity replace q_d, q̇_d.
-            t.sample(&mut self.q_f, &mut self.qd_f);
-            t.advance(p.dt);
+            t.step(p.dt, &mut self.q_f, &mut self.qd_f);
         } else {
             if let Some(beta) = p.setpoint_filter_beta {
                 extensions::filter_q_d(beta, &p.shortest_path, &self.q_d, &mut self.q_f);
@@ -490,8 +548,8 @@ impl Controller {
         if let Some(t) = self.traj_x.as_mut().filter(|_| self.traj_active) {
             // (2.1') damps J q̇_n against zero: the trajectory's
             // velocity has no place in it, only its pose.
+            t.step(p.dt);
             self.x_f = t.pose();
-            t.advance(p.dt);
         } else if let Some(beta) = p.setpoint_filter_beta {
             extensions::filter_x_d(beta, &self.x_d, &mut self.x_f);
         } else {
@@ -549,6 +607,10 @@ impl Law for Controller {
 
     fn set_setpoint(&mut self, setpoint: &Setpoint<'_>) -> Result<(), SetpointError> {
         Controller::set_setpoint(self, setpoint)
+    }
+
+    fn set_goal(&mut self, goal: &Goal<'_>) -> Result<(), SetpointError> {
+        Controller::set_goal(self, goal)
     }
 
     /// [`Controller::step`]; τ_c is copied into `tau_c` (length n).

@@ -5,7 +5,7 @@
 
 use crate::checks::setpoint_kind;
 use crate::config::{ControllerConfig, HoldMode};
-use crate::io::{Reading, Setpoint, SetpointError, StepError};
+use crate::io::{Goal, Reading, Setpoint, SetpointError, StepError};
 use crate::law::{Law, LawStatus};
 use crate::laws::Controller;
 use crate::laws::compliant::status_of;
@@ -72,6 +72,14 @@ macro_rules! single_mode_law {
                     });
                 }
                 self.inner.set_setpoint(setpoint)
+            }
+
+            /// As [`Law::set_setpoint`], with the goal's timing.
+            fn set_goal(&mut self, goal: &Goal<'_>) -> Result<(), SetpointError> {
+                if !matches!(goal.setpoint, Setpoint::$mode { .. }) {
+                    return self.set_setpoint(&goal.setpoint);
+                }
+                self.inner.set_goal(goal)
             }
 
             fn step(&mut self, reading: &Reading<'_>, tau_c: &mut [Real]) -> Result<(), StepError> {

@@ -64,7 +64,8 @@ pub const PLANAR2_URDF: &str = r#"<?xml version="1.0"?>
 </robot>
 "#;
 
-/// Gains for an n-joint test robot with no extensions, as a complete TOML.
+/// Gains for an n-joint test robot with no extensions (the trajectory off:
+/// a goal is the law's target at once), as a complete TOML.
 pub fn plain_config(n: usize, gains: &str) -> ControllerConfig {
     let v = |x: f64| format!("[{}]", vec![x.to_string(); n].join(", "));
     let base = format!(
@@ -84,17 +85,28 @@ pub fn plain_config(n: usize, gains: &str) -> ControllerConfig {
     );
     ControllerConfig::from_toml_str(&base)
         .unwrap()
+        .merged_with_toml("[trajectory]\nenabled = false\n")
+        .unwrap()
         .merged_with_toml(gains)
         .unwrap()
 }
 
-/// Gen3 defaults with every extension off: the pure formulation (and no
-/// setpoint step bound: these tests jump the target on purpose).
+/// Gen3 defaults with every extension off: the pure formulation (no
+/// trajectory and no setpoint step bound: these tests jump the target on
+/// purpose).
 pub fn gen3_pure() -> ControllerConfig {
     ControllerConfig::gen3_default()
         .merged_with_toml(
-            "[torque_limit]\nenabled = false\n[shortest_path]\nenabled = false\n[setpoint_step]\nenabled = false\n",
+            "[torque_limit]\nenabled = false\n[shortest_path]\nenabled = false\n[setpoint_step]\nenabled = false\n[trajectory]\nenabled = false\n",
         )
+        .unwrap()
+}
+
+/// The Gen3 defaults with the trajectory off: a goal is the law's target
+/// at once (what the tests of the law's response to a step need).
+pub fn gen3_steps() -> ControllerConfig {
+    ControllerConfig::gen3_default()
+        .merged_with_toml("[trajectory]\nenabled = false\n")
         .unwrap()
 }
 

@@ -178,7 +178,7 @@ fn steps_and_setpoints_allocate_nothing() {
     assert!(seen > 0 && v.capacity() >= 64, "the counter must count");
     let all = gen3_config()
         .merged_with_toml(
-            "[torque_rate_limit]\nenabled = true\n[setpoint_filter]\nenabled = true\n",
+            "[torque_rate_limit]\nenabled = true\n[setpoint_filter]\nenabled = true\n[trajectory]\nenabled = false\n",
         )
         .unwrap();
     for cfg in [gen3_config(), all] {

@@ -143,7 +143,7 @@ fn a_far_joint_setpoint_is_refused_without_the_trajectory_and_taken_with_it() {
         q_d: &q_d,
         qd_d: None,
     };
-    let mut off = Controller::new(&ControllerConfig::gen3_default(), model.clone()).unwrap();
+    let mut off = Controller::new(&gen3(OFF), model.clone()).unwrap();
     off.start(&reading).unwrap();
     let e = off.set_setpoint(&sp).unwrap_err();
     assert!(
@@ -171,10 +171,14 @@ fn a_far_joint_setpoint_is_refused_without_the_trajectory_and_taken_with_it() {
 #[test]
 fn the_gen3_follows_a_far_joint_setpoint_smoothly() {
     let goal = far_joint_goal();
-    // 1.5 rad at 0.5 rad/s: T = 5.625 s; then 2 s to settle.
+    // 1.5 rad at 1 rad/s, 3 rad/s², 30 rad/s³: T = 1.93 s; then 2 s to settle.
     let target = |_: &Isometry3| Target::Joint(far_joint_goal());
     let smooth = run(&gen3(ON), target, 7.6);
-    let step = run(&gen3("[setpoint_step]\nenabled = false\n"), target, 7.6);
+    let step = run(
+        &gen3(&format!("{OFF}[setpoint_step]\nenabled = false\n")),
+        target,
+        7.6,
+    );
     eprintln!(
         "joint: max |Δτ_c| per period {:.4} Nm with the trajectory, {:.4} Nm without; lag {:.4} rad",
         smooth.max_torque_step, step.max_torque_step, smooth.max_lag
@@ -190,7 +194,9 @@ fn the_gen3_follows_a_far_joint_setpoint_smoothly() {
     for (i, (q, g)) in smooth.q_end.iter().zip(&goal).enumerate() {
         assert!((q - g).abs() < 0.02, "joint {i}: {q} vs {g}");
     }
-    assert!(smooth.max_lag < 0.05, "{}", smooth.max_lag);
+    // The compliant law lags its target by about I a / K_p: up to 0.15 rad
+    // at 3 rad/s² for I = 1 kg m², K_p = 20 Nm/rad.
+    assert!(smooth.max_lag < 0.15, "{}", smooth.max_lag);
 }
 
 #[test]
@@ -220,7 +226,7 @@ fn the_gen3_follows_a_far_task_setpoint_smoothly() {
             position: goal.translation.vector,
             orientation: *goal.rotation.quaternion(),
         };
-        let mut off = Controller::new(&ControllerConfig::gen3_default(), model.clone()).unwrap();
+        let mut off = Controller::new(&gen3(OFF), model.clone()).unwrap();
         off.start(&reading).unwrap();
         let e = off.set_setpoint(&sp).unwrap_err();
         assert!(matches!(e, SetpointError::PositionStep { .. }), "{e:?}");
@@ -228,14 +234,14 @@ fn the_gen3_follows_a_far_task_setpoint_smoothly() {
         on.start(&reading).unwrap();
         on.set_setpoint(&sp).unwrap();
     }
-    // 0.255 m at 0.1 m/s: T = 4.8 s; then 2 s to settle. Held in task
+    // 0.25 m at 0.25 m/s per axis: T ≈ 1.3 s; then 2 s to settle. Held in task
     // space from the start: the switch from the joint hold to the task law
     // is a step of its own (K_p K_s⁻¹ g, 0.34 Nm here) that no setpoint
     // shaping removes.
     let task = "hold = \"task\"\n";
     let smooth = run(&gen3(&format!("{task}{ON}")), far, 6.8);
     let step = run(
-        &gen3(&format!("{task}[setpoint_step]\nenabled = false\n")),
+        &gen3(&format!("{task}{OFF}[setpoint_step]\nenabled = false\n")),
         far,
         6.8,
     );
@@ -255,12 +261,11 @@ fn the_gen3_follows_a_far_task_setpoint_smoothly() {
     assert!(p_err < 0.01 && r_err < 0.02, "{p_err} m, {r_err} rad");
 }
 
-/// `trajectory.enabled = "auto"` (the default): a far setpoint is refused
-/// by the step bound in simulation and interpolated on real hardware; the
-/// node tells the law which it is (`Law::set_real_hardware`). `false`
-/// stays off on real hardware, `true` is on in simulation too.
+/// The trajectory is on by default, the same on real hardware and in
+/// simulation: the node's word on the backend changes nothing.
 #[test]
-fn auto_interpolates_on_real_hardware_only() {
+fn the_trajectory_is_on_by_default_on_real_hardware_and_in_simulation_alike() {
+    use controller::Law;
     let q_d = far_joint_goal();
     let (q_s, zero) = (HOME.to_vec(), vec![0.0; 7]);
     let reading = Reading {
@@ -272,44 +277,22 @@ fn auto_interpolates_on_real_hardware_only() {
         q_d: &q_d,
         qd_d: None,
     };
-    let defaults = ControllerConfig::gen3_default();
-    assert_eq!(defaults.trajectory.enabled, TrajectorySwitch::AUTO);
-    let mut auto = Controller::new(&defaults, Model::gen3()).unwrap();
-    auto.start(&reading).unwrap();
-    assert!(!auto.interpolates(), "simulation: off");
-    let e = auto.set_setpoint(&sp).unwrap_err();
-    assert!(matches!(e, SetpointError::JointStep { .. }), "{e:?}");
-    auto.set_real_hardware(true);
-    assert!(auto.interpolates());
-    auto.set_setpoint(&sp).unwrap();
-    // The target leaves HOME at rest: after one period it has hardly moved.
-    let out = auto.step(&reading).unwrap();
-    assert!(
-        (out.q_d[0] - HOME[0]).abs() < 1e-6,
-        "q_d[0] = {}",
-        out.q_d[0]
-    );
-
-    let mut off = Controller::new(&gen3("[trajectory]\nenabled = false\n"), Model::gen3()).unwrap();
+    for real in [false, true] {
+        let mut c = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+        c.start(&reading).unwrap();
+        Law::set_real_hardware(&mut c, real);
+        assert!(c.interpolates());
+        c.set_setpoint(&sp).unwrap();
+        // The target leaves HOME at rest: after one period it has hardly moved.
+        let out = c.step(&reading).unwrap();
+        assert!(
+            (out.q_d[0] - HOME[0]).abs() < 1e-6,
+            "q_d[0] = {}",
+            out.q_d[0]
+        );
+    }
+    let mut off = Controller::new(&gen3(OFF), Model::gen3()).unwrap();
     off.start(&reading).unwrap();
-    off.set_real_hardware(true);
     assert!(!off.interpolates());
     assert!(off.set_setpoint(&sp).is_err());
-    let mut on = Controller::new(&gen3(ON), Model::gen3()).unwrap();
-    on.start(&reading).unwrap();
-    on.set_real_hardware(false);
-    assert!(on.interpolates());
-    on.set_setpoint(&sp).unwrap();
-    // "auto" and the filter: the filter shapes setpoints, no trajectory.
-    let filtered = gen3("[setpoint_filter]\nenabled = true\n");
-    let mut f = Controller::new(&filtered, Model::gen3()).unwrap();
-    f.start(&reading).unwrap();
-    f.set_real_hardware(true);
-    assert!(!f.interpolates());
-    // A typo is refused with the accepted words.
-    let e = ControllerConfig::gen3_default()
-        .merged_with_toml("[trajectory]\nenabled = \"on\"\n")
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("enabled"), "{e}");
 }

@@ -9,7 +9,7 @@ use model::math::Real;
 use wire::{ControllerState, Sensors};
 
 use crate::ControlNode;
-use crate::setpoint::{SetpointRejected, setpoint_from_wire};
+use crate::setpoint::{SetpointRejected, goal_from_wire};
 
 /// Periods before a live change whose largest τ_c step is the "normal"
 /// period-to-period step the handover is held to (0.5 s at 1 kHz).
@@ -194,17 +194,16 @@ impl<L: Law> ControlNode<L> {
         }
         new.set_real_hardware(self.real_hardware);
         if let Some(goal) = self.goal {
-            let taken = setpoint_from_wire(&goal, self.n)
+            let taken = goal_from_wire(&goal, self.n)
                 .map_err(|source| SetpointRejected::Wire {
                     seq: goal.seq,
                     source,
                 })
-                .and_then(|sp| {
-                    new.set_setpoint(&sp)
-                        .map_err(|source| SetpointRejected::Law {
-                            seq: goal.seq,
-                            source,
-                        })
+                .and_then(|g| {
+                    new.set_goal(&g).map_err(|source| SetpointRejected::Law {
+                        seq: goal.seq,
+                        source,
+                    })
                 });
             if let Err(source) = taken {
                 self.outcome = Some(LawOutcome::Refused {

@@ -99,7 +99,7 @@ pub use handover::{
     HandoverRefusal, HandoverReport, LawOutcome, MAX_BLEND_PERIODS, MIN_BLEND_PERIODS, STEP_WINDOW,
 };
 pub use process::{run_process, run_process_with_laws};
-pub use setpoint::{SetpointRejected, setpoint_from_wire};
+pub use setpoint::{SetpointRejected, goal_from_wire};
 pub use state_machine::{Cycle, IDLE_STATUS_INTERVAL_NS, Ignored, NodeError, NodeFault, NodeStats};
 
 use controller::{Controller, Law};

@@ -3,7 +3,7 @@
 //! re-applied after every start; every setpoint applied is answered with a
 //! [`SetpointReply`] (accepted, or refused with the bound it broke).
 
-use controller::{Law, Setpoint, SetpointError};
+use controller::{Goal, Law, Setpoint, SetpointError};
 use model::math::Vector3;
 use nalgebra::Quaternion;
 use wire::{self, ControlMode, ControllerState, SetpointReply, monotonic_ns};
@@ -32,24 +32,37 @@ pub enum SetpointRejected {
 }
 
 /// The law's view of a wire setpoint for a robot of `n` joints, after the
-/// wire checks (mode, joint count, finite values, unit quaternion). The
-/// quaternion travels as (w, x, y, z) and becomes `Quaternion::new(w, x, y, z)`.
-pub fn setpoint_from_wire(
-    sp: &wire::Setpoint,
-    n: usize,
-) -> Result<Setpoint<'_>, wire::SetpointError> {
-    Ok(match sp.validate(n)? {
-        ControlMode::Joint => Setpoint::Joint {
-            q_d: sp.q_d(),
-            qd_d: Some(sp.qd_d()),
-        },
+/// wire checks (mode, joint count, finite values, unit quaternion): the
+/// goal with its velocity and time to be reached in. The quaternion
+/// travels as (w, x, y, z) and becomes `Quaternion::new(w, x, y, z)`.
+pub fn goal_from_wire(sp: &wire::Setpoint, n: usize) -> Result<Goal<'_>, wire::SetpointError> {
+    let (setpoint, task_velocity) = match sp.validate(n)? {
+        ControlMode::Joint => (
+            Setpoint::Joint {
+                q_d: sp.q_d(),
+                qd_d: Some(sp.qd_d()),
+            },
+            None,
+        ),
         ControlMode::Task => {
             let [w, x, y, z] = sp.x_d_orientation;
-            Setpoint::Task {
-                position: Vector3::from(sp.x_d_position),
-                orientation: Quaternion::new(w, x, y, z),
-            }
+            let (v, omega) = (
+                Vector3::from(sp.x_d_linear_velocity),
+                Vector3::from(sp.x_d_angular_velocity),
+            );
+            (
+                Setpoint::Task {
+                    position: Vector3::from(sp.x_d_position),
+                    orientation: Quaternion::new(w, x, y, z),
+                },
+                (v != Vector3::zeros() || omega != Vector3::zeros()).then_some((v, omega)),
+            )
         }
+    };
+    Ok(Goal {
+        setpoint,
+        task_velocity,
+        reach_in: sp.reach_in,
     })
 }
 
@@ -94,11 +107,11 @@ impl<L: Law> ControlNode<L> {
         match self.try_apply(sp) {
             Ok(()) => {
                 if let Some(b) = &mut self.blend
-                    && let Ok(law_sp) = setpoint_from_wire(sp, self.n)
+                    && let Ok(goal) = goal_from_wire(sp, self.n)
                 {
                     // The old law follows too while its command is mixed
                     // in; should it refuse, it keeps its target.
-                    let _ = b.old.set_setpoint(&law_sp);
+                    let _ = b.old.set_goal(&goal);
                 }
                 self.goal = Some(*sp);
                 self.stats.setpoints_accepted += 1;
@@ -115,12 +128,12 @@ impl<L: Law> ControlNode<L> {
     }
 
     pub(crate) fn try_apply(&mut self, sp: &wire::Setpoint) -> Result<(), SetpointRejected> {
-        let law_sp = setpoint_from_wire(sp, self.n).map_err(|source| SetpointRejected::Wire {
+        let goal = goal_from_wire(sp, self.n).map_err(|source| SetpointRejected::Wire {
             seq: sp.seq,
             source,
         })?;
         self.ctl
-            .set_setpoint(&law_sp)
+            .set_goal(&goal)
             .map_err(|source| SetpointRejected::Law {
                 seq: sp.seq,
                 source,

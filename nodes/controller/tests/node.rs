@@ -2,18 +2,26 @@
 //! with a deterministic clock ([`ControlNode`], no IPC).
 
 use controller::{Controller, ControllerConfig, SetpointError};
-use controller_node::{
-    ControlNode, Cycle, Ignored, NodeError, SetpointRejected, setpoint_from_wire,
-};
+use controller_node::{ControlNode, Cycle, Ignored, NodeError, SetpointRejected, goal_from_wire};
 use model::math::JointVector;
 use model::{Data, Model, forward_kinematics, frame_placement};
 use wire::{BackendKind, ControlMode, ControllerState, Sensors, Setpoint};
+
+/// The trajectory off: these tests check that a goal is the law's target
+/// at once (and the step bound that then applies).
+const STEPS: &str = "[trajectory]\nenabled = false\n";
 
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 const MS: u64 = 1_000_000;
 
 fn node(timeout_periods: u32) -> ControlNode {
-    let ctl = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+    let ctl = Controller::new(
+        &ControllerConfig::gen3_default()
+            .merged_with_toml(STEPS)
+            .unwrap(),
+        Model::gen3(),
+    )
+    .unwrap();
     ControlNode::new(ctl, timeout_periods).unwrap()
 }
 
@@ -33,7 +41,13 @@ fn joint_setpoint(seq: u64, q_d: &[f64]) -> Setpoint {
 
 #[test]
 fn sensor_timeout_must_be_at_least_one_period() {
-    let ctl = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+    let ctl = Controller::new(
+        &ControllerConfig::gen3_default()
+            .merged_with_toml(STEPS)
+            .unwrap(),
+        Model::gen3(),
+    )
+    .unwrap();
     let err = ControlNode::new(ctl, 0).unwrap_err();
     assert_eq!(err, NodeError::SensorTimeout { value: 0 });
     assert!(err.to_string().contains("accepted 1..="), "{err}");
@@ -83,7 +97,7 @@ fn answers_new_samples_once_and_ignores_stale_and_invalid_ones() {
 fn wire_quaternion_is_read_as_w_x_y_z() {
     let (c, s) = (0.3f64.cos(), 0.3f64.sin());
     let sp = Setpoint::pose([0.1, 0.2, 0.3], [c, s, 0.0, 0.0]).unwrap();
-    match setpoint_from_wire(&sp, 7).unwrap() {
+    match goal_from_wire(&sp, 7).unwrap().setpoint {
         controller::Setpoint::Task {
             position,
             orientation,
@@ -98,11 +112,11 @@ fn wire_quaternion_is_read_as_w_x_y_z() {
     }
     let j = joint_setpoint(1, &Q0);
     assert!(matches!(
-        setpoint_from_wire(&j, 7).unwrap(),
+        goal_from_wire(&j, 7).unwrap().setpoint,
         controller::Setpoint::Joint { q_d, qd_d: Some(qd) } if q_d == Q0 && qd == [0.0; 7]
     ));
     assert!(
-        setpoint_from_wire(&j, 6).is_err(),
+        goal_from_wire(&j, 6).is_err(),
         "joint count must match the robot"
     );
 }

@@ -17,6 +17,10 @@ use wire::ipc::{IpcNode, Receiver, Sender};
 use wire::service::{self, Buffer};
 use wire::{BackendKind, ControlMode, ControllerState, Sensors, Setpoint, Status, Torques};
 
+/// The trajectory off: these tests check that a goal is the law's target
+/// at once (and the step bound that then applies).
+const STEPS: &str = "[trajectory]\nenabled = false\n";
+
 /// A pose of the Gen3 inside every joint's limits.
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 
@@ -206,7 +210,13 @@ fn answers_each_sensor_sample_with_the_law_and_stops_on_sigterm() {
         let mut hal = FakeHal::new(&env, 0x1111);
         let first = hal.connect();
         // The first command is the law's first step from this reading, bit for bit.
-        let mut law = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+        let mut law = Controller::new(
+            &ControllerConfig::gen3_default()
+                .merged_with_toml(STEPS)
+                .unwrap(),
+            Model::gen3(),
+        )
+        .unwrap();
         let g = gravity_q0();
         let reading = Reading {
             q_s: &Q0,
@@ -268,8 +278,14 @@ fn joint_tau_task(law: &Controller, prev: &Status, q_d: &[f64]) -> Vec<f64> {
 #[test]
 fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
     let env = TestNamespace::new("setpoint");
+    // The trajectory off: the goal is the law's target at once, so eq. (2)
+    // at the goal gives τ_task.
+    let dir = std::env::temp_dir().join(format!("pliant-ctl-steps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("steps.toml");
+    std::fs::write(&file, STEPS).unwrap();
     {
-        let mut ctl = spawn(&env, &[]);
+        let mut ctl = spawn(&env, &["--config", file.to_str().unwrap()]);
         let mut hal = FakeHal::new(&env, 0x2222);
         hal.connect();
         let mut goal = Q0;
@@ -306,7 +322,13 @@ fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
         }
         let st = hal.statuses_through_last();
         assert!(st.len() >= 2);
-        let law = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+        let law = Controller::new(
+            &ControllerConfig::gen3_default()
+                .merged_with_toml(STEPS)
+                .unwrap(),
+            Model::gen3(),
+        )
+        .unwrap();
         let (prev, cur) = (&st[st.len() - 2], &st[st.len() - 1]);
         assert_eq!(cur.seq, prev.seq + 1);
         let expected = joint_tau_task(&law, prev, &goal);
@@ -320,6 +342,7 @@ fn valid_setpoint_changes_the_goal_and_invalid_ones_are_refused() {
 
         ctl.stop(libc::SIGINT);
     }
+    let _ = std::fs::remove_dir_all(&dir);
     env.assert_used_and_clean();
 }
 

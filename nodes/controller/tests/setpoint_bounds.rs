@@ -21,11 +21,17 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wire::{self, BackendKind, Sensors, SetpointReply};
 
+/// The trajectory off: these tests check that a goal is the law's target
+/// at once (and the step bound that then applies).
+const STEPS: &str = "[trajectory]\nenabled = false\n";
+
 /// A Gen3 posture away from the joint limits, rad.
 const Q0: [f64; 7] = [0.0, 0.26, 3.0, -2.27, 0.0, 0.96, 1.57];
 
 fn gen3(toml: &str) -> Controller {
     let cfg = ControllerConfig::gen3_default()
+        .merged_with_toml(STEPS)
+        .unwrap()
         .merged_with_toml(toml)
         .unwrap();
     let mut c = Controller::new(&cfg, Model::gen3()).unwrap();
@@ -311,6 +317,8 @@ fn step_bounds_in_the_configuration_are_checked() {
         ),
     ] {
         let cfg = ControllerConfig::gen3_default()
+            .merged_with_toml(STEPS)
+            .unwrap()
             .merged_with_toml(&format!("[setpoint_step]\n{toml}\n"))
             .unwrap();
         let e = Controller::new(&cfg, Model::gen3())
@@ -330,11 +338,16 @@ fn step_bounds_in_the_configuration_are_checked() {
     }
     // An unknown key is refused by name.
     let e = ControllerConfig::gen3_default()
+        .merged_with_toml(STEPS)
+        .unwrap()
         .merged_with_toml("[setpoint_step]\nmax_jointt = 0.1\n")
         .unwrap_err();
     assert!(e.to_string().contains("max_jointt"), "{e}");
     // Omitted: the documented defaults.
-    let d = ControllerConfig::gen3_default().setpoint_step;
+    let d = ControllerConfig::gen3_default()
+        .merged_with_toml(STEPS)
+        .unwrap()
+        .setpoint_step;
     assert!(d.enabled);
     assert_eq!(
         (d.max_joint, d.max_position, d.max_rotation),
@@ -344,7 +357,13 @@ fn step_bounds_in_the_configuration_are_checked() {
 
 #[test]
 fn the_node_answers_each_setpoint_and_keeps_the_goal_on_refusal() {
-    let ctl = Controller::new(&ControllerConfig::gen3_default(), Model::gen3()).unwrap();
+    let ctl = Controller::new(
+        &ControllerConfig::gen3_default()
+            .merged_with_toml(STEPS)
+            .unwrap(),
+        Model::gen3(),
+    )
+    .unwrap();
     let mut node = ControlNode::new(ctl, 50).unwrap();
     let mut s = Sensors::new(7, BackendKind::Sim).unwrap();
     s.hal_instance_id = 1;

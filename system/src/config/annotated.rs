@@ -154,7 +154,7 @@ const UNITS: &[(&str, &str)] = &[
     ("controller.setpoint_filter.time_constant", "s, > 0"),
     (
         "controller.trajectory.enabled",
-        "true, false or \"auto\" (on while the HAL drives real hardware); not true with setpoint_filter",
+        "true or false (the online trajectory generator behind every goal); not true with setpoint_filter",
     ),
     (
         "controller.trajectory.max_joint_velocity",
@@ -164,15 +164,37 @@ const UNITS: &[(&str, &str)] = &[
         "controller.trajectory.max_joint_acceleration",
         "rad/s^2 (m/s^2), > 0 (scalar or per joint)",
     ),
-    ("controller.trajectory.max_linear_velocity", "m/s, > 0"),
+    (
+        "controller.trajectory.max_joint_jerk",
+        "rad/s^3 (m/s^3), > 0 (scalar or per joint)",
+    ),
+    (
+        "controller.trajectory.max_linear_velocity",
+        "m/s per world axis, > 0",
+    ),
     (
         "controller.trajectory.max_linear_acceleration",
-        "m/s^2, > 0",
+        "m/s^2 per world axis, > 0",
     ),
-    ("controller.trajectory.max_angular_velocity", "rad/s, > 0"),
+    (
+        "controller.trajectory.max_linear_jerk",
+        "m/s^3 per world axis, > 0",
+    ),
+    (
+        "controller.trajectory.max_angular_velocity",
+        "rad/s about each world axis, > 0",
+    ),
     (
         "controller.trajectory.max_angular_acceleration",
-        "rad/s^2, > 0",
+        "rad/s^2 about each world axis, > 0",
+    ),
+    (
+        "controller.trajectory.max_angular_jerk",
+        "rad/s^3 about each world axis, > 0",
+    ),
+    (
+        "controller.trajectory.stream_timeout",
+        "s, >= controller.dt (a moving target with no goal for this long comes to rest at the last goal)",
     ),
     ("controller.shortest_path.enabled", "true or false"),
     ("controller.joint_limit_push.enabled", "true or false"),

@@ -138,12 +138,15 @@ pub fn plan(opts: &BatchOptions) -> Result<Plan> {
     }
     let pkg = opts.robot.package()?;
     let model = system::config::package_model(&pkg)?;
-    let base = match &opts.config {
+    let mut base = match &opts.config {
         Some(p) => {
             system::config::load_file_for(p, &pkg).map_err(|e| anyhow::anyhow!("--config: {e}"))?
         }
         None => system::config::package_config(&pkg, &model)?,
     };
+    // The demo's phases measure the answer to a step: goals go to the law
+    // as steps (a variant may still turn the trajectory on).
+    base.controller.trajectory.enabled = false;
     let scenario = scenario::scenario(&model, &pkg.robot.home, &pkg.demo)?;
     let ns_base = opts.robot.namespace()?;
     let prefix_base = opts

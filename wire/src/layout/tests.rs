@@ -115,7 +115,9 @@ fn kinds_name_scalar_and_count() {
 }
 
 /// The units a field may declare.
-const UNITS: &[&str] = &["", "1", "ns", "rad", "rad/s", "Nm", "A", "m", "N"];
+const UNITS: &[&str] = &[
+    "", "1", "ns", "s", "rad", "rad/s", "Nm", "A", "m", "m/s", "N",
+];
 
 #[test]
 fn every_field_has_a_doc_and_a_unit_the_doc_names() {
