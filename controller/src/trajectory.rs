@@ -46,10 +46,11 @@
 //!   diagonal.
 //!
 //! Cost: planning (Ruckig's time-optimal profile per degree of freedom and
-//! their synchronisation) runs when a goal arrives, twice (once to check
-//! it, once in the next step); every other period samples the plan. The
-//! worst case, a goal in every period, is in the controller bench
-//! (`cargo bench -p controller --bench step`).
+//! their synchronisation) runs once when a goal arrives, into a scratch
+//! plan that becomes the followed one when it succeeds; every other period
+//! samples the plan (nothing while holding). The worst case, a goal in
+//! every period, is in the controller bench (`cargo bench -p controller
+//! --bench step`).
 //!
 //! Construction allocates; planning and sampling allocate nothing (a
 //! counting-allocator test covers streams of goals). One exception: when
@@ -60,8 +61,8 @@ use crate::equations::rotation_vector;
 use crate::extensions::wrap_to_pi;
 use model::math::{Isometry3, JointVector, Matrix3, Real, UnitQuaternion, Vector3};
 use rsruckig::prelude::{
-    InputParameter, OutputParameter, Ruckig, RuckigError, RuckigErrorHandler, RuckigResult,
-    Synchronization, Trajectory,
+    InputParameter, Ruckig, RuckigError, RuckigErrorHandler, RuckigResult, Synchronization,
+    Trajectory,
 };
 
 /// Ruckig's failures as errors whose message is dropped: the goal is
@@ -135,24 +136,26 @@ pub struct TaskLimits {
     pub angular_jerk: Real,
 }
 
-/// The generator of one space: Ruckig, its input (current state, target,
-/// limits) and output, a scratch plan to check a goal with, and the
-/// stream's clock.
+/// The generator of one space: Ruckig's calculator, its input (current
+/// state, target, limits), the plan being followed and its clock, a
+/// scratch plan to check a goal with, and the stream's clock.
 #[derive(Debug, Clone)]
 struct Otg<const DOF: usize> {
     otg: Ruckig<DOF, Refuse>,
     input: InputParameter<DOF>,
-    output: OutputParameter<DOF>,
+    /// The plan followed, sampled at `time` s since it was made.
+    plan: Trajectory<DOF>,
+    time: Real,
+    /// A goal is planned here first; taken, it becomes `plan` (a swap, so
+    /// a goal is planned once and a refused one leaves `plan` as it was).
     check: Trajectory<DOF>,
     n: usize,
     /// The target before the goal being checked ([`Otg::save`]).
     saved_p: Vec<Real>,
     saved_v: Vec<Real>,
     saved_d: Option<Real>,
-    /// Held ([`Otg::hold`]) and no goal since.
+    /// Held ([`Otg::hold`]) and no goal since: the state stays as it is.
     resting: bool,
-    /// The last goal is planned (the output samples its plan).
-    planned: bool,
     /// Seconds since the last goal.
     since_goal: Real,
     /// After this long without a goal a moving target re-plans to rest, s.
@@ -175,21 +178,21 @@ impl<const DOF: usize> Otg<DOF> {
         Self {
             otg: Ruckig::new(dofs, dt),
             input,
-            output: OutputParameter::new(dofs),
+            plan: Trajectory::new(dofs),
+            time: 0.0,
             check: Trajectory::new(dofs),
             n,
             saved_p: vec![0.0; n],
             saved_v: vec![0.0; n],
             saved_d: None,
             resting: true,
-            planned: false,
             since_goal: 0.0,
             stream_timeout,
         }
     }
 
-    /// At rest at `x` (target too), or moving at `v` with zero acceleration
-    /// towards a target at rest at `x`.
+    /// At rest at `x` (target too), or, with `v`, moving at `v` with zero
+    /// acceleration and coming to rest at `x` (planned here).
     fn hold(&mut self, x: &[Real], v: Option<&[Real]>) {
         for i in 0..self.n {
             self.input.current_position[i] = x[i];
@@ -198,13 +201,13 @@ impl<const DOF: usize> Otg<DOF> {
             self.input.target_position[i] = x[i];
             self.input.target_velocity[i] = 0.0;
             self.input.target_acceleration[i] = 0.0;
-            self.output.new_position[i] = x[i];
-            self.output.new_velocity[i] = self.input.current_velocity[i];
-            self.output.new_acceleration[i] = 0.0;
         }
         self.input.minimum_duration = None;
         self.since_goal = 0.0;
         self.resting = true;
+        if v.is_some_and(|v| v.iter().any(|&x| x != 0.0)) && self.take().is_ok() {
+            self.resting = false;
+        }
     }
 
     /// Keep the target as now set (position, velocity, minimum duration)
@@ -225,23 +228,31 @@ impl<const DOF: usize> Otg<DOF> {
         self.input.minimum_duration = self.saved_d;
     }
 
-    /// Check the target now in `input` by planning it into the scratch
-    /// plan; the next [`Otg::step`] plans it for real.
-    fn check(&mut self, reach_in: Real) -> Result<(), PlanError> {
+    /// Plan the target now in `input` from the current state; taken, it is
+    /// the plan followed from now on (its clock at zero).
+    fn take(&mut self) -> Result<(), PlanError> {
+        plan_error(self.otg.calculate(&self.input, &mut self.check))?;
+        core::mem::swap(&mut self.plan, &mut self.check);
+        self.time = 0.0;
+        Ok(())
+    }
+
+    /// Plan the goal now in `input` (`reach_in` s at least, 0: as fast as
+    /// the limits allow); refused, the caller restores the target.
+    fn goal(&mut self, reach_in: Real) -> Result<(), PlanError> {
         for i in 0..self.n {
             self.input.target_acceleration[i] = 0.0;
         }
         self.input.minimum_duration = (reach_in > 0.0).then_some(reach_in);
-        plan_error(self.otg.calculate(&self.input, &mut self.check))?;
+        self.take()?;
         self.since_goal = 0.0;
         self.resting = false;
-        self.planned = false;
         Ok(())
     }
 
-    /// One period: re-plan if the target changed, sample the plan Δt on,
-    /// and make the sample the current state. A moving target without a
-    /// goal for the stream timeout is sent to rest at the last goal first.
+    /// One period: the plan sampled Δt on becomes the current state. A
+    /// moving target without a goal for the stream timeout is sent to rest
+    /// at the last goal first.
     fn step(&mut self, dt: Real) {
         self.since_goal += dt;
         if self.since_goal >= self.stream_timeout
@@ -252,17 +263,29 @@ impl<const DOF: usize> Otg<DOF> {
                 self.input.target_velocity[i] = 0.0;
             }
             self.input.minimum_duration = None;
-            if self.otg.calculate(&self.input, &mut self.check).is_err() {
+            if self.take().is_err() {
                 self.restore();
             }
         }
-        // A plan checked before cannot fail here; should it, the target
-        // stays where it is (the state is not advanced).
-        if let Ok(RuckigResult::Working | RuckigResult::Finished) =
-            self.otg.update(&self.input, &mut self.output)
+        if self.resting {
+            return;
+        }
+        self.time += dt;
+        let inp = &mut self.input;
+        self.plan.at_time(
+            self.time,
+            &mut Some(&mut inp.current_position),
+            &mut Some(&mut inp.current_velocity),
+            &mut Some(&mut inp.current_acceleration),
+            &mut None,
+            &mut Some(0),
+        );
+        // The plan of a goal at rest run out: the state is the goal from
+        // now on (sampling it again would give the same numbers).
+        if self.time >= self.plan.get_duration()
+            && (0..self.n).all(|i| self.input.target_velocity[i] == 0.0)
         {
-            self.output.pass_to_input(&mut self.input);
-            self.planned = true;
+            self.resting = true;
         }
     }
 
@@ -270,8 +293,7 @@ impl<const DOF: usize> Otg<DOF> {
     /// last goal (one without velocity) run out.
     fn is_done(&self) -> bool {
         (0..self.n).all(|i| self.input.target_velocity[i] == 0.0)
-            && (self.resting
-                || (self.planned && self.output.time >= self.output.trajectory.get_duration()))
+            && (self.resting || self.time >= self.plan.get_duration())
     }
 }
 
@@ -327,7 +349,7 @@ impl JointTrajectory {
             };
             self.g.input.target_velocity[i] = velocity.map_or(0.0, |v| v[i]);
         }
-        let r = self.g.check(reach_in);
+        let r = self.g.goal(reach_in);
         if r.is_err() {
             self.g.restore();
         }
@@ -351,7 +373,7 @@ impl JointTrajectory {
 
     /// Duration of the plan of the last goal, s, from when it was taken.
     pub fn duration(&self) -> Real {
-        self.g.check.get_duration()
+        self.g.plan.get_duration()
     }
 
     /// Whether the goal is reached at rest.
@@ -369,6 +391,8 @@ pub struct TaskTrajectory {
     /// R_ref: the current orientation is exp(φ) R_ref, φ the generator's
     /// axes 3..6 (world axes).
     r_ref: UnitQuaternion,
+    /// The pose of the current state (kept: a held target costs nothing).
+    x: Isometry3,
 }
 
 impl TaskTrajectory {
@@ -386,6 +410,7 @@ impl TaskTrajectory {
         Self {
             g: Otg::new(6, &axis_limits, dt, stream_timeout),
             r_ref: UnitQuaternion::identity(),
+            x: Isometry3::identity(),
         }
     }
 
@@ -394,6 +419,7 @@ impl TaskTrajectory {
         self.r_ref = x.rotation;
         let p = x.translation.vector;
         self.g.hold(&[p.x, p.y, p.z, 0.0, 0.0, 0.0], None);
+        self.x = *x;
     }
 
     /// Plan from the current pose, with its velocity and acceleration, to
@@ -431,7 +457,7 @@ impl TaskTrajectory {
             inp.target_position[3 + k] = phi_goal[k];
             inp.target_velocity[3 + k] = phid_goal[k];
         }
-        let r = self.g.check(reach_in);
+        let r = self.g.goal(reach_in);
         if r.is_err() {
             self.g.input.restore_state(&before.0);
             self.r_ref = before.1;
@@ -442,14 +468,18 @@ impl TaskTrajectory {
 
     /// One period on.
     pub fn step(&mut self, dt: Real) {
+        let moving = !self.g.resting;
         self.g.step(dt);
+        if moving || !self.g.resting {
+            let p = self.axes(0);
+            let r = UnitQuaternion::from_scaled_axis(self.axes(3)) * self.r_ref;
+            self.x = Isometry3::from_parts(p.into(), r);
+        }
     }
 
     /// The pose now (world from task frame).
     pub fn pose(&self) -> Isometry3 {
-        let p = self.axes(0);
-        let r = UnitQuaternion::from_scaled_axis(self.axes(3)) * self.r_ref;
-        Isometry3::from_parts(p.into(), r)
+        self.x
     }
 
     /// The frame's velocity now: (linear m/s, angular rad/s), world axes.
@@ -460,7 +490,7 @@ impl TaskTrajectory {
 
     /// Duration of the plan of the last goal, s, from when it was taken.
     pub fn duration(&self) -> Real {
-        self.g.check.get_duration()
+        self.g.plan.get_duration()
     }
 
     /// Whether the goal is reached at rest.

@@ -18,5 +18,6 @@ mod record;
 mod replay;
 mod robots;
 mod sim_batch;
+mod streaming;
 mod up;
 mod view;

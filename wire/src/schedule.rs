@@ -13,7 +13,8 @@
 //! Format: JSON Lines, one entry per line, device times non-decreasing.
 //! ```text
 //! {"at_device_time_ns":500000000,"seq":7,"mode":"joint","q_d":[0.1,0.2],"qd_d":[0,0]}
-//! {"at_device_time_ns":900000000,"seq":8,"mode":"task","x_d_position":[0.5,0,0.4],"x_d_orientation":[1,0,0,0]}
+//! {"at_device_time_ns":533333333,"seq":8,"mode":"joint","q_d":[0.11,0.2],"qd_d":[0.3,0],"reach_in":0.0333}
+//! {"at_device_time_ns":900000000,"seq":9,"mode":"task","x_d_position":[0.5,0,0.4],"x_d_orientation":[1,0,0,0]}
 //! {"at_device_time_ns":700000000,"seq":1,"link":"end_effector_link","force":[0,0,-20],"torque":[0,0,0],"duration_ns":200000000}
 //! {"at_device_time_ns":800000000,"controller":"[gains]\nkl = 0.0\n"}
 //! ```

@@ -104,15 +104,19 @@ pub(crate) struct Blend<L> {
     report: HandoverReport,
 }
 
-/// The largest blend weight w in [w_prev, 1] for which every joint's
-/// command τ_i(w) = o_i + w (t_i − o_i) stays within `max_step` of the last
-/// command `last_i`; `w_prev` when none is (the laws' own variation this
-/// period already uses the budget: the weight waits).
+/// The blend weight for this period: the largest w in [0, 1] for which
+/// every joint's command τ_i(w) = o_i + w (t_i − o_i) stays within
+/// `max_step` of the last command `last_i` (at least `w_prev` whenever
+/// `w_prev` itself fits). When the laws' own motion this period would
+/// carry w_prev's command past the budget, w steps back as far as brings
+/// it inside: the gap between the laws absorbs their motion instead of
+/// the command jumping. `w_prev` when no w in [0, 1] fits (both laws
+/// move by more than the budget, the same way).
 fn largest_weight(w_prev: Real, max_step: Real, old: &[Real], new: &[Real], last: &[Real]) -> Real {
     // A hair inside the bound, so that rounding in o + w d never puts the
     // step above it.
     let max_step = max_step * (1.0 - 1e-6);
-    let (mut lo, mut hi): (Real, Real) = (w_prev, 1.0);
+    let (mut lo, mut hi): (Real, Real) = (0.0, 1.0);
     for ((o, t), l) in old.iter().zip(new).zip(last) {
         let d = t - o;
         if d.abs() < Real::EPSILON {
@@ -134,10 +138,10 @@ impl<L: Law> ControlNode<L> {
     /// running law and the measurement, re-applies the goal to it (a law
     /// that refuses the goal is refused), and from then on both laws step
     /// and their commands are blended, τ_c = τ_old + w (τ_new − τ_old). The
-    /// weight w only grows, each period as far as keeps every joint's
+    /// weight w goes each period as far towards 1 as keeps every joint's
     /// |τ_c(t) − τ_c(t−1)| within the normal step (the largest one in the
     /// last [`STEP_WINDOW`] periods); in a period where the laws' own
-    /// change already uses that, w waits. The handover is bumpless by
+    /// change already uses that, w waits or steps back. The handover is bumpless by
     /// construction: the blend moves the command no faster than it moved
     /// anyway. Past [`MAX_BLEND_PERIODS`] w finishes in
     /// [`MIN_BLEND_PERIODS`] steps and the report shows the step. Not
