@@ -21,9 +21,6 @@ pub enum KortexMode {
 /// The kortex backend's own `hal` options.
 #[derive(Debug, Clone, clap::Args)]
 pub struct KortexOptions {
-    /// kortex: the robot's address (Gen3 factory default 192.168.1.10).
-    #[arg(long, value_name = "IP", default_value_t = DEFAULT_ADDRESS)]
-    pub address: std::net::IpAddr,
     /// kortex: TCP port (sessions, configuration).
     #[arg(long, value_name = "PORT", default_value_t = DEFAULT_TCP_PORT)]
     pub kortex_tcp_port: u16,
@@ -73,7 +70,7 @@ impl Backend for KortexBackend {
                 KortexMode::Torque => EffortMode::Torque,
             },
             device_timeout: ctx.device_timeout,
-            ..KortexConfig::new(o.address)
+            ..KortexConfig::new(ctx.address.unwrap_or(DEFAULT_ADDRESS))
         };
         // The re-send of an unanswered refresh must come before the device
         // counts as lost.

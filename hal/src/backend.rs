@@ -97,6 +97,17 @@ pub enum DeviceError {
         /// The configured timeout, ms.
         timeout_ms: u64,
     },
+    /// The device stopped on a fault of its own (a Franka arm's reflex:
+    /// a late command, a limit, a collision): `name` is the device's own
+    /// name for it. The backend has stopped driving.
+    #[error("device fault: {name}: {detail}")]
+    Fault {
+        /// The device's names of the fault(s), e.g.
+        /// `communication_constraints_violation`.
+        name: String,
+        /// What the device reported besides, in words.
+        detail: String,
+    },
     /// A network backend's link failed (socket, protocol, or the device
     /// refused a call); the source says which.
     #[error("device link failed: {0}")]

@@ -37,6 +37,7 @@ pub mod actuator;
 mod backend;
 pub mod config;
 pub mod conformance;
+pub mod gravity;
 pub mod owner;
 pub mod registry;
 pub mod runner;

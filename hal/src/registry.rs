@@ -43,6 +43,13 @@ pub struct OpenContext<'a> {
     /// that the previous HAL still holds (`--wait-for-port`; zero: fail at
     /// once).
     pub port_wait: Duration,
+    /// The device's network address (`hal --address`), for a network
+    /// backend; `None`: the backend's default.
+    pub address: Option<std::net::IpAddr>,
+    /// g(q) from the robot package's model, for a backend whose device
+    /// adds its own gravity compensation (`None` where the caller has no
+    /// model, e.g. a test's stand-in device).
+    pub gravity: Option<&'a dyn crate::gravity::GravitySource>,
 }
 
 /// A HAL backend as the `hal` binary sees it.

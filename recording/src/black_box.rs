@@ -134,6 +134,9 @@ pub enum FaultKind {
     SensorsLost,
     /// The HAL's device stopped sending measurements, or failed.
     DeviceLost,
+    /// The device stopped on a fault of its own (a Franka reflex), named
+    /// in the trigger's detail.
+    DeviceFault,
     /// The HAL's backend refused a command (non-finite, out of limit,
     /// malformed).
     CommandRejected,
@@ -150,6 +153,7 @@ impl FaultKind {
             FaultKind::Watchdog => "watchdog",
             FaultKind::SensorsLost => "sensors_lost",
             FaultKind::DeviceLost => "device_lost",
+            FaultKind::DeviceFault => "device_fault",
             FaultKind::CommandRejected => "command_rejected",
             FaultKind::LawFault => "law_fault",
             FaultKind::Ipc => "ipc",

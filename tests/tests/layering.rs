@@ -64,6 +64,8 @@ const OURS_ABOVE_WIRE: &[&str] = &[
     "hal",
     "hal-kortex",
     "kortex-emulator",
+    "hal-franka",
+    "franka-emulator",
     "node",
     "model",
     "controller",
@@ -142,7 +144,14 @@ fn robot_init_sits_on_the_model_and_the_plant_only() {
 fn hal_does_not_link_the_kortex_backend() {
     assert_none_of(
         "hal",
-        &["prost", "hal-kortex", "controller", "sim-plant", "anyhow"],
+        &[
+            "prost",
+            "hal-kortex",
+            "hal-franka",
+            "controller",
+            "sim-plant",
+            "anyhow",
+        ],
     );
 }
 
@@ -169,6 +178,28 @@ fn the_kortex_backend_links_hal_and_wire_and_no_physics() {
     assert!(
         emulator.contains("hal-kortex") && emulator.contains("sim-plant"),
         "the emulator serves hal-kortex's protocol with the plant: {emulator:?}"
+    );
+}
+
+#[test]
+fn the_franka_backend_links_hal_and_wire_and_no_physics() {
+    let mut forbidden: Vec<&str> = OURS_ABOVE_WIRE
+        .iter()
+        .copied()
+        .filter(|c| !["hal", "node", "hal-franka"].contains(c))
+        .collect();
+    forbidden.push("system");
+    assert_none_of("hal-franka", &forbidden);
+    let deps = tree("hal-franka");
+    assert!(
+        deps.contains("hal") && deps.contains("wire"),
+        "the backend speaks Franka's protocol to the HAL loop: {deps:?}"
+    );
+    assert_none_of("hal-node", &["franka-emulator"]);
+    let emulator = tree("franka-emulator");
+    assert!(
+        emulator.contains("hal-franka") && emulator.contains("sim-plant"),
+        "the emulator serves hal-franka's protocol with the plant: {emulator:?}"
     );
 }
 

@@ -63,6 +63,9 @@ enum Command {
     /// Serve an emulated Kinova Gen3 (Kortex protocol over TCP and UDP on
     /// loopback) backed by the sim-plant physics.
     KortexEmulator(cmd::kortex_emulator::KortexEmulatorArgs),
+    /// Serve an emulated Franka arm (Franka's research interface, protocol
+    /// 5 or 10, on TCP 1337 and UDP; the Panda package's plant behind it).
+    FrankaEmulator(cmd::franka_emulator::FrankaEmulatorArgs),
     /// The wire contract as data: every sample's type name, size, alignment
     /// and field offsets (for clients in other languages).
     #[command(subcommand)]
@@ -98,6 +101,7 @@ fn main() -> ExitCode {
         Command::Latency(a) => cmd::latency::run(a),
         Command::SwapHal(a) => cmd::swap_hal::run(a),
         Command::KortexEmulator(a) => cmd::kortex_emulator::run(a),
+        Command::FrankaEmulator(a) => cmd::franka_emulator::run(a),
         Command::Wire(c) => cmd::wire::run(c),
     }
 }

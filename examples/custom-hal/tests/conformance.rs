@@ -36,6 +36,8 @@ impl Rig for CalibratedRig {
             timing: TimingMode::Lockstep,
             device_timeout: Duration::from_millis(100),
             port_wait: Duration::ZERO,
+            address: None,
+            gravity: None,
         };
         let options = CalibrationOptions {
             tau_bias: Some(BIAS.to_vec()),

@@ -25,6 +25,8 @@
 
 use std::process::ExitCode;
 
+pub mod gravity;
+
 use clap::{Args, CommandFactory, FromArgMatches, Parser};
 
 use hal::config::HalConfig;
@@ -33,7 +35,7 @@ use hal::registry::{Backend, OpenContext};
 use hal::runner::{
     HalLoop, LoopEnd, LoopEvent, LoopFault, LoopSettings, LoopStats, PeriodObserver,
 };
-use hal::{Hal, new_instance_id};
+use hal::{DeviceError, Hal, new_instance_id};
 use node::{CommonArgs, TimingMode};
 use recording::black_box::{self, BlackBox, BlackBoxArgs, FaultKind, Period};
 use wire::BackendKind;
@@ -43,7 +45,11 @@ use wire::service::{self, Buffer};
 /// Pliant's backends, the default first: the `hal` binary's list. Register
 /// a backend by adding it here (or, for a lab's own binary, in its own
 /// `hal_node::main` list).
-pub static BACKENDS: &[&dyn Registered] = &[&hal::sim::SimBackend, &hal_kortex::KortexBackend];
+pub static BACKENDS: &[&dyn Registered] = &[
+    &hal::sim::SimBackend,
+    &hal_kortex::KortexBackend,
+    &hal_franka::FrankaBackend,
+];
 
 /// The backend of `name` in `backends`; the error names the accepted ones.
 pub fn find<'a>(backends: &[&'a dyn Registered], name: &str) -> Result<&'a dyn Registered, String> {
@@ -117,6 +123,11 @@ pub struct HalArgs {
     /// Device backend (the registered ones; the first by default).
     #[arg(long, value_name = "NAME")]
     backend: Option<String>,
+    /// The robot's network address, for the network backends (kortex:
+    /// the Gen3's factory default 192.168.1.10; franka: FCI's
+    /// 172.16.0.2).
+    #[arg(long, value_name = "IP")]
+    address: Option<std::net::IpAddr>,
     /// Control period, µs: the real-time tick, stamped on every sensor
     /// sample in both modes. Default: the configuration's `control_period`
     /// (the `--config` file's, else the robot package's; `pliant up` writes
@@ -337,6 +348,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     let control_rx = Receiver::create(&node, &service::hal_control(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
     let wait = std::time::Duration::from_millis(cli.wait_for_port);
+    let gravity = package_gravity(cli)?;
     let started = std::time::Instant::now();
     // Open: the device is reached, not driven.
     let ctx = OpenContext {
@@ -347,6 +359,8 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
         timing: settings.timing,
         device_timeout: std::time::Duration::from_millis(cli.device_timeout),
         port_wait: wait,
+        address: cli.address,
+        gravity: Some(&gravity),
     };
     let mut hal = backend.open(options, &ctx).map_err(|e| e.to_string())?;
     let id = hal.identity();
@@ -402,6 +416,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     let mut black_box = recorder.0;
     if let Err(fault) = &outcome {
         let kind = match fault {
+            LoopFault::Device(DeviceError::Fault { .. }) => FaultKind::DeviceFault,
             LoopFault::DeviceLost { .. } | LoopFault::Device(_) => FaultKind::DeviceLost,
             LoopFault::Send(_) | LoopFault::Receive(_) => FaultKind::Ipc,
         };
@@ -463,6 +478,16 @@ impl PeriodObserver for Recorder {
         };
         self.0.trigger(kind, sensors.device_time_ns, detail);
     }
+}
+
+/// g(q) of the robot package's model (what a Franka backend subtracts).
+fn package_gravity(cli: &HalArgs) -> Result<gravity::PackageGravity, String> {
+    let pkg = cli.common.target.package().map_err(|e| e.to_string())?;
+    let model = model::Model::from_package(&pkg).map_err(|e| e.to_string())?;
+    Ok(gravity::PackageGravity::new(
+        model,
+        &cli.common.target.robot,
+    ))
 }
 
 /// What the black box's writer needs: the robot's joint names (from its

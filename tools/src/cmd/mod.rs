@@ -3,6 +3,7 @@
 pub mod compare;
 pub mod config;
 pub mod demo;
+pub mod franka_emulator;
 pub mod kortex_emulator;
 pub mod latency;
 pub mod model;

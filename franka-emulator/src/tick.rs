@@ -1,0 +1,375 @@
+//! The robot's 1 kHz clock: take the command that answers the last state,
+//! step the arm one period with the robot's own compensation added, send
+//! the next state. Allocation-free per tick (buffers and the model's data
+//! are made once).
+
+use std::io::Write;
+use std::net::UdpSocket;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use hal_franka::protocol::command::{MAX_COMMAND_LEN, RobotCommand};
+use hal_franka::protocol::services::{self, Command, MoveStatus, controller_mode};
+use hal_franka::protocol::state::{
+    ERRORS, MAX_STATE_LEN, RobotState, error, motion_mode, robot_mode,
+};
+use hal_franka::protocol::{JOINTS, Version};
+use model::Data;
+use model::math::JointVector;
+use sim_plant::Plant;
+
+use crate::{Motion, Shared, lock};
+
+/// The robot's period.
+const PERIOD: Duration = Duration::from_millis(1);
+
+/// Commands the success rate is the share of (libfranka's documentation:
+/// the last 100).
+const RATE_WINDOW: usize = 100;
+
+pub(crate) struct Tick {
+    v: Version,
+    plant: Plant,
+    data: Data,
+    q: JointVector,
+    udp: UdpSocket,
+    max_missed: u32,
+    state: RobotState,
+    command: RobotCommand,
+    /// τ_J,d applied, Nm (the last command's; held while none comes).
+    tau_d: [f64; JOINTS],
+    current: [f64; JOINTS],
+    /// g(q) of the robot's model at the last tick, Nm.
+    g: [f64; JOINTS],
+    /// Estimated external torque τ_J − g(q), Nm.
+    tau_ext: [f64; JOINTS],
+    coulomb: [f64; JOINTS],
+    viscous: [f64; JOINTS],
+    v_stribeck: [f64; JOINTS],
+    k_t: [f64; JOINTS],
+    window: [bool; RATE_WINDOW],
+    window_len: usize,
+    window_next: usize,
+    missed_in_row: u32,
+    /// The last state went out in a running motion: its answer is due.
+    awaiting: bool,
+}
+
+impl Tick {
+    pub(crate) fn new(v: Version, plant: Plant, udp: UdpSocket, max_missed: u32) -> Self {
+        let data = Data::new(plant.model());
+        let mut t = Self {
+            v,
+            q: JointVector::zeros(JOINTS),
+            data,
+            udp,
+            max_missed,
+            state: RobotState::default(),
+            command: RobotCommand::default(),
+            tau_d: [0.0; JOINTS],
+            current: [0.0; JOINTS],
+            g: [0.0; JOINTS],
+            tau_ext: [0.0; JOINTS],
+            coulomb: [0.0; JOINTS],
+            viscous: [0.0; JOINTS],
+            v_stribeck: [1.0; JOINTS],
+            k_t: [1.0; JOINTS],
+            window: [false; RATE_WINDOW],
+            window_len: 0,
+            window_next: 0,
+            missed_in_row: 0,
+            awaiting: false,
+            plant,
+        };
+        for (i, j) in t.plant.params().joint.iter().enumerate().take(JOINTS) {
+            t.coulomb[i] = j.coulomb;
+            t.viscous[i] = j.viscous;
+            t.v_stribeck[i] = j.stribeck_velocity.max(1e-6);
+            t.k_t[i] = j.torque_constant;
+        }
+        t
+    }
+
+    pub(crate) fn run(mut self, shared: &Mutex<Shared>, stop: &AtomicBool) {
+        lock(shared).realtime = realtime();
+        let _ = self.udp.set_nonblocking(true);
+        let start = Instant::now();
+        let mut k: u64 = 0;
+        let mut rx = [0u8; MAX_COMMAND_LEN + 64];
+        let mut tx = [0u8; MAX_STATE_LEN];
+        let mut sent_at = start;
+        while !stop.load(Ordering::Relaxed) {
+            k += 1;
+            let deadline = start + PERIOD * (k as u32);
+            let now = Instant::now();
+            if deadline > now {
+                std::thread::sleep(deadline - now);
+            }
+            let mut answered = self.drain(&mut rx, shared);
+            if !answered && self.awaiting {
+                // Each state gets a whole period from when it went out (a
+                // tick that woke late must not shorten the client's).
+                answered = self.wait_answer(sent_at + PERIOD, &mut rx, shared);
+            }
+            self.update_gravity();
+            let mut s = lock(shared);
+            self.account(answered, &mut s);
+            let running = matches!(s.motion, Motion::Running { .. });
+            if self.step(running).is_err() {
+                // A plant that cannot step holds on its brakes.
+                let _ = self.plant.step(Some(&sim_plant::Command {
+                    current: &[0.0; JOINTS],
+                    brake: true,
+                }));
+            }
+            self.fill_state(k, &mut s);
+            self.awaiting = false;
+            if let Some(c) = &s.client {
+                let n = self.state.encode(self.v, &mut tx).unwrap_or(0);
+                let _ = self.udp.send_to(&tx[..n], c.udp);
+                sent_at = Instant::now();
+                s.stats.states_sent += 1;
+                self.awaiting = matches!(s.motion, Motion::Running { answered: true, .. });
+            }
+        }
+    }
+
+    /// Takes every queued datagram; whether one answered the last state
+    /// sent.
+    fn drain(&mut self, rx: &mut [u8], shared: &Mutex<Shared>) -> bool {
+        let mut answered = false;
+        let (mut late, mut malformed) = (0, 0);
+        while let Ok((n, _)) = self.udp.recv_from(rx) {
+            let mut c = RobotCommand::default();
+            if RobotCommand::decode(self.v, &rx[..n], &mut c).is_err() {
+                malformed += 1;
+                continue;
+            }
+            if c.message_id == self.state.message_id && self.state.message_id != 0 {
+                self.command = c;
+                answered = true;
+            } else {
+                late += 1;
+            }
+        }
+        if late + malformed > 0 {
+            let mut s = lock(shared);
+            s.stats.commands_late += late;
+            s.stats.commands_malformed += malformed;
+        }
+        answered
+    }
+
+    /// Waits until `until` for the answer to the last state.
+    fn wait_answer(&mut self, until: Instant, rx: &mut [u8], shared: &Mutex<Shared>) -> bool {
+        loop {
+            let now = Instant::now();
+            if now >= until {
+                return false;
+            }
+            // Short sleeps, not a blocking read: the wait is a fraction of
+            // a period, and the socket stays non-blocking for the drain.
+            std::thread::sleep((until - now).min(Duration::from_micros(50)));
+            if self.drain(rx, shared) {
+                return true;
+            }
+        }
+    }
+
+    /// The motion's bookkeeping for this tick: the command taken or
+    /// missed, the success rate, the reflexes, the end.
+    fn account(&mut self, answered: bool, s: &mut Shared) {
+        let Motion::Running {
+            command_id,
+            answered: started,
+            ..
+        } = s.motion
+        else {
+            self.tau_d = [0.0; JOINTS];
+            self.window_len = 0;
+            self.missed_in_row = 0;
+            return;
+        };
+        if answered {
+            s.stats.commands_in_time += 1;
+            self.tau_d = self.command.tau_j_d;
+            let finished = self.command.finishes(self.v);
+            if s.log.len() < s.log.capacity() {
+                let mut tau = [0.0; JOINTS];
+                if !finished {
+                    for (i, t) in tau.iter_mut().enumerate() {
+                        *t = self.tau_d[i] + self.g[i];
+                    }
+                }
+                s.log.push(crate::Applied {
+                    message_id: self.command.message_id,
+                    tau,
+                    finished,
+                });
+            }
+            self.missed_in_row = 0;
+            self.record(true);
+            if let Motion::Running { answered, .. } = &mut s.motion {
+                *answered = true;
+            }
+            if self.command.finishes(self.v) {
+                self.end(s, command_id, MoveStatus::Success);
+                return;
+            }
+        } else if started {
+            s.stats.states_missed += 1;
+            self.missed_in_row += 1;
+            self.record(false);
+            if self.missed_in_row >= self.max_missed {
+                self.reflex(s, command_id, error::COMMUNICATION_CONSTRAINTS);
+                return;
+            }
+        }
+        // The robot's own collision reflex, on the external torque it
+        // estimates (measured minus its model's static torque).
+        for i in 0..JOINTS {
+            if self.tau_ext[i].abs() > s.collision.upper_torque_nominal[i] {
+                wire::log_line!(
+                    "franka-emulator: joint_reflex: joint {} external torque {:.2} Nm, above the collision threshold {:.2} Nm",
+                    i + 1,
+                    self.tau_ext[i],
+                    s.collision.upper_torque_nominal[i]
+                );
+                self.reflex(s, command_id, error::JOINT_REFLEX);
+                return;
+            }
+        }
+        if started && self.window_len > 0 {
+            let rate = self.rate();
+            s.stats.min_success_rate = s.stats.min_success_rate.min(rate);
+        }
+    }
+
+    fn record(&mut self, ok: bool) {
+        self.window[self.window_next] = ok;
+        self.window_next = (self.window_next + 1) % RATE_WINDOW;
+        self.window_len = (self.window_len + 1).min(RATE_WINDOW);
+    }
+
+    fn rate(&self) -> f64 {
+        if self.window_len == 0 {
+            return 0.0;
+        }
+        let ok = self.window[..self.window_len]
+            .iter()
+            .filter(|x| **x)
+            .count();
+        ok as f64 / self.window_len as f64
+    }
+
+    fn reflex(&mut self, s: &mut Shared, command_id: u32, flag: usize) {
+        s.errors[flag] = true;
+        s.reflex_reason = [false; ERRORS];
+        s.reflex_reason[flag] = true;
+        s.stats.reflexes += 1;
+        self.end(s, command_id, MoveStatus::ReflexAborted);
+        s.motion = Motion::Reflex;
+    }
+
+    fn end(&mut self, s: &mut Shared, command_id: u32, how: MoveStatus) {
+        s.motion = Motion::Idle;
+        self.tau_d = [0.0; JOINTS];
+        let msg = services::status_response(
+            Command::Move.code(self.v).unwrap_or(1),
+            command_id,
+            how.code(self.v).unwrap_or(0),
+        );
+        if let Some(c) = &mut s.client {
+            let _ = c.writer.write_all(&msg);
+        }
+    }
+
+    /// g(q) of the robot's model at the arm's present position.
+    fn update_gravity(&mut self) {
+        self.q.copy_from(&self.plant.true_state().q);
+        let g = model::gravity(self.plant.model(), &mut self.data, &self.q);
+        self.g.copy_from_slice(g.as_slice());
+    }
+
+    /// One period of the arm: torque motion, τ_J,d + g(q) + τ_f(θ̇) as
+    /// current; otherwise the brakes.
+    fn step(&mut self, running: bool) -> Result<(), sim_plant::StepError> {
+        if !running {
+            let cmd = sim_plant::Command {
+                current: &[0.0; JOINTS],
+                brake: true,
+            };
+            self.plant.step(Some(&cmd))?;
+            return Ok(());
+        }
+        let theta_dot = &self.plant.readings().theta_dot;
+        for i in 0..JOINTS {
+            let w = theta_dot[i];
+            let tau_f = self.coulomb[i] * (w / self.v_stribeck[i]).tanh() + self.viscous[i] * w;
+            self.current[i] = (self.tau_d[i] + self.g[i] + tau_f) / self.k_t[i];
+        }
+        let cmd = sim_plant::Command {
+            current: &self.current,
+            brake: false,
+        };
+        self.plant.step(Some(&cmd))?;
+        Ok(())
+    }
+
+    fn fill_state(&mut self, k: u64, s: &mut Shared) {
+        let rate = self.rate();
+        let st = &mut self.state;
+        let truth = self.plant.true_state();
+        let r = self.plant.readings();
+        st.message_id = k;
+        for i in 0..JOINTS {
+            st.q[i] = truth.q[i];
+            st.dq[i] = truth.qd[i];
+            st.theta[i] = r.theta[i];
+            st.dtheta[i] = r.theta_dot[i];
+            st.tau_j[i] = r.tau_s[i];
+            st.tau_j_d[i] = self.tau_d[i];
+            self.tau_ext[i] = r.tau_s[i] - self.g[i];
+            st.tau_ext_hat_filtered[i] = self.tau_ext[i];
+            s.true_q[i] = truth.q[i];
+        }
+        st.errors = s.errors;
+        st.reflex_reason = s.reflex_reason;
+        match s.motion {
+            Motion::Running { state_mgm, .. } => {
+                st.robot_mode = robot_mode::MOVE;
+                st.motion_generator_mode = state_mgm;
+                st.controller_mode = controller_mode::EXTERNAL_CONTROLLER as u8;
+                st.control_command_success_rate = rate;
+            }
+            Motion::Idle => {
+                st.robot_mode = robot_mode::IDLE;
+                st.motion_generator_mode = motion_mode::IDLE;
+                st.controller_mode = 3;
+                st.control_command_success_rate = 0.0;
+            }
+            Motion::Reflex => {
+                st.robot_mode = robot_mode::REFLEX;
+                st.motion_generator_mode = motion_mode::IDLE;
+                st.controller_mode = 3;
+                st.control_command_success_rate = 0.0;
+            }
+        }
+    }
+}
+
+/// SCHED_FIFO priority of the clock thread: a robot's clock is hard real
+/// time, and above a client's usual 40..80 would make the client's
+/// lateness the emulator's.
+const FIFO_PRIORITY: i32 = 80;
+
+/// Puts this thread at SCHED_FIFO where permitted; whether it is.
+fn realtime() -> bool {
+    let param = libc::sched_param {
+        sched_priority: FIFO_PRIORITY,
+    };
+    // SAFETY: sched_setscheduler on the calling thread (pid 0) with a
+    // valid parameter block; no memory is shared.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}

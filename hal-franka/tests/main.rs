@@ -1,0 +1,3 @@
+//! hal-franka's tests, one binary.
+
+mod layout;
