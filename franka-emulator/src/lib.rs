@@ -28,6 +28,7 @@
 //!   `joint_reflex`. The motion's `Move` is answered "aborted by reflex";
 //!   `AutomaticErrorRecovery` clears it.
 
+mod arm;
 mod tcp;
 mod tick;
 mod urdf;
@@ -67,6 +68,8 @@ pub struct EmulatorConfig {
     /// Unanswered states in a row that stop a motion with
     /// `communication_constraints_violation`, ≥ 1.
     pub max_missed: u32,
+    /// Where the arm's physics come from.
+    pub physics: PhysicsSource,
     /// Commands kept in [`Emulator::log`] (preallocated; later ones are
     /// not kept). 0: none.
     pub log_capacity: usize,
@@ -82,6 +85,24 @@ pub struct Applied {
     pub tau: [f64; JOINTS],
     /// The command ended the motion: the robot holds the arm.
     pub finished: bool,
+}
+
+/// The emulated arm's physics.
+#[derive(Debug, Clone)]
+pub enum PhysicsSource {
+    /// A plant of its own, in this process.
+    Embedded,
+    /// The running `sim-plant` of `robot` in the system of `iceoryx2`
+    /// (its prefix must match the plant's), waited for up to `startup`:
+    /// the plant a `sim` HAL drives, so that the two swap.
+    PlantBridge {
+        /// The robot namespace of the plant.
+        robot: wire::service::Namespace,
+        /// That system's iceoryx2 configuration.
+        iceoryx2: Box<wire::iceoryx2::config::Config>,
+        /// How long to wait for the plant's first readings.
+        startup: std::time::Duration,
+    },
 }
 
 impl EmulatorConfig {
@@ -102,6 +123,7 @@ impl EmulatorConfig {
             params,
             q0: pkg.robot.home.clone(),
             max_missed: DEFAULT_MAX_MISSED,
+            physics: PhysicsSource::Embedded,
             log_capacity: 100_000,
         })
     }
@@ -156,6 +178,11 @@ pub struct EmulatorStats {
     pub refused_versions: u64,
     /// Lowest success rate reported during a motion (1 before any).
     pub min_success_rate: f64,
+    /// Bridge: periods the running `sim-plant`'s currents port was held by
+    /// another process (a HAL not yet gone in a swap).
+    pub plant_port_busy: u64,
+    /// Bridge: periods whose readings came later than the link's wait.
+    pub plant_late: u64,
 }
 
 /// The motion the robot runs.
@@ -226,12 +253,6 @@ impl Emulator {
             return Err(EmulatorError::MaxMissed(0));
         }
         let urdf = robot_model_urdf(&config.model, &config.params);
-        let mut plant = Plant::new(config.model.clone(), config.params.clone())
-            .map_err(|e| EmulatorError::Plant(e.to_string()))?;
-        plant
-            .reset_at_rest(&config.q0)
-            .map_err(|e| EmulatorError::Plant(format!("q0: {e}")))?;
-        plant.engage_brakes();
         let tcp_addr = SocketAddr::new(config.address, config.tcp_port);
         let listener = TcpListener::bind(tcp_addr).map_err(|source| EmulatorError::Bind {
             what: "TCP",
@@ -245,8 +266,6 @@ impl Emulator {
             addr: udp_addr,
             source,
         })?;
-        let mut true_q = [0.0; JOINTS];
-        true_q.copy_from_slice(plant.true_state().q.as_slice());
         let shared = Arc::new(Mutex::new(Shared {
             client: None,
             motion: Motion::Idle,
@@ -262,20 +281,41 @@ impl Emulator {
                 min_success_rate: 1.0,
                 ..EmulatorStats::default()
             },
-            true_q,
+            true_q: [0.0; JOINTS],
             realtime: false,
             log: Vec::with_capacity(config.log_capacity),
         }));
         let stop = Arc::new(AtomicBool::new(false));
         let v = config.protocol;
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let tick = {
             let (shared, stop) = (Arc::clone(&shared), Arc::clone(&stop));
-            let t = tick::Tick::new(v, plant, udp, config.max_missed);
+            let config = config.clone();
             std::thread::Builder::new()
                 .name("franka-emulator-tick".into())
-                .spawn(move || t.run(&shared, &stop))
+                .spawn(move || {
+                    let arm = match build_arm(&config) {
+                        Ok(a) => a,
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            return;
+                        }
+                    };
+                    arm.q(&mut lock(&shared).true_q);
+                    let _ = ready_tx.send(Ok(()));
+                    let model = config.model.clone();
+                    tick::Tick::new(v, arm, model, &config.params, udp, config.max_missed)
+                        .run(&shared, &stop);
+                })
                 .map_err(|e| EmulatorError::Plant(format!("thread: {e}")))?
         };
+        let ready = ready_rx
+            .recv()
+            .unwrap_or_else(|_| Err(EmulatorError::Plant("the clock thread ended".into())));
+        if let Err(e) = ready {
+            let _ = tick.join();
+            return Err(e);
+        }
         let tcp = {
             let (shared, stop) = (Arc::clone(&shared), Arc::clone(&stop));
             std::thread::Builder::new()
@@ -356,6 +396,42 @@ impl Emulator {
             let _ = t.join();
         }
     }
+}
+
+/// The arm's physics (on the thread that runs it: iceoryx2's ports stay
+/// on the thread that made them).
+fn build_arm(config: &EmulatorConfig) -> Result<arm::Arm, EmulatorError> {
+    Ok(match &config.physics {
+        PhysicsSource::Embedded => {
+            let mut plant = Plant::new(config.model.clone(), config.params.clone())
+                .map_err(|e| EmulatorError::Plant(e.to_string()))?;
+            plant
+                .reset_at_rest(&config.q0)
+                .map_err(|e| EmulatorError::Plant(format!("q0: {e}")))?;
+            plant.engage_brakes();
+            arm::Arm::Embedded(Box::new(plant))
+        }
+        PhysicsSource::PlantBridge {
+            robot,
+            iceoryx2,
+            startup,
+        } => {
+            let link =
+                hal::plant_link::PlantLink::connect("franka-emulator", robot, iceoryx2, *startup)
+                    .map_err(|e| EmulatorError::Plant(e.to_string()))?;
+            if link.last().n_joints() != JOINTS {
+                return Err(EmulatorError::JointCount(link.last().n_joints()));
+            }
+            let mut stiffness = [0.0; JOINTS];
+            for (k, j) in stiffness.iter_mut().zip(&config.params.joint) {
+                *k = j.stiffness;
+            }
+            arm::Arm::Bridge {
+                link: Box::new(link),
+                stiffness,
+            }
+        }
+    })
 }
 
 impl Drop for Emulator {

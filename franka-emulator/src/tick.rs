@@ -16,8 +16,11 @@ use hal_franka::protocol::state::{
 };
 use hal_franka::protocol::{JOINTS, Version};
 use model::Data;
+use model::Model;
 use model::math::JointVector;
-use sim_plant::Plant;
+use sim_plant::PlantParams;
+
+use crate::arm::Arm;
 
 use crate::{Motion, Shared, lock};
 
@@ -30,8 +33,11 @@ const RATE_WINDOW: usize = 100;
 
 pub(crate) struct Tick {
     v: Version,
-    plant: Plant,
+    arm: Arm,
+    model: Model,
     data: Data,
+    q_link: [f64; JOINTS],
+    qd_link: [f64; JOINTS],
     q: JointVector,
     udp: UdpSocket,
     max_missed: u32,
@@ -57,8 +63,15 @@ pub(crate) struct Tick {
 }
 
 impl Tick {
-    pub(crate) fn new(v: Version, plant: Plant, udp: UdpSocket, max_missed: u32) -> Self {
-        let data = Data::new(plant.model());
+    pub(crate) fn new(
+        v: Version,
+        arm: Arm,
+        model: Model,
+        params: &PlantParams,
+        udp: UdpSocket,
+        max_missed: u32,
+    ) -> Self {
+        let data = Data::new(&model);
         let mut t = Self {
             v,
             q: JointVector::zeros(JOINTS),
@@ -80,9 +93,12 @@ impl Tick {
             window_next: 0,
             missed_in_row: 0,
             awaiting: false,
-            plant,
+            arm,
+            model,
+            q_link: [0.0; JOINTS],
+            qd_link: [0.0; JOINTS],
         };
-        for (i, j) in t.plant.params().joint.iter().enumerate().take(JOINTS) {
+        for (i, j) in params.joint.iter().enumerate().take(JOINTS) {
             t.coulomb[i] = j.coulomb;
             t.viscous[i] = j.viscous;
             t.v_stribeck[i] = j.stribeck_velocity.max(1e-6);
@@ -118,10 +134,7 @@ impl Tick {
             let running = matches!(s.motion, Motion::Running { .. });
             if self.step(running).is_err() {
                 // A plant that cannot step holds on its brakes.
-                let _ = self.plant.step(Some(&sim_plant::Command {
-                    current: &[0.0; JOINTS],
-                    brake: true,
-                }));
+                let _ = self.arm.step(&[0.0; JOINTS], true);
             }
             self.fill_state(k, &mut s);
             self.awaiting = false;
@@ -133,6 +146,9 @@ impl Tick {
                 self.awaiting = matches!(s.motion, Motion::Running { answered: true, .. });
             }
         }
+        // Bridge: the plant brakes and its currents port is free for the
+        // next HAL.
+        self.arm.shutdown();
     }
 
     /// Takes every queued datagram; whether one answered the last state
@@ -287,55 +303,51 @@ impl Tick {
 
     /// g(q) of the robot's model at the arm's present position.
     fn update_gravity(&mut self) {
-        self.q.copy_from(&self.plant.true_state().q);
-        let g = model::gravity(self.plant.model(), &mut self.data, &self.q);
+        self.arm.q(&mut self.q_link);
+        self.arm.qd(&mut self.qd_link);
+        self.q.as_mut_slice().copy_from_slice(&self.q_link);
+        let g = model::gravity(&self.model, &mut self.data, &self.q);
         self.g.copy_from_slice(g.as_slice());
     }
 
     /// One period of the arm: torque motion, τ_J,d + g(q) + τ_f(θ̇) as
     /// current; otherwise the brakes.
-    fn step(&mut self, running: bool) -> Result<(), sim_plant::StepError> {
+    fn step(&mut self, running: bool) -> Result<(), String> {
         if !running {
-            let cmd = sim_plant::Command {
-                current: &[0.0; JOINTS],
-                brake: true,
-            };
-            self.plant.step(Some(&cmd))?;
-            return Ok(());
+            return self.arm.step(&[0.0; JOINTS], true);
         }
-        let theta_dot = &self.plant.readings().theta_dot;
-        for i in 0..JOINTS {
-            let w = theta_dot[i];
+        let theta_dot = self.arm.theta_dot();
+        for (i, &w) in theta_dot.iter().enumerate().take(JOINTS) {
             let tau_f = self.coulomb[i] * (w / self.v_stribeck[i]).tanh() + self.viscous[i] * w;
             self.current[i] = (self.tau_d[i] + self.g[i] + tau_f) / self.k_t[i];
         }
-        let cmd = sim_plant::Command {
-            current: &self.current,
-            brake: false,
-        };
-        self.plant.step(Some(&cmd))?;
-        Ok(())
+        self.arm.step(&self.current, false)
     }
 
     fn fill_state(&mut self, k: u64, s: &mut Shared) {
         let rate = self.rate();
+        self.arm.q(&mut self.q_link);
+        self.arm.qd(&mut self.qd_link);
         let st = &mut self.state;
-        let truth = self.plant.true_state();
-        let r = self.plant.readings();
+        let (theta, theta_dot, tau_s) = (self.arm.theta(), self.arm.theta_dot(), self.arm.tau_s());
         st.message_id = k;
         for i in 0..JOINTS {
-            st.q[i] = truth.q[i];
-            st.dq[i] = truth.qd[i];
-            st.theta[i] = r.theta[i];
-            st.dtheta[i] = r.theta_dot[i];
-            st.tau_j[i] = r.tau_s[i];
+            st.q[i] = self.q_link[i];
+            st.dq[i] = self.qd_link[i];
+            st.theta[i] = theta[i];
+            st.dtheta[i] = theta_dot[i];
+            st.tau_j[i] = tau_s[i];
             st.tau_j_d[i] = self.tau_d[i];
-            self.tau_ext[i] = r.tau_s[i] - self.g[i];
+            self.tau_ext[i] = tau_s[i] - self.g[i];
             st.tau_ext_hat_filtered[i] = self.tau_ext[i];
-            s.true_q[i] = truth.q[i];
+            s.true_q[i] = self.q_link[i];
         }
         st.errors = s.errors;
         st.reflex_reason = s.reflex_reason;
+        if let Some(l) = self.arm.link_stats() {
+            s.stats.plant_port_busy = l.port_busy;
+            s.stats.plant_late = l.late;
+        }
         match s.motion {
             Motion::Running { state_mgm, .. } => {
                 st.robot_mode = robot_mode::MOVE;

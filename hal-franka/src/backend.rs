@@ -542,6 +542,12 @@ impl Hal for FrankaHal {
         self.shutdown().map_err(link)
     }
 
+    /// The robot sends a state every millisecond and takes the answer only
+    /// within that millisecond.
+    fn paced_by_device(&self) -> bool {
+        true
+    }
+
     fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError> {
         if self.stopped {
             return Err(self.lost());

@@ -16,6 +16,10 @@ pub struct FrankaOptions {
     /// Default: the robot's own.
     #[arg(long, value_name = "VERSION")]
     pub franka_protocol: Option<Version>,
+    /// franka: the robot's command port (TCP; the robot's is 1337, an
+    /// emulator's may be any).
+    #[arg(long, value_name = "PORT", default_value_t = crate::COMMAND_PORT)]
+    pub franka_port: u16,
     /// franka: clear a reflex the robot is in at start (libfranka's
     /// automatic error recovery; logged). Without it the HAL refuses to
     /// start, naming the reflex.
@@ -52,6 +56,7 @@ impl Backend for FrankaBackend {
         let gravity = ctx.gravity.ok_or(FrankaStartError::NoGravity)?.make();
         let config = FrankaConfig {
             version: o.franka_protocol,
+            port: o.franka_port,
             recover: o.franka_recover,
             device_timeout: ctx.device_timeout,
             ..FrankaConfig::new(ctx.address.unwrap_or(DEFAULT_ADDRESS), &ctx.actuators)

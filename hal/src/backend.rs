@@ -214,6 +214,17 @@ pub trait Hal {
     fn stop(&mut self) -> Result<(), DeviceError> {
         Ok(())
     }
+
+    /// The device keeps the clock: it sends a measurement every period on
+    /// its own and takes the answer only within the period after it (a
+    /// Franka arm). In real time the loop's period then begins at each
+    /// measurement, not on a grid of its own: two clocks at one rate keep
+    /// a fixed phase, and a measurement that arrives just after the loop's
+    /// tick would wait most of a period before it is read. Default: false
+    /// (the loop's tick paces the device).
+    fn paced_by_device(&self) -> bool {
+        false
+    }
 }
 
 /// A borrowed backend is a backend: the loop may borrow the HAL, so that
@@ -233,6 +244,9 @@ impl<T: Hal + ?Sized> Hal for &mut T {
     }
     fn read_sensors(&mut self, timeout: Duration, out: &mut Sensors) -> Result<bool, DeviceError> {
         (**self).read_sensors(timeout, out)
+    }
+    fn paced_by_device(&self) -> bool {
+        (**self).paced_by_device()
     }
     fn device_seq(&self) -> Option<u64> {
         (**self).device_seq()

@@ -39,6 +39,7 @@ pub mod config;
 pub mod conformance;
 pub mod gravity;
 pub mod owner;
+pub mod plant_link;
 pub mod registry;
 pub mod runner;
 pub mod sim;

@@ -106,8 +106,12 @@ pub struct HalLoop<'a, H: Hal> {
     spin_ns: u64,
     stats: LoopStats,
     phase: Phase,
-    /// Real time: the current tick, CLOCK_MONOTONIC ns.
+    /// Real time: the current tick, CLOCK_MONOTONIC ns (paced by the
+    /// device: when its next measurement is due).
     tick_ns: u64,
+    /// Real time with a device that keeps the clock
+    /// ([`Hal::paced_by_device`]): each period begins at a measurement.
+    paced: bool,
     /// The last device poll (of [`node::Node::wait_input`]).
     polled: Poll,
     /// Told about every period (the black box).
@@ -127,6 +131,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         settings: LoopSettings,
     ) -> Self {
         let id = hal.identity();
+        let paced = settings.timing == TimingMode::Realtime && hal.paced_by_device();
         let sample =
             Sensors::new(hal.n_joints(), id.backend).expect("a Hal holds 1..=MAX_JOINTS joints");
         Self {
@@ -150,6 +155,7 @@ impl<'a, H: Hal> HalLoop<'a, H> {
             stats: LoopStats::default(),
             phase: Phase::Top,
             tick_ns: 0,
+            paced,
             polled: Poll::Nothing,
             observer: None,
             rejecting: false,
@@ -418,6 +424,15 @@ impl<'a, H: Hal> HalLoop<'a, H> {
         let period = self.settings.period_ns;
         self.tick_ns += period;
         let now = monotonic_ns();
+        if self.paced {
+            // The next measurement is due a period after this one; look
+            // for it at once (it comes on the device's clock, not ours).
+            if now >= self.tick_ns + period {
+                self.stats.overruns += 1;
+            }
+            self.phase = Phase::Top;
+            return Ok(Next::Again);
+        }
         if now >= self.tick_ns {
             // Overran: skip to the next tick still ahead (absolute grid).
             let behind = (now - self.tick_ns) / period + 1;

@@ -99,7 +99,13 @@ impl<H: Hal> HalLoop<'_, H> {
     fn device(&mut self, window_end: Option<u64>) -> Result<Then, LoopFault> {
         if self.polled == Poll::New {
             self.publish_sensors(true)?;
+            if self.paced {
+                // The period begins at the measurement: the answer is due
+                // within the window after it.
+                self.tick_ns = self.sample.source_taken_ns;
+            }
             let deadline = match window_end {
+                Some(_) if self.paced => Some(self.tick_ns + self.settings.command_window_ns),
                 Some(end) => Some(end),
                 None => self
                     .answered
@@ -190,7 +196,8 @@ impl<H: Hal> Node for HalLoop<'_, H> {
     fn start(&mut self, now_ns: u64) -> Result<(), LoopFault> {
         if self.settings.timing == TimingMode::Realtime {
             self.tick_ns = now_ns + self.settings.period_ns;
-            self.phase = Phase::Pause;
+            // A device that keeps the clock is read from the start.
+            self.phase = if self.paced { Phase::Top } else { Phase::Pause };
         }
         Ok(())
     }

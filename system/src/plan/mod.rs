@@ -11,9 +11,14 @@
 //! [hal]          # hal TOML
 //! ```
 
+mod franka;
 mod kortex;
 mod programs;
 
+pub use franka::{
+    FRANKA_EMULATOR, franka_emulator_spec, franka_hal_args, franka_ports_file, parse_franka_port,
+    wait_for_franka_port,
+};
 pub use kortex::{
     KORTEX_EMULATOR, emulator_spec, kortex_hal_args, parse_ports, ports_file, wait_for_ports,
 };
@@ -41,6 +46,11 @@ pub enum HalChoice {
     /// runs through the real Kortex protocol code over real sockets, and the
     /// arm is the same sim-plant a `sim` HAL drives (so the two swap).
     KortexEmulated,
+    /// `sim-plant` behind `pliant franka-emulator --plant iceoryx2` on
+    /// loopback (an ephemeral port), `hal --backend franka`: the system
+    /// runs through the Franka protocol code over real sockets, the arm the
+    /// same sim-plant (the robot package's: `--robot panda`).
+    FrankaEmulated,
 }
 
 /// Everything that shapes a system run.
@@ -159,9 +169,15 @@ fn plan_with(
     };
     let mut out = Vec::new();
     for name in PROCESSES {
-        if name == "hal" && hal == HalChoice::KortexEmulated {
-            let plant = configs.iter().find(|(n, _)| n == "sim-plant");
-            let mut emulator = emulator_spec(opts, scratch, plant.map(|(_, f)| f.as_path()))?;
+        if name == "hal" && hal != HalChoice::Sim {
+            let plant = configs
+                .iter()
+                .find(|(n, _)| n == "sim-plant")
+                .map(|(_, f)| f.as_path());
+            let mut emulator = match hal {
+                HalChoice::FrankaEmulated => franka_emulator_spec(opts, scratch, plant)?,
+                _ => emulator_spec(opts, scratch, plant)?,
+            };
             if let Some(dir) = bin_dir {
                 emulator.program = sibling_in(dir, "pliant")?;
             }

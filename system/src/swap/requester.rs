@@ -145,6 +145,11 @@ fn check_unsupervised(req: &SwapRequest) -> Result<()> {
             "--to kortex without a supervising `pliant up`: give the arm's address after `--` (e.g. `-- --address 192.168.1.10`, or the loopback address and ports of a `pliant kortex-emulator --plant iceoryx2`); a real-time `pliant up` starts the emulator itself"
         );
     }
+    if req.to == "franka" && !req.hal_args.iter().any(|x| x == "--address") {
+        bail!(
+            "--to franka without a supervising `pliant up`: give the arm's address after `--` (e.g. `-- --address 172.16.0.2`, or `-- --address 127.0.0.1 --franka-port P` of a `pliant franka-emulator --plant iceoryx2`); a real-time `pliant up` starts the emulator itself"
+        );
+    }
     Ok(())
 }
 

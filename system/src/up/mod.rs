@@ -17,6 +17,10 @@
 //! either way: `--to sim` talks to the plant directly, `--to kortex` through
 //! the emulator. In a `--hal sim` system in real time, the first swap `--to
 //! kortex` (without an `--address` of its own) starts the emulator.
+//!
+//! [`HalChoice::FrankaEmulated`] is the same with `pliant franka-emulator
+//! --plant iceoryx2` (one ephemeral TCP port; the robot's own UDP) and
+//! `--backend franka`; `--to franka` in a real-time system starts it.
 
 mod serve;
 
@@ -33,29 +37,36 @@ use wire::{Status, SupervisorRequest};
 
 use crate::client::{Client, Connect};
 use crate::plan::{
-    HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec, plan_for, plant_config, sibling,
+    FRANKA_EMULATOR, HalChoice, KORTEX_EMULATOR, SystemOptions, emulator_spec,
+    franka_emulator_spec, plan_for, plant_config, sibling,
 };
 use crate::supervise::{Outcome, ProcessSpec, Supervisor, stop_flag};
 use crate::swap::Handover;
-use serve::{HalArgs, emulator_ports, serve_swaps};
+use serve::{HalArgs, emulator_ports, franka_port, serve_swaps};
 
 /// Gap between starting one process and the next.
 const SETTLE: Duration = Duration::from_millis(150);
 
 /// The timing of a `pliant up` system: lockstep unless asked for real time
-/// (always real time with [`HalChoice::KortexEmulated`]); `--lockstep` with
-/// a Kortex HAL is refused.
+/// (always real time with an emulated vendor arm); `--lockstep` with one is
+/// refused.
 pub fn timing(hal: HalChoice, lockstep: bool, realtime: bool) -> Result<TimingMode> {
     // A Kortex device is refreshed at 1 kHz whether or not a command is
     // ready (its session and the backend's device timeout expect that), so
     // the kortex backend runs in real time; the emulator still steps exactly
     // one period per refresh.
-    if hal == HalChoice::KortexEmulated && lockstep {
+    // A Franka arm owns the clock: it sends a state every millisecond.
+    let vendor = match hal {
+        HalChoice::Sim => None,
+        HalChoice::KortexEmulated => Some(("kortex-emulated", "kortex")),
+        HalChoice::FrankaEmulated => Some(("franka-emulated", "franka")),
+    };
+    if let (Some((choice, backend)), true) = (vendor, lockstep) {
         bail!(
-            "--lockstep with --hal kortex-emulated: the kortex backend runs only in real time (accepted: --realtime or no timing flag)"
+            "--lockstep with --hal {choice}: the {backend} backend runs only in real time (accepted: --realtime or no timing flag)"
         );
     }
-    Ok(if realtime || hal == HalChoice::KortexEmulated {
+    Ok(if realtime || vendor.is_some() {
         TimingMode::Realtime
     } else {
         TimingMode::Lockstep
@@ -117,7 +128,7 @@ impl Up {
             .find(|p| p.name == "hal")
             .map(|p| p.args.clone())
             .unwrap_or_default();
-        let (sup, kortex) = start_processes(&mut specs, opts.hal, scratch.path())?;
+        let (sup, device) = start_processes(&mut specs, opts.hal, scratch.path())?;
         let hal_args = HalArgs {
             program: match &opts.hal_cmd {
                 Some(p) => p.clone(),
@@ -125,8 +136,18 @@ impl Up {
             },
             custom: opts.hal_cmd.is_some(),
             base: hal_base_args,
-            kortex,
+            kortex: (opts.hal == HalChoice::KortexEmulated)
+                .then(|| device.clone())
+                .flatten(),
+            franka: (opts.hal == HalChoice::FrankaEmulated)
+                .then_some(device)
+                .flatten(),
             emulator: emulator_spec(
+                &opts.system,
+                scratch.path(),
+                plant_config(&opts.system, scratch.path()).as_deref(),
+            )?,
+            franka_emulator: franka_emulator_spec(
                 &opts.system,
                 scratch.path(),
                 plant_config(&opts.system, scratch.path()).as_deref(),
@@ -201,9 +222,10 @@ impl Up {
     }
 }
 
-/// Starts the planned processes: all of them `SETTLE` apart, or for a
-/// Kortex HAL the plant and the emulator first, then the HAL at the ports
-/// the emulator wrote, then the rest. The Kortex HAL's options, if any.
+/// Starts the planned processes: all of them `SETTLE` apart, or for an
+/// emulated vendor arm the plant and the emulator first, then the HAL at
+/// the ports the emulator wrote, then the rest. The vendor HAL's device
+/// options, if any.
 fn start_processes(
     specs: &mut [ProcessSpec],
     hal: HalChoice,
@@ -211,24 +233,31 @@ fn start_processes(
 ) -> Result<(Supervisor, Option<Vec<String>>)> {
     match hal {
         HalChoice::Sim => Ok((Supervisor::start(specs, SETTLE, false)?, None)),
-        HalChoice::KortexEmulated => {
+        HalChoice::KortexEmulated | HalChoice::FrankaEmulated => {
+            let (emulator, backend) = match hal {
+                HalChoice::KortexEmulated => (KORTEX_EMULATOR, "kortex"),
+                _ => (FRANKA_EMULATOR, "franka"),
+            };
             // The emulator binds ephemeral ports; the HAL needs them, so it
             // starts only once the emulator (after the plant) has written them.
             let at = specs
                 .iter()
-                .position(|p| p.name == KORTEX_EMULATOR)
-                .expect("a kortex-emulated plan has the emulator");
+                .position(|p| p.name == emulator)
+                .expect("an emulated plan has the emulator");
             let mut sup = Supervisor::start(&specs[..=at], SETTLE, false)?;
-            let kortex = emulator_ports(&mut sup, scratch)?;
+            let device = match hal {
+                HalChoice::KortexEmulated => emulator_ports(&mut sup, scratch)?,
+                _ => franka_port(&mut sup, scratch)?,
+            };
             for p in &mut specs[at + 1..] {
                 if p.name == "hal" {
                     p.args
-                        .extend(["--backend".to_string(), "kortex".to_string()]);
-                    p.args.extend(kortex.iter().cloned());
+                        .extend(["--backend".to_string(), backend.to_string()]);
+                    p.args.extend(device.iter().cloned());
                 }
                 sup.add(p, SETTLE, false)?;
             }
-            Ok((sup, Some(kortex)))
+            Ok((sup, Some(device)))
         }
     }
 }

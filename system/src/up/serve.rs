@@ -11,7 +11,10 @@ use wire::ipc::Receiver;
 
 use super::SETTLE;
 use crate::client::Client;
-use crate::plan::{KORTEX_EMULATOR, kortex_hal_args, ports_file, wait_for_ports};
+use crate::plan::{
+    FRANKA_EMULATOR, KORTEX_EMULATOR, franka_hal_args, franka_ports_file, kortex_hal_args,
+    ports_file, wait_for_franka_port, wait_for_ports,
+};
 use crate::supervise::{Outcome, ProcessSpec, Supervisor};
 use crate::swap::{Handover, HandoverState, backend, new_hal_args};
 
@@ -33,6 +36,11 @@ pub(super) struct HalArgs {
     pub(super) kortex: Option<Vec<String>>,
     /// How to start the emulator in front of the plant when a swap needs it.
     pub(super) emulator: ProcessSpec,
+    /// The running Franka emulator's `--address`/port (none yet: not
+    /// started).
+    pub(super) franka: Option<Vec<String>>,
+    /// How to start the Franka emulator when a swap needs it.
+    pub(super) franka_emulator: ProcessSpec,
     /// Where the emulator writes its ports.
     pub(super) scratch: PathBuf,
     /// The system's timing mode.
@@ -50,6 +58,20 @@ pub(super) fn emulator_ports(sup: &mut Supervisor, scratch: &Path) -> Result<Vec
         }
     })?;
     Ok(kortex_hal_args(tcp, udp))
+}
+
+/// Waits for the just-started Franka emulator's port: the franka HAL
+/// options.
+pub(super) fn franka_port(sup: &mut Supervisor, scratch: &Path) -> Result<Vec<String>> {
+    let tcp = wait_for_franka_port(&franka_ports_file(scratch), PORTS_TIMEOUT, || {
+        match sup.poll()? {
+            Some(Outcome::Died { name, status }) => {
+                anyhow::bail!("{name} exited before it served ({status})")
+            }
+            _ => Ok(()),
+        }
+    })?;
+    Ok(franka_hal_args(tcp))
 }
 
 /// Takes swap requests and advances a running handover.
@@ -137,10 +159,13 @@ fn start_swap(
     let mut extra = req.arg_list()?;
     let own_device = extra
         .iter()
-        .any(|a| a == "--address" || a == "--kortex-tcp-port");
-    // The emulator stands in for a Kortex arm the request names no address of.
+        .any(|a| a == "--address" || a == "--kortex-tcp-port" || a == "--franka-port");
+    // The emulator stands in for an arm the request names no address of.
     if name == "kortex" && !own_device {
         extra.extend(kortex_device(sup, hal_args)?);
+    }
+    if name == "franka" && !own_device {
+        extra.extend(franka_device(sup, hal_args)?);
     }
     let old = if req.old_instance_id != 0 {
         req.old_instance_id
@@ -182,4 +207,20 @@ fn kortex_device(sup: &mut Supervisor, hal_args: &mut HalArgs) -> Result<Vec<Str
     );
     hal_args.kortex = Some(k.clone());
     Ok(k)
+}
+
+/// The running Franka emulator's HAL options, the emulator started first
+/// if none runs yet.
+fn franka_device(sup: &mut Supervisor, hal_args: &mut HalArgs) -> Result<Vec<String>> {
+    if let Some(f) = &hal_args.franka {
+        return Ok(f.clone());
+    }
+    sup.add_before("hal", &hal_args.franka_emulator, SETTLE, false)?;
+    let f = franka_port(sup, &hal_args.scratch)?;
+    wire::log_line!(
+        "pliant up: started {FRANKA_EMULATOR} in front of the plant ({})",
+        f.join(" ")
+    );
+    hal_args.franka = Some(f.clone());
+    Ok(f)
 }

@@ -15,12 +15,27 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
+use franka_emulator::PhysicsSource;
 use franka_emulator::{DEFAULT_MAX_MISSED, Emulator, EmulatorConfig, EmulatorStats};
 use hal_franka::{COMMAND_PORT, Version};
+use system::TargetArgs;
+
+/// Where the emulated arm's physics come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum PlantKind {
+    /// A plant inside the emulator (one step per robot period).
+    #[default]
+    Embedded,
+    /// The running `sim-plant` process of --robot, over iceoryx2 (the
+    /// plant a `sim` HAL drives: what `pliant up --hal franka-emulated`
+    /// runs, so that the HALs swap).
+    Iceoryx2,
+}
 
 /// Serve an emulated Franka arm over Franka's research interface.
 #[derive(Debug, Args)]
+#[command(mut_arg("robot", |a| a.default_value("panda")))]
 pub struct FrankaEmulatorArgs {
     /// Address to bind: any of 127.0.0.0/8 (libfranka always connects to
     /// port 1337, so emulators side by side take distinct addresses);
@@ -35,11 +50,26 @@ pub struct FrankaEmulatorArgs {
     /// (libfranka 0.18 to 0.21, the FR3).
     #[arg(long, value_name = "VERSION", default_value = "10")]
     pub protocol: Version,
-    /// The robot: a built-in name (panda) or a robot package folder; its
-    /// plant is the arm, its model the robot's own compensation. 7 joints.
-    #[arg(long, value_name = "NAME|DIR", default_value = "panda")]
-    pub robot: String,
-    /// Start pose, rad, comma-separated (default: the package's home pose).
+    /// The robot (default panda; a package of 7 joints): its plant is the
+    /// arm, its model the robot's own compensation; with `--plant
+    /// iceoryx2` the namespace and prefix of the running sim-plant.
+    #[command(flatten)]
+    pub robot: TargetArgs,
+    /// Physics: `embedded` (default) or `iceoryx2` (the running
+    /// `sim-plant` of --robot in the same iceoryx2 prefix).
+    #[arg(long, value_enum, default_value_t = PlantKind::Embedded)]
+    pub plant: PlantKind,
+    /// Plant parameters (sim-plant TOML) over the package's: the friction
+    /// the robot compensates, the stiffness (bridge: link side θ − τ_s/K).
+    #[arg(long, value_name = "FILE")]
+    pub plant_config: Option<std::path::PathBuf>,
+    /// Once bound, write the port as `tcp=P` to FILE (written to a
+    /// temporary name and renamed): how `pliant up --hal franka-emulated`
+    /// learns an ephemeral port.
+    #[arg(long, value_name = "FILE")]
+    pub ports_file: Option<std::path::PathBuf>,
+    /// Start pose, rad, comma-separated (default: the package's home pose;
+    /// embedded physics only).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub q0: Option<Vec<f64>>,
     /// States in a row without a command (1 ms each) that stop a motion
@@ -76,16 +106,24 @@ fn serve(args: FrankaEmulatorArgs) -> Result<()> {
     let v = config.protocol;
     let emu = Emulator::start(config)?;
     wire::log_line!(
-        "franka-emulator: tcp {} protocol {v} ({}), robot {}, embedded sim-plant physics at 1 kHz ({})",
+        "franka-emulator: tcp {} protocol {v} ({}), robot {}, {} at 1 kHz ({})",
         emu.tcp_addr(),
         v.libfranka(),
-        args.robot,
+        args.robot.robot,
+        match args.plant {
+            PlantKind::Embedded => "embedded sim-plant physics",
+            PlantKind::Iceoryx2 => "the running sim-plant over iceoryx2",
+        },
         if emu.realtime() {
             "clock thread SCHED_FIFO 80"
         } else {
             "clock thread at normal priority: SCHED_FIFO not permitted"
         }
     );
+    if let Some(path) = &args.ports_file {
+        write_ports(path, emu.tcp_addr().port())
+            .with_context(|| format!("--ports-file {}", path.display()))?;
+    }
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -114,16 +152,42 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
     if args.max_missed == 0 {
         bail!("--max-missed = 0: accepted >= 1 (periods of 1 ms)");
     }
-    let pkg = robots::Package::resolve(&args.robot).context("--robot")?;
+    let pkg = args.robot.package().context("--robot")?;
     let model = system::config::package_model(&pkg)?;
     if model.nq() != hal_franka::protocol::JOINTS {
         bail!(
             "--robot {}: {} joints driven; the Franka protocol carries 7",
-            args.robot,
+            args.robot.robot,
             model.nq()
         );
     }
-    let params = system::config::package_config(&pkg, &model)?.plant;
+    let mut params = system::config::package_config(&pkg, &model)?.plant;
+    if let Some(path) = &args.plant_config {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("--plant-config {}", path.display()))?;
+        params = params
+            .merged_with_toml(&text)
+            .with_context(|| format!("--plant-config {}", path.display()))?;
+    }
+    let physics = match args.plant {
+        PlantKind::Embedded => PhysicsSource::Embedded,
+        PlantKind::Iceoryx2 => {
+            if args.q0.is_some() {
+                bail!(
+                    "--q0 with --plant iceoryx2: the running sim-plant has its own pose (give --q0 to sim-plant, or use --plant embedded)"
+                );
+            }
+            PhysicsSource::PlantBridge {
+                robot: args.robot.namespace().context("--robot")?,
+                iceoryx2: Box::new(
+                    args.robot
+                        .iceoryx2()
+                        .context("--iceoryx2-config/--iceoryx2-prefix")?,
+                ),
+                startup: Duration::from_secs(5),
+            }
+        }
+    };
     let q0 = args.q0.clone().unwrap_or_else(|| pkg.robot.home.clone());
     if q0.len() != model.nq() {
         bail!(
@@ -140,13 +204,23 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
         params,
         q0,
         max_missed: args.max_missed,
+        physics,
+        // Nobody reads the log of the command: keep none (no allocation).
         log_capacity: 0,
     })
 }
 
+/// `tcp=P` to a temporary name, then renamed into place: a reader sees
+/// the whole file or none.
+fn write_ports(path: &std::path::Path, tcp: u16) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, format!("tcp={tcp}\n"))?;
+    std::fs::rename(&tmp, path)
+}
+
 fn summary(s: &EmulatorStats) -> String {
     format!(
-        "{} clients ({} refused for their version), {} states sent, {} commands in time, {} late, {} malformed, {} states unanswered in motions, {} motions, {} reflexes, {} recoveries, lowest success rate {:.3}",
+        "{} clients ({} refused for their version), {} states sent, {} commands in time, {} late, {} malformed, {} states unanswered in motions, {} motions, {} reflexes, {} recoveries, lowest success rate {:.3}, plant port busy {} periods, plant late {}",
         s.connects,
         s.refused_versions,
         s.states_sent,
@@ -157,6 +231,8 @@ fn summary(s: &EmulatorStats) -> String {
         s.motions,
         s.reflexes,
         s.recoveries,
-        s.min_success_rate
+        s.min_success_rate,
+        s.plant_port_busy,
+        s.plant_late
     )
 }

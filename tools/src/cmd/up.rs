@@ -24,7 +24,7 @@ pub struct UpArgs {
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
     /// Real time: the HAL ticks on absolute 1 kHz deadlines (always so with
-    /// `--hal kortex-emulated`).
+    /// `--hal kortex-emulated` or `franka-emulated`).
     #[arg(long)]
     realtime: bool,
     /// System configuration file (TOML tables `controller`, `plant`, `hal`).
@@ -49,10 +49,12 @@ pub struct UpArgs {
     /// Print no state lines.
     #[arg(long, short)]
     quiet: bool,
-    /// The device behind the HAL: `sim` (sim-plant over iceoryx2) or
+    /// The device behind the HAL: `sim` (sim-plant over iceoryx2),
     /// `kortex-emulated` (the same sim-plant behind `pliant kortex-emulator`
     /// on loopback, driven by `hal --backend kortex` over real TCP/UDP
-    /// sockets). Either can be swapped for the other while running.
+    /// sockets) or `franka-emulated` (behind `pliant franka-emulator`,
+    /// `hal --backend franka`; with `--robot panda`). Each can be swapped
+    /// for another while running.
     #[arg(long, value_enum, default_value_t = HalChoice::Sim)]
     hal: HalChoice,
     /// Run this program as the HAL instead of the `hal` next to `pliant`
@@ -153,6 +155,7 @@ fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
         match a.hal {
             HalChoice::Sim => "sim",
             HalChoice::KortexEmulated => "kortex (emulated Gen3 on loopback)",
+            HalChoice::FrankaEmulated => "franka (emulated Franka arm on loopback)",
         },
         system
             .program("controller")

@@ -1,0 +1,103 @@
+//! A `--hal franka-emulated` plan: `pliant franka-emulator --plant
+//! iceoryx2` in front of the plant on an ephemeral loopback port, which it
+//! writes to a ports file the HAL's options are made from.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+use super::SystemOptions;
+use crate::supervise::ProcessSpec;
+
+/// Name of the emulator process in a `--hal franka-emulated` plan.
+pub const FRANKA_EMULATOR: &str = "franka-emulator";
+
+/// The `--ports-file` a `franka-emulated` plan's emulator writes.
+pub fn franka_ports_file(scratch: &Path) -> PathBuf {
+    scratch.join("franka-ports")
+}
+
+/// Parses the emulator's `--ports-file` (`tcp=P`).
+pub fn parse_franka_port(text: &str) -> Result<u16> {
+    match text.trim().split_once('=') {
+        Some(("tcp", v)) => v.parse::<u16>().context("ports file: tcp"),
+        _ => bail!("ports file: '{}' is not tcp=P", text.trim()),
+    }
+}
+
+/// Waits up to `timeout` for the emulator's ports file; `alive` is asked
+/// between reads so that an emulator that died is an error at once.
+pub fn wait_for_franka_port(
+    path: &Path,
+    timeout: Duration,
+    mut alive: impl FnMut() -> Result<()>,
+) -> Result<u16> {
+    let end = Instant::now() + timeout;
+    loop {
+        // The emulator renames a complete file into place: present = whole.
+        if let Ok(text) = std::fs::read_to_string(path) {
+            return parse_franka_port(&text);
+        }
+        alive()?;
+        if Instant::now() > end {
+            bail!(
+                "the franka emulator wrote no ports file ({}) within {timeout:?}",
+                path.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// `hal` options that select the franka backend at the emulator's port.
+/// The emulated arm's reflexes are cleared when a HAL starts (a restarted
+/// HAL recovers what stopped its predecessor; the reflex is in its log).
+pub fn franka_hal_args(tcp: u16) -> Vec<String> {
+    vec![
+        "--address".into(),
+        "127.0.0.1".into(),
+        "--franka-port".into(),
+        tcp.to_string(),
+        "--franka-recover".into(),
+    ]
+}
+
+/// The emulator process in front of the plant of `opts` (an ephemeral
+/// port written to [`franka_ports_file`] in `scratch`; `plant_config`:
+/// the sim-plant TOML, for the friction and stiffness it compensates).
+pub fn franka_emulator_spec(
+    opts: &SystemOptions,
+    scratch: &Path,
+    plant_config: Option<&Path>,
+) -> Result<ProcessSpec> {
+    let mut args: Vec<String> = [FRANKA_EMULATOR, "--plant", "iceoryx2", "--port", "0"]
+        .map(String::from)
+        .to_vec();
+    args.push("--ports-file".into());
+    args.push(franka_ports_file(scratch).display().to_string());
+    args.extend(opts.robot.to_args());
+    if let Some(file) = plant_config {
+        args.push("--plant-config".into());
+        args.push(file.display().to_string());
+    }
+    Ok(ProcessSpec {
+        name: FRANKA_EMULATOR.to_string(),
+        program: std::env::current_exe()?,
+        args,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ports_file_parses_and_names_what_is_wrong() {
+        assert_eq!(parse_franka_port("tcp=4100\n").unwrap(), 4100);
+        let e = parse_franka_port("udp=1").unwrap_err().to_string();
+        assert!(e.contains("'udp=1'"), "{e}");
+        let e = format!("{:#}", parse_franka_port("tcp=70000").unwrap_err());
+        assert!(e.contains("tcp"), "{e}");
+    }
+}
