@@ -10,7 +10,7 @@ use wire::service::Namespace;
 
 /// Longest wait of a bridged refresh for the plant's answer (readings with
 /// a higher seq than the ones the currents answer), s: three 1 kHz periods.
-pub const PLANT_REPLY_WAIT: Duration = Duration::from_millis(3);
+pub const PLANT_REPLY_WAIT: Duration = hal::plant_link::PLANT_REPLY_WAIT;
 
 /// Which replies to spoil, by refresh count (1-based); `None`: never.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
