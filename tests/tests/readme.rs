@@ -21,8 +21,8 @@
 //!   the same status, then sends SIGINT.
 //! - Every other command must exit 0 within [`COMMAND_TIMEOUT`] (a bound for
 //!   a hung command, not a timing check).
-//! - A line whose comment says `needs a Gen3` needs the arm: it must name an
-//!   `--address`, and the test only checks that the command line parses
+//! - A line whose comment says `needs a Gen3` or `needs a Franka arm` needs
+//!   the arm: it must name an `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
 //! - Two `cargo` commands are known: `cargo build --release`
@@ -48,8 +48,8 @@ const READY_TIMEOUT: Duration = Duration::from_secs(60);
 const STOP_TIMEOUT: Duration = Duration::from_secs(30);
 /// The workspace's binaries (the `[[bin]]`s of hal, controller, sim-plant, tools).
 const BINARIES: [&str; 4] = ["pliant", "hal", "sim-plant", "controller"];
-/// The comment that marks a command needing a real Gen3.
-const GEN3_MARK: &str = "needs a Gen3";
+/// The comments that mark a command needing a real arm.
+const ARM_MARKS: [&str; 2] = ["needs a Gen3", "needs a Franka arm"];
 
 /// Block languages and what happens to them.
 fn handling(lang: &str) -> Option<&'static str> {
@@ -163,6 +163,9 @@ struct Shell {
     dir: tempfile::TempDir,
     jobs: Vec<(String, ChildGuard)>,
     n: usize,
+    /// The `--robot` of the block's system, for `pliant status` (the
+    /// package's name is the namespace's default).
+    robot: Option<String>,
 }
 
 impl Shell {
@@ -220,6 +223,22 @@ impl Shell {
 
     /// Wait until `pliant status` of this namespace shows the controller
     /// running, while `job` stays alive.
+    /// `pliant status` of the block's system.
+    fn status(&mut self) -> Result<String, String> {
+        let mut words = vec!["pliant".to_string(), "status".to_string()];
+        if let Some(r) = &self.robot {
+            words.extend(["--robot".to_string(), r.clone()]);
+        }
+        self.run(&words, &[])
+    }
+
+    /// Notes the `--robot` of a command that starts a system.
+    fn note_robot(&mut self, words: &[String]) {
+        if let Some(i) = words.iter().position(|w| w == "--robot") {
+            self.robot = words.get(i + 1).cloned();
+        }
+    }
+
     fn wait_ready(&mut self, job: &mut ChildGuard) -> Result<(), String> {
         let end = Instant::now() + READY_TIMEOUT;
         loop {
@@ -229,7 +248,7 @@ impl Shell {
                     job.stderr_text()
                 ));
             }
-            let status = self.run(&["pliant".into(), "status".into()], &[]);
+            let status = self.status();
             if status
                 .as_ref()
                 .is_ok_and(|o| o.contains("controller: Running"))
@@ -308,6 +327,7 @@ fn run_block(block: &Block) -> Result<String, String> {
         dir: tempfile::tempdir().unwrap(),
         jobs: Vec::new(),
         n: 0,
+        robot: None,
     };
     // The README's commands run from the repository root: the data they
     // name there (`tests/fixtures`, read only) is in the scratch directory
@@ -347,7 +367,7 @@ fn run_block(block: &Block) -> Result<String, String> {
         return result.map(|()| log);
     }
     // Nothing of the namespace runs or remains.
-    let status = sh.run(&["pliant".into(), "status".into()], &[]);
+    let status = sh.status();
     if status.is_ok() {
         return Err(format!("processes still alive after the block: {status:?}"));
     }
@@ -356,7 +376,10 @@ fn run_block(block: &Block) -> Result<String, String> {
 }
 
 fn run_command(sh: &mut Shell, c: &Command, log: &mut String) -> Result<(), String> {
-    if c.comment.as_deref().is_some_and(|m| m.contains(GEN3_MARK)) {
+    if c.comment
+        .as_deref()
+        .is_some_and(|m| ARM_MARKS.iter().any(|a| m.contains(a)))
+    {
         return check_parses(sh, c, log);
     }
     if c.background {
@@ -364,6 +387,7 @@ fn run_command(sh: &mut Shell, c: &Command, log: &mut String) -> Result<(), Stri
             return Err("a background `&&` list".to_string());
         };
         let program = resolve(&words[0])?;
+        sh.note_robot(words);
         let mut job = sh.spawn(&program, &words[1..], &[]);
         // Registered first, so it is stopped even if it never gets ready.
         let r = sh.wait_ready(&mut job);
@@ -390,6 +414,7 @@ fn run_simple(sh: &mut Shell, words: &[String], log: &mut String) -> Result<(), 
     if is_pliant_up(words) {
         // Runs until Ctrl-C.
         let program = resolve(&words[0])?;
+        sh.note_robot(words);
         let mut job = sh.spawn(&program, &words[1..], &[]);
         sh.wait_ready(&mut job)?;
         Shell::interrupt(&mut job, &line)?;
@@ -433,15 +458,18 @@ fn in_ci_run(line: &str) -> Result<(), String> {
     }
 }
 
-/// A `needs a Gen3` line: it must name an `--address`, and it must parse.
+/// A `needs a Gen3` (or Franka arm) line: it must name an `--address`, and it must parse.
 fn check_parses(sh: &mut Shell, c: &Command, log: &mut String) -> Result<(), String> {
     let [words] = c.list.as_slice() else {
-        return Err(format!("a `{GEN3_MARK}` line must be one simple command"));
+        return Err(format!(
+            "a `{}` line must be one simple command",
+            ARM_MARKS.join("`/`")
+        ));
     };
     if c.background || !words.iter().any(|w| w == "--address") {
-        return Err(format!(
-            "a `{GEN3_MARK}` line must be a foreground command with an `--address`"
-        ));
+        return Err(
+            "a `needs a <arm>` line must be a foreground command with an `--address`".to_string(),
+        );
     }
     let check = [("PLIANT_CHECK_ARGS", OsString::from("1"))];
     sh.run(words, &check)?;

@@ -71,9 +71,21 @@ pub fn franka_emulator_spec(
     scratch: &Path,
     plant_config: Option<&Path>,
 ) -> Result<ProcessSpec> {
-    let mut args: Vec<String> = [FRANKA_EMULATOR, "--plant", "iceoryx2", "--port", "0"]
-        .map(String::from)
-        .to_vec();
+    // 100 periods without a command before the reflex, not the default
+    // 20: a whole system on a shared machine (CI's 2 CPUs, a test beside
+    // it) must not stop on the emulator's rule, which is its own (Franka
+    // does not publish the robot's); `pliant franka-emulator` keeps 20.
+    let mut args: Vec<String> = [
+        FRANKA_EMULATOR,
+        "--plant",
+        "iceoryx2",
+        "--port",
+        "0",
+        "--max-missed",
+        "100",
+    ]
+    .map(String::from)
+    .to_vec();
     args.push("--ports-file".into());
     args.push(franka_ports_file(scratch).display().to_string());
     args.extend(opts.robot.to_args());
