@@ -124,7 +124,11 @@ def start_system(tmp_path: Path) -> Iterator:
     started: List[System] = []
 
     def start(
-        tag: str, controller_cmd: Optional[Path] = None, extra: Optional[List[str]] = None, ns: Optional[str] = None
+        tag: str,
+        controller_cmd: Optional[Path] = None,
+        extra: Optional[List[str]] = None,
+        ns: Optional[str] = None,
+        timing: str = "lockstep",
     ) -> System:
         unique_ns, prefix = unique(tag)
         ns = ns or unique_ns
@@ -135,7 +139,7 @@ def start_system(tmp_path: Path) -> Iterator:
         hal = wrapper(tmp_path / "hal", BIN_DIR / "hal", ["--lockstep-timeout", "10000", "--device-timeout", "10000"])
         if controller_cmd is None:
             controller_cmd = wrapper(tmp_path / "controller", BIN_DIR / "controller", ["--sensor-timeout", "10000"])
-        args = [str(pliant_bin()), "up", "--lockstep", "--ns", ns, "--iceoryx2-prefix", prefix]
+        args = [str(pliant_bin()), "up", f"--{timing}", "--ns", ns, "--iceoryx2-prefix", prefix]
         args += ["--hal-cmd", str(hal), "--controller-cmd", str(controller_cmd)]
         args += extra or []
         log = tmp_path / f"{ns}.log"

@@ -1,6 +1,9 @@
 """examples/python_stream/stream.py, the README's streaming measurement,
-against a lockstep system: a 30 Hz stream moves joint 4 through its 0.4 rad
-with no goal refused, the same goals sent with set_joint too."""
+against a real-time system (as the README runs it): a 30 Hz stream moves
+joint 4 through its 0.4 rad with no goal refused, the same goals sent with
+set_joint too. Not lockstep: the script is paced by the system's device
+time, which a lockstep system runs some 50 times faster than the wall
+clock, faster than a Python loop reads it."""
 
 import json
 import subprocess
@@ -24,7 +27,7 @@ def run(s, *extra):
 
 
 def test_the_stream_script_follows_and_reports(start_system):
-    s = start_system("pystream")
+    s = start_system("pystream", timing="realtime")
     r = run(s, "--rate", "30")
     assert r["mode"] == "stream" and r["goals_refused"] == 0, r
     assert r["goals_sent"] >= 85, r
