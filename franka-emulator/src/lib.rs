@@ -29,6 +29,7 @@
 //!   `AutomaticErrorRecovery` clears it.
 
 mod arm;
+pub mod hand;
 mod tcp;
 mod tick;
 mod urdf;
@@ -70,6 +71,12 @@ pub struct EmulatorConfig {
     pub max_missed: u32,
     /// Where the arm's physics come from.
     pub physics: PhysicsSource,
+    /// The Franka Hand's TCP port ([`hal_franka::GRIPPER_PORT`] for
+    /// libfranka, 0 for any); `None`: no hand.
+    pub gripper_port: Option<u16>,
+    /// The width of an object between the fingers, m (`None`: nothing to
+    /// grasp).
+    pub object_width: Option<f64>,
     /// Commands kept in [`Emulator::log`] (preallocated; later ones are
     /// not kept). 0: none.
     pub log_capacity: usize,
@@ -124,6 +131,8 @@ impl EmulatorConfig {
             q0: pkg.robot.home.clone(),
             max_missed: DEFAULT_MAX_MISSED,
             physics: PhysicsSource::Embedded,
+            gripper_port: Some(0),
+            object_width: None,
             log_capacity: 100_000,
         })
     }
@@ -237,6 +246,7 @@ pub(crate) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 /// A running emulator; stops when dropped.
 pub struct Emulator {
     tcp_addr: SocketAddr,
+    hand: Option<hand::HandServer>,
     protocol: Version,
     shared: Arc<Mutex<Shared>>,
     stop: Arc<AtomicBool>,
@@ -323,8 +333,24 @@ impl Emulator {
                 .spawn(move || tcp::serve(listener, v, &urdf, &shared, &stop))
                 .map_err(|e| EmulatorError::Plant(format!("thread: {e}")))?
         };
+        let hand = match config.gripper_port {
+            Some(port) => {
+                let addr = SocketAddr::new(config.address, port);
+                Some(
+                    hand::HandServer::start(addr, config.object_width).map_err(|source| {
+                        EmulatorError::Bind {
+                            what: "gripper TCP",
+                            addr,
+                            source,
+                        }
+                    })?,
+                )
+            }
+            None => None,
+        };
         Ok(Self {
             tcp_addr,
+            hand,
             protocol: v,
             shared,
             stop,
@@ -335,6 +361,11 @@ impl Emulator {
     /// The bound TCP address.
     pub fn tcp_addr(&self) -> SocketAddr {
         self.tcp_addr
+    }
+
+    /// The hand's bound TCP address, if it has one.
+    pub fn gripper_addr(&self) -> Option<SocketAddr> {
+        self.hand.as_ref().map(hand::HandServer::addr)
     }
 
     /// The protocol version served.
@@ -395,6 +426,7 @@ impl Emulator {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
+        self.hand = None;
     }
 }
 

@@ -9,6 +9,7 @@
 
 pub mod backend;
 pub mod client;
+pub mod gripper_client;
 pub mod protocol;
 mod registry;
 

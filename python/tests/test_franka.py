@@ -24,7 +24,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Iterator, List
+from typing import Iterator, List, Optional
 
 import pytest
 
@@ -54,12 +54,13 @@ def next_address() -> str:
 
 
 class Emulator:
-    def __init__(self, protocol: int, tmp: Path):
+    def __init__(self, protocol: int, tmp: Path, extra: Optional[List[str]] = None):
         self.address = next_address()
         self.protocol = protocol
         self.log = tmp / f"franka-emulator-{protocol}.log"
         self.proc = subprocess.Popen(
-            [str(pliant_bin()), "franka-emulator", "--address", self.address, "--protocol", str(protocol)],
+            [str(pliant_bin()), "franka-emulator", "--address", self.address, "--protocol", str(protocol)]
+            + (extra or []),
             stdout=subprocess.DEVNULL,
             stderr=self.log.open("wb"),
             env=child_env(),
@@ -98,8 +99,8 @@ class Emulator:
 def emulator(tmp_path) -> Iterator:
     started: List[Emulator] = []
 
-    def start(protocol: int) -> Emulator:
-        e = Emulator(protocol, tmp_path)
+    def start(protocol: int, extra: Optional[List[str]] = None) -> Emulator:
+        e = Emulator(protocol, tmp_path, extra)
         started.append(e)
         return e
 
@@ -311,3 +312,30 @@ def test_a_client_of_the_other_version_is_refused_naming_both_versions(emulator)
     assert (e.value.server_version, e.value.library_version) == (10, 5)
     assert "refused a client of protocol 10" in v5.stop()
     assert "refused a client of protocol 5" in v10.stop()
+
+
+@pytest.mark.parametrize("protocol", [10, 5])
+def test_libfrankas_gripper_drives_the_emulated_hand(emulator, protocol):
+    """libfranka's own Gripper (hand protocol 3 in both versions) against
+    the emulated Franka Hand, an object of 3 cm between its fingers."""
+    emu = emulator(protocol, ["--object-width", "0.03"])
+    gripper = (pylibfranka.Gripper if protocol == 10 else panda_libfranka.Gripper)(emu.address)
+    assert gripper.homing()
+    s = gripper.read_once()
+    assert s.max_width == pytest.approx(0.08) and not s.is_grasped, s
+    t0 = time.monotonic()
+    assert gripper.move(0.05, 0.1)
+    # libfranka's call returns once the hand has moved: 3 cm at 0.1 m/s.
+    assert time.monotonic() - t0 >= 0.25
+    assert gripper.read_once().width == pytest.approx(0.05, abs=1e-6)
+    # Closing on the object: held.
+    assert gripper.grasp(0.03, 0.05, 20.0)
+    s = gripper.read_once()
+    assert s.is_grasped and s.width == pytest.approx(0.03, abs=1e-6), s
+    # Expecting 1 cm, the fingers stop on the 3 cm object: libfranka's false.
+    assert not gripper.grasp(0.01, 0.05, 20.0)
+    assert not gripper.read_once().is_grasped
+    # A width beyond the hand is refused: libfranka raises.
+    with pytest.raises(Exception):
+        gripper.move(0.2, 0.1)
+    assert gripper.stop()

@@ -66,8 +66,12 @@ def test_python_law_holds_the_arm_under_gravity(start_system):
     # leaves a static error of up to breakaway / K_p: a PD law has no
     # friction observer; 0.105 rad on this wrist joint), a task goal is refused by this law.
     robot.set_joint(HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0]))
+    # Three seconds of device time from the goal: counted from the plant's
+    # latest sample, not from the samples read so far (a lockstep system
+    # paced by the law runs ahead of this loop's reading).
+    taken = robot.truth().device_time_ns
     for t in robot.iterate("truth", timeout=5.0):
-        if t.device_time_ns > first.device_time_ns + 5_000_000_000:
+        if t.device_time_ns > taken + 3_000_000_000:
             break
     moved = robot.truth().q[5] - HOME[5]
     assert 0.15 < moved < 0.35, robot.truth().q

@@ -66,6 +66,9 @@ enum Command {
     /// Serve an emulated Franka arm (Franka's research interface, protocol
     /// 5 or 10, on TCP 1337 and UDP; the Panda package's plant behind it).
     FrankaEmulator(cmd::franka_emulator::FrankaEmulatorArgs),
+    /// Command the Franka Hand over its own protocol (move, grasp, homing,
+    /// stop, state); one JSON line when the hand has done it.
+    Gripper(cmd::gripper::GripperArgs),
     /// The wire contract as data: every sample's type name, size, alignment
     /// and field offsets (for clients in other languages).
     #[command(subcommand)]
@@ -102,6 +105,7 @@ fn main() -> ExitCode {
         Command::SwapHal(a) => cmd::swap_hal::run(a),
         Command::KortexEmulator(a) => cmd::kortex_emulator::run(a),
         Command::FrankaEmulator(a) => cmd::franka_emulator::run(a),
+        Command::Gripper(a) => cmd::gripper::run(a),
         Command::Wire(c) => cmd::wire::run(c),
     }
 }

@@ -11,6 +11,14 @@ pub const HEADER_LEN: usize = 10;
 /// Bytes of the hand's UDP state.
 pub const STATE_LEN: usize = 23;
 
+/// The Franka Hand's largest opening, m (80 mm; homing measures the
+/// hand's own).
+pub const MAX_WIDTH: f64 = 0.08;
+/// The fastest opening speed Pliant commands, m/s.
+pub const MAX_SPEED: f64 = 0.1;
+/// The largest grasping force, N (the hand's 70 N continuous, 140 N peak).
+pub const MAX_FORCE: f64 = 140.0;
+
 /// A hand command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GripperCommand {

@@ -83,6 +83,9 @@ pub fn franka_emulator_spec(
         "0",
         "--max-missed",
         "100",
+        // Systems side by side on one loopback address: any free port.
+        "--gripper-port",
+        "0",
     ]
     .map(String::from)
     .to_vec();

@@ -76,6 +76,17 @@ pub struct FrankaEmulatorArgs {
     /// with the communication_constraints_violation reflex, >= 1.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_MISSED)]
     pub max_missed: u32,
+    /// The Franka Hand's TCP port (libfranka's Gripper connects to 1338;
+    /// 0 = any free port).
+    #[arg(long, value_name = "PORT", default_value_t = hal_franka::GRIPPER_PORT)]
+    pub gripper_port: u16,
+    /// No hand on this arm.
+    #[arg(long)]
+    pub no_gripper: bool,
+    /// An object of this width between the fingers, m (0 ..= 0.08): what a
+    /// grasp closes on (default: nothing there).
+    #[arg(long, value_name = "M")]
+    pub object_width: Option<f64>,
     /// Allow binding a non-loopback address (the emulator has no
     /// authentication).
     #[arg(long)]
@@ -120,6 +131,16 @@ fn serve(args: FrankaEmulatorArgs) -> Result<()> {
             "clock thread at normal priority: SCHED_FIFO not permitted"
         }
     );
+    if let Some(addr) = emu.gripper_addr() {
+        wire::log_line!(
+            "franka-emulator: hand tcp {addr} (gripper protocol {}), {}",
+            hal_franka::protocol::gripper::VERSION,
+            match args.object_width {
+                Some(w) => format!("an object of {w} m between the fingers"),
+                None => "nothing between the fingers".to_string(),
+            }
+        );
+    }
     if let Some(path) = &args.ports_file {
         write_ports(path, emu.tcp_addr().port())
             .with_context(|| format!("--ports-file {}", path.display()))?;
@@ -169,6 +190,13 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
             .merged_with_toml(&text)
             .with_context(|| format!("--plant-config {}", path.display()))?;
     }
+    let object_width = match args.object_width {
+        Some(w) if !(0.0..=franka_emulator::hand::MAX_WIDTH).contains(&w) => bail!(
+            "--object-width {w} m: accepted 0 ..= {} m (the hand's opening)",
+            franka_emulator::hand::MAX_WIDTH
+        ),
+        w => w,
+    };
     let physics = match args.plant {
         PlantKind::Embedded => PhysicsSource::Embedded,
         PlantKind::Iceoryx2 => {
@@ -205,6 +233,8 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
         q0,
         max_missed: args.max_missed,
         physics,
+        gripper_port: (!args.no_gripper).then_some(args.gripper_port),
+        object_width,
         // Nobody reads the log of the command: keep none (no allocation).
         log_capacity: 0,
     })

@@ -4,6 +4,7 @@ pub mod compare;
 pub mod config;
 pub mod demo;
 pub mod franka_emulator;
+pub mod gripper;
 pub mod kortex_emulator;
 pub mod latency;
 pub mod model;
