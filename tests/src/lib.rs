@@ -322,3 +322,129 @@ pub fn child_processes(parent: u32) -> Vec<(u32, String)> {
     out.sort();
     out
 }
+
+/// A swap test's view of a running system: the plant's truth, the HAL's
+/// sensors and the controller's status, each sample kept.
+pub struct SwapWatch {
+    truth: wire::ipc::Receiver<wire::Truth>,
+    sensors: wire::ipc::Receiver<wire::Sensors>,
+    status: wire::ipc::Receiver<wire::Status>,
+}
+
+/// What [`SwapWatch::follow`] saw.
+#[derive(Debug, Clone, Copy)]
+pub struct Followed {
+    /// The share of the watched plant periods that a command drove.
+    pub commanded: f64,
+    /// The largest link motion from the first watched period, rad.
+    pub drift: f64,
+}
+
+impl SwapWatch {
+    /// The three readers on `client`'s system.
+    pub fn new(client: &system::Client) -> Self {
+        use wire::service::{self, Buffer};
+        Self {
+            truth: wire::ipc::Receiver::create(
+                &client.node,
+                &service::truth(&client.ns),
+                Buffer::All,
+            )
+            .expect("truth reader"),
+            sensors: wire::ipc::Receiver::create(
+                &client.node,
+                &service::sensors(&client.ns),
+                Buffer::All,
+            )
+            .expect("sensors reader"),
+            status: client.status().expect("status reader"),
+        }
+    }
+
+    /// The first HAL instance the controller answers after more than 100
+    /// commands.
+    pub fn first_hal(&self, up: &mut ChildGuard) -> u64 {
+        let end = Instant::now() + Duration::from_secs(120);
+        loop {
+            if let Ok(Some(s)) = self.status.take_next()
+                && s.hal_instance_id != 0
+                && s.commands > 100
+            {
+                return s.hal_instance_id;
+            }
+            assert!(
+                up.try_wait().is_none(),
+                "pliant up exited:\n{}",
+                up.stderr_text()
+            );
+            assert!(Instant::now() < end, "not running:\n{}", up.stderr_text());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Waits until the controller answers HAL `id` and a sensors sample of
+    /// `id` says `backend`; then watches `periods` plant periods.
+    pub fn follow(
+        &self,
+        up: &mut ChildGuard,
+        id: u64,
+        backend: wire::BackendKind,
+        periods: usize,
+    ) -> Followed {
+        let end = Instant::now() + Duration::from_secs(120);
+        let (mut answered, mut seen_backend) = (false, false);
+        while !(answered && seen_backend) {
+            while let Ok(Some(s)) = self.status.take_next() {
+                answered |= s.hal_instance_id == id;
+            }
+            while let Ok(Some(s)) = self.sensors.take_next() {
+                if s.hal_instance_id == id {
+                    assert_eq!(s.backend_kind, backend.code(), "HAL {id:#x}");
+                    seen_backend = true;
+                }
+            }
+            assert!(
+                up.try_wait().is_none(),
+                "pliant up exited:\n{}",
+                up.stderr_text()
+            );
+            assert!(
+                Instant::now() < end,
+                "HAL {id:#x} not followed:\n{}",
+                up.stderr_text()
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        while let Ok(Some(_)) = self.truth.take_next() {}
+        let (mut seen, mut commanded, mut drift) = (0usize, 0usize, 0.0f64);
+        let mut q0: Option<Vec<f64>> = None;
+        while seen < periods {
+            while let Ok(Some(t)) = self.truth.take_next() {
+                seen += 1;
+                commanded += usize::from(t.flags & wire::Readings::UNCOMMANDED == 0);
+                let q = &t.q[..t.n_joints as usize];
+                match &q0 {
+                    None => q0 = Some(q.to_vec()),
+                    Some(q0) => {
+                        for (a, b) in q.iter().zip(q0) {
+                            drift = drift.max((a - b).abs());
+                        }
+                    }
+                }
+            }
+            while let Ok(Some(_)) = self.status.take_next() {}
+            while let Ok(Some(_)) = self.sensors.take_next() {}
+            assert!(
+                up.try_wait().is_none(),
+                "pliant up exited:\n{}",
+                up.stderr_text()
+            );
+            assert!(Instant::now() < end, "plant stalled:\n{}", up.stderr_text());
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Followed {
+            commanded: commanded as f64 / seen as f64,
+            drift,
+        }
+    }
+}

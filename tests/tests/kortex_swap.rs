@@ -4,13 +4,13 @@
 //! kortex-emulator --plant iceoryx2` in front of the plant), `--to kortex`
 //! again (kortex → kortex on the same emulated arm), and `--to sim`.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use system::Connect;
-use tests::{ChildGuard, TestNamespace, args, assert_clean, bin, field, swap_hal, wait_handovers};
-use wire::ipc::Receiver;
-use wire::service::{self, Buffer};
-use wire::{BackendKind, Readings, Sensors, Status, Truth};
+use tests::{
+    ChildGuard, SwapWatch, TestNamespace, args, assert_clean, bin, field, swap_hal, wait_handovers,
+};
+use wire::BackendKind;
 
 /// Upper bound on any one wait; only a hang reaches it.
 const HANG: Duration = Duration::from_secs(120);
@@ -18,62 +18,6 @@ const HANG: Duration = Duration::from_secs(120);
 const AFTER_SWAP_PERIODS: usize = 500;
 /// Largest link deviation accepted during a swap, rad.
 const SWAP_DEVIATION_RAD: f64 = 1e-3;
-
-struct Watch {
-    truth: Receiver<Truth>,
-    sensors: Receiver<Sensors>,
-    status: Receiver<Status>,
-}
-
-impl Watch {
-    /// Waits until the controller answers HAL `id` and a sensors sample of
-    /// `id` says `backend`; then watches AFTER_SWAP_PERIODS plant periods and
-    /// returns the fraction of them that a command drove.
-    fn follow(&self, up: &mut ChildGuard, id: u64, backend: BackendKind) -> f64 {
-        let end = Instant::now() + HANG;
-        let (mut answered, mut seen_backend) = (false, false);
-        while !(answered && seen_backend) {
-            while let Ok(Some(s)) = self.status.take_next() {
-                answered |= s.hal_instance_id == id;
-            }
-            while let Ok(Some(s)) = self.sensors.take_next() {
-                if s.hal_instance_id == id {
-                    assert_eq!(s.backend_kind, backend.code(), "HAL {id:#x}");
-                    seen_backend = true;
-                }
-            }
-            assert!(
-                up.try_wait().is_none(),
-                "pliant up exited:\n{}",
-                up.stderr_text()
-            );
-            assert!(
-                Instant::now() < end,
-                "HAL {id:#x} not followed:\n{}",
-                up.stderr_text()
-            );
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        while let Ok(Some(_)) = self.truth.take_next() {}
-        let (mut periods, mut commanded) = (0usize, 0usize);
-        while periods < AFTER_SWAP_PERIODS {
-            while let Ok(Some(t)) = self.truth.take_next() {
-                periods += 1;
-                commanded += usize::from(t.flags & Readings::UNCOMMANDED == 0);
-            }
-            while let Ok(Some(_)) = self.status.take_next() {}
-            while let Ok(Some(_)) = self.sensors.take_next() {}
-            assert!(
-                up.try_wait().is_none(),
-                "pliant up exited:\n{}",
-                up.stderr_text()
-            );
-            assert!(Instant::now() < end, "plant stalled:\n{}", up.stderr_text());
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        commanded as f64 / periods as f64
-    }
-}
 
 #[test]
 fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
@@ -86,30 +30,11 @@ fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
     up_args.extend(args(&robot));
     let mut up = ChildGuard::spawn("pliant-up", &bin("pliant"), &up_args, dir.path());
     let client = tests::target(&ns).connect("test").expect("test node");
-    let w = Watch {
-        truth: Receiver::create(&client.node, &service::truth(&client.ns), Buffer::All).unwrap(),
-        sensors: Receiver::create(&client.node, &service::sensors(&client.ns), Buffer::All)
-            .unwrap(),
-        status: client.status().unwrap(),
-    };
-    // Running on the sim HAL first.
-    let end = Instant::now() + HANG;
-    let first = loop {
-        if let Ok(Some(s)) = w.status.take_next()
-            && s.hal_instance_id != 0
-            && s.commands > 100
-        {
-            break s.hal_instance_id;
-        }
-        assert!(
-            up.try_wait().is_none(),
-            "pliant up exited:\n{}",
-            up.stderr_text()
-        );
-        assert!(Instant::now() < end, "not running:\n{}", up.stderr_text());
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    let share = w.follow(&mut up, first, BackendKind::Sim);
+    let w = SwapWatch::new(&client);
+    let first = w.first_hal(&mut up);
+    let share = w
+        .follow(&mut up, first, BackendKind::Sim, AFTER_SWAP_PERIODS)
+        .commanded;
     println!(
         "sim HAL at start: {:.1} % of plant periods commanded",
         share * 100.0
@@ -134,7 +59,9 @@ fn sim_to_kortex_to_kortex_to_sim_under_a_running_controller() {
         // The new HAL drives the arm: the plant's periods are commanded again
         // (a kortex HAL whose arm were put back in position mode by its
         // predecessor would leave every period uncommanded).
-        let share = w.follow(&mut up, new, backend);
+        let share = w
+            .follow(&mut up, new, backend, AFTER_SWAP_PERIODS)
+            .commanded;
         println!(
             "swap to {to}: lost periods {}, torque step {} Nm (steady {} Nm), link deviation {dev:.2e} rad, brakes {}; then {:.1} % of {AFTER_SWAP_PERIODS} periods commanded",
             field(line, "lost_periods"),
