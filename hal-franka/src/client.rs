@@ -76,6 +76,53 @@ pub enum FrankaError {
     },
 }
 
+/// One bounded TCP read: whose, until when, for which call.
+pub(crate) struct Wait {
+    /// The peer.
+    pub(crate) addr: SocketAddr,
+    /// When to give up.
+    pub(crate) give_up: Instant,
+    /// The whole wait, for the error.
+    pub(crate) timeout: Duration,
+    /// The call, for the error.
+    pub(crate) what: &'static str,
+}
+
+/// Fills `out` from `stream` by `w.give_up`; a closed connection, a
+/// timeout or a socket error says which call it was.
+pub(crate) fn read_exact(
+    stream: &mut TcpStream,
+    out: &mut [u8],
+    w: &Wait,
+) -> Result<(), FrankaError> {
+    let addr = w.addr;
+    let mut at = 0;
+    while at < out.len() {
+        let left = w.give_up.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(FrankaError::Timeout {
+                command: w.what,
+                addr,
+                timeout_ms: w.timeout.as_millis() as u64,
+            });
+        }
+        let io = |source| FrankaError::Io {
+            what: w.what,
+            addr,
+            source,
+        };
+        stream.set_read_timeout(Some(left)).map_err(io)?;
+        match stream.read(&mut out[at..]) {
+            Ok(0) => return Err(FrankaError::Closed { addr }),
+            Ok(n) => at += n,
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(io(e)),
+        }
+    }
+    Ok(())
+}
+
 /// The command connection (TCP, port 1337).
 #[derive(Debug)]
 pub struct Services {
@@ -239,32 +286,13 @@ impl Services {
         give_up: Instant,
         command: &'static str,
     ) -> Result<(), FrankaError> {
-        let addr = self.addr;
-        let mut at = from;
-        while at < to {
-            let left = give_up.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(FrankaError::Timeout {
-                    command,
-                    addr,
-                    timeout_ms: self.timeout.as_millis() as u64,
-                });
-            }
-            let io = |source| FrankaError::Io {
-                what: command,
-                addr,
-                source,
-            };
-            self.stream.set_read_timeout(Some(left)).map_err(io)?;
-            match self.stream.read(&mut self.buf[at..to]) {
-                Ok(0) => return Err(FrankaError::Closed { addr }),
-                Ok(n) => at += n,
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => return Err(io(e)),
-            }
-        }
-        Ok(())
+        let wait = Wait {
+            addr: self.addr,
+            give_up,
+            timeout: self.timeout,
+            what: command,
+        };
+        read_exact(&mut self.stream, &mut self.buf[from..to], &wait)
     }
 
     /// A request whose answer is one status byte; returns it.

@@ -5,11 +5,11 @@
 //! this: the arm's loop never does, and each `pliant gripper` is a process
 //! of its own.
 
-use std::io::{ErrorKind, Read, Write};
+use std::io::{ErrorKind, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::time::{Duration, Instant};
 
-use crate::client::FrankaError;
+use crate::client::{FrankaError, Wait, read_exact};
 use crate::protocol::ProtocolError;
 use crate::protocol::gripper::{
     self, Grasp, GripperCommand, GripperHeader, GripperState, GripperStatus, HEADER_LEN, STATE_LEN,
@@ -107,28 +107,13 @@ impl GripperClient {
         give_up: Instant,
         what: &'static str,
     ) -> Result<(), FrankaError> {
-        let addr = self.addr;
-        let mut at = 0;
-        while at < out.len() {
-            let left = give_up.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(FrankaError::Timeout {
-                    command: what,
-                    addr,
-                    timeout_ms: self.timeout.as_millis() as u64,
-                });
-            }
-            let io = |source| FrankaError::Io { what, addr, source };
-            self.stream.set_read_timeout(Some(left)).map_err(io)?;
-            match self.stream.read(&mut out[at..]) {
-                Ok(0) => return Err(FrankaError::Closed { addr }),
-                Ok(n) => at += n,
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => return Err(io(e)),
-            }
-        }
-        Ok(())
+        let wait = Wait {
+            addr: self.addr,
+            give_up,
+            timeout: self.timeout,
+            what,
+        };
+        read_exact(&mut self.stream, out, &wait)
     }
 
     /// Sends `msg` (a `command` with id `id`) and waits for its status.
