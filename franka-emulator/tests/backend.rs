@@ -13,7 +13,7 @@ use hal::{Checked, CommandError, DeviceError, new_instance_id};
 use hal_franka::{FrankaHal, FrankaStartError, Version};
 use wire::Sensors;
 
-use crate::common::{self, PandaGravity};
+use crate::common;
 
 /// Reads the next state (a hang guard bounds the wait).
 fn read(hal: &mut Checked<FrankaHal>, s: &mut Sensors) {
@@ -26,7 +26,7 @@ fn read(hal: &mut Checked<FrankaHal>, s: &mut Sensors) {
 /// `cycles` periods of τ_c = g(q_s) − d q̇_s + `extra` on each joint.
 fn drive(
     hal: &mut Checked<FrankaHal>,
-    g: &mut PandaGravity,
+    g: &mut Box<dyn Gravity>,
     cycles: usize,
     extra: [f64; 7],
 ) -> Sensors {
@@ -52,7 +52,7 @@ fn held_and_moved(v: Version) {
     let mut hal = Checked::new(common::open(&emu, new_instance_id()).unwrap());
     assert_eq!(hal.backend().version(), v);
     hal.start().unwrap();
-    let mut g = PandaGravity::new();
+    let mut g = common::gravity();
     let s = drive(&mut hal, &mut g, 1000, [0.0; 7]);
     let held = emu.true_q();
     let drift = q0
@@ -115,7 +115,7 @@ fn a_version_the_robot_does_not_speak_is_refused_naming_both() {
         config,
         common::panda_actuators(),
         new_instance_id(),
-        Box::new(PandaGravity::new()),
+        common::gravity(),
     )
     .unwrap_err();
     let text = e.to_string();
@@ -138,7 +138,7 @@ fn late_command(v: Version) {
     let emu: Emulator = common::emulator(v);
     let mut hal = Checked::new(common::open(&emu, new_instance_id()).unwrap());
     hal.start().unwrap();
-    let mut g = PandaGravity::new();
+    let mut g = common::gravity();
     drive(&mut hal, &mut g, 200, [0.0; 7]);
     // 50 states unanswered (the reflex comes after 20).
     std::thread::sleep(Duration::from_millis(50));
@@ -173,7 +173,7 @@ fn late_command(v: Version) {
             config,
             common::panda_actuators(),
             new_instance_id(),
-            Box::new(PandaGravity::new()),
+            common::gravity(),
         )
         .unwrap(),
     );

@@ -4,12 +4,11 @@
 
 use std::time::Duration;
 
-use hal::gravity::Gravity;
 use hal::{Checked, new_instance_id};
 use hal_franka::Version;
 use wire::Sensors;
 
-use crate::common::{self, PandaGravity};
+use crate::common;
 
 #[test]
 fn the_franka_period_allocates_nothing() {
@@ -17,7 +16,7 @@ fn the_franka_period_allocates_nothing() {
     let mut hal = Checked::new(common::open(&emu, new_instance_id()).unwrap());
     hal.start().unwrap();
     let id = hal.identity().instance_id;
-    let mut g = PandaGravity::new();
+    let mut g = common::gravity();
     let mut s = Sensors::default();
     let mut tau = [0.0; 7];
     let mut period = |hal: &mut Checked<_>, k: usize| {

@@ -6,35 +6,15 @@ use std::time::Duration;
 
 use franka_emulator::{Emulator, EmulatorConfig};
 use hal::Actuators;
-use hal::gravity::Gravity;
+use hal::gravity::{Gravity, GravitySource};
 use hal_franka::{FrankaConfig, FrankaHal, FrankaStartError, Version};
-use model::math::JointVector;
-use model::{Data, Model};
+use hal_node::gravity::PackageGravity;
+use model::Model;
 
-/// g(q) of the built-in Panda's model (what `hal-node` hands the backend
-/// from the package).
-pub struct PandaGravity {
-    model: Model,
-    data: Data,
-    q: JointVector,
-}
-
-impl PandaGravity {
-    pub fn new() -> Self {
-        let model = panda_model();
-        Self {
-            data: Data::new(&model),
-            q: JointVector::zeros(model.nq()),
-            model,
-        }
-    }
-}
-
-impl Gravity for PandaGravity {
-    fn gravity(&mut self, q: &[f64], tau_g: &mut [f64]) {
-        self.q.as_mut_slice().copy_from_slice(q);
-        tau_g.copy_from_slice(model::gravity(&self.model, &mut self.data, &self.q).as_slice());
-    }
+/// g(q) of the built-in Panda's model, as the `hal` process hands it to
+/// the backend.
+pub fn gravity() -> Box<dyn Gravity> {
+    PackageGravity::new(panda_model(), "panda").make()
 }
 
 pub fn panda_model() -> Model {
@@ -68,10 +48,5 @@ pub fn config(emu: &Emulator) -> FrankaConfig {
 
 /// A backend on `emu`, not started.
 pub fn open(emu: &Emulator, instance_id: u64) -> Result<FrankaHal, FrankaStartError> {
-    FrankaHal::open(
-        config(emu),
-        panda_actuators(),
-        instance_id,
-        Box::new(PandaGravity::new()),
-    )
+    FrankaHal::open(config(emu), panda_actuators(), instance_id, gravity())
 }
