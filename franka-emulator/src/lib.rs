@@ -304,6 +304,9 @@ impl Emulator {
             std::thread::Builder::new()
                 .name("franka-emulator-tick".into())
                 .spawn(move || {
+                    // Before the start is reported: `Emulator::realtime`
+                    // reads it.
+                    lock(&shared).realtime = tick::realtime();
                     let arm = match build_arm(&config) {
                         Ok(a) => a,
                         Err(e) => {
@@ -401,13 +404,6 @@ impl Emulator {
     /// Whether the 1 kHz clock thread runs at SCHED_FIFO (permitted to the
     /// process); without it a loaded machine delays states.
     pub fn realtime(&self) -> bool {
-        // The thread sets it first thing; give it that moment.
-        for _ in 0..100 {
-            if lock(&self.shared).stats.states_sent > 0 || lock(&self.shared).realtime {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(1));
-        }
         lock(&self.shared).realtime
     }
 

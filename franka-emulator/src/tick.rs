@@ -108,7 +108,6 @@ impl Tick {
     }
 
     pub(crate) fn run(mut self, shared: &Mutex<Shared>, stop: &AtomicBool) {
-        lock(shared).realtime = realtime();
         let _ = self.udp.set_nonblocking(true);
         let start = Instant::now();
         let mut k: u64 = 0;
@@ -377,7 +376,7 @@ impl Tick {
 const FIFO_PRIORITY: i32 = 80;
 
 /// Puts this thread at SCHED_FIFO where permitted; whether it is.
-fn realtime() -> bool {
+pub(crate) fn realtime() -> bool {
     let param = libc::sched_param {
         sched_priority: FIFO_PRIORITY,
     };
