@@ -323,6 +323,10 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     let robot = cli.common.target.namespace().map_err(|e| e.to_string())?;
     let black_box_periods = cli.black_box.periods(settings.period_ns)?;
     let instance_id = new_instance_id();
+    // The package's model, once: its joint names for the black box, its
+    // g(q) for a backend whose device compensates gravity itself.
+    let pkg = cli.common.target.package().map_err(|e| e.to_string())?;
+    let model = model::Model::from_package(&pkg).map_err(|e| e.to_string())?;
     let node = cli.common.open_node("hal").map_err(|e| e.to_string())?;
     // Before the real-time settings: the writer thread must not inherit
     // the loop's SCHED_FIFO priority and CPU.
@@ -331,7 +335,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     } else {
         BlackBox::new(
             black_box_periods,
-            black_box_context(cli, &robot, &settings)?,
+            black_box_context(cli, &robot, &settings, &model),
         )
         .map_err(|e| e.to_string())?
     };
@@ -348,7 +352,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     let control_rx = Receiver::create(&node, &service::hal_control(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
     let wait = std::time::Duration::from_millis(cli.wait_for_port);
-    let gravity = package_gravity(cli)?;
+    let gravity = gravity::PackageGravity::new(model, &cli.common.target.robot);
     let started = std::time::Instant::now();
     // Open: the device is reached, not driven.
     let ctx = OpenContext {
@@ -480,26 +484,15 @@ impl PeriodObserver for Recorder {
     }
 }
 
-/// g(q) of the robot package's model (what a Franka backend subtracts).
-fn package_gravity(cli: &HalArgs) -> Result<gravity::PackageGravity, String> {
-    let pkg = cli.common.target.package().map_err(|e| e.to_string())?;
-    let model = model::Model::from_package(&pkg).map_err(|e| e.to_string())?;
-    Ok(gravity::PackageGravity::new(
-        model,
-        &cli.common.target.robot,
-    ))
-}
-
 /// What the black box's writer needs: the robot's joint names (from its
 /// package's model), the namespace, the period, the directory.
 fn black_box_context(
     cli: &HalArgs,
     robot: &wire::service::Namespace,
     settings: &LoopSettings,
-) -> Result<black_box::Context, String> {
-    let pkg = cli.common.target.package().map_err(|e| e.to_string())?;
-    let model = model::Model::from_package(&pkg).map_err(|e| e.to_string())?;
-    Ok(black_box::Context {
+    model: &model::Model,
+) -> black_box::Context {
+    black_box::Context {
         role: "hal".into(),
         robot: cli.common.target.robot.clone(),
         ns: robot.clone(),
@@ -507,7 +500,7 @@ fn black_box_context(
         period_ns: settings.period_ns,
         timing: settings.timing.as_str().into(),
         dir: cli.black_box.dir(robot.as_str()),
-    })
+    }
 }
 
 fn summary(s: &LoopStats) -> String {
