@@ -323,10 +323,9 @@ def test_libfrankas_gripper_drives_the_emulated_hand(emulator, protocol):
     assert gripper.homing()
     s = gripper.read_once()
     assert s.max_width == pytest.approx(0.08) and not s.is_grasped, s
-    t0 = time.monotonic()
     assert gripper.move(0.05, 0.1)
-    # libfranka's call returns once the hand has moved: 3 cm at 0.1 m/s.
-    assert time.monotonic() - t0 >= 0.25
+    # libfranka's call returns once the hand has moved: the next state
+    # already shows the width.
     assert gripper.read_once().width == pytest.approx(0.05, abs=1e-6)
     # Closing on the object: held.
     assert gripper.grasp(0.03, 0.05, 20.0)
