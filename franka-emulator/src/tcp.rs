@@ -126,8 +126,10 @@ fn serve_client(
             status: ConnectStatus::IncompatibleLibraryVersion,
             version: v.number(),
         };
-        let _ = stream.write_all(&r.encode(h.command_id));
+        // Counted before the answer: a client that has read it sees it
+        // counted.
         lock(shared).stats.refused_versions += 1;
+        let _ = stream.write_all(&r.encode(h.command_id));
         wire::log_line!(
             "franka-emulator: refused a client of protocol {} from {peer}: this robot speaks {v} ({})",
             req.version,
