@@ -182,6 +182,20 @@ impl GripperClient {
         self.udp.set_nonblocking(true).map_err(io)?;
         while self.udp.recv(&mut buf).is_ok() {}
         self.udp.set_nonblocking(false).map_err(io)?;
+        self.next_state()
+    }
+
+    /// The oldest state datagram not yet read, waiting up to the timeout
+    /// for one: a stream of every state the hand sends (`pliant gripper
+    /// serve`), where [`Self::read_state`] skips to a fresh one.
+    pub fn next_state(&mut self) -> Result<GripperState, FrankaError> {
+        let addr = self.addr;
+        let io = |source| FrankaError::Io {
+            what: "gripper state",
+            addr,
+            source,
+        };
+        let mut buf = [0u8; STATE_LEN + 16];
         self.udp.set_read_timeout(Some(self.timeout)).map_err(io)?;
         loop {
             match self.udp.recv(&mut buf) {

@@ -253,6 +253,22 @@ SAMPLES = [
             ("text", 88, "u8", 16384, "", "Accepted: the configuration the controller runs now, complete, TOML; refused: why (the key, the value, the accepted range)."),
         ],
     ),
+    (
+        "GripperState",
+        "pliant/GripperState/v1",
+        "The state of a gripper as its own controller reports it (a Franka Hand's UDP state), published by pliant gripper serve at the hand's rate. The hand is not part of the arm's loop: nothing here is on the loop's path, and the arm's device time does not stamp it (the recorder logs it at the newest sensor sample's).",
+        [
+            ("seq", 0, "u64", None, "", "Counter of the publishing node, 1 for its first state."),
+            ("stamp_ns", 8, "u64", None, "ns", "CLOCK_MONOTONIC when the state was published, ns."),
+            ("hand_time_ns", 16, "u64", None, "ns", "The hand's own clock when it measured the state, ns."),
+            ("width", 24, "f64", None, "m", "Opening between the fingers, m."),
+            ("max_width", 32, "f64", None, "m", "The largest opening the hand found at its last homing, m."),
+            ("temperature", 40, "f64", None, "K", "The hand's temperature, K."),
+            ("is_grasped", 48, "u32", None, "", "1 while the hand holds an object (its last grasp succeeded and the fingers still stand within that grasp's tolerances), else 0."),
+            ("hand_seq", 52, "u32", None, "", "The hand's own counter of its state messages."),
+            ("hand_address", 56, "u8", 64, "", "Where the publisher reaches the hand (IP:PORT, NUL-padded UTF-8): what pliant gripper commands without --address."),
+        ],
+    ),
 ]
 
 CONSTANTS = {

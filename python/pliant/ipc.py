@@ -108,6 +108,11 @@ def wrench(ns: str) -> ServiceSpec[wire.Wrench]:
     return _spec(ns, "tools/wrench", wire.Wrench, 0, 4, "tools")
 
 
+def gripper(ns: str) -> ServiceSpec[wire.GripperState]:
+    """``pliant/<ns>/gripper/state``: ``pliant gripper serve`` → tools (history 1)."""
+    return _spec(ns, "gripper/state", wire.GripperState, 1, 1, "gripper")
+
+
 #: Buffer depth of the configuration services (16 KiB samples).
 CONFIG_BUFFER = 8
 

@@ -268,6 +268,12 @@ class ConfigReply(_Sample):
         return bytes(self.text[:n]).decode("utf-8", errors="replace")
 
 
+class GripperState(_Sample):
+    def address_str(self) -> str:
+        """Where the publishing node reaches the hand (``IP:PORT``)."""
+        return bytes(self.hand_address).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+
+
 def _all_types() -> List[Type[_Sample]]:
     missing = [name for name in _TABLE if name not in _BUILT]
     if missing:

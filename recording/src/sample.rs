@@ -5,8 +5,8 @@ use anyhow::Result;
 use serde_json::Value;
 use wire::service::{self, Namespace};
 use wire::{
-    Currents, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply, Status,
-    SupervisorRequest, Torques, Truth, Wrench,
+    Currents, GripperState, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply,
+    Status, SupervisorRequest, Torques, Truth, Wrench,
 };
 
 use crate::schema::{self, Recordable};
@@ -95,6 +95,7 @@ samples! {
     HalOwner: HalOwner = service::hal_owner, Timing::Newest, false;
     HalControl: HalControl = service::hal_control, Timing::Newest, false;
     SupervisorRequest: SupervisorRequest = service::supervisor, Timing::Newest, false;
+    GripperState: GripperState = service::gripper, Timing::Newest, false;
 }
 
 /// What encoding a sample needed before the field tables were constants of

@@ -266,8 +266,8 @@ pub fn decode<T: Recordable>(data: &[u8], joints: &[String]) -> Result<T> {
 mod tests {
     use super::*;
     use wire::{
-        ConfigReply, ConfigRequest, Currents, HalControl, HalOwner, Readings, Sensors, Setpoint,
-        SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
+        ConfigReply, ConfigRequest, Currents, GripperState, HalControl, HalOwner, Readings,
+        Sensors, Setpoint, SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
     };
 
     fn joints7() -> Vec<String> {
@@ -375,6 +375,7 @@ mod tests {
         bit_for_bit::<SupervisorRequest>();
         bit_for_bit::<ConfigRequest>();
         bit_for_bit::<ConfigReply>();
+        bit_for_bit::<GripperState>();
     }
 
     #[test]

@@ -39,7 +39,10 @@ mod package;
 mod parse;
 
 pub use lines::{LineIndex, value_at};
-pub use package::{DemoSection, Origin, Package, PackageError, Payload, RobotSection, TABLES};
+pub use package::{
+    DemoSection, GripperKind, GripperSection, Origin, Package, PackageError, Payload, RobotSection,
+    TABLES,
+};
 
 /// A built-in package: its name and its files, embedded.
 #[derive(Debug, Clone, Copy)]

@@ -52,6 +52,40 @@ pub struct RobotSection {
     pub payload: Option<Payload>,
 }
 
+/// Which hand a `[gripper]` is: the protocol its node speaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperKind {
+    /// The Franka Hand (its own controller, TCP 1338 at the arm's address;
+    /// `pliant gripper`).
+    FrankaHand,
+}
+
+impl GripperKind {
+    /// The name `robot.toml` gives it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GripperKind::FrankaHand => "franka_hand",
+        }
+    }
+}
+
+/// `[gripper]`: a hand with its own controller, outside the arm's torque
+/// loop. Its fingers are locked joints of the arm's model (a hand's
+/// fingers move a few grams by a few cm: nothing the arm's dynamics
+/// notice); the hand's width, measured by its node, places them (each at
+/// width / number of fingers) in recordings and views.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperSection {
+    /// The hand.
+    pub kind: GripperKind,
+    /// Its finger joints (prismatic, each in `robot.locked`), m each.
+    pub fingers: Vec<String>,
+    /// Its largest opening between the fingers, m (> 0).
+    pub max_width: f64,
+}
+
 /// `[demo]`: the demo's phases, relative to the home pose.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -90,6 +124,8 @@ pub struct Package {
     pub plant: toml::Table,
     /// `[hal]` as written.
     pub hal: toml::Table,
+    /// `[gripper]`, when the arm carries a hand with its own controller.
+    pub gripper: Option<GripperSection>,
 }
 
 /// Why a package was refused: the file, the line, the key and the value.
@@ -107,7 +143,7 @@ pub struct PackageError {
 }
 
 /// The tables `robot.toml` may hold.
-pub const TABLES: [&str; 5] = ["robot", "demo", "controller", "plant", "hal"];
+pub const TABLES: [&str; 6] = ["robot", "demo", "controller", "plant", "hal", "gripper"];
 
 impl Package {
     /// The built-in package `name`.
@@ -329,6 +365,28 @@ observer_step = 0.1
                 GOOD.replace("[robot]", "[robot]\nlocked = { f = \"open\" }"),
                 "robot.locked.f",
                 "open",
+            ),
+            (
+                format!(
+                    "{GOOD}[gripper]\nkind = \"robotiq\"\nfingers = [\"f\"]\nmax_width = 0.08\n"
+                ),
+                "gripper.kind",
+                "robotiq",
+            ),
+            (
+                format!(
+                    "{GOOD}[gripper]\nkind = \"franka_hand\"\nfingers = [\"f\"]\nmax_width = 0.08\n"
+                ),
+                "gripper.fingers[0]",
+                "not in robot.locked",
+            ),
+            (
+                format!(
+                    "{}[gripper]\nkind = \"franka_hand\"\nfingers = [\"f\"]\nmax_width = -0.08\n",
+                    GOOD.replace("[robot]", "[robot]\nlocked = { f = 0.0 }")
+                ),
+                "gripper.max_width",
+                "-0.08",
             ),
         ];
         for (text, key, needle) in cases {

@@ -3,7 +3,7 @@
 //! the key and the value.
 
 use crate::lines::{LineIndex, value_at};
-use crate::{DemoSection, Origin, Package, PackageError, RobotSection, TABLES};
+use crate::{DemoSection, GripperSection, Origin, Package, PackageError, RobotSection, TABLES};
 
 impl Package {
     /// Parses `robot.toml` text; `read_urdf` fetches the URDF it names.
@@ -55,10 +55,25 @@ impl Package {
         let controller = table("controller", true)?;
         let plant = table("plant", true)?;
         let hal = table("hal", true)?;
+        let gripper_t = root.remove("gripper");
         let robot: RobotSection = typed(robot_t, "robot").map_err(|(k, m)| err(&k, m))?;
         let demo: DemoSection = typed(demo_t, "demo").map_err(|(k, m)| err(&k, m))?;
 
         check_sections(&robot, &demo).map_err(|(k, m)| err(&k, m))?;
+        let gripper: Option<GripperSection> = match gripper_t {
+            None => None,
+            Some(toml::Value::Table(t)) => {
+                let g: GripperSection = typed(t, "gripper").map_err(|(k, m)| err(&k, m))?;
+                check_gripper(&robot, &g).map_err(|(k, m)| err(&k, m))?;
+                Some(g)
+            }
+            Some(v) => {
+                return Err(err(
+                    "gripper",
+                    format!("gripper = {v}: accepted a table [gripper]"),
+                ));
+            }
+        };
         let (urdf, urdf_file) = read_urdf(&robot.urdf)
             .map_err(|m| err("robot.urdf", format!("robot.urdf = {:?}: {m}", robot.urdf)))?;
         Ok(Package {
@@ -72,8 +87,42 @@ impl Package {
             controller,
             plant,
             hal,
+            gripper,
         })
     }
+}
+
+/// `[gripper]`: a positive width, and fingers that are locked joints (the
+/// arm's torque loop does not drive them).
+fn check_gripper(robot: &RobotSection, g: &GripperSection) -> Result<(), Refusal> {
+    if !(g.max_width.is_finite() && g.max_width > 0.0) {
+        return Err((
+            "gripper.max_width".into(),
+            format!(
+                "gripper.max_width = {}: accepted finite and > 0 m",
+                g.max_width
+            ),
+        ));
+    }
+    if g.fingers.is_empty() {
+        return Err((
+            "gripper.fingers".into(),
+            "gripper.fingers = []: accepted one or more finger joints (each in robot.locked)"
+                .into(),
+        ));
+    }
+    for (i, f) in g.fingers.iter().enumerate() {
+        if !robot.locked.contains_key(f) {
+            let k = format!("gripper.fingers[{i}]");
+            return Err((
+                k.clone(),
+                format!(
+                    "{k} = {f:?} is not in robot.locked: accepted the hand's finger joints, each held by robot.locked (the hand's own controller moves them, not the arm's torques)"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What a check of `[robot]` and `[demo]` refuses: the key and the message

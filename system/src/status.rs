@@ -4,12 +4,12 @@
 use std::time::Duration;
 
 use anyhow::Result;
-use wire::Status;
 use wire::iceoryx2::node::{Node, NodeState, NodeView};
 use wire::iceoryx2::prelude::{CallbackProgression, MessagingPattern, ServiceName};
 use wire::iceoryx2::service::Service as _;
 use wire::ipc::{Receiver, Service};
 use wire::service::{self, Buffer, Namespace};
+use wire::{GripperState, Status};
 
 use crate::client::{Connect, TargetArgs};
 
@@ -70,6 +70,23 @@ pub fn list(target: &TargetArgs) -> Result<Listing> {
         processes,
         services,
     })
+}
+
+/// The newest state of the namespace's hand (`pliant gripper serve`),
+/// `None` when the namespace has no gripper service or none comes within
+/// `timeout`.
+pub fn gripper_state(target: &TargetArgs, timeout: Duration) -> Result<Option<GripperState>> {
+    let ns = target.namespace()?;
+    let spec = service::gripper(&ns);
+    let name = ServiceName::new(&spec.name)?;
+    let cfg = target.iceoryx2()?;
+    // Opening a subscriber would create the service: look first.
+    if !Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe).unwrap_or(false) {
+        return Ok(None);
+    }
+    let client = target.connect("pliant-status")?;
+    let rx = Receiver::<GripperState>::create(&client.node, &spec, Buffer::Latest)?;
+    Ok(rx.recv_timeout(timeout)?)
 }
 
 /// The controller's newest status in `target`'s namespace, `None` when

@@ -52,6 +52,40 @@ fn up_with_the_emulated_panda_holds_and_swaps_franka_sim_franka() {
     assert!(drift < HOLD_RAD, "held, drifted {drift} rad");
     assert!(share > 0.1, "only {:.1} % commanded", share * 100.0);
 
+    // The package's hand: its node (`pliant gripper serve`) publishes the
+    // emulated hand's state, and a command without --address goes to the
+    // hand it names, while the arm's loop runs on.
+    let target = [
+        "--ns",
+        ns.ns.as_str(),
+        "--iceoryx2-prefix",
+        ns.prefix.as_str(),
+    ];
+    let mut a = args(&["gripper", "move", "0.03", "--speed", "0.1"]);
+    a.extend(args(&target));
+    let o = tests::run_with_timeout(&bin("pliant"), &a, HANG);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        o.status.success(),
+        "{out} {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(j["status"], "success", "{j}");
+    assert!((j["width_m"].as_f64().unwrap() - 0.03).abs() < 1e-9, "{j}");
+    let mut a = args(&["status"]);
+    a.extend(args(&target));
+    let o = tests::run_with_timeout(&bin("pliant"), &a, HANG);
+    let status = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        status.contains("gripper: width 0.0300 m of 0.0800 m, not grasped"),
+        "{status}"
+    );
+    assert!(
+        status.contains("  gripper "),
+        "the hand's node is listed: {status}"
+    );
+
     let mut old = first;
     for (to, backend) in [("sim", BackendKind::Sim), ("franka", BackendKind::Real)] {
         let sw = swap_hal(&ns, &["--to", to], || up.stderr_text());

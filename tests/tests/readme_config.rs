@@ -239,3 +239,20 @@ fn each_process_accepts_a_partial_file_of_its_own() {
     assert!(plant_err.contains("switches: frictionless"), "{plant_err}");
     sys.into_processes().stop_and_check_clean();
 }
+
+/// The README's `[gripper]` block (the Franka section's) is the built-in
+/// Panda's, key for key: what a user copies into a package is what runs.
+#[test]
+fn readme_gripper_block_is_the_built_in_pandas() {
+    let readme = Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md");
+    let text = std::fs::read_to_string(&readme).expect("README.md");
+    let start = text
+        .find("```toml\n[gripper]\n")
+        .expect("README has a ```toml block of [gripper]")
+        + "```toml\n".len();
+    let len = text[start..].find("```").expect("the block ends");
+    let table: toml::Table = toml::from_str(&text[start..start + len]).unwrap();
+    let shown: robots::GripperSection = table["gripper"].clone().try_into().unwrap();
+    let panda = robots::Package::builtin("panda").unwrap();
+    assert_eq!(Some(shown), panda.gripper);
+}

@@ -46,6 +46,7 @@
 //! | [`SupervisorRequest`] | tools → `pliant up` | `pliant/SupervisorRequest/v1` |
 //! | [`ConfigRequest`] | tools → controller | `pliant/ConfigRequest/v1` |
 //! | [`ConfigReply`] | controller → tools | `pliant/ConfigReply/v1` |
+//! | [`GripperState`] | gripper node → tools | `pliant/GripperState/v1` |
 //!
 //! Layout history: v2 of `Readings`, `Sensors` and `Torques` added the
 //! CLOCK_MONOTONIC stamps (ns, u64) that split each hop of `pliant latency`
@@ -89,6 +90,7 @@ pub use iceoryx2;
 
 mod config_request;
 mod currents;
+mod gripper;
 mod hal_control;
 mod hal_owner;
 mod readings;
@@ -103,6 +105,7 @@ mod wrench;
 
 pub use config_request::{CONFIG_TEXT_CAPACITY, ConfigReply, ConfigRequest, ConfigTextTooLong};
 pub use currents::Currents;
+pub use gripper::{GripperState, HAND_ADDRESS_CAPACITY};
 pub use hal_control::HalControl;
 pub use hal_owner::HalOwner;
 pub use readings::Readings;
@@ -415,4 +418,5 @@ fixed_layout! {
     SupervisorRequest => 3 * 8 + 2 * 4 + 16 + SUPERVISOR_ARGS_CAPACITY,
     ConfigRequest => 3 * 8 + 2 * 4 + CONFIG_TEXT_CAPACITY,
     ConfigReply => 5 * 8 + 3 * 8 + 6 * 4 + CONFIG_TEXT_CAPACITY,
+    GripperState => 6 * 8 + 2 * 4 + HAND_ADDRESS_CAPACITY,
 }

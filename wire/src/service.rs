@@ -17,6 +17,7 @@
 //! | `pliant/<ns>/tools/supervisor` | [`SupervisorRequest`] | tools → `pliant up` | 0 | 256 | 4 | 8 |
 //! | `pliant/<ns>/tools/config_request` | [`ConfigRequest`] | tools → controller | 0 | 8 | 4 | 8 |
 //! | `pliant/<ns>/controller/config_reply` | [`ConfigReply`] | controller → tools | 0 | 8 | 1 | 8 |
+//! | `pliant/<ns>/gripper/state` | [`GripperState`] | gripper → tools | 1 | 256 | 1 | 8 |
 //!
 //! Why these settings:
 //! - Commands (`currents`, `torques`) and measurements keep **no history**: a
@@ -50,8 +51,8 @@
 use core::marker::PhantomData;
 
 use crate::{
-    ConfigReply, ConfigRequest, Currents, HalControl, HalOwner, Readings, Sensors, Setpoint,
-    SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
+    ConfigReply, ConfigRequest, Currents, GripperState, HalControl, HalOwner, Readings, Sensors,
+    Setpoint, SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
 };
 
 /// Event ids used on every event service.
@@ -374,6 +375,14 @@ pub fn config_reply(ns: &Namespace) -> ServiceSpec<ConfigReply> {
     s.max_buffer = CONFIG_BUFFER;
     s.latest_buffer = s.latest_buffer.min(CONFIG_BUFFER);
     s
+}
+
+/// `pliant/<ns>/gripper/state`: the hand's width and grasp, `pliant
+/// gripper serve` → tools. One publisher (one hand per namespace); history
+/// 1, so a tool that opens it has the newest state (and the hand's
+/// address) with the node's next sample.
+pub fn gripper(ns: &Namespace) -> ServiceSpec<GripperState> {
+    spec(ns, "gripper/state", 1, 1, "gripper")
 }
 
 /// Every service of the control loop in a namespace, in loop order, for

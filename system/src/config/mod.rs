@@ -87,7 +87,13 @@ pub fn package_config(pkg: &Package, model: &Model) -> Result<SystemConfig, Conf
         PlantParams::defaults_merged(toml::Table::new()).expect("neutral plant defaults parse"),
         toml::Table::new(),
     ];
-    load_over(&pkg.text, &pkg.file, model, neutral, &["robot", "demo"])
+    load_over(
+        &pkg.text,
+        &pkg.file,
+        model,
+        neutral,
+        &["robot", "demo", "gripper"],
+    )
 }
 
 /// A package through the loader `pliant up` uses: its model, then its

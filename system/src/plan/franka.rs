@@ -18,11 +18,32 @@ pub fn franka_ports_file(scratch: &Path) -> PathBuf {
     scratch.join("franka-ports")
 }
 
-/// Parses the emulator's `--ports-file` (`tcp=P`).
-pub fn parse_franka_port(text: &str) -> Result<u16> {
-    match text.trim().split_once('=') {
-        Some(("tcp", v)) => v.parse::<u16>().context("ports file: tcp"),
-        _ => bail!("ports file: '{}' is not tcp=P", text.trim()),
+/// The ports a Franka emulator serves on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrankaPorts {
+    /// The arm's TCP command port.
+    pub tcp: u16,
+    /// The hand's TCP port; None: the emulator serves no hand.
+    pub gripper: Option<u16>,
+}
+
+/// Parses the emulator's `--ports-file` (`tcp=P`, then `gripper=G` when it
+/// serves a hand), one per line.
+pub fn parse_franka_port(text: &str) -> Result<FrankaPorts> {
+    let mut tcp = None;
+    let mut gripper = None;
+    for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        match line.split_once('=') {
+            Some(("tcp", v)) => tcp = Some(v.parse::<u16>().context("ports file: tcp")?),
+            Some(("gripper", v)) => {
+                gripper = Some(v.parse::<u16>().context("ports file: gripper")?)
+            }
+            _ => bail!("ports file: '{line}' is not tcp=P or gripper=G"),
+        }
+    }
+    match tcp {
+        Some(tcp) => Ok(FrankaPorts { tcp, gripper }),
+        None => bail!("ports file: no tcp=P line in '{}'", text.trim()),
     }
 }
 
@@ -32,7 +53,7 @@ pub fn wait_for_franka_port(
     path: &Path,
     timeout: Duration,
     mut alive: impl FnMut() -> Result<()>,
-) -> Result<u16> {
+) -> Result<FrankaPorts> {
     let end = Instant::now() + timeout;
     loop {
         // The emulator renames a complete file into place: present = whole.
@@ -48,6 +69,24 @@ pub fn wait_for_franka_port(
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+/// Name of the hand's node process (`pliant gripper serve`).
+pub const GRIPPER_NODE: &str = "gripper";
+
+/// `pliant gripper serve` for the emulated hand on loopback `port`, in the
+/// namespace of `robot`.
+pub fn gripper_node_spec(robot: &node::TargetArgs, port: u16) -> Result<ProcessSpec> {
+    let mut args: Vec<String> = ["gripper", "serve", "--address", "127.0.0.1", "--port"]
+        .map(String::from)
+        .to_vec();
+    args.push(port.to_string());
+    args.extend(robot.to_args());
+    Ok(ProcessSpec {
+        name: GRIPPER_NODE.to_string(),
+        program: std::env::current_exe()?,
+        args,
+    })
 }
 
 /// `hal` options that select the franka backend at the emulator's port.
@@ -83,12 +122,22 @@ pub fn franka_emulator_spec(
         "0",
         "--max-missed",
         "100",
-        // Systems side by side on one loopback address: any free port.
-        "--gripper-port",
-        "0",
     ]
     .map(String::from)
     .to_vec();
+    // The hand the package declares (`[gripper]`), on any free port:
+    // systems side by side on one loopback address.
+    let hand = opts
+        .robot
+        .package()
+        .ok()
+        .and_then(|p| p.gripper)
+        .is_some_and(|g| g.kind == robots::GripperKind::FrankaHand);
+    if hand {
+        args.extend(["--gripper-port".into(), "0".into()]);
+    } else {
+        args.push("--no-gripper".into());
+    }
     args.push("--ports-file".into());
     args.push(franka_ports_file(scratch).display().to_string());
     args.extend(opts.robot.to_args());
@@ -109,9 +158,14 @@ mod tests {
 
     #[test]
     fn the_ports_file_parses_and_names_what_is_wrong() {
-        assert_eq!(parse_franka_port("tcp=4100\n").unwrap(), 4100);
+        let p = parse_franka_port("tcp=4100\n").unwrap();
+        assert_eq!((p.tcp, p.gripper), (4100, None));
+        let p = parse_franka_port("tcp=4100\ngripper=4101\n").unwrap();
+        assert_eq!((p.tcp, p.gripper), (4100, Some(4101)));
         let e = parse_franka_port("udp=1").unwrap_err().to_string();
         assert!(e.contains("'udp=1'"), "{e}");
+        let e = parse_franka_port("gripper=1").unwrap_err().to_string();
+        assert!(e.contains("no tcp=P"), "{e}");
         let e = format!("{:#}", parse_franka_port("tcp=70000").unwrap_err());
         assert!(e.contains("tcp"), "{e}");
     }

@@ -16,8 +16,8 @@ mod kortex;
 mod programs;
 
 pub use franka::{
-    FRANKA_EMULATOR, franka_emulator_spec, franka_hal_args, franka_ports_file, parse_franka_port,
-    wait_for_franka_port,
+    FRANKA_EMULATOR, FrankaPorts, GRIPPER_NODE, franka_emulator_spec, franka_hal_args,
+    franka_ports_file, gripper_node_spec, parse_franka_port, wait_for_franka_port,
 };
 pub use kortex::{
     KORTEX_EMULATOR, emulator_spec, kortex_hal_args, parse_ports, ports_file, wait_for_ports,

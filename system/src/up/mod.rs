@@ -42,7 +42,7 @@ use crate::plan::{
 };
 use crate::supervise::{Outcome, ProcessSpec, Supervisor, stop_flag};
 use crate::swap::Handover;
-use serve::{HalArgs, emulator_ports, franka_port, serve_swaps};
+use serve::{HalArgs, emulator_ports, franka_port, serve_swaps, start_gripper_node};
 
 /// Gap between starting one process and the next.
 const SETTLE: Duration = Duration::from_millis(150);
@@ -128,7 +128,8 @@ impl Up {
             .find(|p| p.name == "hal")
             .map(|p| p.args.clone())
             .unwrap_or_default();
-        let (sup, device) = start_processes(&mut specs, opts.hal, scratch.path())?;
+        let (sup, device) =
+            start_processes(&mut specs, opts.hal, scratch.path(), &opts.system.robot)?;
         let hal_args = HalArgs {
             program: match &opts.hal_cmd {
                 Some(p) => p.clone(),
@@ -153,6 +154,7 @@ impl Up {
                 plant_config(&opts.system, scratch.path()).as_deref(),
             )?,
             scratch: scratch.path().to_path_buf(),
+            robot: opts.system.robot.clone(),
             timing: opts.system.timing,
         };
         Ok(Up {
@@ -224,12 +226,14 @@ impl Up {
 
 /// Starts the planned processes: all of them `SETTLE` apart, or for an
 /// emulated vendor arm the plant and the emulator first, then the HAL at
-/// the ports the emulator wrote, then the rest. The vendor HAL's device
+/// the ports the emulator wrote (an emulated Franka Hand's node, `pliant
+/// gripper serve`, before it), then the rest. The vendor HAL's device
 /// options, if any.
 fn start_processes(
     specs: &mut [ProcessSpec],
     hal: HalChoice,
     scratch: &Path,
+    robot: &node::TargetArgs,
 ) -> Result<(Supervisor, Option<Vec<String>>)> {
     match hal {
         HalChoice::Sim => Ok((Supervisor::start(specs, SETTLE, false)?, None)),
@@ -245,10 +249,16 @@ fn start_processes(
                 .position(|p| p.name == emulator)
                 .expect("an emulated plan has the emulator");
             let mut sup = Supervisor::start(&specs[..=at], SETTLE, false)?;
-            let device = match hal {
-                HalChoice::KortexEmulated => emulator_ports(&mut sup, scratch)?,
+            let (device, gripper) = match hal {
+                HalChoice::KortexEmulated => (emulator_ports(&mut sup, scratch)?, None),
                 _ => franka_port(&mut sup, scratch)?,
             };
+            // The hand's node before the HAL: up by the time the
+            // controller runs, which is what a user (and the README test)
+            // waits for before a `pliant gripper` command.
+            if let Some(port) = gripper {
+                start_gripper_node(&mut sup, robot, port)?;
+            }
             for p in &mut specs[at + 1..] {
                 if p.name == "hal" {
                     p.args

@@ -12,8 +12,8 @@ use wire::ipc::Receiver;
 use super::SETTLE;
 use crate::client::Client;
 use crate::plan::{
-    FRANKA_EMULATOR, KORTEX_EMULATOR, franka_hal_args, franka_ports_file, kortex_hal_args,
-    ports_file, wait_for_franka_port, wait_for_ports,
+    FRANKA_EMULATOR, GRIPPER_NODE, KORTEX_EMULATOR, franka_hal_args, franka_ports_file,
+    gripper_node_spec, kortex_hal_args, ports_file, wait_for_franka_port, wait_for_ports,
 };
 use crate::supervise::{Outcome, ProcessSpec, Supervisor};
 use crate::swap::{Handover, HandoverState, backend, new_hal_args};
@@ -43,6 +43,8 @@ pub(super) struct HalArgs {
     pub(super) franka_emulator: ProcessSpec,
     /// Where the emulator writes its ports.
     pub(super) scratch: PathBuf,
+    /// The system's robot and namespace (for the hand's node).
+    pub(super) robot: node::TargetArgs,
     /// The system's timing mode.
     pub(super) timing: TimingMode,
 }
@@ -60,10 +62,13 @@ pub(super) fn emulator_ports(sup: &mut Supervisor, scratch: &Path) -> Result<Vec
     Ok(kortex_hal_args(tcp, udp))
 }
 
-/// Waits for the just-started Franka emulator's port: the franka HAL
-/// options.
-pub(super) fn franka_port(sup: &mut Supervisor, scratch: &Path) -> Result<Vec<String>> {
-    let tcp = wait_for_franka_port(&franka_ports_file(scratch), PORTS_TIMEOUT, || {
+/// Waits for the just-started Franka emulator's ports: the franka HAL
+/// options, and the hand's port when it serves one.
+pub(super) fn franka_port(
+    sup: &mut Supervisor,
+    scratch: &Path,
+) -> Result<(Vec<String>, Option<u16>)> {
+    let ports = wait_for_franka_port(&franka_ports_file(scratch), PORTS_TIMEOUT, || {
         match sup.poll()? {
             Some(Outcome::Died { name, status }) => {
                 anyhow::bail!("{name} exited before it served ({status})")
@@ -71,7 +76,19 @@ pub(super) fn franka_port(sup: &mut Supervisor, scratch: &Path) -> Result<Vec<St
             _ => Ok(()),
         }
     })?;
-    Ok(franka_hal_args(tcp))
+    Ok((franka_hal_args(ports.tcp), ports.gripper))
+}
+
+/// Starts the hand's node (`pliant gripper serve`) for an emulated hand
+/// on loopback `port`.
+pub(super) fn start_gripper_node(
+    sup: &mut Supervisor,
+    robot: &node::TargetArgs,
+    port: u16,
+) -> Result<()> {
+    sup.add(&gripper_node_spec(robot, port)?, SETTLE, false)?;
+    wire::log_line!("pliant up: started {GRIPPER_NODE} (the emulated hand at 127.0.0.1:{port})");
+    Ok(())
 }
 
 /// Takes swap requests and advances a running handover.
@@ -216,11 +233,14 @@ fn franka_device(sup: &mut Supervisor, hal_args: &mut HalArgs) -> Result<Vec<Str
         return Ok(f.clone());
     }
     sup.add_before("hal", &hal_args.franka_emulator, SETTLE, false)?;
-    let f = franka_port(sup, &hal_args.scratch)?;
+    let (f, gripper) = franka_port(sup, &hal_args.scratch)?;
     wire::log_line!(
         "pliant up: started {FRANKA_EMULATOR} in front of the plant ({})",
         f.join(" ")
     );
+    if let Some(port) = gripper {
+        start_gripper_node(sup, &hal_args.robot, port)?;
+    }
     hal_args.franka = Some(f.clone());
     Ok(f)
 }

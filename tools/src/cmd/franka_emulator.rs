@@ -63,9 +63,9 @@ pub struct FrankaEmulatorArgs {
     /// the robot compensates, the stiffness (bridge: link side θ − τ_s/K).
     #[arg(long, value_name = "FILE")]
     pub plant_config: Option<std::path::PathBuf>,
-    /// Once bound, write the port as `tcp=P` to FILE (written to a
-    /// temporary name and renamed): how `pliant up --hal franka-emulated`
-    /// learns an ephemeral port.
+    /// Once bound, write the ports as `tcp=P` and (serving a hand)
+    /// `gripper=G` lines to FILE (written to a temporary name and renamed):
+    /// how `pliant up --hal franka-emulated` learns ephemeral ports.
     #[arg(long, value_name = "FILE")]
     pub ports_file: Option<std::path::PathBuf>,
     /// Start pose, rad, comma-separated (default: the package's home pose;
@@ -142,8 +142,12 @@ fn serve(args: FrankaEmulatorArgs) -> Result<()> {
         );
     }
     if let Some(path) = &args.ports_file {
-        write_ports(path, emu.tcp_addr().port())
-            .with_context(|| format!("--ports-file {}", path.display()))?;
+        write_ports(
+            path,
+            emu.tcp_addr().port(),
+            emu.gripper_addr().map(|a| a.port()),
+        )
+        .with_context(|| format!("--ports-file {}", path.display()))?;
     }
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
@@ -242,9 +246,13 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
 
 /// `tcp=P` to a temporary name, then renamed into place: a reader sees
 /// the whole file or none.
-fn write_ports(path: &std::path::Path, tcp: u16) -> std::io::Result<()> {
+fn write_ports(path: &std::path::Path, tcp: u16, gripper: Option<u16>) -> std::io::Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, format!("tcp={tcp}\n"))?;
+    let mut text = format!("tcp={tcp}\n");
+    if let Some(g) = gripper {
+        text.push_str(&format!("gripper={g}\n"));
+    }
+    std::fs::write(&tmp, text)?;
     std::fs::rename(&tmp, path)
 }
 

@@ -73,6 +73,20 @@ fn status(a: &StatusArgs) -> Result<bool> {
             }
             None => println!("controller: no status within 500 ms"),
         }
+        if let Some(g) = system::status::gripper_state(&a.robot, Duration::from_millis(500))? {
+            println!(
+                "gripper: width {:.4} m of {:.4} m, {}, {:.0} K, hand {}",
+                g.width,
+                g.max_width,
+                if g.is_grasped == 1 {
+                    "holding an object"
+                } else {
+                    "not grasped"
+                },
+                g.temperature,
+                g.address().unwrap_or("?")
+            );
+        }
     }
     Ok(live)
 }

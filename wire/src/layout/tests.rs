@@ -32,6 +32,7 @@ fn every_sample_is_in_the_table_once_and_agrees_with_the_compiler() {
         agrees::<SupervisorRequest>("SupervisorRequest"),
         agrees::<ConfigRequest>("ConfigRequest"),
         agrees::<ConfigReply>("ConfigReply"),
+        agrees::<GripperState>("GripperState"),
     ];
     assert_eq!(
         all(),
@@ -116,7 +117,7 @@ fn kinds_name_scalar_and_count() {
 
 /// The units a field may declare.
 const UNITS: &[&str] = &[
-    "", "1", "ns", "s", "rad", "rad/s", "Nm", "A", "m", "m/s", "N",
+    "", "1", "ns", "s", "rad", "rad/s", "Nm", "A", "m", "m/s", "N", "K",
 ];
 
 #[test]
