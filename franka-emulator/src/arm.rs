@@ -78,6 +78,14 @@ impl Arm {
         }
     }
 
+    /// Bridge: the running plant's device time, ms (its newest readings).
+    pub(crate) fn plant_time_ms(&self) -> Option<u64> {
+        match self {
+            Arm::Embedded(_) => None,
+            Arm::Bridge { link, .. } => Some(link.last().device_time_ns / 1_000_000),
+        }
+    }
+
     /// Bridge: the link's counters.
     pub(crate) fn link_stats(&self) -> Option<hal::plant_link::PlantLinkStats> {
         match self {

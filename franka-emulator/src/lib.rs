@@ -18,9 +18,10 @@
 //!   there at the next tick.
 //! - The arm: during a torque motion the plant gets τ_J,d + g(q) + τ_f(θ̇)
 //!   as motor current (τ / k_t): the robot's own gravity compensation (the
-//!   package's model) and friction compensation (the package's Coulomb and
-//!   viscous figures, smoothed by tanh(θ̇ / v_stribeck)). Idle or after a
-//!   reflex the brakes hold it.
+//!   package's model) and friction compensation (the plant's own slip
+//!   friction, faded in over its stick band: the arm's kinetic friction
+//!   cancelled, its stiction left). Idle or after a reflex the brakes hold
+//!   it.
 //! - Reflexes: [`EmulatorConfig::max_missed`] states in a row without a
 //!   command stop the motion with `communication_constraints_violation`
 //!   (Franka does not publish its own rule: this one is the emulator's); a

@@ -27,6 +27,30 @@ use crate::{Motion, Shared, lock};
 /// The robot's period.
 const PERIOD: Duration = Duration::from_millis(1);
 
+/// A joint without friction (before the plant's parameters are read).
+const NO_FRICTION: sim_plant::FrictionParams = sim_plant::FrictionParams {
+    coulomb: 0.0,
+    breakaway: 0.0,
+    viscous: 0.0,
+    stribeck_velocity: 1.0,
+    stick_velocity: 1e-3,
+};
+
+/// The robot's friction compensation at motor speed `w` (rad/s), Nm: the
+/// arm's own slip friction (the plant's Stribeck curve and viscous term),
+/// faded in linearly over the Karnopp stick band, where the arm sticks
+/// and nothing is compensated. A robot compensates the friction it has
+/// identified; this one knows its plant's exactly. A smooth tanh over
+/// a wider band (the first version: tanh(θ̇ / v_stribeck), 0.02 rad/s)
+/// leaves a band where the net friction falls with speed (a negative
+/// damping of F_c / v, 22 Nm s/rad on the Panda's joint 2, five times the
+/// law's K_d) and the arm stuck and slipped around its goal: joint 2
+/// settled 2.48e-3 rad from a step's goal, 6 % past the friction
+/// observer's static bound, against 1.58e-3 with no compensation.
+fn compensation(w: f64, p: &sim_plant::FrictionParams) -> f64 {
+    sim_plant::slip(w, p) * (w.abs() / p.stick_velocity).min(1.0)
+}
+
 /// Commands the success rate is the share of (libfranka's documentation:
 /// the last 100).
 const RATE_WINDOW: usize = 100;
@@ -50,9 +74,7 @@ pub(crate) struct Tick {
     g: [f64; JOINTS],
     /// Estimated external torque τ_J − g(q), Nm.
     tau_ext: [f64; JOINTS],
-    coulomb: [f64; JOINTS],
-    viscous: [f64; JOINTS],
-    v_stribeck: [f64; JOINTS],
+    friction: [sim_plant::FrictionParams; JOINTS],
     k_t: [f64; JOINTS],
     window: [bool; RATE_WINDOW],
     window_len: usize,
@@ -84,9 +106,7 @@ impl Tick {
             current: [0.0; JOINTS],
             g: [0.0; JOINTS],
             tau_ext: [0.0; JOINTS],
-            coulomb: [0.0; JOINTS],
-            viscous: [0.0; JOINTS],
-            v_stribeck: [1.0; JOINTS],
+            friction: [NO_FRICTION; JOINTS],
             k_t: [1.0; JOINTS],
             window: [false; RATE_WINDOW],
             window_len: 0,
@@ -99,9 +119,13 @@ impl Tick {
             qd_link: [0.0; JOINTS],
         };
         for (i, j) in params.joint.iter().enumerate().take(JOINTS) {
-            t.coulomb[i] = j.coulomb;
-            t.viscous[i] = j.viscous;
-            t.v_stribeck[i] = j.stribeck_velocity.max(1e-6);
+            t.friction[i] = sim_plant::FrictionParams {
+                coulomb: j.coulomb,
+                breakaway: j.breakaway,
+                viscous: j.viscous,
+                stribeck_velocity: j.stribeck_velocity,
+                stick_velocity: j.stick_velocity,
+            };
             t.k_t[i] = j.torque_constant;
         }
         t
@@ -114,6 +138,14 @@ impl Tick {
         let mut rx = [0u8; MAX_COMMAND_LEN + 64];
         let mut tx = [0u8; MAX_STATE_LEN];
         let mut sent_at = start;
+        // The robot's clock (`message_id`, ms) starts where it likes (a
+        // real one counts from its boot). A bridge starts it at the running
+        // plant's time, so that the HAL's device time (message_id periods)
+        // is the plant's, as a sim HAL's is: the truth, the controller's
+        // status and the schedules (`pliant demo --hal franka-emulated`)
+        // then share one clock. Both count periods of CLOCK_MONOTONIC from
+        // their start, so they stay within a period or two of each other.
+        let mut clock0: Option<u64> = None;
         while !stop.load(Ordering::Relaxed) {
             k += 1;
             let deadline = start + PERIOD * (k as u32);
@@ -135,7 +167,9 @@ impl Tick {
                 // A plant that cannot step holds on its brakes.
                 let _ = self.arm.step(&[0.0; JOINTS], true);
             }
-            self.fill_state(k, &mut s);
+            let c0 = *clock0
+                .get_or_insert_with(|| self.arm.plant_time_ms().map_or(0, |t| t.saturating_sub(k)));
+            self.fill_state(c0 + k, &mut s);
             self.awaiting = false;
             if let Some(c) = &s.client {
                 let n = self.state.encode(self.v, &mut tx).unwrap_or(0);
@@ -317,7 +351,7 @@ impl Tick {
         }
         let theta_dot = self.arm.theta_dot();
         for (i, &w) in theta_dot.iter().enumerate().take(JOINTS) {
-            let tau_f = self.coulomb[i] * (w / self.v_stribeck[i]).tanh() + self.viscous[i] * w;
+            let tau_f = compensation(w, &self.friction[i]);
             self.current[i] = (self.tau_d[i] + self.g[i] + tau_f) / self.k_t[i];
         }
         self.arm.step(&self.current, false)
@@ -383,4 +417,38 @@ pub(crate) fn realtime() -> bool {
     // SAFETY: sched_setscheduler on the calling thread (pid 0) with a
     // valid parameter block; no memory is shared.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: sim_plant::FrictionParams = sim_plant::FrictionParams {
+        coulomb: 0.4,
+        breakaway: 0.5,
+        viscous: 0.1,
+        stribeck_velocity: 0.02,
+        stick_velocity: 1e-3,
+    };
+
+    #[test]
+    fn the_compensation_is_the_slip_friction_outside_the_stick_band() {
+        assert_eq!(compensation(0.0, &P), 0.0);
+        // Beyond the band: the plant's own slip curve, both signs.
+        for w in [2e-3, 0.01, 0.05, 1.0, -0.3] {
+            assert_eq!(compensation(w, &P), sim_plant::slip(w, &P), "{w}");
+        }
+        // Inside: a linear fade, no step at the band's edge.
+        let half = compensation(5e-4, &P);
+        assert!((half - 0.5 * sim_plant::slip(5e-4, &P)).abs() < 1e-12);
+        let edge = sim_plant::slip(1e-3, &P);
+        assert!((compensation(1e-3 - 1e-9, &P) - edge).abs() < 1e-5);
+        // Nowhere does the net friction fall with speed beyond the band.
+        let net = |w: f64| sim_plant::slip(w, &P) - compensation(w, &P);
+        assert!(
+            [2e-3, 0.01, 0.02, 0.1]
+                .iter()
+                .all(|&w| net(w).abs() < 1e-12)
+        );
+    }
 }

@@ -374,6 +374,8 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
         robot,
         system: &system,
         output: None,
+        hal: system::HalChoice::Sim,
+        fifo: None,
     };
     let out = scenario::run(&model, &sc, &target, &mut 0)?;
     let r = Reader::new(&model, &system, &out);

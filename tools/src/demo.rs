@@ -84,6 +84,9 @@ pub struct DemoResult {
     /// Periods the HAL gave up waiting for the controller (0: the figures
     /// are those of every other run).
     pub hal_misses: u64,
+    /// A real-time run's HAL clock less the plant's, ms (the log reads the
+    /// truth on the HAL's clock); 0 in lockstep.
+    pub clock_offset_ms: f64,
 }
 
 /// The demo's joint goals, from the home pose and `[demo]` table.
@@ -336,8 +339,24 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
         }))
 }
 
-/// Runs the demo for the robot and namespace `robot` names.
-pub fn run(robot: &TargetArgs) -> Result<DemoResult> {
+/// Whether the demo behind `hal` runs without its observer-off phases
+/// ([`phases`], as `pliant sim batch`): behind a Franka arm, which adds its
+/// own friction compensation to every torque. K_l = 0 takes away the law's
+/// only feedback of the motor's position (the friction observer), and
+/// with the arm's friction compensated nothing else holds the motor: in
+/// the emulated Panda's runs joint 2 drifted past its limit (a
+/// `joint_reflex`) or the task move's goal lay 0.22 m from the nominal
+/// pose. What the comparison shows, the friction the observer takes, the
+/// robot has already taken. Not a phase to run on an arm.
+pub fn real_arm_phases(hal: system::HalChoice) -> bool {
+    hal == system::HalChoice::FrankaEmulated
+}
+
+/// Runs the demo for the robot and namespace `robot` names, through the
+/// HAL `hal` names: [`system::HalChoice::Sim`] in lockstep, an emulated
+/// vendor arm in real time through its backend.
+/// `fifo`: SCHED_FIFO priority of its processes in real time.
+pub fn run(robot: &TargetArgs, hal: system::HalChoice, fifo: Option<u8>) -> Result<DemoResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
     let mut system = system::config::package_config(&pkg, &model)?;
@@ -345,16 +364,22 @@ pub fn run(robot: &TargetArgs) -> Result<DemoResult> {
     // observer's effect, the push's stiffness): goals go to the law as
     // steps, not through the trajectory generator.
     system.controller.trajectory.enabled = false;
-    let sc = scenario(
-        &model,
-        &pkg.robot.home,
-        &pkg.demo,
-        system.plant.control_period,
-    )?;
+    let sc = if real_arm_phases(hal) {
+        Scenario::new(phases(&model, &pkg.robot.home, &pkg.demo)?, BATCH_END_NS)?
+    } else {
+        scenario(
+            &model,
+            &pkg.robot.home,
+            &pkg.demo,
+            system.plant.control_period,
+        )?
+    };
     let target = Target {
         robot,
         system: &system,
         output: None,
+        hal,
+        fifo,
     };
     let out = scenario::run(&model, &sc, &target, &mut 0)?;
     let r = Reader::new(&model, &system, &out);
@@ -366,6 +391,7 @@ pub fn run(robot: &TargetArgs) -> Result<DemoResult> {
         sim_time: sc.end_ns as f64 * 1e-9,
         wall_time: out.wall_s,
         hal_misses: out.hal_misses,
+        clock_offset_ms: out.log.clock_offset_ns() as f64 * 1e-6,
     })
 }
 

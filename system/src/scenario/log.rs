@@ -31,7 +31,37 @@ pub struct Log {
     pub truth: Vec<Truth>,
     /// Status samples by device time (the one of the period's command).
     pub status: BTreeMap<u64, Status>,
+    /// Periods [`Log::status_at`] may look back for a period without a
+    /// status (0: every period has one, as in lockstep).
+    skips: u64,
+    /// HAL clock − plant clock, ns, whole periods.
+    clock_offset_ns: i64,
 }
+
+/// HAL clock − plant clock of a real-time run, ns in whole periods of
+/// `dt_ns`: the median, over the statuses from `t0_ns` on, of a status's
+/// device time less that of the newest truth published before it.
+fn clock_offset(dt_ns: u64, truth: &[Truth], status: &[Status], t0_ns: u64) -> i64 {
+    let mut d: Vec<i64> = status
+        .iter()
+        .filter(|s| s.device_time_ns >= t0_ns)
+        .filter_map(|s| {
+            let i = truth.partition_point(|t| t.stamp_ns <= s.stamp_ns);
+            let t = truth.get(i.checked_sub(1)?)?;
+            Some(s.device_time_ns as i64 - t.device_time_ns as i64)
+        })
+        .collect();
+    if d.is_empty() {
+        return 0;
+    }
+    d.sort_unstable();
+    let dt = dt_ns as i64;
+    (d[d.len() / 2] as f64 / dt as f64).round() as i64 * dt
+}
+
+/// Periods a real-time HAL may go without a status (it skipped a state)
+/// before a figure read there fails.
+const STATUS_SKIP_PERIODS: u64 = 5;
 
 impl Log {
     /// Orders `truth` and `status` as received (re-publications of a
@@ -100,7 +130,60 @@ impl Log {
             dt_ns,
             truth: t,
             status: st,
+            skips: 0,
+            clock_offset_ns: 0,
         })
+    }
+
+    /// A real-time run's log, scenario time 0 at device time `t0_ns` of
+    /// the HAL's clock (the controller's status, the schedules): every
+    /// sample read `t0_ns` earlier (those before dropped), then as
+    /// [`Log::new`]. The plant keeps its own clock; an emulated arm starts
+    /// its robot clock at the plant's time, but a plant that lost periods
+    /// while the system started trails it for the rest of the run (some
+    /// 50 ms here). So the truth is read on the HAL's clock: shifted by the
+    /// offset of the two ([`Log::clock_offset_ns`]), the median over the
+    /// run of each status's device time against the truth the plant had
+    /// published by then (CLOCK_MONOTONIC stamps), in whole periods. A real
+    /// arm's HAL skips a state now and then (it takes the newest), so a
+    /// period may have no status: [`Log::status_at`] then reads the
+    /// nearest earlier one.
+    pub fn shifted(
+        dt_ns: u64,
+        truth: &[Truth],
+        status: &[Status],
+        end_ns: u64,
+        t0_ns: u64,
+    ) -> Result<Log> {
+        let offset = clock_offset(dt_ns, truth, status, t0_ns);
+        let truth: Vec<Truth> = truth
+            .iter()
+            .filter_map(|s| {
+                let t = s.device_time_ns as i64 + offset - t0_ns as i64;
+                let mut s = *s;
+                s.device_time_ns = u64::try_from(t).ok()?;
+                Some(s)
+            })
+            .collect();
+        let status: Vec<Status> = status
+            .iter()
+            .filter(|s| s.device_time_ns >= t0_ns)
+            .map(|s| {
+                let mut s = *s;
+                s.device_time_ns -= t0_ns;
+                s
+            })
+            .collect();
+        let mut log = Log::new(dt_ns, &truth, &status, end_ns)?;
+        log.skips = STATUS_SKIP_PERIODS;
+        log.clock_offset_ns = offset;
+        Ok(log)
+    }
+
+    /// How far the HAL's clock is ahead of the plant's, ns (0 in
+    /// lockstep: one clock).
+    pub fn clock_offset_ns(&self) -> i64 {
+        self.clock_offset_ns
     }
 
     /// The truth of the period at device time `at_ns`.
@@ -117,10 +200,14 @@ impl Log {
         Ok(s)
     }
 
-    /// The controller's status of the period at device time `at_ns`.
+    /// The controller's status of the period at device time `at_ns` (of a
+    /// [`Log::shifted`] log: the nearest within the periods a HAL may skip).
     pub fn status_at(&self, at_ns: u64) -> Result<&Status> {
+        let from = at_ns.saturating_sub(self.skips * self.dt_ns);
         self.status
-            .get(&at_ns)
+            .range(from..=at_ns)
+            .next_back()
+            .map(|(_, s)| s)
             .with_context(|| format!("no controller status at device time {at_ns} ns"))
     }
 
@@ -196,6 +283,42 @@ mod tests {
             .unwrap();
         let lost = e.downcast_ref::<SamplesLost>().expect("SamplesLost");
         assert_eq!((lost.from_ns, lost.to_ns), (2 * MS, 5 * MS));
+    }
+
+    #[test]
+    fn a_shifted_log_starts_at_t0_on_the_hal_clock_and_reads_past_a_skipped_status() {
+        let end = END_NS / MS;
+        let (t0, ahead) = (3_000, 47);
+        // The plant's period k published at wall k ms + 0.2 ms; the HAL's
+        // clock 47 periods ahead, its status at wall k ms + 0.5 ms.
+        let mut t = truths(0..=end + t0 + 100);
+        for (k, s) in t.iter_mut().enumerate() {
+            s.stamp_ns = k as u64 * MS + 200_000;
+        }
+        let mut status = Vec::new();
+        for (seq, k) in (t0..=end + t0 + 100).filter(|k| *k != t0 + 700).enumerate() {
+            let mut s =
+                Status::new(7, wire::ControllerState::Running, wire::ControlMode::Joint).unwrap();
+            s.seq = seq as u64 + 1;
+            s.device_time_ns = k * MS;
+            s.stamp_ns = (k - ahead) * MS + 500_000;
+            status.push(s);
+        }
+        let log = Log::shifted(MS, &t, &status, END_NS, t0 * MS).unwrap();
+        assert_eq!(log.clock_offset_ns(), ahead as i64 * MS as i64);
+        // Scenario time 0: the HAL's t0, the plant's t0 - 47 ms.
+        assert_eq!(log.truth[0].device_time_ns, 0);
+        assert_eq!(
+            log.truth_at(0).unwrap().stamp_ns,
+            (t0 - ahead) * MS + 200_000
+        );
+        assert!(log.truth.len() as u64 > end);
+        assert_eq!(log.status_at(699 * MS).unwrap().device_time_ns, 699 * MS);
+        // No status at 700 ms (the HAL skipped that state): the one before.
+        assert_eq!(log.status_at(700 * MS).unwrap().device_time_ns, 699 * MS);
+        // A lockstep log has a status every period and looks nowhere else.
+        let lock = Log::new(MS, &t[..=end as usize], &[], END_NS).unwrap();
+        assert!(lock.status_at(0).is_err());
     }
 
     #[test]

@@ -1,6 +1,15 @@
 //! Running a scenario: a lockstep session with the scenario's schedules,
 //! run to the scenario's end, every truth and status sample kept.
 //!
+//! Or, behind an emulated vendor arm ([`Target::hal`]), a real-time
+//! system planned and started as `pliant up --hal …` starts it: the
+//! emulator's clock is the plant's (it starts the robot's clock at the
+//! plant's time), so the HAL's device time, the truth's and the schedules'
+//! are one clock. The scenario's time 0 is then [`REALTIME_START_NS`] of
+//! device time after the plant's first period (the system has started and
+//! holds by then): every input is scheduled that much later, and the log
+//! reads every sample that much earlier ([`Log::shifted`]).
+//!
 //! The loop runs some 40 000 periods a second in lockstep and nothing
 //! waits for the tool that records it, so the recorder's queues are what
 //! lets it fall behind for a while (a thread off the CPU on a loaded
@@ -26,6 +35,7 @@ use crate::Connect;
 use crate::SystemOptions;
 use crate::TargetArgs;
 use crate::config::SystemConfig;
+use crate::plan::{HalChoice, plan_for};
 use crate::session::{Session, SessionOptions, lockstep_patience};
 
 /// Starts of one run at most (see [`Outcome::attempts`]).
@@ -34,6 +44,15 @@ pub const MAX_ATTEMPTS: u32 = 3;
 /// Samples the run's recorder may fall behind by, per service (see the
 /// module docs).
 pub const QUEUE: usize = 4096;
+
+/// Device time of a real-time run's scenario time 0, ns: the processes
+/// start one after another (150 ms apart, the emulator's ports awaited),
+/// and the controller holds the arm well within this.
+pub const REALTIME_START_NS: u64 = 3_000_000_000;
+
+/// Periods a real-time run goes on past the scenario's end (on both
+/// clocks, the plant's and the HAL's).
+const REALTIME_TAIL_PERIODS: f64 = 50.0;
 
 /// Where and how a scenario runs.
 pub struct Target<'a> {
@@ -44,6 +63,13 @@ pub struct Target<'a> {
     pub system: &'a SystemConfig,
     /// Append the processes' output to this file (None: inherited).
     pub output: Option<PathBuf>,
+    /// The device behind the HAL: [`HalChoice::Sim`] runs in lockstep; an
+    /// emulated vendor arm in real time, through its backend (see the
+    /// module docs).
+    pub hal: HalChoice,
+    /// SCHED_FIFO priority for every loop process (real time only; None:
+    /// normal scheduling).
+    pub fifo: Option<u8>,
 }
 
 /// What a run gave.
@@ -145,9 +171,11 @@ fn drive(
 ) -> Result<(Log, u64, f64)> {
     let scratch = tempfile::tempdir()?;
     let dir = scratch.path();
-    let opts = system_options(sched, target, dir)?;
+    let realtime = target.hal != HalChoice::Sim;
+    let t0_ns = if realtime { REALTIME_START_NS } else { 0 };
+    let opts = system_options(sched, target, dir, t0_ns)?;
     let period = target.system.plant.control_period;
-    let end = sc.end_ns as f64 * 1e-9;
+    let end = (sc.end_ns + t0_ns) as f64 * 1e-9;
     let session_opts = SessionOptions {
         keep_all: false,
         reserve: 0,
@@ -157,11 +185,39 @@ fn drive(
     let client = robot.connect("pliant-scenario")?;
     // The whole run and its stop, with room to spare.
     let mut rec = Recorder::open(&client, (end / period) as usize + 2_000)?;
-    let mut s = Session::start_with(&opts, robot, model.nq(), dir, &session_opts)?;
+    let mut s = if realtime {
+        let specs = plan_for(&opts, target.hal, dir)?;
+        let log = target.output.clone();
+        let mut s = Session::launch(
+            robot,
+            "pliant-session",
+            specs,
+            model.nq(),
+            &session_opts,
+            |specs| {
+                let mut specs = specs.to_vec();
+                let output = (true, log.as_deref());
+                crate::up::start_processes(&mut specs, target.hal, dir, robot, output)
+                    .map(|(sup, _)| sup)
+            },
+        )?;
+        s.wait_status("the system", Duration::from_secs(30))?;
+        s
+    } else {
+        Session::start_with(&opts, robot, model.nq(), dir, &session_opts)?
+    };
     let sensors = Receiver::create(&client.node, &service::sensors(&client.ns), Buffer::Latest)?;
-    // One period past the end, so the last figures' period is in; the
-    // session watches the processes and the loop's progress meanwhile.
-    while s.t() < end + period {
+    // Past the end, so the last figures' period is in; the session watches
+    // the processes and the loop's progress meanwhile.
+    let tail = if realtime {
+        REALTIME_TAIL_PERIODS * period
+    } else {
+        period
+    };
+    // Real time: until the HAL's clock (the status) is past the end too;
+    // it may trail the plant's (an emulated Kortex arm's by some 0.3 s).
+    let hal_t = |s: &Session| s.status().device_time_ns as f64 * 1e-9;
+    while s.t() < end + tail || (realtime && hal_t(&s) < end + tail) {
         s.advance(period)?;
         rec.pump()?;
     }
@@ -170,15 +226,35 @@ fn drive(
     s.stop();
     rec.pump()?;
     let dt_ns = (period * 1e9).round() as u64;
-    let log = Log::new(dt_ns, &rec.all_truth, &rec.all_status, sc.end_ns)?;
+    let log = if realtime {
+        Log::shifted(dt_ns, &rec.all_truth, &rec.all_status, sc.end_ns, t0_ns)?
+    } else {
+        Log::new(dt_ns, &rec.all_truth, &rec.all_status, sc.end_ns)?
+    };
     Ok((log, misses, sim_s))
 }
 
 /// The run's system: the configuration as a system file, the schedules as
 /// the controller's and the plant's inputs, in `dir`.
-fn system_options(sched: &Schedules, target: &Target, dir: &Path) -> Result<SystemOptions> {
+fn system_options(
+    sched: &Schedules,
+    target: &Target,
+    dir: &Path,
+    t0_ns: u64,
+) -> Result<SystemOptions> {
     let system_file = dir.join("system.toml");
     std::fs::write(&system_file, toml::to_string(&target.system.to_table())?)?;
+    // Scenario time 0 at device time t0_ns (0 in lockstep).
+    let mut sched = sched.clone();
+    for e in &mut sched.setpoints {
+        e.at_device_time_ns += t0_ns;
+    }
+    for e in &mut sched.wrenches {
+        e.at_device_time_ns += t0_ns;
+    }
+    for e in &mut sched.changes {
+        e.at_device_time_ns += t0_ns;
+    }
     let setpoints = dir.join("setpoints.jsonl");
     std::fs::write(&setpoints, wire::schedule::to_lines(&sched.setpoints))?;
     let wrenches = dir.join("wrenches.jsonl");
@@ -187,16 +263,24 @@ fn system_options(sched: &Schedules, target: &Target, dir: &Path) -> Result<Syst
         let _ = std::fs::remove_file(out);
     }
     let path = |p: &Path| p.display().to_string();
-    let mut extra = lockstep_patience();
+    let realtime = target.hal != HalChoice::Sim;
+    let mut extra = if realtime {
+        // The real arm's timeouts, as `pliant up` runs it.
+        Vec::new()
+    } else {
+        lockstep_patience()
+    };
     // The HAL's answer timeout too (10 s, not 100 ms): a controller late
     // past it costs a period without a new command, and the run then
     // differs from every other. It no longer slows the loop (a demo ran
     // 0.96-1.97 s wall with it, the same as with 100 ms); the session's
     // note that it did predates the spin-then-block waits.
-    extra.push((
-        "hal".into(),
-        vec!["--lockstep-timeout".into(), "10000".into()],
-    ));
+    if !realtime {
+        extra.push((
+            "hal".into(),
+            vec!["--lockstep-timeout".into(), "10000".into()],
+        ));
+    }
     let mut controller = vec!["--setpoints".into(), path(&setpoints)];
     if !sched.changes.is_empty() {
         let changes = dir.join("changes.jsonl");
@@ -210,11 +294,15 @@ fn system_options(sched: &Schedules, target: &Target, dir: &Path) -> Result<Syst
     ));
     Ok(SystemOptions {
         robot: target.robot.clone(),
-        timing: TimingMode::Lockstep,
+        timing: if realtime {
+            TimingMode::Realtime
+        } else {
+            TimingMode::Lockstep
+        },
         config: Some(system_file),
         law: None,
         pin: None,
-        fifo: None,
+        fifo: if realtime { target.fifo } else { None },
         mlock: false,
         extra,
         controller_cmd: None,

@@ -128,8 +128,13 @@ impl Up {
             .find(|p| p.name == "hal")
             .map(|p| p.args.clone())
             .unwrap_or_default();
-        let (sup, device) =
-            start_processes(&mut specs, opts.hal, scratch.path(), &opts.system.robot)?;
+        let (sup, device) = start_processes(
+            &mut specs,
+            opts.hal,
+            scratch.path(),
+            &opts.system.robot,
+            (false, None),
+        )?;
         let hal_args = HalArgs {
             program: match &opts.hal_cmd {
                 Some(p) => p.clone(),
@@ -228,15 +233,18 @@ impl Up {
 /// emulated vendor arm the plant and the emulator first, then the HAL at
 /// the ports the emulator wrote (an emulated Franka Hand's node, `pliant
 /// gripper serve`, before it), then the rest. The vendor HAL's device
-/// options, if any.
-fn start_processes(
+/// options, if any. `output`: the children's stdout silenced (quiet), and
+/// their output appended to a log file, as [`Supervisor::start_logged`].
+pub(crate) fn start_processes(
     specs: &mut [ProcessSpec],
     hal: HalChoice,
     scratch: &Path,
     robot: &node::TargetArgs,
+    output: (bool, Option<&Path>),
 ) -> Result<(Supervisor, Option<Vec<String>>)> {
+    let (quiet, log) = output;
     match hal {
-        HalChoice::Sim => Ok((Supervisor::start(specs, SETTLE, false)?, None)),
+        HalChoice::Sim => Ok((Supervisor::start_logged(specs, SETTLE, quiet, log)?, None)),
         HalChoice::KortexEmulated | HalChoice::FrankaEmulated => {
             let (emulator, backend) = match hal {
                 HalChoice::KortexEmulated => (KORTEX_EMULATOR, "kortex"),
@@ -248,7 +256,7 @@ fn start_processes(
                 .iter()
                 .position(|p| p.name == emulator)
                 .expect("an emulated plan has the emulator");
-            let mut sup = Supervisor::start(&specs[..=at], SETTLE, false)?;
+            let mut sup = Supervisor::start_logged(&specs[..=at], SETTLE, quiet, log)?;
             let (device, gripper) = match hal {
                 HalChoice::KortexEmulated => (emulator_ports(&mut sup, scratch)?, None),
                 _ => franka_port(&mut sup, scratch)?,
@@ -257,7 +265,7 @@ fn start_processes(
             // controller runs, which is what a user (and the README test)
             // waits for before a `pliant gripper` command.
             if let Some(port) = gripper {
-                start_gripper_node(&mut sup, robot, port)?;
+                start_gripper_node(&mut sup, robot, port, quiet)?;
             }
             for p in &mut specs[at + 1..] {
                 if p.name == "hal" {
@@ -265,7 +273,7 @@ fn start_processes(
                         .extend(["--backend".to_string(), backend.to_string()]);
                     p.args.extend(device.iter().cloned());
                 }
-                sup.add(p, SETTLE, false)?;
+                sup.add(p, SETTLE, quiet)?;
             }
             Ok((sup, Some(device)))
         }

@@ -85,8 +85,9 @@ pub(super) fn start_gripper_node(
     sup: &mut Supervisor,
     robot: &node::TargetArgs,
     port: u16,
+    quiet: bool,
 ) -> Result<()> {
-    sup.add(&gripper_node_spec(robot, port)?, SETTLE, false)?;
+    sup.add(&gripper_node_spec(robot, port)?, SETTLE, quiet)?;
     wire::log_line!("pliant up: started {GRIPPER_NODE} (the emulated hand at 127.0.0.1:{port})");
     Ok(())
 }
@@ -239,7 +240,7 @@ fn franka_device(sup: &mut Supervisor, hal_args: &mut HalArgs) -> Result<Vec<Str
         f.join(" ")
     );
     if let Some(port) = gripper {
-        start_gripper_node(sup, &hal_args.robot, port)?;
+        start_gripper_node(sup, &hal_args.robot, port, false)?;
     }
     hal_args.franka = Some(f.clone());
     Ok(f)

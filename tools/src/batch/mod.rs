@@ -259,6 +259,8 @@ fn run_one(plan: &Plan, r: &Run) -> RunResult {
             robot: &r.robot,
             system: &r.system,
             output: Some(r.log.clone()),
+            hal: system::HalChoice::Sim,
+            fifo: None,
         };
         let out =
             system::scenario::run(&plan.model, &plan.scenario, &target, &mut result.attempts)?;

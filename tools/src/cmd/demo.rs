@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use system::TargetArgs;
 use tools::demo::{self, DemoResult, checks, describe, percentile};
 use tools::plot::{Panel, Series, color, svg};
@@ -22,10 +22,32 @@ pub struct DemoArgs {
     /// Where to write the plot (SVG).
     #[arg(long, default_value = "pliant-demo.svg", value_name = "FILE")]
     plot: PathBuf,
+    /// The device behind the HAL: `sim` (the plant itself, in lockstep:
+    /// the same figures in every run) or `franka-emulated` (with `--robot
+    /// panda`: the same plant behind `pliant franka-emulator`, driven
+    /// through the franka backend over real sockets, in real time: 24 s of
+    /// wall time, figures that differ per run, and no observer-off phases:
+    /// see the README).
+    #[arg(long, value_enum, default_value_t = system::HalChoice::Sim)]
+    hal: system::HalChoice,
+    /// SCHED_FIFO priority (1..=99) of the processes of a real-time run
+    /// (`--hal franka-emulated`): a 1 kHz loop beside other work on the
+    /// machine needs it (without it, two busy CPUs starve the loop into
+    /// the robot's communication reflex). Needs CAP_SYS_NICE.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    fifo: Option<u8>,
 }
 
 /// Run the demo; exit 0 only when every check met its bound.
 pub fn run(a: DemoArgs) -> ExitCode {
+    if a.hal == system::HalChoice::KortexEmulated {
+        // Measured: its HAL's clock 0.3 s behind the plant's (the push
+        // then lands late), the hold drifting 2.3e-3 rad against 1e-3.
+        eprintln!(
+            "pliant demo: error: --hal kortex-emulated: not yet supported by the demo (the emulated Kortex arm's clock runs 0.3 s behind the plant's); accepted: sim, franka-emulated"
+        );
+        return ExitCode::from(2);
+    }
     // A prefix of its own: nothing of another run is seen, and what this run
     // creates can be told apart.
     let prefix = std::env::var("PLIANT_IOX2_PREFIX")
@@ -45,11 +67,21 @@ pub fn run(a: DemoArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    eprintln!(
-        "pliant demo: three processes (sim-plant, hal, controller) in lockstep, robot '{}'",
-        a.robot
-    );
-    let r = demo::run(&robot);
+    match a.hal {
+        system::HalChoice::Sim => eprintln!(
+            "pliant demo: three processes (sim-plant, hal, controller) in lockstep, robot '{}'",
+            a.robot
+        ),
+        other => eprintln!(
+            "pliant demo: sim-plant behind the {} emulator, hal through its backend, controller, in real time, robot '{}' (the scenario's time 0 is 3 s after the plant's start)",
+            other
+                .to_possible_value()
+                .map(|v| v.get_name().to_string())
+                .unwrap_or_default(),
+            a.robot
+        ),
+    }
+    let r = demo::run(&robot, a.hal, a.fifo);
     // demo::run stopped its processes and dropped its node.
     drop(owned);
     let r = match r {
@@ -123,6 +155,12 @@ fn report(r: &DemoResult) -> bool {
         p99 as f64 * 1e-3,
         max as f64 * 1e-3
     );
+    if r.clock_offset_ms != 0.0 {
+        eprintln!(
+            "clocks: the HAL's {:.0} ms ahead of the plant's (the figures read the plant's truth on the HAL's clock)",
+            r.clock_offset_ms
+        );
+    }
     ok
 }
 

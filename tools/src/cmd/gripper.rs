@@ -280,7 +280,16 @@ fn publish(args: &GripperArgs, addr: SocketAddr, timeout: Duration) -> Result<Ex
     let mut out = wire::GripperState::ZERO;
     out.set_address(&addr.to_string()).map_err(|x| e(&x))?;
     while !node::stop_requested(&node) {
-        let s = hand.next_state().map_err(|x| e(&x))?;
+        let s = match hand.next_state() {
+            Ok(s) => s,
+            // A stop signal interrupted the wait: the loop's check decides.
+            Err(hal_franka::FrankaError::Io { source, .. })
+                if source.kind() == std::io::ErrorKind::Interrupted =>
+            {
+                continue;
+            }
+            Err(x) => return Err(e(&x)),
+        };
         out.seq += 1;
         out.stamp_ns = wire::monotonic_ns();
         out.hand_time_ns = u64::from(s.message_id) * 1_000_000;
