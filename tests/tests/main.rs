@@ -5,6 +5,7 @@ mod black_box;
 mod compare;
 mod fault_campaign;
 mod faults;
+mod franka_demo;
 mod franka_up;
 mod hardening;
 mod kortex_swap;

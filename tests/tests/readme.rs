@@ -25,6 +25,8 @@
 //!   the arm: it must name an `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
+//! - A line whose comment says `run by tests/tests/FILE.rs` is run as
+//!   written by that test (which must exist), not here.
 //! - Two `cargo` commands are known: `cargo build --release`
 //!   is the build `cargo test` has just made (the test checks its binaries
 //!   are there), and `cargo test --workspace --locked` would run this test
@@ -376,6 +378,19 @@ fn run_block(block: &Block) -> Result<String, String> {
 }
 
 fn run_command(sh: &mut Shell, c: &Command, log: &mut String) -> Result<(), String> {
+    // A line another test runs as written (a long real-time run that
+    // needs no machine of its own): that test must exist.
+    if let Some(file) = c.comment.as_deref().and_then(|m| {
+        m.split_once("run by ")
+            .map(|(_, f)| f.split_whitespace().next().unwrap_or(""))
+    }) {
+        let path = readme::workspace_root().join(file);
+        if !file.starts_with("tests/tests/") || !path.is_file() {
+            return Err(format!("marked `run by {file}`: no such test file"));
+        }
+        log.push_str(&format!("  (run by {file})\n"));
+        return Ok(());
+    }
     if c.comment
         .as_deref()
         .is_some_and(|m| ARM_MARKS.iter().any(|a| m.contains(a)))

@@ -376,6 +376,7 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
         output: None,
         hal: system::HalChoice::Sim,
         fifo: None,
+        mlock: false,
     };
     let out = scenario::run(&model, &sc, &target, &mut 0)?;
     let r = Reader::new(&model, &system, &out);

@@ -355,8 +355,14 @@ pub fn real_arm_phases(hal: system::HalChoice) -> bool {
 /// Runs the demo for the robot and namespace `robot` names, through the
 /// HAL `hal` names: [`system::HalChoice::Sim`] in lockstep, an emulated
 /// vendor arm in real time through its backend.
-/// `fifo`: SCHED_FIFO priority of its processes in real time.
-pub fn run(robot: &TargetArgs, hal: system::HalChoice, fifo: Option<u8>) -> Result<DemoResult> {
+/// `fifo`, `mlock`: SCHED_FIFO priority and mlockall of its processes in
+/// real time.
+pub fn run(
+    robot: &TargetArgs,
+    hal: system::HalChoice,
+    fifo: Option<u8>,
+    mlock: bool,
+) -> Result<DemoResult> {
     let pkg = robot.package()?;
     let model = system::config::package_model(&pkg)?;
     let mut system = system::config::package_config(&pkg, &model)?;
@@ -380,6 +386,7 @@ pub fn run(robot: &TargetArgs, hal: system::HalChoice, fifo: Option<u8>) -> Resu
         output: None,
         hal,
         fifo,
+        mlock,
     };
     let out = scenario::run(&model, &sc, &target, &mut 0)?;
     let r = Reader::new(&model, &system, &out);

@@ -34,29 +34,8 @@ pub struct Log {
     /// Periods [`Log::status_at`] may look back for a period without a
     /// status (0: every period has one, as in lockstep).
     skips: u64,
-    /// HAL clock − plant clock, ns, whole periods.
+    /// HAL clock − plant clock, ns: the median over a real-time run.
     clock_offset_ns: i64,
-}
-
-/// HAL clock − plant clock of a real-time run, ns in whole periods of
-/// `dt_ns`: the median, over the statuses from `t0_ns` on, of a status's
-/// device time less that of the newest truth published before it.
-fn clock_offset(dt_ns: u64, truth: &[Truth], status: &[Status], t0_ns: u64) -> i64 {
-    let mut d: Vec<i64> = status
-        .iter()
-        .filter(|s| s.device_time_ns >= t0_ns)
-        .filter_map(|s| {
-            let i = truth.partition_point(|t| t.stamp_ns <= s.stamp_ns);
-            let t = truth.get(i.checked_sub(1)?)?;
-            Some(s.device_time_ns as i64 - t.device_time_ns as i64)
-        })
-        .collect();
-    if d.is_empty() {
-        return 0;
-    }
-    d.sort_unstable();
-    let dt = dt_ns as i64;
-    (d[d.len() / 2] as f64 / dt as f64).round() as i64 * dt
 }
 
 /// Periods a real-time HAL may go without a status (it skipped a state)
@@ -136,18 +115,17 @@ impl Log {
     }
 
     /// A real-time run's log, scenario time 0 at device time `t0_ns` of
-    /// the HAL's clock (the controller's status, the schedules): every
-    /// sample read `t0_ns` earlier (those before dropped), then as
-    /// [`Log::new`]. The plant keeps its own clock; an emulated arm starts
-    /// its robot clock at the plant's time, but a plant that lost periods
-    /// while the system started trails it for the rest of the run (some
-    /// 50 ms here). So the truth is read on the HAL's clock: shifted by the
-    /// offset of the two ([`Log::clock_offset_ns`]), the median over the
-    /// run of each status's device time against the truth the plant had
-    /// published by then (CLOCK_MONOTONIC stamps), in whole periods. A real
-    /// arm's HAL skips a state now and then (it takes the newest), so a
-    /// period may have no status: [`Log::status_at`] then reads the
-    /// nearest earlier one.
+    /// the HAL's clock (the controller's status, the schedules). The plant
+    /// keeps its own clock: an emulated arm starts its robot clock at the
+    /// plant's time, but a plant that loses periods (it does while the
+    /// system starts, and on a loaded machine) falls behind it by tens of
+    /// ms, by more as the run goes on. So the truth is resampled onto the
+    /// HAL's clock: the truth of HAL period k is the newest the plant had
+    /// published (CLOCK_MONOTONIC stamps) when the controller answered
+    /// period k (its status; a period without one, a state the HAL
+    /// skipped, takes the one before). Every figure then reads the arm as
+    /// it was when the HAL's period ran; [`Log::status_at`] reads past a
+    /// skipped status as well.
     pub fn shifted(
         dt_ns: u64,
         truth: &[Truth],
@@ -155,16 +133,35 @@ impl Log {
         end_ns: u64,
         t0_ns: u64,
     ) -> Result<Log> {
-        let offset = clock_offset(dt_ns, truth, status, t0_ns);
-        let truth: Vec<Truth> = truth
-            .iter()
-            .filter_map(|s| {
-                let t = s.device_time_ns as i64 + offset - t0_ns as i64;
-                let mut s = *s;
-                s.device_time_ns = u64::try_from(t).ok()?;
-                Some(s)
-            })
-            .collect();
+        // Statuses by HAL time, then the HAL's periods from t0 on.
+        let mut by_time: Vec<&Status> = status.iter().collect();
+        by_time.sort_by_key(|s| (s.device_time_ns, s.stamp_ns));
+        let last = by_time.last().map_or(0, |s| s.device_time_ns);
+        let mut resampled = Vec::new();
+        let mut offsets = Vec::new();
+        let (mut si, mut ti) = (0usize, 0usize);
+        let mut at = t0_ns;
+        while at <= last {
+            // The newest status of a period at or before `at`.
+            while si + 1 < by_time.len() && by_time[si + 1].device_time_ns <= at {
+                si += 1;
+            }
+            let Some(st) = by_time.get(si).filter(|s| s.device_time_ns <= at) else {
+                at += dt_ns;
+                continue;
+            };
+            // The newest truth published by then (truth arrives in order).
+            while ti + 1 < truth.len() && truth[ti + 1].stamp_ns <= st.stamp_ns {
+                ti += 1;
+            }
+            if let Some(tr) = truth.get(ti).filter(|t| t.stamp_ns <= st.stamp_ns) {
+                let mut tr = *tr;
+                offsets.push(st.device_time_ns as i64 - tr.device_time_ns as i64);
+                tr.device_time_ns = at - t0_ns;
+                resampled.push(tr);
+            }
+            at += dt_ns;
+        }
         let status: Vec<Status> = status
             .iter()
             .filter(|s| s.device_time_ns >= t0_ns)
@@ -174,14 +171,15 @@ impl Log {
                 s
             })
             .collect();
-        let mut log = Log::new(dt_ns, &truth, &status, end_ns)?;
+        let mut log = Log::new(dt_ns, &resampled, &status, end_ns)?;
         log.skips = STATUS_SKIP_PERIODS;
-        log.clock_offset_ns = offset;
+        offsets.sort_unstable();
+        log.clock_offset_ns = offsets.get(offsets.len() / 2).copied().unwrap_or(0);
         Ok(log)
     }
 
-    /// How far the HAL's clock is ahead of the plant's, ns (0 in
-    /// lockstep: one clock).
+    /// How far the HAL's clock was ahead of the plant's, ns: the median
+    /// over the run (0 in lockstep: one clock).
     pub fn clock_offset_ns(&self) -> i64 {
         self.clock_offset_ns
     }
@@ -319,6 +317,43 @@ mod tests {
         // A lockstep log has a status every period and looks nowhere else.
         let lock = Log::new(MS, &t[..=end as usize], &[], END_NS).unwrap();
         assert!(lock.status_at(0).is_err());
+    }
+
+    #[test]
+    fn a_plant_that_falls_behind_is_read_on_the_hal_clock_all_the_same() {
+        // The plant stalls 20 ms at wall 4 s: its period k published at
+        // wall k ms before, k + 20 ms after; the HAL's clock is the wall's.
+        let end = END_NS / MS;
+        let t0 = 3_000;
+        let mut t = truths(0..=end + t0 + 100);
+        for (k, s) in t.iter_mut().enumerate() {
+            let k = k as u64;
+            s.stamp_ns = (if k < 4_000 { k } else { k + 20 }) * MS + 100_000;
+        }
+        let status: Vec<Status> = (0..=end + t0 + 100)
+            .map(|k| {
+                let mut s =
+                    Status::new(7, wire::ControllerState::Running, wire::ControlMode::Joint)
+                        .unwrap();
+                s.seq = k + 1;
+                s.device_time_ns = k * MS;
+                s.stamp_ns = k * MS + 500_000;
+                s
+            })
+            .collect();
+        let log = Log::shifted(MS, &t, &status, END_NS, t0 * MS).unwrap();
+        // The plant period shown at each HAL period, from its stamp.
+        let plant_ms = |at_ms: u64| {
+            let wall = log.truth_at(at_ms * MS).unwrap().stamp_ns / MS;
+            if wall < 4_000 { wall } else { wall - 20 }
+        };
+        // Before the stall the HAL's period k shows the plant's k; after
+        // it, the plant's k - 20 (what the plant had then), every period.
+        assert_eq!(plant_ms(500), t0 + 500);
+        assert_eq!(plant_ms(2_000), t0 + 2_000 - 20);
+        assert_eq!(plant_ms(5_000), t0 + 5_000 - 20);
+        assert_eq!(log.truth.len() as u64, (end + 100) + 1);
+        assert_eq!(log.clock_offset_ns(), 20 * MS as i64);
     }
 
     #[test]

@@ -70,6 +70,8 @@ pub struct Target<'a> {
     /// SCHED_FIFO priority for every loop process (real time only; None:
     /// normal scheduling).
     pub fifo: Option<u8>,
+    /// mlockall in every loop process (real time only).
+    pub mlock: bool,
 }
 
 /// What a run gave.
@@ -303,7 +305,7 @@ fn system_options(
         law: None,
         pin: None,
         fifo: if realtime { target.fifo } else { None },
-        mlock: false,
+        mlock: realtime && target.mlock,
         extra,
         controller_cmd: None,
     })

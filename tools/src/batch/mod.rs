@@ -261,6 +261,7 @@ fn run_one(plan: &Plan, r: &Run) -> RunResult {
             output: Some(r.log.clone()),
             hal: system::HalChoice::Sim,
             fifo: None,
+            mlock: false,
         };
         let out =
             system::scenario::run(&plan.model, &plan.scenario, &target, &mut result.attempts)?;

@@ -36,6 +36,10 @@ pub struct DemoArgs {
     /// the robot's communication reflex). Needs CAP_SYS_NICE.
     #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
     fifo: Option<u8>,
+    /// mlockall in the processes of a real-time run: no page fault on the
+    /// loop's path while other work on the machine pages.
+    #[arg(long)]
+    mlock: bool,
 }
 
 /// Run the demo; exit 0 only when every check met its bound.
@@ -81,7 +85,7 @@ pub fn run(a: DemoArgs) -> ExitCode {
             a.robot
         ),
     }
-    let r = demo::run(&robot, a.hal, a.fifo);
+    let r = demo::run(&robot, a.hal, a.fifo, a.mlock);
     // demo::run stopped its processes and dropped its node.
     drop(owned);
     let r = match r {
