@@ -53,7 +53,13 @@ impl Backend for FrankaBackend {
     }
 
     fn open(&self, o: &FrankaOptions, ctx: &OpenContext<'_>) -> Result<FrankaHal, OpenError> {
-        let gravity = ctx.gravity.ok_or(FrankaStartError::NoGravity)?.make();
+        let source = ctx.gravity.ok_or(FrankaStartError::NoGravity)?;
+        // Before anything reaches the robot: a refused start changes nothing.
+        let payload = source.payload_mass();
+        if payload > 0.0 {
+            return Err(FrankaStartError::Payload(payload).into());
+        }
+        let gravity = source.make();
         let config = FrankaConfig {
             version: o.franka_protocol,
             port: o.franka_port,

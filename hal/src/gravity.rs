@@ -20,6 +20,13 @@ pub trait GravitySource: Sync {
     fn make(&self) -> Box<dyn Gravity>;
     /// Where the figures come from (for error messages and reports).
     fn describe(&self) -> String;
+    /// The payload's mass the model carries at its end frame, kg (0: none;
+    /// `robot.payload` of the package): g(q) includes it, so a device that
+    /// compensates gravity itself must be told of the load too, or the
+    /// backend must refuse.
+    fn payload_mass(&self) -> f64 {
+        0.0
+    }
 }
 
 impl core::fmt::Debug for dyn GravitySource + '_ {

@@ -14,7 +14,7 @@ use model::Model;
 /// g(q) of the built-in Panda's model, as the `hal` process hands it to
 /// the backend.
 pub fn gravity() -> Box<dyn Gravity> {
-    PackageGravity::new(panda_model(), "panda").make()
+    PackageGravity::new(panda_model(), "panda", 0.0).make()
 }
 
 pub fn panda_model() -> Model {

@@ -13,14 +13,17 @@ use model::{Data, Model};
 pub struct PackageGravity {
     model: Arc<Model>,
     robot: String,
+    payload_mass: f64,
 }
 
 impl PackageGravity {
-    /// g(q) of `model`, the package `robot`'s.
-    pub fn new(model: Model, robot: &str) -> Self {
+    /// g(q) of `model`, the package `robot`'s, which carries a payload of
+    /// `payload_mass` kg at its end frame (0: none).
+    pub fn new(model: Model, robot: &str, payload_mass: f64) -> Self {
         Self {
             model: Arc::new(model),
             robot: robot.to_owned(),
+            payload_mass,
         }
     }
 }
@@ -41,6 +44,10 @@ impl GravitySource for PackageGravity {
             self.robot,
             self.model.nq()
         )
+    }
+
+    fn payload_mass(&self) -> f64 {
+        self.payload_mass
     }
 }
 
