@@ -133,7 +133,13 @@ fn the_run_loop_allocates_nothing_and_ends_on_the_nodes_stop() {
         if busy_poll {
             assert_eq!(summary.cycles.waits, 0, "busy-poll never sleeps");
         } else {
-            assert!(summary.cycles.waits >= 800, "{:?}", summary.cycles);
+            // Every step that did no work either slept or, when its window
+            // was too close to sleep into, polled: which of the two is the
+            // wall clock's (a loaded machine turned one of 800 sleeps into
+            // a poll), the sum is the steps'.
+            let c = &summary.cycles;
+            assert!(c.waits > 0, "spin-then-block sleeps: {c:?}");
+            assert_eq!(c.waits + c.polls, c.steps - c.busy_steps - 1, "{c:?}");
         }
         assert!(summary.cycles.step_ns_max >= summary.cycles.step_ns_sum / 1201);
     }
