@@ -61,8 +61,15 @@ pub struct EmulatorConfig {
     pub tcp_port: u16,
     /// The protocol version served.
     pub protocol: Version,
-    /// The arm's model (7 joints driven).
+    /// The arm's model (7 joints driven): the plant's.
     pub model: Model,
+    /// The robot's own model, with which it compensates gravity: the arm
+    /// as its controller knows it, without a payload (the package's model
+    /// without `[robot.payload]`); `SetLoad` adds the load at `flange`.
+    pub robot_model: Model,
+    /// The frame `SetLoad`'s load is given in (Franka's F, the package's
+    /// `robot.flange`); `None`: a load with a mass is refused.
+    pub flange: Option<String>,
     /// The plant's parameters.
     pub params: PlantParams,
     /// Start pose, link side, rad.
@@ -127,6 +134,8 @@ impl EmulatorConfig {
             address: IpAddr::V4(Ipv4Addr::LOCALHOST),
             tcp_port: 0,
             protocol: v,
+            robot_model: model.clone(),
+            flange: pkg.robot.flange.clone(),
             model,
             params,
             q0: pkg.robot.home.clone(),
@@ -230,6 +239,9 @@ pub(crate) struct Shared {
     pub(crate) reflex_reason: [bool; ERRORS],
     pub(crate) collision: CollisionBehavior,
     pub(crate) load: Load,
+    /// The robot model with the last `SetLoad`'s load, for the clock
+    /// thread to take.
+    pub(crate) loaded_model: Option<Box<(Model, model::Data)>>,
     pub(crate) stats: EmulatorStats,
     /// True link position, rad (for tests and the summary).
     pub(crate) true_q: [f64; JOINTS],
@@ -263,7 +275,11 @@ impl Emulator {
         if config.max_missed == 0 {
             return Err(EmulatorError::MaxMissed(0));
         }
-        let urdf = robot_model_urdf(&config.model, &config.params);
+        let robot = tcp::RobotModel {
+            urdf: robot_model_urdf(&config.model, &config.params),
+            base: config.robot_model.clone(),
+            flange: config.flange.clone(),
+        };
         let tcp_addr = SocketAddr::new(config.address, config.tcp_port);
         let listener = TcpListener::bind(tcp_addr).map_err(|source| EmulatorError::Bind {
             what: "TCP",
@@ -288,6 +304,7 @@ impl Emulator {
                 com: [0.0; 3],
                 inertia: [0.0; 9],
             },
+            loaded_model: None,
             stats: EmulatorStats {
                 min_success_rate: 1.0,
                 ..EmulatorStats::default()
@@ -317,7 +334,7 @@ impl Emulator {
                     };
                     arm.q(&mut lock(&shared).true_q);
                     let _ = ready_tx.send(Ok(()));
-                    let model = config.model.clone();
+                    let model = config.robot_model.clone();
                     tick::Tick::new(v, arm, model, &config.params, udp, config.max_missed)
                         .run(&shared, &stop);
                 })
@@ -334,7 +351,7 @@ impl Emulator {
             let (shared, stop) = (Arc::clone(&shared), Arc::clone(&stop));
             std::thread::Builder::new()
                 .name("franka-emulator-tcp".into())
-                .spawn(move || tcp::serve(listener, v, &urdf, &shared, &stop))
+                .spawn(move || tcp::serve(listener, v, &robot, &shared, &stop))
                 .map_err(|e| EmulatorError::Plant(format!("thread: {e}")))?
         };
         let hand = match config.gripper_port {
@@ -375,6 +392,11 @@ impl Emulator {
     /// The protocol version served.
     pub fn protocol(&self) -> Version {
         self.protocol
+    }
+
+    /// The load of the last `SetLoad` (none before one).
+    pub fn load(&self) -> Load {
+        lock(&self.shared).load
     }
 
     /// Counters so far.

@@ -15,6 +15,9 @@ use hal_franka::protocol::services::{
 use hal_franka::protocol::state::ERRORS;
 use hal_franka::protocol::{HEADER_LEN, Header, JOINTS, Version};
 
+use model::math::Vector3;
+use model::{Data, Model};
+
 use crate::{Client, Motion, Shared, lock};
 
 /// How often a blocked read wakes to look at the stop flag.
@@ -30,11 +33,44 @@ pub(crate) fn default_collision() -> CollisionBehavior {
     CollisionBehavior::uniform([20.0; JOINTS], [100.0; JOINTS], [20.0; 6], [100.0; 6])
 }
 
+/// The robot's own model, as it compensates gravity: the arm as its
+/// controller knows it, plus the load of the last `SetLoad`.
+pub(crate) struct RobotModel {
+    /// `GetRobotModel`'s answer.
+    pub(crate) urdf: String,
+    /// The arm without a load.
+    pub(crate) base: Model,
+    /// The frame a load is given in (Franka's F); `None`: only "no load"
+    /// is taken.
+    pub(crate) flange: Option<String>,
+}
+
+impl RobotModel {
+    /// The model with load `l` at the flange, and its workspace; `None`
+    /// for a load this robot cannot take (not finite, negative mass, or a
+    /// mass with no flange to put it on). The inertia about the centre of
+    /// mass is not modelled: g(q) does not depend on it.
+    fn loaded(&self, l: &Load) -> Option<(Load, Model, Data)> {
+        let finite = l.com.iter().chain(&l.inertia).all(|x| x.is_finite());
+        if !(l.mass.is_finite() && l.mass >= 0.0 && finite) {
+            return None;
+        }
+        let mut m = self.base.clone();
+        if l.mass > 0.0 {
+            let flange = self.flange.as_deref()?;
+            m.add_point_mass(flange, l.mass, Vector3::new(l.com[0], l.com[1], l.com[2]))
+                .ok()?;
+        }
+        let data = Data::new(&m);
+        Some((*l, m, data))
+    }
+}
+
 /// Accepts clients until `stop`.
 pub(crate) fn serve(
     listener: TcpListener,
     v: Version,
-    urdf: &str,
+    robot: &RobotModel,
     shared: &Mutex<Shared>,
     stop: &AtomicBool,
 ) {
@@ -47,7 +83,7 @@ pub(crate) fn serve(
                 let _ = stream.set_nonblocking(false);
                 let _ = stream.set_nodelay(true);
                 let _ = stream.set_read_timeout(Some(POLL));
-                serve_client(stream, peer, v, urdf, shared, stop);
+                serve_client(stream, peer, v, robot, shared, stop);
                 // The client is gone: a running motion stops (the robot
                 // would miss its commands and stop anyway).
                 let mut s = lock(shared);
@@ -106,7 +142,7 @@ fn serve_client(
     mut stream: TcpStream,
     peer: SocketAddr,
     v: Version,
-    urdf: &str,
+    robot: &RobotModel,
     shared: &Mutex<Shared>,
     stop: &AtomicBool,
 ) {
@@ -156,14 +192,20 @@ fn serve_client(
         let _ = stream.write_all(&r.encode(h.command_id));
     }
     while let Some((h, msg)) = read_message(&mut stream, &mut buf, stop) {
-        let answer = answer(v, h, msg, urdf, shared);
+        let answer = answer(v, h, msg, robot, shared);
         send(shared, &mut stream, &answer);
     }
 }
 
 /// The answer to one request (a `Move` also starts the motion; its second
 /// answer comes from the tick thread).
-fn answer(v: Version, h: Header, msg: &[u8], urdf: &str, shared: &Mutex<Shared>) -> Vec<u8> {
+fn answer(
+    v: Version,
+    h: Header,
+    msg: &[u8],
+    robot: &RobotModel,
+    shared: &Mutex<Shared>,
+) -> Vec<u8> {
     let status =
         |code: Option<u8>| services::status_response(h.command, h.command_id, code.unwrap_or(1));
     let Ok(command) = Command::from_code(h.command, v) else {
@@ -234,12 +276,16 @@ fn answer(v: Version, h: Header, msg: &[u8], urdf: &str, shared: &Mutex<Shared>)
             }
             _ => setter_invalid,
         },
-        Command::SetLoad => match Load::decode(msg) {
-            Ok(l) if l.mass.is_finite() && l.mass >= 0.0 => {
-                lock(shared).load = l;
+        Command::SetLoad => match Load::decode(msg).ok().and_then(|l| robot.loaded(&l)) {
+            Some(m) => {
+                let mut s = lock(shared);
+                s.load = m.0;
+                // The clock thread takes it at its next tick (built here:
+                // the tick allocates nothing).
+                s.loaded_model = Some(Box::new((m.1, m.2)));
                 setter_ok
             }
-            _ => setter_invalid,
+            None => setter_invalid,
         },
         Command::SetJointImpedance
         | Command::SetCartesianImpedance
@@ -247,7 +293,7 @@ fn answer(v: Version, h: Header, msg: &[u8], urdf: &str, shared: &Mutex<Shared>)
         | Command::SetEeToK
         | Command::SetNeToEe
         | Command::SetFilters => setter_ok,
-        Command::GetRobotModel => services::robot_model_response(h.command_id, urdf),
+        Command::GetRobotModel => services::robot_model_response(h.command_id, &robot.urdf),
         // The native model library (protocol 5) is Franka's binary: none here.
         Command::LoadModelLibrary => status(Some(1)),
         Command::GetCartesianLimit | Command::Connect => status(Some(1)),

@@ -161,6 +161,11 @@ impl Tick {
             }
             self.update_gravity();
             let mut s = lock(shared);
+            if let Some(loaded) = s.loaded_model.take() {
+                // A `SetLoad`: g(q) from the next tick on (the old model
+                // is freed here, once per SetLoad, never per tick).
+                (self.model, self.data) = *loaded;
+            }
             self.account(answered, &mut s);
             let running = matches!(s.motion, Motion::Running { .. });
             if self.step(running).is_err() {

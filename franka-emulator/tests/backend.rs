@@ -7,10 +7,12 @@
 
 use std::time::{Duration, Instant};
 
-use franka_emulator::Emulator;
-use hal::gravity::Gravity;
+use franka_emulator::{Emulator, EmulatorConfig};
+use hal::gravity::{Gravity, GravitySource};
 use hal::{Checked, CommandError, DeviceError, new_instance_id};
-use hal_franka::{FrankaHal, FrankaStartError, Version};
+use hal_franka::protocol::services::Load;
+use hal_franka::{FrankaConfig, FrankaHal, FrankaStartError, Version};
+use hal_node::gravity::PackageGravity;
 use wire::Sensors;
 
 use crate::common;
@@ -94,6 +96,106 @@ fn held_and_moved(v: Version) {
     assert_eq!(st.reflexes, 0, "{st:?}");
     assert!(st.commands_in_time >= 1500, "{st:?} {link:?}");
     assert_eq!(link.motions, 1, "{link:?}");
+}
+
+/// The built-in Panda carrying `mass` kg 5 cm beyond its TCP and 1 cm
+/// aside (in the TCP's axes): the package, its model (the plant's and
+/// the law's, payload included) and its g(q) source.
+fn loaded_panda(mass: f64) -> (robots::Package, model::Model, PackageGravity) {
+    let mut pkg = robots::Package::builtin("panda").unwrap();
+    pkg.robot.payload = Some(robots::Payload {
+        mass,
+        com: [0.01, 0.0, 0.05],
+    });
+    let model = model::Model::from_package(&pkg).unwrap();
+    let source = PackageGravity::new(model.clone(), &pkg, "panda");
+    (pkg, model, source)
+}
+
+/// Holds for `cycles` periods a Panda whose plant carries 1 kg, the
+/// backend sending `load` (SetLoad) and the law's g(q) including the
+/// payload: the largest drift of a joint, rad, and the load the robot
+/// took.
+fn hold_loaded(load: Load, cycles: usize) -> (f64, Load) {
+    let (pkg, model, source) = loaded_panda(1.0);
+    let mut bare = pkg.clone();
+    bare.robot.payload = None;
+    let mut config = EmulatorConfig::panda_loopback(Version::V10).unwrap();
+    config.robot_model = model::Model::from_package(&bare).unwrap();
+    config.model = model;
+    config.params = sim_plant::PlantParams::for_package(&pkg).unwrap();
+    let emu = Emulator::start(config).unwrap();
+    let q0 = emu.true_q();
+    let backend = FrankaHal::open(
+        FrankaConfig {
+            load,
+            ..common::config(&emu)
+        },
+        common::panda_actuators(),
+        new_instance_id(),
+        source.make(),
+    )
+    .unwrap();
+    let mut hal = Checked::new(backend);
+    hal.start().unwrap();
+    let mut g = source.make();
+    drive(&mut hal, &mut g, cycles, [0.0; 7]);
+    let drift = q0
+        .iter()
+        .zip(&emu.true_q())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    hal.stop().unwrap();
+    (drift, emu.load())
+}
+
+/// A payload reaches the robot by SetLoad in the flange's frame, and the
+/// robot's own compensation then carries it: the arm holds. The same
+/// arm told of no load sags under the payload (what the first half would
+/// miss if the load went nowhere or to the wrong place).
+#[test]
+fn a_payload_is_told_to_the_robot_in_the_flange_frame_and_the_arm_holds() {
+    let (_, _, source) = loaded_panda(1.0);
+    let load = hal_franka::robot_load(&source).unwrap();
+    // panda_hand_tcp is 0.1034 m along the flange's z, turned -pi/4 about
+    // it (franka_description): (0.01, 0, 0.05) there is
+    // (0.01 cos 45°, -0.01 sin 45°, 0.1534) at the flange.
+    let h = 0.01 * std::f64::consts::FRAC_1_SQRT_2;
+    let expected = [h, -h, 0.1534];
+    assert_eq!(load.mass, 1.0);
+    for (a, b) in load.com.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-9, "{:?} against {expected:?}", load.com);
+    }
+    let (drift, taken) = hold_loaded(load, 1000);
+    assert_eq!(taken, load, "the robot's load");
+    assert!(
+        drift < 2e-3,
+        "held a 1 kg payload for 1 s: drifted {drift} rad"
+    );
+    let none = Load {
+        mass: 0.0,
+        com: [0.0; 3],
+        inertia: [0.0; 9],
+    };
+    // Not long: the falling arm soon looks like a collision to the robot.
+    let (sag, _) = hold_loaded(none, 200);
+    assert!(
+        sag > 5e-3,
+        "told of no load, the arm sagged only {sag} rad in 0.2 s"
+    );
+}
+
+/// A payload with no `robot.flange` to give it in is refused before the
+/// backend reaches a robot, naming both keys.
+#[test]
+fn a_payload_without_a_flange_is_refused() {
+    let (mut pkg, _, _) = loaded_panda(0.5);
+    pkg.robot.flange = None;
+    let model = model::Model::from_package(&pkg).unwrap();
+    let source = PackageGravity::new(model, &pkg, "panda");
+    let e = hal_franka::robot_load(&source).unwrap_err().to_string();
+    assert!(e.contains("robot.payload.mass = 0.5 kg"), "{e}");
+    assert!(e.contains("robot.flange"), "{e}");
 }
 
 #[test]

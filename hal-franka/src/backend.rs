@@ -150,12 +150,10 @@ pub enum FrankaStartError {
         "the franka backend needs the arm's g(q) (the robot subtracts nothing itself): the hal process hands it from the robot package"
     )]
     NoGravity,
-    /// The package carries a payload, which the backend cannot yet tell
-    /// the robot of.
-    #[error(
-        "robot.payload.mass = {0} kg: the franka backend sends the robot no load yet (SetLoad takes it in the flange frame, the package gives it at the end frame), so the robot would not carry the payload the law's g(q) includes: accepted 0 kg (no [robot.payload]); or set the load in Franka Desk and leave it out of the package"
-    )]
-    Payload(f64),
+    /// The package carries a payload the backend cannot tell the robot
+    /// of (the robot would not carry what the law's g(q) includes).
+    #[error("{0}")]
+    Payload(String),
     /// A step of the set-up failed.
     #[error("{step}: {source}")]
     Step {

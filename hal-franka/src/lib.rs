@@ -16,4 +16,4 @@ mod registry;
 pub use backend::{FrankaConfig, FrankaHal, FrankaStartError, LinkStats};
 pub use client::FrankaError;
 pub use protocol::{COMMAND_PORT, GRIPPER_PORT, Version};
-pub use registry::{FrankaBackend, FrankaOptions};
+pub use registry::{FrankaBackend, FrankaOptions, robot_load};

@@ -2,11 +2,13 @@
 //! --backend franka --address IP [--franka-protocol 5|10]
 //! [--franka-recover]`, real time only.
 
+use hal::gravity::GravitySource;
 use hal::registry::{Backend, OpenContext, OpenError};
 use wire::BackendKind;
 
 use crate::Version;
 use crate::backend::{DEFAULT_ADDRESS, FrankaConfig, FrankaHal, FrankaStartError};
+use crate::protocol::services::Load;
 
 /// The franka backend's own `hal` options.
 #[derive(Debug, Clone, clap::Args)]
@@ -55,16 +57,14 @@ impl Backend for FrankaBackend {
     fn open(&self, o: &FrankaOptions, ctx: &OpenContext<'_>) -> Result<FrankaHal, OpenError> {
         let source = ctx.gravity.ok_or(FrankaStartError::NoGravity)?;
         // Before anything reaches the robot: a refused start changes nothing.
-        let payload = source.payload_mass();
-        if payload > 0.0 {
-            return Err(FrankaStartError::Payload(payload).into());
-        }
+        let load = robot_load(source)?;
         let gravity = source.make();
         let config = FrankaConfig {
             version: o.franka_protocol,
             port: o.franka_port,
             recover: o.franka_recover,
             device_timeout: ctx.device_timeout,
+            load,
             ..FrankaConfig::new(ctx.address.unwrap_or(DEFAULT_ADDRESS), &ctx.actuators)
         };
         Ok(FrankaHal::open(
@@ -90,4 +90,17 @@ impl Backend for FrankaBackend {
             l.min_success_rate
         ))
     }
+}
+
+/// The load to tell the robot of (`SetLoad`): the payload g(q) includes,
+/// in the flange's frame, as a point mass (no inertia about its centre:
+/// g(q), all the torque mapping needs, does not depend on it); none
+/// without a payload. A payload that cannot be given is refused.
+pub fn robot_load(source: &dyn GravitySource) -> Result<Load, FrankaStartError> {
+    let l = source.flange_load().map_err(FrankaStartError::Payload)?;
+    Ok(Load {
+        mass: l.map_or(0.0, |l| l.mass),
+        com: l.map_or([0.0; 3], |l| l.com),
+        inertia: [0.0; 9],
+    })
 }

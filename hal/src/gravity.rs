@@ -20,13 +20,23 @@ pub trait GravitySource: Sync {
     fn make(&self) -> Box<dyn Gravity>;
     /// Where the figures come from (for error messages and reports).
     fn describe(&self) -> String;
-    /// The payload's mass the model carries at its end frame, kg (0: none;
-    /// `robot.payload` of the package): g(q) includes it, so a device that
-    /// compensates gravity itself must be told of the load too, or the
-    /// backend must refuse.
-    fn payload_mass(&self) -> f64 {
-        0.0
+    /// The payload the model carries (`robot.payload` of the package), as
+    /// a device that models its own load takes it: g(q) includes it, so
+    /// such a device must be told of it too. `Ok(None)`: no payload;
+    /// `Err`: a payload that cannot be given in the flange's frame (the
+    /// message names the package key), which the backend must refuse.
+    fn flange_load(&self) -> Result<Option<FlangeLoad>, String> {
+        Ok(None)
     }
+}
+
+/// A point-mass load in the frame of the arm's tool flange.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlangeLoad {
+    /// Mass, kg (> 0).
+    pub mass: f64,
+    /// Centre of mass, m, in the flange's frame.
+    pub com: [f64; 3],
 }
 
 impl core::fmt::Debug for dyn GravitySource + '_ {

@@ -38,7 +38,63 @@ impl Model {
                 .map_err(|e| pkg.error("robot.payload", format!("robot.payload: {e}")))?;
         }
         model.check_package_joint_lists(pkg)?;
+        if pkg.robot.flange.is_some() {
+            model.package_flange(pkg)?;
+        }
         Ok(model)
+    }
+
+    /// `robot.flange`: the frame, which must be rigidly attached to the
+    /// end frame's body (a load given at the end frame is fixed in it).
+    fn package_flange(&self, pkg: &Package) -> Result<Option<FrameId>, PackageError> {
+        let Some(name) = &pkg.robot.flange else {
+            return Ok(None);
+        };
+        let id = self
+            .frame_id(name)
+            .map_err(|e| pkg.error("robot.flange", format!("robot.flange = {name:?}: {e}")))?;
+        let end = &self.frames()[self.end_frame().0];
+        let flange = &self.frames()[id.0];
+        if flange.body != end.body {
+            return Err(pkg.error(
+                "robot.flange",
+                format!(
+                    "robot.flange = {name:?} moves against the end frame {:?} (a joint lies between them): accepted a link fixed to the end frame's body '{}'",
+                    end.name,
+                    self.body_names()[end.body]
+                ),
+            ));
+        }
+        Ok(Some(id))
+    }
+
+    /// `[robot.payload]` as a device that models its own load takes it:
+    /// mass, kg, and centre of mass, m, in the axes of `robot.flange`
+    /// (this model is the package's, built by [`Model::from_package`]).
+    /// `None` without a payload; an error naming `robot.flange` when the
+    /// package has a payload but no flange.
+    pub fn package_payload_at_flange(
+        &self,
+        pkg: &Package,
+    ) -> Result<Option<(f64, [f64; 3])>, PackageError> {
+        let Some(p) = pkg.robot.payload.as_ref().filter(|p| p.mass > 0.0) else {
+            return Ok(None);
+        };
+        let Some(flange) = self.package_flange(pkg)? else {
+            return Err(pkg.error(
+                "robot.payload",
+                format!(
+                    "robot.payload.mass = {} kg with no robot.flange: a backend whose device models its own load takes it in the flange's frame: accepted robot.flange = a link of the URDF (Franka: \"panda_link8\" or \"fr3_link8\")",
+                    p.mass
+                ),
+            ));
+        };
+        let end = &self.frames()[self.end_frame().0];
+        let flange = &self.frames()[flange.0];
+        // Both are fixed in one body: end -> body -> flange.
+        let c_body = end.placement * nalgebra::Point3::new(p.com[0], p.com[1], p.com[2]);
+        let c = flange.placement.inverse() * c_body;
+        Ok(Some((p.mass, [c.x, c.y, c.z])))
     }
 
     /// The package's URDF with its locked joints fixed: at least one joint

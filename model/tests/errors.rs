@@ -148,3 +148,25 @@ fn structure_errors() {
     let e = Model::from_urdf_str(bad_parent).unwrap_err();
     assert!(e.to_string().contains("'x'"), "{e}");
 }
+
+/// `robot.flange` must name a frame, fixed to the end frame's body (a
+/// load given at the end frame is fixed in it); each refusal names the
+/// key and the value.
+#[test]
+fn a_flange_that_is_missing_or_moves_against_the_end_frame_is_refused() {
+    let mut pkg = robots::Package::builtin("panda").unwrap();
+    pkg.robot.flange = Some("no_such_link".into());
+    let e = Model::from_package(&pkg).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("robot.flange"), "{e}");
+    assert!(e.to_string().contains("\"no_such_link\""), "{e}");
+    pkg.robot.flange = Some("panda_link6".into());
+    let e = Model::from_package(&pkg).unwrap_err().to_string();
+    assert!(
+        e.contains("robot.flange = \"panda_link6\" moves against"),
+        "{e}"
+    );
+    pkg.robot.flange = Some("panda_link8".into());
+    let m = Model::from_package(&pkg).unwrap();
+    // No payload: nothing to give.
+    assert_eq!(m.package_payload_at_flange(&pkg).unwrap(), None);
+}

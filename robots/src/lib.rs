@@ -9,6 +9,7 @@
 //! end_frame = "end_effector_link"  # task-space frame; required when the tree branches
 //! locked = { finger_joint = 0.0 }  # joints held fixed at a value, rad or m (optional)
 //! home = [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57]  # rad, one per driven joint
+//! flange = "bracelet_link"       # tool flange: where a device takes a payload (optional)
 //! [robot.payload]                # optional point mass on the end frame
 //! mass = 0.0                     # kg
 //! com = [0.0, 0.0, 0.0]          # m, in the end frame's axes

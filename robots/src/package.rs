@@ -50,6 +50,12 @@ pub struct RobotSection {
     /// Optional payload on the end frame.
     #[serde(default)]
     pub payload: Option<Payload>,
+    /// The arm's tool flange (a URDF link), where a device that models
+    /// its own load takes it (Franka's frame F: `panda_link8`); needed
+    /// only by such a backend with a payload. It must be fixed to the
+    /// same body as the end frame.
+    #[serde(default)]
+    pub flange: Option<String>,
 }
 
 /// Which hand a `[gripper]` is: the protocol its node speaks.

@@ -14,7 +14,8 @@ use model::Model;
 /// g(q) of the built-in Panda's model, as the `hal` process hands it to
 /// the backend.
 pub fn gravity() -> Box<dyn Gravity> {
-    PackageGravity::new(panda_model(), "panda", 0.0).make()
+    let pkg = robots::Package::builtin("panda").unwrap();
+    PackageGravity::new(panda_model(), &pkg, "panda").make()
 }
 
 pub fn panda_model() -> Model {

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use hal::gravity::{Gravity, GravitySource};
+use hal::gravity::{FlangeLoad, Gravity, GravitySource};
 use model::math::JointVector;
 use model::{Data, Model};
 
@@ -13,17 +13,21 @@ use model::{Data, Model};
 pub struct PackageGravity {
     model: Arc<Model>,
     robot: String,
-    payload_mass: f64,
+    flange_load: Result<Option<FlangeLoad>, String>,
 }
 
 impl PackageGravity {
-    /// g(q) of `model`, the package `robot`'s, which carries a payload of
-    /// `payload_mass` kg at its end frame (0: none).
-    pub fn new(model: Model, robot: &str, payload_mass: f64) -> Self {
+    /// g(q) of `model`, the model of `pkg` (named `robot` on the command
+    /// line), with its payload in the flange's frame.
+    pub fn new(model: Model, pkg: &robots::Package, robot: &str) -> Self {
+        let flange_load = model
+            .package_payload_at_flange(pkg)
+            .map(|l| l.map(|(mass, com)| FlangeLoad { mass, com }))
+            .map_err(|e| e.to_string());
         Self {
             model: Arc::new(model),
             robot: robot.to_owned(),
-            payload_mass,
+            flange_load,
         }
     }
 }
@@ -46,8 +50,8 @@ impl GravitySource for PackageGravity {
         )
     }
 
-    fn payload_mass(&self) -> f64 {
-        self.payload_mass
+    fn flange_load(&self) -> Result<Option<FlangeLoad>, String> {
+        self.flange_load.clone()
     }
 }
 

@@ -352,8 +352,7 @@ fn run<B: Backend>(backend: &B, options: &B::Options, cli: &HalArgs) -> Result<E
     let control_rx = Receiver::create(&node, &service::hal_control(&robot), Buffer::Latest)
         .map_err(|e| e.to_string())?;
     let wait = std::time::Duration::from_millis(cli.wait_for_port);
-    let payload_mass = pkg.robot.payload.as_ref().map_or(0.0, |p| p.mass);
-    let gravity = gravity::PackageGravity::new(model, &cli.common.target.robot, payload_mass);
+    let gravity = gravity::PackageGravity::new(model, &pkg, &cli.common.target.robot);
     let started = std::time::Instant::now();
     // Open: the device is reached, not driven.
     let ctx = OpenContext {

@@ -546,23 +546,26 @@ fn bad_options_exit_1_naming_the_value() {
     assert!(env.leftovers().is_empty(), "{:?}", env.leftovers());
 }
 
-/// A package with `[robot.payload]` is refused by the franka backend
-/// before anything reaches a robot (it cannot yet tell the robot of the
-/// load, and the robot would not carry what the law's g(q) includes): the
-/// error names the key and the value, and no connection is tried (the
-/// port given has nothing behind it, which would be the error otherwise).
+/// A package with `[robot.payload]` but no `robot.flange` is refused by
+/// the franka backend before anything reaches a robot (it could not tell
+/// the robot of the load, and the robot would not carry what the law's
+/// g(q) includes): the error names the keys and the value, and no
+/// connection is tried (the port given has nothing behind it, which would
+/// be the error otherwise).
 #[test]
 fn the_franka_backend_refuses_a_payload_it_cannot_send_the_robot() {
     let env = TestNamespace::new("hfpay");
     let dir = tempfile::tempdir().unwrap();
     let panda = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/panda");
     let toml = std::fs::read_to_string(panda.join("robot.toml")).unwrap();
-    let with_payload = toml.replacen(
-        "[robot]\n",
-        "[robot]\npayload = { mass = 0.5, com = [0.0, 0.0, 0.05] }\n",
-        1,
-    );
-    assert_ne!(toml, with_payload);
+    let with_payload = toml
+        .replacen(
+            "[robot]\n",
+            "[robot]\npayload = { mass = 0.5, com = [0.0, 0.0, 0.05] }\n",
+            1,
+        )
+        .replacen("flange = \"panda_link8\"\n", "", 1);
+    assert!(!with_payload.contains("flange ="), "{with_payload}");
     std::fs::write(dir.path().join("robot.toml"), with_payload).unwrap();
     std::fs::copy(panda.join("panda.urdf"), dir.path().join("panda.urdf")).unwrap();
     let robot = dir.path().to_str().unwrap();
@@ -584,7 +587,7 @@ fn the_franka_backend_refuses_a_payload_it_cannot_send_the_robot() {
     let (status, out) = hal.wait();
     assert!(!status.success(), "{status}: {out}");
     assert!(out.contains("robot.payload.mass = 0.5 kg"), "{out}");
-    assert!(out.contains("accepted 0 kg"), "{out}");
+    assert!(out.contains("accepted robot.flange"), "{out}");
     assert!(
         !out.to_lowercase().contains("refused"),
         "connected first: {out}"

@@ -228,10 +228,17 @@ fn emulator_config(args: &FrankaEmulatorArgs) -> Result<EmulatorConfig> {
             model.nq()
         );
     }
+    // The robot's own model knows the arm, not what it carries: a payload
+    // reaches it by SetLoad, as on a Franka arm.
+    let mut bare = pkg.clone();
+    bare.robot.payload = None;
+    let robot_model = system::config::package_model(&bare)?;
     Ok(EmulatorConfig {
         address: args.address,
         tcp_port: args.port,
         protocol: args.protocol,
+        robot_model,
+        flange: pkg.robot.flange.clone(),
         model,
         params,
         q0,
