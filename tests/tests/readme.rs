@@ -25,8 +25,9 @@
 //!   the arm: it must name an `--address`, and the test only checks that the command line parses
 //!   (`PLIANT_CHECK_ARGS` makes `pliant` and `hal` parse and exit; for
 //!   `swap-hal` the options after `--` are parsed by `hal` as well).
-//! - A line whose comment says `run by tests/tests/FILE.rs` is run as
-//!   written by that test (which must exist), not here.
+//! - A line whose comment says `run by tests/tests/FILE.rs` (or
+//!   `python/tests/FILE.py`, for a command that needs the Python package)
+//!   is run as written by that test (which must exist), not here.
 //! - Two `cargo` commands are known: `cargo build --release`
 //!   is the build `cargo test` has just made (the test checks its binaries
 //!   are there), and `cargo test --workspace --locked` would run this test
@@ -385,7 +386,8 @@ fn run_command(sh: &mut Shell, c: &Command, log: &mut String) -> Result<(), Stri
             .map(|(_, f)| f.split_whitespace().next().unwrap_or(""))
     }) {
         let path = readme::workspace_root().join(file);
-        if !file.starts_with("tests/tests/") || !path.is_file() {
+        let known = file.starts_with("tests/tests/") || file.starts_with("python/tests/");
+        if !known || !path.is_file() {
             return Err(format!("marked `run by {file}`: no such test file"));
         }
         log.push_str(&format!("  (run by {file})\n"));

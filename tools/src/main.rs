@@ -69,6 +69,10 @@ enum Command {
     /// Command the Franka Hand over its own protocol (move, grasp, homing,
     /// stop, state); one JSON line when the hand has done it.
     Gripper(cmd::gripper::GripperArgs),
+    /// A ROS 2 node for a running namespace over Zenoh (rmw_zenoh's wire
+    /// format): joint states, commands, the end pose out; goals in, with
+    /// --allow-commands.
+    Ros2(cmd::ros2::Ros2Args),
     /// The wire contract as data: every sample's type name, size, alignment
     /// and field offsets (for clients in other languages).
     #[command(subcommand)]
@@ -106,6 +110,7 @@ fn main() -> ExitCode {
         Command::KortexEmulator(a) => cmd::kortex_emulator::run(a),
         Command::FrankaEmulator(a) => cmd::franka_emulator::run(a),
         Command::Gripper(a) => cmd::gripper::run(a),
+        Command::Ros2(a) => cmd::ros2::run(a),
         Command::Wire(c) => cmd::wire::run(c),
     }
 }

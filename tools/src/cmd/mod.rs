@@ -13,6 +13,7 @@ pub mod push;
 pub mod record;
 pub mod replay;
 pub mod robot;
+pub mod ros2;
 pub mod set;
 pub mod sim;
 pub mod sim_batch;

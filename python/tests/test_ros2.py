@@ -1,0 +1,337 @@
+"""`pliant ros2` checked with parts that are not ours: eclipse-zenoh (the
+Zenoh a ROS 2 graph with rmw_zenoh runs on) subscribes to the exact
+rmw_zenoh key expressions and reads the graph's liveliness tokens, and
+rosbags (its own CDR and RIHS01 code) decodes what the bridge publishes
+and encodes the goals sent to it. A real-time system, the bridge as its
+own process (`pliant ros2`, the command a user types), a Zenoh peer per
+test on loopback."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import math
+import socket
+import struct
+import subprocess
+import sys
+import time
+from typing import Callable, List, Optional
+
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+typesys = pytest.importorskip("rosbags.typesys")
+
+from conftest import REPO, child_env, pliant_bin, stop  # noqa: E402
+from pliant.ros2 import cdr, rmw  # noqa: E402
+
+TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+GEN3_JOINTS = [f"joint_{i}" for i in range(1, 8)]
+#: Longest the bridge or the arm may take (a debug build on a loaded
+#: machine: a bound for a hang, not a timing check).
+WAIT_S = 30.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def dds(t: str) -> str:
+    pkg, _, name = t.split("/")
+    return f"{pkg}::msg::dds_::{name}_"
+
+
+def key(ns: str, topic: str, t: str, rihs: Optional[str] = None) -> str:
+    """The rmw_zenoh key, written here from its documented form with
+    rosbags' hash (not from pliant.ros2.rmw)."""
+    return f"0/{ns}/{topic}/{dds(t)}/{rihs or TS.hash_rihs01(t)}"
+
+
+def attachment(seq: int) -> bytes:
+    return struct.pack("<qq", seq, time.time_ns()) + bytes([16]) + bytes(range(16))
+
+
+class Peer:
+    """A Zenoh peer on loopback, connected to the bridge."""
+
+    def __init__(self, port: int) -> None:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+        self.session = zenoh.open(conf)
+
+    def tokens(self) -> List[str]:
+        return [str(r.ok.key_expr) for r in self.session.liveliness().get("@ros2_lv/**", timeout=2.0) if r.ok]
+
+    def subscribe(self, k: str):
+        return self.session.declare_subscriber(k, zenoh.handlers.RingChannel(64))
+
+    def put(self, k: str, payload: bytes, seq: int) -> None:
+        self.session.put(k, payload, attachment=attachment(seq))
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def until(what: str, f: Callable[[], object], timeout: float = WAIT_S):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = f()
+        if v:
+            return v
+        time.sleep(0.02)
+    pytest.fail(f"{what}: not within {timeout} s")
+
+
+@pytest.fixture
+def bridge(start_system, tmp_path):
+    """``bridge(*extra)``: a real-time Gen3 system and `pliant ros2` for it
+    on a loopback port; returns (system, peer). Both are stopped after the
+    test; the bridge must exit 0."""
+    started = []
+
+    def start(*extra: str):
+        s = start_system("ros2", timing="realtime")
+        port = free_port()
+        log = tmp_path / "ros2.log"
+        args = [str(pliant_bin()), "ros2", "--ns", s.ns, "--iceoryx2-prefix", s.prefix]
+        args += ["--listen", f"tcp/127.0.0.1:{port}", "--python", sys.executable, *extra]
+        with open(log, "wb") as out:
+            proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO)
+        peer = Peer(port)
+        started.append((proc, peer, log))
+        node = f"/%{s.ns}/pliant_bridge"
+        until("the bridge's node token", lambda: any(t.endswith(node) and "/NN/" in t for t in peer.tokens()))
+        return s, peer, log
+
+    yield start
+    for proc, peer, log in started:
+        peer.close()
+        code = stop(proc)
+        assert code == 0, log.read_text()
+
+
+def test_the_type_hashes_and_cdr_are_rosbags():
+    for t, (mangled, rihs) in rmw.TYPES.items():
+        assert mangled == dds(t) and rihs == TS.hash_rihs01(t), t
+    js = cdr.JointState(cdr.Header(12, 34, "base"), ["a", "bc"], [1.0, -2.5], [], [0.5, 0.25])
+    m = TS.deserialize_cdr(js.encode(), "sensor_msgs/msg/JointState")
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (12, 34, "base")
+    assert list(m.name) == ["a", "bc"] and list(m.position) == [1.0, -2.5]
+    assert list(m.velocity) == [] and list(m.effort) == [0.5, 0.25]
+    ps = cdr.PoseStamped(cdr.Header(1, 2, "world"), (0.1, 0.2, 0.3), (0.0, 0.0, 0.6, 0.8))
+    m = TS.deserialize_cdr(ps.encode(), "geometry_msgs/msg/PoseStamped")
+    assert (m.pose.position.x, m.pose.position.z, m.pose.orientation.z, m.pose.orientation.w) == (0.1, 0.3, 0.6, 0.8)
+    # And back: rosbags' bytes through our decoder.
+    msg = TS.types["sensor_msgs/msg/JointState"](
+        header=TS.types["std_msgs/msg/Header"](
+            stamp=TS.types["builtin_interfaces/msg/Time"](sec=5, nanosec=6), frame_id="x"
+        ),
+        name=["j1", "j2", "j3"],
+        position=__import__("numpy").array([0.1, 0.2, 0.3]),
+        velocity=__import__("numpy").array([]),
+        effort=__import__("numpy").array([]),
+    )
+    back = cdr.JointState.decode(bytes(TS.serialize_cdr(msg, "sensor_msgs/msg/JointState")))
+    assert back.name == ["j1", "j2", "j3"] and back.position == [0.1, 0.2, 0.3] and back.header.sec == 5
+
+
+def test_ros2_sees_the_node_its_topics_and_the_joint_states(bridge):
+    s, peer, _ = bridge()
+    ns = s.ns
+    tokens = peer.tokens()
+    zid_node = [t for t in tokens if t.endswith(f"/NN/%/%{ns}/pliant_bridge")]
+    assert len(zid_node) == 1, tokens
+    for topic, t in (
+        ("joint_states", "sensor_msgs/msg/JointState"),
+        ("joint_commands", "sensor_msgs/msg/JointState"),
+        ("nominal_joint_states", "sensor_msgs/msg/JointState"),
+        ("end_pose", "geometry_msgs/msg/PoseStamped"),
+    ):
+        want = f"/MP/%/%{ns}/pliant_bridge/%{ns}%{topic}/{dds(t)}/{TS.hash_rihs01(t)}/"
+        assert any(want in tok for tok in tokens), (want, tokens)
+    for topic in ("target_joint", "target_pose"):
+        assert any(f"/MS/%/%{ns}/pliant_bridge/%{ns}%{topic}/" in tok for tok in tokens), tokens
+    sub = peer.subscribe(key(ns, "joint_states", "sensor_msgs/msg/JointState"))
+    sample = until("a joint_states sample", sub.try_recv)
+    m = TS.deserialize_cdr(sample.payload.to_bytes(), "sensor_msgs/msg/JointState")
+    assert list(m.name) == GEN3_JOINTS
+    q = s.robot.sensors().q_s
+    assert all(abs(a - b) < 1e-3 for a, b in zip(m.position, q)), (list(m.position), q)
+    assert len(m.velocity) == 7 and len(m.effort) == 7
+    # Stamped on the ROS clock (CLOCK_REALTIME), within the test's run.
+    stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+    assert abs(stamp - time.time()) < 60, stamp
+    # The attachment rmw_zenoh requires: seq, timestamp, 16-byte gid.
+    raw = sample.attachment.to_bytes()
+    assert len(raw) == 33 and raw[16] == 16, raw.hex()
+    seq1 = struct.unpack_from("<q", raw)[0]
+    later = until("a later sample", sub.try_recv)
+    assert struct.unpack_from("<q", later.attachment.to_bytes())[0] > seq1
+    pose_sub = peer.subscribe(key(ns, "end_pose", "geometry_msgs/msg/PoseStamped"))
+    p = TS.deserialize_cdr(until("an end_pose", pose_sub.try_recv).payload.to_bytes(), "geometry_msgs/msg/PoseStamped")
+    o = p.pose.orientation
+    assert abs(math.sqrt(o.x**2 + o.y**2 + o.z**2 + o.w**2) - 1.0) < 1e-6
+    assert 0.2 < math.dist((0, 0, 0), (p.pose.position.x, p.pose.position.y, p.pose.position.z)) < 1.5
+
+
+def joint_target(q: List[float], names: List[str] = GEN3_JOINTS) -> bytes:
+    np = __import__("numpy")
+    msg = TS.types["sensor_msgs/msg/JointState"](
+        header=TS.types["std_msgs/msg/Header"](stamp=TS.types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""),
+        name=names,
+        position=np.array(q, dtype=np.float64),
+        velocity=np.array([], dtype=np.float64),
+        effort=np.array([], dtype=np.float64),
+    )
+    return bytes(TS.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+
+class Replies:
+    """Every ``target_reply`` seen, kept: a wait for one reply must not
+    lose the others it read."""
+
+    def __init__(self, peer: Peer, ns: str) -> None:
+        self.sub = peer.subscribe(key(ns, "target_reply", "std_msgs/msg/String"))
+        self.seen: List[dict] = []
+
+    def wait(self, seq: int) -> dict:
+        def one():
+            while (r := self.sub.try_recv()) is not None:
+                self.seen.append(json.loads(TS.deserialize_cdr(r.payload.to_bytes(), "std_msgs/msg/String").data))
+            return next((r for r in self.seen if r["seq"] == seq), None)
+
+        return until(f"the reply to goal #{seq}", one)
+
+
+def test_a_target_joint_from_ros_moves_the_arm(bridge):
+    s, peer, log = bridge("--allow-commands")
+    replies = Replies(peer, s.ns)
+    q0 = list(s.robot.sensors().q_s)
+    goal = list(q0)
+    goal[3] += 0.2
+    # Named out of order: the bridge maps names, not positions.
+    order = [6, 5, 4, 3, 2, 1, 0]
+    target = key(s.ns, "target_joint", "sensor_msgs/msg/JointState")
+    peer.put(target, joint_target([goal[i] for i in order], [GEN3_JOINTS[i] for i in order]), 1)
+    r = replies.wait(1)
+    assert r["verdict"] == "accepted", r
+    until("joint 4 at the goal", lambda: abs(s.robot.truth().q[3] - goal[3]) < 0.01)
+    assert all(abs(s.robot.truth().q[j] - q0[j]) < 0.01 for j in (0, 1, 2, 4, 5, 6))
+    assert "took target_joint #1 from" in log.read_text()
+
+
+def test_bad_input_from_the_network_is_refused_and_counted(bridge):
+    s, peer, log = bridge("--allow-commands")
+    replies = Replies(peer, s.ns)
+    status_sub = peer.subscribe(key(s.ns, "bridge_status", "std_msgs/msg/String"))
+    target = key(s.ns, "target_joint", "sensor_msgs/msg/JointState")
+    q = list(s.robot.sensors().q_s)
+    taken_before = s.robot.status().setpoint_seq
+    cases = [
+        (target, b"\x00\x01\x00\x00\x07", "malformed CDR"),
+        (target, b"\x01\x02\x03\x04" + joint_target(q)[4:], "encapsulation header"),
+        (key(s.ns, "target_joint", "sensor_msgs/msg/JointState", "RIHS01_" + "0" * 64), joint_target(q), "hash RIHS01_000"),
+        (target, joint_target(q[:6], GEN3_JOINTS[:6]), "name = "),
+        (target, joint_target(q, ["joint_1"] * 7), "name = "),
+        (target, joint_target([math.nan] + q[1:]), "position[0] (joint_1) = nan"),
+        (target, joint_target([q[0], 5.0] + q[2:]), "position of joint_2 = 5.0 rad: accepted"),
+    ]
+    for i, (k, payload, why) in enumerate(cases, start=10):
+        peer.put(k, payload, i)
+        r = replies.wait(i)
+        assert r["verdict"] == "refused" and why in r["reason"], (why, r)
+        assert why.split(" = ")[0] in log.read_text() or why in log.read_text()
+    # A burst faster than the loop: the second of two back-to-back goals.
+    peer.put(target, joint_target(q), 30)
+    peer.put(target, joint_target(q), 31)
+    got = {r["seq"]: r for r in [replies.wait(30), replies.wait(31)]}
+    assert "accepted at most 1000 Hz" in got[31].get("reason", ""), got
+    status = until(
+        "a bridge_status with the counts",
+        lambda: next(
+            (
+                st
+                for st in (
+                    json.loads(TS.deserialize_cdr(x.payload.to_bytes(), "std_msgs/msg/String").data)
+                    for x in iter(status_sub.try_recv, None)
+                )
+                if st["dropped_rate"] >= 1
+            ),
+            None,
+        ),
+    )
+    assert status["dropped_malformed"] == 2 and status["dropped_wrong_type"] == 1, status
+    assert status["dropped_joint_names"] == 2 and status["dropped_non_finite"] == 1, status
+    assert status["dropped_out_of_limits"] == 1, status
+    # Only the one good goal (#30) reached the controller.
+    assert status["targets_taken"] == 1, status
+    assert s.robot.status().setpoint_seq != taken_before
+
+
+def test_commands_are_refused_unless_the_operator_allows_them(bridge):
+    s, peer, log = bridge()
+    replies = Replies(peer, s.ns)
+    q = list(s.robot.sensors().q_s)
+    before = s.robot.status().setpoint_seq
+    q[3] += 0.2
+    peer.put(key(s.ns, "target_joint", "sensor_msgs/msg/JointState"), joint_target(q), 7)
+    r = replies.wait(7)
+    assert r["verdict"] == "refused" and "--allow-commands" in r["reason"], r
+    time.sleep(0.5)
+    assert s.robot.status().setpoint_seq == before
+    assert "commands from the network refused" in log.read_text()
+
+
+def test_bad_options_name_the_value_and_the_range():
+    for args, want in (
+        (["--rate", "5000"], "--rate 5000 Hz: accepted 0 < HZ <= 1000"),
+        (["--domain", "300"], "--domain 300: accepted 0..=232"),
+        (["--connect", "localhost:7447"], '--connect "localhost:7447": accepted PROTO/ADDRESS'),
+    ):
+        out = subprocess.run([str(pliant_bin()), "ros2", *args], capture_output=True, text=True, timeout=60, env=child_env())
+        assert out.returncode == 2 and want in out.stderr, (args, out.stderr)
+
+
+def readme_line() -> List[str]:
+    """The README's `pliant ros2` line marked as run here, its words."""
+    mark = "# run by python/tests/test_ros2.py"
+    lines = [l for l in (REPO / "README.md").read_text().splitlines() if mark in l]
+    assert len(lines) == 1, lines
+    cmd = lines[0].split("#", 1)[0].strip()
+    assert cmd.endswith("&"), cmd
+    return shlex.split(cmd[:-1])
+
+
+def test_the_readme_command_runs_as_written(start_system, tmp_path):
+    # The README's system: the Gen3 in its own namespace (the default),
+    # in an iceoryx2 prefix of its own, as a user's shell would give it.
+    s = start_system("ros2readme", timing="realtime", ns="gen3")
+    words = readme_line()
+    assert words[0] == "pliant", words
+    port = int(words[words.index("--listen") + 1].rsplit(":", 1)[1])
+    env = child_env()
+    env["PLIANT_IOX2_PREFIX"] = s.prefix
+    env["PLIANT_PYTHON"] = sys.executable
+    log = tmp_path / "readme-ros2.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([str(pliant_bin()), *words[1:]], stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO)
+    peer = None
+    try:
+        peer = Peer(port)
+        sub = peer.subscribe(key("gen3", "joint_states", "sensor_msgs/msg/JointState"))
+        m = TS.deserialize_cdr(until("a joint_states sample", sub.try_recv).payload.to_bytes(), "sensor_msgs/msg/JointState")
+        assert list(m.name) == GEN3_JOINTS
+        replies = Replies(peer, "gen3")
+        peer.put(key("gen3", "target_joint", "sensor_msgs/msg/JointState"), joint_target(list(m.position)), 3)
+        assert replies.wait(3)["verdict"] == "accepted"
+    finally:
+        if peer is not None:
+            peer.close()
+        code = stop(proc)
+    assert code == 0, log.read_text()

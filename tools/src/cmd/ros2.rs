@@ -1,0 +1,176 @@
+//! `pliant ros2`: a ROS 2 node for a running namespace, speaking
+//! rmw_zenoh's wire format over Zenoh. The node is Python (the package's
+//! `pliant.ros2`, on Zenoh's own Python binding): this command checks the
+//! options, describes the robot from its package, and becomes that
+//! process (exec), so that signals and the exit code are the bridge's.
+//! Zenoh's Rust crate is not linked into `pliant`: it would add some
+//! hundred crates to every build of a tool that does not need it.
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use system::TargetArgs;
+
+/// Zenoh's endpoint kinds `--connect`/`--listen` take.
+const ENDPOINT_KINDS: [&str; 5] = ["tcp", "udp", "tls", "quic", "unixsock-stream"];
+
+/// `pliant ros2`.
+#[derive(Debug, Args)]
+pub struct Ros2Args {
+    #[command(flatten)]
+    robot: TargetArgs,
+    /// ROS_DOMAIN_ID of the graph to join, 0..=232 (the first chunk of
+    /// every key).
+    #[arg(long, default_value_t = 0, value_name = "ID")]
+    domain: u32,
+    /// A Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (the ROS 2
+    /// host's router, `ros2 run rmw_zenoh_cpp rmw_zenohd`); repeatable.
+    /// Default, with no --listen either: the local router,
+    /// tcp/127.0.0.1:7447, as rmw_zenoh's own sessions do.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// A Zenoh endpoint to listen on for peers, e.g. tcp/127.0.0.1:7448;
+    /// repeatable. Default: loopback only (tcp/127.0.0.1, any port): a
+    /// non-loopback address opens the bridge to the network, and must be
+    /// given here.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Most samples per second on each outgoing topic, Hz, 0 < HZ <= 1000
+    /// (default: every sample, the loop's own rate).
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Take goals (target_joint, target_pose) from the network; without
+    /// it every one is refused and the refusal published on target_reply.
+    #[arg(long)]
+    allow_commands: bool,
+    /// Stop after this long, s (default: until Ctrl-C).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// The Python interpreter with the `pliant` package and eclipse-zenoh
+    /// (`pip install './python[ros2]'`).
+    #[arg(
+        long,
+        value_name = "PATH",
+        env = "PLIANT_PYTHON",
+        default_value = "python3"
+    )]
+    python: PathBuf,
+}
+
+/// `proto/address` with a known proto, or an error naming the option and
+/// the value.
+fn check_endpoint(option: &str, e: &str) -> Result<()> {
+    let ok = e.split_once('/').is_some_and(|(proto, addr)| {
+        ENDPOINT_KINDS.contains(&proto) && !addr.is_empty() && !addr.contains(char::is_whitespace)
+    });
+    if !ok {
+        bail!(
+            "{option} {e:?}: accepted PROTO/ADDRESS with PROTO one of {} (e.g. tcp/127.0.0.1:7447)",
+            ENDPOINT_KINDS.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// The robot as the bridge needs it: joints with their limits (null when
+/// unbounded), the end and base frames, the hand's fingers, the links.
+fn robot_info(pkg: &robots::Package) -> Result<String> {
+    let model = system::config::package_model(pkg)?;
+    let bound = |v: f64| v.is_finite().then_some(v);
+    let joints: Vec<_> = model
+        .joints()
+        .iter()
+        .map(|j| serde_json::json!({"name": j.name, "lower": bound(j.lower), "upper": bound(j.upper)}))
+        .collect();
+    let frames = model.frames();
+    let info = serde_json::json!({
+        "name": pkg.name(),
+        "joints": joints,
+        "end_frame": frames[model.end_frame().0].name,
+        "base_frame": model.body_names()[0],
+        "fingers": pkg.gripper.as_ref().map(|g| g.fingers.clone()).unwrap_or_default(),
+        "links": frames.iter().map(|f| f.name.clone()).collect::<Vec<_>>(),
+    });
+    Ok(info.to_string())
+}
+
+fn command(a: &Ros2Args) -> Result<std::process::Command> {
+    if a.domain > 232 {
+        bail!(
+            "--domain {}: accepted 0..=232 (ROS 2's domain ids)",
+            a.domain
+        );
+    }
+    if let Some(r) = a.rate
+        && !(r.is_finite() && r > 0.0 && r <= 1000.0)
+    {
+        bail!("--rate {r} Hz: accepted 0 < HZ <= 1000");
+    }
+    if let Some(d) = a.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("--duration {d} s: accepted > 0");
+    }
+    for e in &a.connect {
+        check_endpoint("--connect", e)?;
+    }
+    for e in &a.listen {
+        check_endpoint("--listen", e)?;
+    }
+    let pkg = a.robot.package().context("--robot")?;
+    let ns = a.robot.namespace().context("--ns")?;
+    let mut c = std::process::Command::new(&a.python);
+    c.args(["-m", "pliant.ros2", "--robot-info", &robot_info(&pkg)?]);
+    c.args(["--ns", ns.as_str(), "--domain", &a.domain.to_string()]);
+    let (connect, listen) = match (a.connect.is_empty(), a.listen.is_empty()) {
+        (true, true) => (
+            vec!["tcp/127.0.0.1:7447".to_string()],
+            vec!["tcp/127.0.0.1:0".to_string()],
+        ),
+        (_, true) => (a.connect.clone(), vec!["tcp/127.0.0.1:0".to_string()]),
+        _ => (a.connect.clone(), a.listen.clone()),
+    };
+    for e in &connect {
+        c.args(["--connect", e]);
+    }
+    for e in &listen {
+        c.args(["--listen", e]);
+    }
+    if let Some(r) = a.rate {
+        c.args(["--rate", &r.to_string()]);
+    }
+    if let Some(d) = a.duration {
+        c.args(["--duration", &d.to_string()]);
+    }
+    if a.allow_commands {
+        c.arg("--allow-commands");
+    }
+    if let Some(p) = &a.robot.iceoryx2_prefix {
+        c.args(["--iceoryx2-prefix", p]);
+    }
+    if let Some(p) = &a.robot.iceoryx2_config {
+        c.arg("--iceoryx2-config").arg(p);
+    }
+    Ok(c)
+}
+
+/// Run `pliant ros2`: checked, then replaced by the bridge process.
+pub fn run(a: Ros2Args) -> ExitCode {
+    match command(&a) {
+        Ok(mut c) => {
+            let e = c.exec();
+            eprintln!(
+                "pliant ros2: error: --python {}: cannot run it: {e} (a Python >= 3.11 with `pip install './python[ros2]'`)",
+                a.python.display()
+            );
+            ExitCode::FAILURE
+        }
+        Err(e) => {
+            eprintln!("pliant ros2: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
