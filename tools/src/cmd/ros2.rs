@@ -3,8 +3,9 @@
 //! `pliant.ros2`, on Zenoh's own Python binding): this command checks the
 //! options, describes the robot from its package, and becomes that
 //! process (exec), so that signals and the exit code are the bridge's.
-//! Zenoh's Rust crate is not linked into `pliant`: it would add some
-//! hundred crates to every build of a tool that does not need it.
+//! Zenoh's Rust crate is not linked into `pliant`: zenoh 1.10.2 with TCP
+//! alone is 137 crates the workspace does not build today (`cargo tree`),
+//! a bill every user's first build would pay.
 
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
