@@ -57,8 +57,11 @@ def attachment(seq: int) -> bytes:
 class Peer:
     """A Zenoh peer on loopback, connected to the bridge."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, auth: Optional[tuple] = None) -> None:
         conf = zenoh.Config()
+        if auth is not None:
+            conf.insert_json5("transport/auth/usrpwd/user", json.dumps(auth[0]))
+            conf.insert_json5("transport/auth/usrpwd/password", json.dumps(auth[1]))
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
@@ -95,7 +98,7 @@ def bridge(start_system, tmp_path):
     test; the bridge must exit 0."""
     started = []
 
-    def start(*extra: str):
+    def start(*extra: str, auth: Optional[tuple] = None):
         s = start_system("ros2", timing="realtime")
         port = free_port()
         log = tmp_path / "ros2.log"
@@ -103,8 +106,9 @@ def bridge(start_system, tmp_path):
         args += ["--listen", f"tcp/127.0.0.1:{port}", "--python", sys.executable, *extra]
         with open(log, "wb") as out:
             proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO)
-        peer = Peer(port)
+        peer = Peer(port, auth)
         started.append((proc, peer, log))
+        s.port = port
         node = f"/%{s.ns}/pliant_bridge"
         until("the bridge's node token", lambda: any(t.endswith(node) and "/NN/" in t for t in peer.tokens()))
         return s, peer, log
@@ -335,3 +339,63 @@ def test_the_readme_command_runs_as_written(start_system, tmp_path):
             peer.close()
         code = stop(proc)
     assert code == 0, log.read_text()
+
+
+def wrench(link: str, force, torque=(0.0, 0.0, 0.0)) -> bytes:
+    T = TS.types
+    v = T["geometry_msgs/msg/Vector3"]
+    msg = T["geometry_msgs/msg/WrenchStamped"](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=link),
+        wrench=T["geometry_msgs/msg/Wrench"](force=v(x=force[0], y=force[1], z=force[2]), torque=v(x=torque[0], y=torque[1], z=torque[2])),
+    )
+    return bytes(TS.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
+
+
+def test_a_wrench_from_ros_pushes_the_simulated_arm(bridge):
+    s, peer, _ = bridge("--allow-commands")
+    replies = Replies(peer, s.ns)
+    k = key(s.ns, "wrench", "geometry_msgs/msg/WrenchStamped")
+    peer.put(k, wrench("no_such_link", (0.0, 0.0, -20.0)), 1)
+    r = replies.wait(1)
+    assert r["verdict"] == "refused" and "header.frame_id = 'no_such_link'" in r["reason"], r
+    pushed = []
+
+    def push_and_look():
+        peer.put(k, wrench("end_effector_link", (0.0, 0.0, -20.0)), 2 + len(pushed))
+        pushed.append(1)
+        return any(abs(v) > 1.0 for v in s.robot.truth().tau_ext)
+
+    until("the plant's external torque from the wrench", push_and_look)
+    assert replies.wait(2)["verdict"] == "accepted"
+    # Silence (or zeros) ends the push.
+    peer.put(k, wrench("end_effector_link", (0.0, 0.0, 0.0)), 999)
+    until("the push released", lambda: all(abs(v) < 1e-9 for v in s.robot.truth().tau_ext))
+
+
+def test_an_unauthenticated_peer_s_goal_is_not_taken_an_authenticated_one_s_is(bridge, tmp_path):
+    users = tmp_path / "users.txt"
+    users.write_text("operator:correct horse\n")
+    s, peer, log = bridge("--allow-commands", "--auth-dictionary", str(users), auth=("operator", "correct horse"))
+    target = key(s.ns, "target_joint", "sensor_msgs/msg/JointState")
+    q = list(s.robot.sensors().q_s)
+    before = s.robot.status().setpoint_seq
+    for who, auth in (("nobody", None), ("a wrong password", ("operator", "wrong"))):
+        stranger = Peer(s.port, auth)
+        try:
+            time.sleep(0.5)
+            moved = list(q)
+            moved[3] += 0.2
+            stranger.put(target, joint_target(moved), 40)
+            # Nothing of the bridge reaches it either.
+            sub = stranger.subscribe(key(s.ns, "joint_states", "sensor_msgs/msg/JointState"))
+            time.sleep(1.0)
+            assert sub.try_recv() is None, who
+        finally:
+            stranger.close()
+        assert s.robot.status().setpoint_seq == before, who
+    assert "took target_joint" not in log.read_text()
+    replies = Replies(peer, s.ns)
+    q[3] += 0.1
+    peer.put(target, joint_target(q), 41)
+    assert replies.wait(41)["verdict"] == "accepted"
+    assert "took target_joint #41" in log.read_text()

@@ -21,8 +21,10 @@ ROS clock, CLOCK_REALTIME):
 - ``bridge_status`` (std_msgs/String): the bridge's counters, JSON, 1 Hz.
 
 In: ``target_joint`` (sensor_msgs/JointState), ``target_pose``
-(geometry_msgs/PoseStamped), streamed at the sender's rate; refused
-unless ``--allow-commands``. Every bad input is dropped with a log line
+(geometry_msgs/PoseStamped), streamed at the sender's rate, and ``wrench``
+(geometry_msgs/WrenchStamped: a push on the simulated plant at the origin
+of the link ``header.frame_id``, base axes, for WRENCH_HOLD_S unless
+renewed; all zeros releases it); refused unless ``--allow-commands``. Every bad input is dropped with a log line
 naming the field and value and counted in ``bridge_status``.
 """
 
@@ -51,6 +53,9 @@ MAX_TARGET_RATE_HZ = 1000.0
 STREAM_GAP_S = 0.5
 #: Goals the bridge remembers to match the controller's replies to.
 REPLIES_KEPT = 256
+#: How long one ``wrench`` message acts, s of the plant's time: a stream
+#: of them holds the push, silence ends it.
+WRENCH_HOLD_S = 0.1
 #: Samples a Zenoh subscription queues; older ones are dropped.
 SUBSCRIPTION_QUEUE = 16
 
@@ -173,6 +178,7 @@ class Bridge:
         self.counters: Dict[str, int] = OrderedDict(
             published=0,
             targets_taken=0,
+            wrenches_taken=0,
             targets_refused_by_controller=0,
             dropped_not_allowed=0,
             dropped_malformed=0,
@@ -192,6 +198,14 @@ class Bridge:
             conf.insert_json5("listen/endpoints", json.dumps(args.listen))
         if args.connect:
             conf.insert_json5("connect/endpoints", json.dumps(args.connect))
+        # Zenoh's own authentication: peers must present a user and
+        # password of the dictionary; the bridge presents its own where
+        # the router or peer it connects to asks.
+        if args.auth_dictionary:
+            conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(args.auth_dictionary)))
+        if args.auth_user:
+            conf.insert_json5("transport/auth/usrpwd/user", json.dumps(args.auth_user))
+            conf.insert_json5("transport/auth/usrpwd/password", json.dumps(args.auth_password))
         self.session = zenoh.open(conf)
         self.zid = str(self.session.zid())
         self.graph = rmw.Graph(args.domain, self.zid, f"/{self.ns}", args.node_name)
@@ -207,6 +221,7 @@ class Bridge:
         self.pub_status = P("bridge_status", cdr.String.TYPE)
         self.sub_joint = Subscription(self.session, self.graph, "target_joint", cdr.JointState.TYPE)
         self.sub_pose = Subscription(self.session, self.graph, "target_pose", cdr.PoseStamped.TYPE)
+        self.sub_wrench = Subscription(self.session, self.graph, "wrench", cdr.WrenchStamped.TYPE)
 
         self.robot = Robot(
             self.ns,
@@ -225,6 +240,9 @@ class Bridge:
         # history reaches late ones only through update_connections).
         self.tx_setpoint: Optional[ipc.Sender] = (
             ipc.Sender(node, ipc.setpoint(self.ns)) if self.allow_commands else None
+        )
+        self.tx_wrench: Optional[ipc.Sender] = (
+            ipc.Sender(node, ipc.wrench(self.ns)) if self.allow_commands else None
         )
         self._sent: "OrderedDict[int, dict]" = OrderedDict()
         self._last_pub = 0.0
@@ -452,6 +470,45 @@ class Bridge:
         self._prev_target = ("pose", (tuple(m.position), o))
         self._send(sp, source)
 
+    def take_wrench(self, sample) -> None:
+        source = self._source("wrench", sample)
+        if not self._check_type(self.sub_wrench, sample, source):
+            return
+        if not self.allow_commands or self.tx_wrench is None:
+            self._drop("dropped_not_allowed", source, "commands from the network are not enabled (pliant ros2 --allow-commands)")
+            return
+        try:
+            m = cdr.WrenchStamped.decode(sample.payload.to_bytes())
+        except cdr.CdrError as e:
+            self._drop("dropped_malformed", source, f"malformed CDR: {e}")
+            return
+        link = m.header.frame_id
+        if link not in self.info.links:
+            self._drop("dropped_malformed", source, f"header.frame_id = {link!r}: accepted a link of the robot ({', '.join(self.info.links)})")
+            return
+        values = list(m.force) + list(m.torque)
+        i = cdr.first_non_finite(values)
+        if i >= 0:
+            name = ["force.x", "force.y", "force.z", "torque.x", "torque.y", "torque.z"][i]
+            self._drop("dropped_non_finite", source, f"wrench.{name} = {values[i]}: accepted a finite number")
+            return
+        w = wire.Wrench()
+        raw = link.encode("utf-8")
+        for k, b in enumerate(raw[: wire.LINK_NAME_CAPACITY]):
+            w.link_name[k] = b
+        for k in range(3):
+            w.force[k] = m.force[k]
+            w.torque[k] = m.torque[k]
+        # All zeros releases the push at once.
+        w.duration_ns = 0 if all(v == 0.0 for v in values) else round(WRENCH_HOLD_S * 1e9)
+        w.seq = ipc.monotonic_ns()
+        w.stamp_ns = w.seq
+        self.tx_wrench.update_connections()
+        self.tx_wrench.send(w)
+        self.counters["wrenches_taken"] += 1
+        log(f"took wrench #{source['seq']} on {link} from {source['source']}")
+        self._reply(source, "accepted")
+
     def forward_replies(self) -> None:
         while (r := self.rx_replies.take_next()) is not None:
             source = self._sent.pop(r.setpoint_seq, None)
@@ -474,9 +531,12 @@ class Bridge:
             self.take_joint_target(s)
         while (s := self.sub_pose.take()) is not None:
             self.take_pose_target(s)
+        while (s := self.sub_wrench.take()) is not None:
+            self.take_wrench(s)
         self.forward_replies()
-        if self.tx_setpoint is not None:
-            self.tx_setpoint.update_connections()
+        for tx in (self.tx_setpoint, self.tx_wrench):
+            if tx is not None:
+                tx.update_connections()
 
     def close(self) -> None:
         for p in (self.pub_joint_states, self.pub_commands, self.pub_nominal, self.pub_pose, self.pub_gripper, self.pub_reply, self.pub_status):
@@ -484,8 +544,9 @@ class Bridge:
                 p.close()
         self.sub_joint.close()
         self.sub_pose.close()
+        self.sub_wrench.close()
         self.node_token.undeclare()
-        for rx in (self.rx_sensors, self.rx_torques, self.rx_status, self.rx_gripper, self.rx_replies, self.tx_setpoint):
+        for rx in (self.rx_sensors, self.rx_torques, self.rx_status, self.rx_gripper, self.rx_replies, self.tx_setpoint, self.tx_wrench):
             if rx is not None:
                 rx.close()
         self.robot.close()
@@ -506,6 +567,9 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     p.add_argument("--rate", type=float, default=None, help="most samples per second per topic, Hz (default: every sample, the loop's rate)")
     p.add_argument("--allow-commands", action="store_true", help="take goals from the network (refused otherwise)")
     p.add_argument("--node-name", default="pliant_bridge", help="the ROS node's name")
+    p.add_argument("--auth-dictionary", default=None, help="a file of USER:PASSWORD lines: only peers presenting one of them connect")
+    p.add_argument("--auth-user", default=None, help="the user this bridge presents")
+    p.add_argument("--auth-password-file", default=None, help="a file holding the password this bridge presents (first line)")
     p.add_argument("--iceoryx2-prefix", default=None)
     p.add_argument("--iceoryx2-config", default=None)
     p.add_argument("--duration", type=float, default=None, help="stop after this long, s (default: until SIGINT or SIGTERM)")
@@ -514,6 +578,17 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
 
 def main(argv: Optional[List[str]] = None) -> int:
     args = parse_args(argv)
+    args.auth_password = None
+    if (args.auth_user is None) != (args.auth_password_file is None):
+        log("--auth-user and --auth-password-file go together")
+        return 2
+    if args.auth_password_file is not None:
+        try:
+            with open(args.auth_password_file, encoding="utf-8") as f:
+                args.auth_password = f.readline().rstrip("\r\n")
+        except OSError as e:
+            log(f"--auth-password-file {args.auth_password_file}: {e}")
+            return 2
     try:
         info = RobotInfo.from_json(args.robot_info)
     except (ValueError, KeyError, TypeError) as e:
@@ -539,7 +614,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     endpoints = ", ".join(args.listen + args.connect) or "Zenoh's defaults"
     log(
         f"node /{bridge.ns}/{args.node_name} on domain {args.domain} ({endpoints}; zid {bridge.zid}); "
-        f"commands from the network {'taken' if bridge.allow_commands else 'refused'}"
+        f"commands from the network {'taken' if bridge.allow_commands else 'refused'}; "
+        f"{'peers authenticated by ' + str(args.auth_dictionary) if args.auth_dictionary else 'no authentication'}"
     )
     end = math.inf if args.duration is None else time.monotonic() + args.duration
     try:

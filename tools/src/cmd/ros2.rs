@@ -47,6 +47,19 @@ pub struct Ros2Args {
     /// it every one is refused and the refusal published on target_reply.
     #[arg(long)]
     allow_commands: bool,
+    /// Zenoh's user/password authentication: a file of USER:PASSWORD
+    /// lines; only peers that present one of them connect (the others'
+    /// goals never arrive).
+    #[arg(long, value_name = "FILE")]
+    auth_dictionary: Option<PathBuf>,
+    /// The user this bridge presents where the router or peer it connects
+    /// to asks (with --auth-password-file).
+    #[arg(long, value_name = "USER", requires = "auth_password_file")]
+    auth_user: Option<String>,
+    /// A file whose first line is the password of --auth-user (not on the
+    /// command line, where `ps` shows it).
+    #[arg(long, value_name = "FILE", requires = "auth_user")]
+    auth_password_file: Option<PathBuf>,
     /// Stop after this long, s (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -121,6 +134,14 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     for e in &a.listen {
         check_endpoint("--listen", e)?;
     }
+    for (option, f) in [
+        ("--auth-dictionary", &a.auth_dictionary),
+        ("--auth-password-file", &a.auth_password_file),
+    ] {
+        if let Some(f) = f {
+            std::fs::File::open(f).with_context(|| format!("{option} {}", f.display()))?;
+        }
+    }
     let pkg = a.robot.package().context("--robot")?;
     let ns = a.robot.namespace().context("--ns")?;
     let mut c = std::process::Command::new(&a.python);
@@ -148,6 +169,12 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     }
     if a.allow_commands {
         c.arg("--allow-commands");
+    }
+    if let Some(f) = &a.auth_dictionary {
+        c.arg("--auth-dictionary").arg(f);
+    }
+    if let (Some(u), Some(f)) = (&a.auth_user, &a.auth_password_file) {
+        c.args(["--auth-user", u]).arg("--auth-password-file").arg(f);
     }
     if let Some(p) = &a.robot.iceoryx2_prefix {
         c.args(["--iceoryx2-prefix", p]);
