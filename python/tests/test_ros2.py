@@ -105,7 +105,9 @@ def bridge(start_system, tmp_path):
         args = [str(pliant_bin()), "ros2", "--ns", s.ns, "--iceoryx2-prefix", s.prefix]
         args += ["--listen", f"tcp/127.0.0.1:{port}", "--python", sys.executable, *extra]
         with open(log, "wb") as out:
-            proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO)
+            proc = subprocess.Popen(
+                args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO, start_new_session=True
+            )
         peer = Peer(port, auth)
         started.append((proc, peer, log))
         s.port = port
@@ -324,7 +326,9 @@ def test_the_readme_command_runs_as_written(start_system, tmp_path):
     env["PLIANT_PYTHON"] = sys.executable
     log = tmp_path / "readme-ros2.log"
     with open(log, "wb") as out:
-        proc = subprocess.Popen([str(pliant_bin()), *words[1:]], stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO)
+        proc = subprocess.Popen(
+            [str(pliant_bin()), *words[1:]], stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO, start_new_session=True
+        )
     peer = None
     try:
         peer = Peer(port)
@@ -399,3 +403,72 @@ def test_an_unauthenticated_peer_s_goal_is_not_taken_an_authenticated_one_s_is(b
     peer.put(target, joint_target(q), 41)
     assert replies.wait(41)["verdict"] == "accepted"
     assert "took target_joint #41" in log.read_text()
+
+
+def test_a_remote_host_sees_and_steers_the_robot_through_zenoh_alone(bridge, tmp_path):
+    """Two "hosts" on loopback: the system in one iceoryx2 prefix, and a
+    second prefix that shares nothing with it but Zenoh. `pliant status`,
+    `pliant record` and `pliant set` on the second side work as on the
+    first."""
+    from conftest import leftovers, unique
+    from pliant import ipc
+
+    s, _, blog = bridge("--relay", "--allow-commands")
+    _, remote_prefix = unique("remote")
+    env = child_env()
+    rlog = tmp_path / "remote.log"
+    args = [str(pliant_bin()), "remote", "--ns", s.ns, "--iceoryx2-prefix", remote_prefix]
+    args += ["--connect", f"tcp/127.0.0.1:{s.port}", "--python", sys.executable]
+    with open(rlog, "wb") as out:
+        remote = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO, start_new_session=True)
+    there = ["--ns", s.ns, "--iceoryx2-prefix", remote_prefix]
+
+    def run(*words: str, timeout: float = 120):
+        return subprocess.run([str(pliant_bin()), *words, *there], capture_output=True, text=True, timeout=timeout, env=env)
+
+    try:
+        out = until(
+            "pliant status on the remote side showing the controller",
+            lambda: (r := run("status")).returncode == 0 and "controller: Running" in r.stdout and r,
+        )
+        assert "remote       alive" in out.stdout, out.stdout
+        mcap = tmp_path / "remote.mcap"
+        rec = run("record", "--duration", "1", "--out", str(mcap))
+        assert mcap.is_file() and mcap.stat().st_size > 0, rec.stderr
+        line = next(l for l in rec.stdout.splitlines() if "/hal/sensors" in l)
+        assert int(line.split()[1]) >= 900, rec.stdout
+        q = list(s.robot.sensors().q_s)
+        q[3] += 0.15
+        r = run("set", "joint", ",".join(str(v) for v in q))
+        assert r.returncode == 0 and "accepted" in r.stdout, (r.stdout, r.stderr)
+        until("joint 4 at the remote's goal", lambda: abs(s.robot.truth().q[3] - q[3]) < 0.01)
+        r = run("push", "--frame", "end_effector_link", "--force", "0,0,-10", "--duration", "0.3")
+        assert r.returncode == 0, (r.stdout, r.stderr)
+        assert "took pliant/" + s.ns + "/tools/wrench" in blog.read_text()
+        assert "took pliant/" + s.ns + "/tools/setpoint" in blog.read_text()
+    finally:
+        code = stop(remote)
+        cfg = ipc.config(prefix=remote_prefix)
+        ipc.release_prefix(cfg)
+    assert code == 0, rlog.read_text()
+    assert leftovers(remote_prefix) == [], leftovers(remote_prefix)
+
+
+def test_a_relayed_sample_of_a_mismatched_build_is_refused(bridge):
+    s, peer, log = bridge("--relay", "--allow-commands")
+    status_sub = peer.subscribe(key(s.ns, "bridge_status", "std_msgs/msg/String"))
+    before = s.robot.status().setpoint_seq
+    # Another layout version of the setpoint, as an older build would send.
+    peer.session.put(f"pliant/{s.ns}/setpoint", bytes(392), attachment=b"pliant/Setpoint/v0")
+
+    def refused():
+        for x in iter(status_sub.try_recv, None):
+            st = json.loads(TS.deserialize_cdr(x.payload.to_bytes(), "std_msgs/msg/String").data)
+            if st["relay"]["refused_type"] >= 1:
+                return st
+        return None
+
+    st = until("the refusal counted", refused)
+    assert st["relay"]["relayed_in"] == 0, st
+    assert "type pliant/Setpoint/v0 of 392 bytes; accepted pliant/Setpoint/" in log.read_text()
+    assert s.robot.status().setpoint_seq == before

@@ -73,6 +73,10 @@ enum Command {
     /// format): joint states, commands, the end pose out; goals in, with
     /// --allow-commands.
     Ros2(cmd::ros2::Ros2Args),
+    /// A robot on another host, seen here: mirror its namespace's services
+    /// into this host's iceoryx2 from its `pliant ros2 --relay`, so that
+    /// status, record, view, set and push work here.
+    Remote(cmd::ros2::RemoteArgs),
     /// The wire contract as data: every sample's type name, size, alignment
     /// and field offsets (for clients in other languages).
     #[command(subcommand)]
@@ -111,6 +115,7 @@ fn main() -> ExitCode {
         Command::FrankaEmulator(a) => cmd::franka_emulator::run(a),
         Command::Gripper(a) => cmd::gripper::run(a),
         Command::Ros2(a) => cmd::ros2::run(a),
+        Command::Remote(a) => cmd::ros2::run_remote(a),
         Command::Wire(c) => cmd::wire::run(c),
     }
 }

@@ -43,7 +43,7 @@ from typing import Dict, List, Optional
 
 from .. import ipc, wire
 from ..client import Robot, _qconj, _qmul, _rotation_vector
-from . import cdr, rmw
+from . import cdr, relay, rmw
 
 #: Goals faster than this are dropped as an absurd rate (the loop runs at
 #: 1 kHz: a faster stream only replaces goals the controller never sees).
@@ -244,6 +244,13 @@ class Bridge:
         self.tx_wrench: Optional[ipc.Sender] = (
             ipc.Sender(node, ipc.wrench(self.ns)) if self.allow_commands else None
         )
+        self.relay: Optional[relay.RobotSide] = (
+            relay.RobotSide(
+                self.session, node, self.ns, self.allow_commands, {"setpoint": self.tx_setpoint, "wrench": self.tx_wrench}
+            )
+            if args.relay
+            else None
+        )
         self._sent: "OrderedDict[int, dict]" = OrderedDict()
         self._last_pub = 0.0
         self._last_status = 0.0
@@ -295,7 +302,13 @@ class Bridge:
                     self.counters["published"] += 1
         if now - self._last_status >= 1.0:
             self._last_status = now
-            self.pub_status.put(cdr.String(json.dumps(self.counters)).encode(), self._stamp(ipc.monotonic_ns()))
+            self.pub_status.put(cdr.String(json.dumps(self.status())).encode(), self._stamp(ipc.monotonic_ns()))
+
+    def status(self) -> dict:
+        out = dict(self.counters)
+        if self.relay is not None:
+            out["relay"] = dict(self.relay.counters)
+        return out
 
     # In.
 
@@ -537,6 +550,8 @@ class Bridge:
         for tx in (self.tx_setpoint, self.tx_wrench):
             if tx is not None:
                 tx.update_connections()
+        if self.relay is not None:
+            self.relay.poll()
 
     def close(self) -> None:
         for p in (self.pub_joint_states, self.pub_commands, self.pub_nominal, self.pub_pose, self.pub_gripper, self.pub_reply, self.pub_status):
@@ -545,6 +560,8 @@ class Bridge:
         self.sub_joint.close()
         self.sub_pose.close()
         self.sub_wrench.close()
+        if self.relay is not None:
+            self.relay.close()
         self.node_token.undeclare()
         for rx in (self.rx_sensors, self.rx_torques, self.rx_status, self.rx_gripper, self.rx_replies, self.tx_setpoint, self.tx_wrench):
             if rx is not None:
@@ -566,6 +583,7 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     p.add_argument("--mode", default="peer", choices=["peer", "client"], help="the Zenoh session's mode")
     p.add_argument("--rate", type=float, default=None, help="most samples per second per topic, Hz (default: every sample, the loop's rate)")
     p.add_argument("--allow-commands", action="store_true", help="take goals from the network (refused otherwise)")
+    p.add_argument("--relay", action="store_true", help="also relay Pliant's own services for `pliant remote` on another host")
     p.add_argument("--node-name", default="pliant_bridge", help="the ROS node's name")
     p.add_argument("--auth-dictionary", default=None, help="a file of USER:PASSWORD lines: only peers presenting one of them connect")
     p.add_argument("--auth-user", default=None, help="the user this bridge presents")
@@ -622,7 +640,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         while not stop[0] and time.monotonic() < end:
             bridge.poll(0.01)
     finally:
-        log("stopped: " + json.dumps(bridge.counters))
+        log("stopped: " + json.dumps(bridge.status()))
         bridge.close()
     return 0
 

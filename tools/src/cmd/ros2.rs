@@ -47,6 +47,11 @@ pub struct Ros2Args {
     /// it every one is refused and the refusal published on target_reply.
     #[arg(long)]
     allow_commands: bool,
+    /// Also relay Pliant's own services (the loop's outputs out; setpoints,
+    /// wrenches and configuration requests in, with --allow-commands), so
+    /// that `pliant remote` on another host mirrors this namespace there.
+    #[arg(long)]
+    relay: bool,
     /// Zenoh's user/password authentication: a file of USER:PASSWORD
     /// lines; only peers that present one of them connect (the others'
     /// goals never arrive).
@@ -170,11 +175,16 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     if a.allow_commands {
         c.arg("--allow-commands");
     }
+    if a.relay {
+        c.arg("--relay");
+    }
     if let Some(f) = &a.auth_dictionary {
         c.arg("--auth-dictionary").arg(f);
     }
     if let (Some(u), Some(f)) = (&a.auth_user, &a.auth_password_file) {
-        c.args(["--auth-user", u]).arg("--auth-password-file").arg(f);
+        c.args(["--auth-user", u])
+            .arg("--auth-password-file")
+            .arg(f);
     }
     if let Some(p) = &a.robot.iceoryx2_prefix {
         c.args(["--iceoryx2-prefix", p]);
@@ -198,6 +208,88 @@ pub fn run(a: Ros2Args) -> ExitCode {
         }
         Err(e) => {
             eprintln!("pliant ros2: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// `pliant remote`.
+#[derive(Debug, Args)]
+pub struct RemoteArgs {
+    #[command(flatten)]
+    robot: TargetArgs,
+    /// The robot host's bridge (`pliant ros2 --relay --listen ...` there),
+    /// e.g. tcp/10.0.0.2:7448; repeatable.
+    #[arg(long, value_name = "ENDPOINT", required = true)]
+    connect: Vec<String>,
+    /// The user this host presents (with --auth-password-file), where the
+    /// robot host's bridge asks (--auth-dictionary).
+    #[arg(long, value_name = "USER", requires = "auth_password_file")]
+    auth_user: Option<String>,
+    /// A file whose first line is the password of --auth-user.
+    #[arg(long, value_name = "FILE", requires = "auth_user")]
+    auth_password_file: Option<PathBuf>,
+    /// Stop after this long, s (default: until Ctrl-C).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// The Python interpreter with the `pliant` package and eclipse-zenoh.
+    #[arg(
+        long,
+        value_name = "PATH",
+        env = "PLIANT_PYTHON",
+        default_value = "python3"
+    )]
+    python: PathBuf,
+}
+
+fn remote_command(a: &RemoteArgs) -> Result<std::process::Command> {
+    for e in &a.connect {
+        check_endpoint("--connect", e)?;
+    }
+    if let Some(d) = a.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("--duration {d} s: accepted > 0");
+    }
+    if let Some(f) = &a.auth_password_file {
+        std::fs::File::open(f).with_context(|| format!("--auth-password-file {}", f.display()))?;
+    }
+    let ns = a.robot.namespace().context("--ns")?;
+    let mut c = std::process::Command::new(&a.python);
+    c.args(["-m", "pliant.ros2.remote", "--ns", ns.as_str()]);
+    for e in &a.connect {
+        c.args(["--connect", e]);
+    }
+    if let (Some(u), Some(f)) = (&a.auth_user, &a.auth_password_file) {
+        c.args(["--auth-user", u])
+            .arg("--auth-password-file")
+            .arg(f);
+    }
+    if let Some(d) = a.duration {
+        c.args(["--duration", &d.to_string()]);
+    }
+    if let Some(p) = &a.robot.iceoryx2_prefix {
+        c.args(["--iceoryx2-prefix", p]);
+    }
+    if let Some(p) = &a.robot.iceoryx2_config {
+        c.arg("--iceoryx2-config").arg(p);
+    }
+    Ok(c)
+}
+
+/// Run `pliant remote`: checked, then replaced by the mirror process.
+pub fn run_remote(a: RemoteArgs) -> ExitCode {
+    match remote_command(&a) {
+        Ok(mut c) => {
+            let e = c.exec();
+            eprintln!(
+                "pliant remote: error: --python {}: cannot run it: {e} (a Python >= 3.11 with `pip install './python[ros2]'`)",
+                a.python.display()
+            );
+            ExitCode::FAILURE
+        }
+        Err(e) => {
+            eprintln!("pliant remote: error: {e:#}");
             ExitCode::from(2)
         }
     }
