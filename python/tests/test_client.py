@@ -39,7 +39,14 @@ def test_read_iterate_set_refuse_push(start_system):
     # Set: accepted, then the arm goes there.
     goal = truth.q + np.array([0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0])
     robot.set_joint(goal)
-    accepted = robot.status().setpoint_seq
+    # The reply comes as the controller takes the goal; the status that
+    # names it closes that period (a fresh sample may still be the one
+    # before: seen once on a fresh-clone run).
+    accepted = 0
+    for st in robot.iterate("status", timeout=5.0):
+        if st.setpoint_seq != 0:
+            accepted = st.setpoint_seq
+            break
     assert accepted != 0
     for st in robot.iterate("status", timeout=5.0):
         if st.device_time_ns > status.device_time_ns + 3_000_000_000:

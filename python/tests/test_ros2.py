@@ -472,3 +472,47 @@ def test_a_relayed_sample_of_a_mismatched_build_is_refused(bridge):
     assert st["relay"]["relayed_in"] == 0, st
     assert "type pliant/Setpoint/v0 of 392 bytes; accepted pliant/Setpoint/" in log.read_text()
     assert s.robot.status().setpoint_seq == before
+
+
+def test_rate_caps_what_goes_out(bridge):
+    """``--rate 50``: at most one joint_states per 20 ms of the bridge's
+    clock, so consecutive samples' own stamps lie at least most of that
+    apart (the loop's 1 ms samples in between are not sent); their
+    sequence numbers still count one by one."""
+    s, peer, _ = bridge("--rate", "50")
+    sub = peer.subscribe(key(s.ns, "joint_states", "sensor_msgs/msg/JointState"))
+    got = []
+    until("ten joint_states", lambda: (x := sub.try_recv()) is not None and got.append(x) is None and len(got) >= 10)
+    stamps = []
+    for x in got:
+        m = TS.deserialize_cdr(x.payload.to_bytes(), "sensor_msgs/msg/JointState")
+        stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert min(gaps) >= 10_000_000, gaps
+    seqs = [struct.unpack_from("<q", x.attachment.to_bytes())[0] for x in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), seqs
+
+
+def test_a_target_pose_from_ros_moves_the_end_frame(bridge):
+    s, peer, _ = bridge("--allow-commands")
+    replies = Replies(peer, s.ns)
+    pose_sub = peer.subscribe(key(s.ns, "end_pose", "geometry_msgs/msg/PoseStamped"))
+
+    def pose():
+        x = None
+        while (y := pose_sub.try_recv()) is not None:
+            x = y
+        return x and TS.deserialize_cdr(x.payload.to_bytes(), "geometry_msgs/msg/PoseStamped")
+
+    p0 = until("an end_pose", pose)
+    T = TS.types
+    goal = T["geometry_msgs/msg/PoseStamped"](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=p0.header.frame_id),
+        pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=p0.pose.position.x, y=p0.pose.position.y, z=p0.pose.position.z + 0.03),
+            orientation=p0.pose.orientation,
+        ),
+    )
+    peer.put(key(s.ns, "target_pose", "geometry_msgs/msg/PoseStamped"), bytes(TS.serialize_cdr(goal, "geometry_msgs/msg/PoseStamped")), 5)
+    assert replies.wait(5)["verdict"] == "accepted"
+    until("the end frame 3 cm higher", lambda: (p := pose()) and abs(p.pose.position.z - (p0.pose.position.z + 0.03)) < 0.003)
