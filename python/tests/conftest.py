@@ -115,21 +115,23 @@ def wrapper(path: Path, program: Path, extra: List[str]) -> Path:
     return path
 
 
-@pytest.fixture
-def start_system(tmp_path: Path) -> Iterator:
-    """``start_system(tag, controller_cmd=None, extra=[], ns=None)`` starts a
-    lockstep system (in its own prefix; namespace ``ns`` or a unique one) and returns a :class:`System` once its controller
-    runs. Every system is stopped at the end of the test, must exit 0,
-    and must leave nothing of its prefix behind."""
-    started: List[System] = []
+class Systems:
+    """Lockstep (or real-time) systems started for one scope, each in its
+    own prefix; :meth:`stop_all` stops them and says what went wrong."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.tmp_path = tmp_path
+        self.started: List[System] = []
 
     def start(
+        self,
         tag: str,
         controller_cmd: Optional[Path] = None,
         extra: Optional[List[str]] = None,
         ns: Optional[str] = None,
         timing: str = "lockstep",
     ) -> System:
+        tmp_path = self.tmp_path
         unique_ns, prefix = unique(tag)
         ns = ns or unique_ns
         # The workspace's hal and controller with patient timeouts, as
@@ -149,27 +151,51 @@ def start_system(tmp_path: Path) -> Iterator:
             )
         robot = pliant.Robot(ns, iceoryx2_prefix=prefix, package=REPO / "robots" / "gen3")
         system = System(ns, prefix, proc, robot, log)
-        started.append(system)
+        self.started.append(system)
         wait_running(robot, proc, log)
         return system
 
-    yield start
+    def stop_all(self) -> List[str]:
+        failures = []
+        for s in reversed(self.started):
+            s.robot.close()
+            gc.collect()
+            code = stop(s.proc)
+            if code != 0:
+                failures.append(f"pliant up ({s.ns}) exited with {code}:\n{s.output()}")
+            ipc.release_prefix(ipc.config(prefix=s.prefix))
+            left = leftovers(s.prefix)
+            if left:
+                failures.append(f"iceoryx2 files left behind by {s.ns}: {left}")
+                for f in left:
+                    try:
+                        os.unlink(f)
+                    except OSError:
+                        pass
+        self.started.clear()
+        return failures
 
-    failures = []
-    for s in reversed(started):
-        s.robot.close()
-        gc.collect()
-        code = stop(s.proc)
-        if code != 0:
-            failures.append(f"pliant up ({s.ns}) exited with {code}:\n{s.output()}")
-        ipc.release_prefix(ipc.config(prefix=s.prefix))
-        left = leftovers(s.prefix)
-        if left:
-            failures.append(f"iceoryx2 files left behind by {s.ns}: {left}")
-            for f in left:
-                try:
-                    os.unlink(f)
-                except OSError:
-                    pass
+
+@pytest.fixture
+def start_system(tmp_path: Path) -> Iterator:
+    """``start_system(tag, controller_cmd=None, extra=[], ns=None)`` starts a
+    lockstep system (in its own prefix; namespace ``ns`` or a unique one) and returns a :class:`System` once its controller
+    runs. Every system is stopped at the end of the test, must exit 0,
+    and must leave nothing of its prefix behind."""
+    systems = Systems(tmp_path)
+    yield systems.start
+    failures = systems.stop_all()
+    if failures:
+        pytest.fail("\n".join(failures))
+
+
+@pytest.fixture(scope="module")
+def module_system(tmp_path_factory) -> Iterator:
+    """One real-time system shared by a module's tests (each test must
+    leave it running and take the arm where it finds it); stopped and
+    checked as :func:`start_system`'s after the module."""
+    systems = Systems(tmp_path_factory.mktemp("module-system"))
+    yield systems.start("mod", timing="realtime")
+    failures = systems.stop_all()
     if failures:
         pytest.fail("\n".join(failures))

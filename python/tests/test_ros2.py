@@ -92,14 +92,15 @@ def until(what: str, f: Callable[[], object], timeout: float = WAIT_S):
 
 
 @pytest.fixture
-def bridge(start_system, tmp_path):
-    """``bridge(*extra)``: a real-time Gen3 system and `pliant ros2` for it
-    on a loopback port; returns (system, peer). Both are stopped after the
-    test; the bridge must exit 0."""
+def bridge(module_system, tmp_path):
+    """``bridge(*extra)``: `pliant ros2` on a loopback port for the
+    module's real-time Gen3 system (one for every test: a system's start
+    is most of a test's time); returns (system, peer, log). The bridge is
+    stopped after the test and must exit 0."""
     started = []
 
     def start(*extra: str, auth: Optional[tuple] = None):
-        s = start_system("ros2", timing="realtime")
+        s = module_system
         port = free_port()
         log = tmp_path / "ros2.log"
         args = [str(pliant_bin()), "ros2", "--ns", s.ns, "--iceoryx2-prefix", s.prefix]
@@ -386,13 +387,14 @@ def test_an_unauthenticated_peer_s_goal_is_not_taken_an_authenticated_one_s_is(b
     for who, auth in (("nobody", None), ("a wrong password", ("operator", "wrong"))):
         stranger = Peer(s.port, auth)
         try:
-            time.sleep(0.5)
+            time.sleep(0.3)
             moved = list(q)
             moved[3] += 0.2
             stranger.put(target, joint_target(moved), 40)
             # Nothing of the bridge reaches it either.
             sub = stranger.subscribe(key(s.ns, "joint_states", "sensor_msgs/msg/JointState"))
-            time.sleep(1.0)
+            # 500 samples' worth of the loop: none may arrive.
+            time.sleep(0.5)
             assert sub.try_recv() is None, who
         finally:
             stranger.close()
