@@ -407,10 +407,47 @@ def test_an_unauthenticated_peer_s_goal_is_not_taken_an_authenticated_one_s_is(b
     assert "took target_joint #41" in log.read_text()
 
 
+def view_shows_sensors(there: List[str], env: dict, tmp_path) -> int:
+    """`pliant view` on the remote side, and a Foxglove WebSocket client of
+    it (the `websockets` package, not ours): the sensors messages it got
+    (three: a live view sends a few a second, not the loop's rate)."""
+    import asyncio
+
+    websockets = pytest.importorskip("websockets")
+    log = tmp_path / "view.log"
+    with open(log, "wb") as out:
+        view = subprocess.Popen(
+            [str(pliant_bin()), "view", "--port", "0", "--quiet", *there],
+            stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO, start_new_session=True,
+        )
+    try:
+        line = until("view's url", lambda: next((l for l in log.read_text().splitlines() if l.startswith("view: url=")), None))
+        port = int(line.split("port=")[1].split()[0])
+
+        async def client() -> int:
+            async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+                got, subscribed = 0, False
+                while got < 3:
+                    m = await asyncio.wait_for(ws.recv(), WAIT_S)
+                    if isinstance(m, str):
+                        d = json.loads(m)
+                        ids = [c["id"] for c in d.get("channels", []) if c["topic"].endswith("/hal/sensors")]
+                        if d.get("op") == "advertise" and ids and not subscribed:
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": ids[0]}]}))
+                            subscribed = True
+                    else:
+                        got += 1
+                return got
+
+        return asyncio.run(client())
+    finally:
+        stop(view)
+
+
 def test_a_remote_host_sees_and_steers_the_robot_through_zenoh_alone(bridge, tmp_path):
     """Two "hosts" on loopback: the system in one iceoryx2 prefix, and a
     second prefix that shares nothing with it but Zenoh. `pliant status`,
-    `pliant record` and `pliant set` on the second side work as on the
+    `record`, `set`, `push` and `view` on the second side work as on the
     first."""
     from conftest import leftovers, unique
     from pliant import ipc
@@ -448,6 +485,7 @@ def test_a_remote_host_sees_and_steers_the_robot_through_zenoh_alone(bridge, tmp
         assert r.returncode == 0, (r.stdout, r.stderr)
         assert "took pliant/" + s.ns + "/tools/wrench" in blog.read_text()
         assert "took pliant/" + s.ns + "/tools/setpoint" in blog.read_text()
+        assert view_shows_sensors(there, env, tmp_path) >= 3
     finally:
         code = stop(remote)
         cfg = ipc.config(prefix=remote_prefix)
@@ -518,3 +556,36 @@ def test_a_target_pose_from_ros_moves_the_end_frame(bridge):
     peer.put(key(s.ns, "target_pose", "geometry_msgs/msg/PoseStamped"), bytes(TS.serialize_cdr(goal, "geometry_msgs/msg/PoseStamped")), 5)
     assert replies.wait(5)["verdict"] == "accepted"
     until("the end frame 3 cm higher", lambda: (p := pose()) and abs(p.pose.position.z - (p0.pose.position.z + 0.03)) < 0.003)
+
+
+def test_through_a_zenoh_router_as_a_ros_2_graph_runs(module_system, tmp_path):
+    """rmw_zenoh's topology: every session connects to a router
+    (`rmw_zenohd`; here a Zenoh router of eclipse-zenoh's own), not to each
+    other. The bridge joins with --connect, as the README's robot host
+    does, and a peer of the router sees its node and its joint_states."""
+    s = module_system
+    port = free_port()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    router = zenoh.open(conf)
+    log = tmp_path / "ros2-router.log"
+    args = [str(pliant_bin()), "ros2", "--ns", s.ns, "--iceoryx2-prefix", s.prefix]
+    args += ["--connect", f"tcp/127.0.0.1:{port}", "--python", sys.executable]
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO, start_new_session=True)
+    peer = None
+    try:
+        peer = Peer(port)
+        node = f"/%{s.ns}/pliant_bridge"
+        until("the bridge's node token through the router", lambda: any(t.endswith(node) for t in peer.tokens()))
+        sub = peer.subscribe(key(s.ns, "joint_states", "sensor_msgs/msg/JointState"))
+        m = TS.deserialize_cdr(until("joint_states through the router", sub.try_recv).payload.to_bytes(), "sensor_msgs/msg/JointState")
+        assert list(m.name) == GEN3_JOINTS
+    finally:
+        if peer is not None:
+            peer.close()
+        code = stop(proc)
+        router.close()
+    assert code == 0, log.read_text()
