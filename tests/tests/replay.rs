@@ -38,62 +38,52 @@ fn a_replay_equals_its_recording_bit_for_bit() {
         hal: slow(),
         controller: slow(),
     };
-    let mut s = tests::start("replay", &extra);
-    s.wait_running(tests::STARTUP).unwrap();
-    // Outlives the system's own directory.
+    // Outlives the systems' own directories.
     let work = tempfile::tempdir().unwrap();
     let out = work.path().join("run.mcap");
-    // 4 s of device time (a fraction of a wall second in lockstep): long
-    // enough for the setpoint and the push sent once the recorder is
-    // attached, short enough that the recorder keeps up on a loaded machine.
-    let a = args(&[
-        "record",
-        "--ns",
-        &s.processes.ns.ns,
-        "--iceoryx2-prefix",
-        &s.processes.ns.prefix,
-        "--duration",
-        "4",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.processes.dir.path());
-    let end = Instant::now() + Duration::from_secs(60);
-    while !rec.stderr_text().contains("recording from device time") {
-        assert!(Instant::now() < end, "the recorder never started");
+    // A recorder descheduled for longer than its queue lasts (256 samples,
+    // some 20 ms of this system) loses samples and says so (exit 1): that
+    // run cannot be replayed whole, so the test starts a new system and
+    // records again (at most 3 times; seen once in many fresh-clone runs).
+    // A new system, because the replay starts from the system's start and
+    // feeds the recorded inputs only: the earlier attempt's would be
+    // missing. What is checked, the replay's equality, is the same.
+    let mut attempts = 0;
+    let (mut s, wrench, q0) = loop {
+        attempts += 1;
+        let mut s = tests::start("replay", &extra);
+        s.wait_running(tests::STARTUP).unwrap();
+        // 4 s of device time (a fraction of a wall second in lockstep):
+        // long enough for the setpoint and the push sent once the recorder
+        // is attached, short enough that the recorder keeps up on a loaded
+        // machine.
+        let a = args(&[
+            "record",
+            "--ns",
+            &s.processes.ns.ns,
+            "--iceoryx2-prefix",
+            &s.processes.ns.prefix,
+            "--duration",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let wrench = Sender::create(&s.client.node, &wire::service::wrench(&s.client.ns)).unwrap();
+        let (ok, stderr, q0) = record_with_inputs(&mut s, &a, &wrench);
+        if ok {
+            break (s, wrench, q0);
+        }
         assert!(
-            rec.is_running() || rec.stderr_text().contains("recording from"),
-            "pliant record exited ({:?}): {}\n{}",
-            rec.try_wait(),
-            rec.stdout_text(),
-            rec.stderr_text()
+            stderr.contains("were not taken") && attempts < 3,
+            "pliant record failed (attempt {attempts}): {stderr}"
         );
-        s.pump().unwrap();
-        std::thread::sleep(Duration::from_millis(1));
-    }
+        eprintln!(
+            "attempt {attempts}: the recorder fell behind; a new system records again: {stderr}"
+        );
+        drop(wrench);
+        s.into_processes().stop_and_check_clean();
+    };
     s.pump().unwrap();
-    // The push first (it is one send); the setpoint waits for its reply.
-    let wrench = Sender::create(&s.client.node, &wire::service::wrench(&s.client.ns)).unwrap();
-    let mut w =
-        wire::Wrench::new("end_effector_link", [0.0, 15.0, 0.0], [0.0; 3], 300_000_000).unwrap();
-    w.seq = 1;
-    w.stamp_ns = wire::monotonic_ns();
-    wrench.send(&w).unwrap();
-    let q0 = s.truth().q;
-    let mut q_d = q0[..7].to_vec();
-    q_d[3] += 0.2;
-    assert_eq!(
-        s.send_setpoint(wire::Setpoint::joint(&q_d, None).unwrap(), tests::ANSWER)
-            .unwrap(),
-        system::SetpointAnswer::Accepted
-    );
-    while rec.is_running() {
-        assert!(Instant::now() < end, "pliant record did not finish");
-        s.pump().unwrap();
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
-    assert!(status.success(), "pliant record failed: {stderr}");
     let topic_ns = s.processes.ns.ns.clone();
     drop(wrench);
     s.into_processes().stop_and_check_clean();
@@ -160,4 +150,50 @@ fn a_replay_equals_its_recording_bit_for_bit() {
     println!("joint 4 moved {moved:.3} rad; push seen: {pushed}");
     assert!(moved > 0.1, "the setpoint did not act in the recording");
     assert!(pushed, "the push did not act in the recording");
+}
+
+/// One recording of 4 s of device time with a push and a setpoint sent
+/// once the recorder is attached: whether `pliant record` succeeded, its
+/// stderr, and the link position before the setpoint, rad.
+fn record_with_inputs(
+    s: &mut tests::TestSession,
+    a: &[String],
+    wrench: &Sender<wire::Wrench>,
+) -> (bool, String, Vec<f64>) {
+    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), a, s.processes.dir.path());
+    let end = Instant::now() + Duration::from_secs(60);
+    while !rec.stderr_text().contains("recording from device time") {
+        assert!(Instant::now() < end, "the recorder never started");
+        assert!(
+            rec.is_running() || rec.stderr_text().contains("recording from"),
+            "pliant record exited ({:?}): {}\n{}",
+            rec.try_wait(),
+            rec.stdout_text(),
+            rec.stderr_text()
+        );
+        s.pump().unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    s.pump().unwrap();
+    // The push first (it is one send); the setpoint waits for its reply.
+    let mut w =
+        wire::Wrench::new("end_effector_link", [0.0, 15.0, 0.0], [0.0; 3], 300_000_000).unwrap();
+    w.seq = wire::monotonic_ns();
+    w.stamp_ns = w.seq;
+    wrench.send(&w).unwrap();
+    let q0 = s.truth().q;
+    let mut q_d = q0[..7].to_vec();
+    q_d[3] += 0.2;
+    assert_eq!(
+        s.send_setpoint(wire::Setpoint::joint(&q_d, None).unwrap(), tests::ANSWER)
+            .unwrap(),
+        system::SetpointAnswer::Accepted
+    );
+    while rec.is_running() {
+        assert!(Instant::now() < end, "pliant record did not finish");
+        s.pump().unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
+    (status.success(), stderr, q0[..7].to_vec())
 }
