@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import shutil
 import math
 import socket
 import struct
@@ -589,3 +590,94 @@ def test_through_a_zenoh_router_as_a_ros_2_graph_runs(module_system, tmp_path):
         code = stop(proc)
         router.close()
     assert code == 0, log.read_text()
+
+
+def certificates(d) -> dict:
+    """A CA, and a certificate and key it signed for the bridge and for a
+    peer, and one it did not sign (openssl, for localhost and 127.0.0.1)."""
+    openssl = shutil.which("openssl")
+    assert openssl, "openssl not found: .ci/run installs it (Debian's openssl)"
+
+    def run(*a: str) -> None:
+        subprocess.run([openssl, *a], check=True, capture_output=True, timeout=60)
+
+    out = {}
+    for ca in ("ca", "other_ca"):
+        run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj", f"/CN={ca}",
+            "-keyout", str(d / f"{ca}.key"), "-out", str(d / f"{ca}.pem"))
+    ext = d / "san.ext"
+    ext.write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    for name, ca in (("bridge", "ca"), ("peer", "ca"), ("stranger", "other_ca")):
+        run("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=localhost",
+            "-keyout", str(d / f"{name}.key"), "-out", str(d / f"{name}.csr"))
+        run("x509", "-req", "-in", str(d / f"{name}.csr"), "-CA", str(d / f"{ca}.pem"), "-CAkey", str(d / f"{ca}.key"),
+            "-CAcreateserial", "-days", "2", "-extfile", str(ext), "-out", str(d / f"{name}.pem"))
+        out[name] = (d / f"{name}.pem", d / f"{name}.key")
+    out["ca"] = d / "ca.pem"
+    return out
+
+
+def tls_peer(port: int, ca, cert=None) -> Peer:
+    p = Peer.__new__(Peer)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([f"tls/localhost:{port}"]))
+    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(ca)))
+    conf.insert_json5("transport/link/tls/enable_mtls", "true")
+    if cert is not None:
+        conf.insert_json5("transport/link/tls/connect_certificate", json.dumps(str(cert[0])))
+        conf.insert_json5("transport/link/tls/connect_private_key", json.dumps(str(cert[1])))
+    p.session = zenoh.open(conf)
+    return p
+
+
+def test_with_mutual_tls_only_a_peer_with_a_signed_certificate_gets_in(module_system, tmp_path):
+    s = module_system
+    c = certificates(tmp_path)
+    port = free_port()
+    log = tmp_path / "ros2-tls.log"
+    args = [str(pliant_bin()), "ros2", "--ns", s.ns, "--iceoryx2-prefix", s.prefix, "--allow-commands"]
+    args += ["--listen", f"tls/localhost:{port}", "--python", sys.executable]
+    args += ["--tls-ca", str(c["ca"]), "--tls-cert", str(c["bridge"][0]), "--tls-key", str(c["bridge"][1])]
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, env=child_env(), cwd=REPO, start_new_session=True)
+    peers = []
+    try:
+        good = tls_peer(port, c["ca"], c["peer"])
+        peers.append(good)
+        node = f"/%{s.ns}/pliant_bridge"
+        until("the bridge's node over mutual TLS", lambda: any(t.endswith(node) for t in good.tokens()))
+        q = list(s.robot.sensors().q_s)
+        before = s.robot.status().setpoint_seq
+        target = key(s.ns, "target_joint", "sensor_msgs/msg/JointState")
+        for who, cert in (("no certificate", None), ("another CA's certificate", c["stranger"])):
+            stranger = tls_peer(port, c["ca"], cert)
+            peers.append(stranger)
+            time.sleep(0.3)
+            stranger.put(target, joint_target(q), 50)
+            sub = stranger.subscribe(key(s.ns, "joint_states", "sensor_msgs/msg/JointState"))
+            time.sleep(0.5)
+            assert sub.try_recv() is None, who
+            assert s.robot.status().setpoint_seq == before, who
+        replies = Replies(good, s.ns)
+        good.put(target, joint_target(q), 51)
+        assert replies.wait(51)["verdict"] == "accepted"
+    finally:
+        for p in peers:
+            p.close()
+        code = stop(proc)
+    assert code == 0, log.read_text()
+    assert "mutual TLS" in log.read_text()
+
+
+def test_tls_options_are_checked_before_anything_starts(tmp_path):
+    f = tmp_path / "x.pem"
+    f.write_text("")
+    for args, want in (
+        (["--listen", "tls/localhost:7999"], "a tls/ endpoint needs --tls-ca"),
+        (["--tls-ca", str(f), "--tls-cert", str(f), "--tls-key", str(f), "--listen", "tcp/127.0.0.1:7999"],
+         "accepted tls/ endpoints only"),
+    ):
+        out = subprocess.run([str(pliant_bin()), "ros2", *args], capture_output=True, text=True, timeout=60, env=child_env())
+        assert out.returncode == 2 and want in out.stderr, (args, out.stderr)

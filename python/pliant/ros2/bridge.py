@@ -206,6 +206,7 @@ class Bridge:
         if args.auth_user:
             conf.insert_json5("transport/auth/usrpwd/user", json.dumps(args.auth_user))
             conf.insert_json5("transport/auth/usrpwd/password", json.dumps(args.auth_password))
+        tls_config(conf, args)
         self.session = zenoh.open(conf)
         self.zid = str(self.session.zid())
         self.graph = rmw.Graph(args.domain, self.zid, f"/{self.ns}", args.node_name)
@@ -570,6 +571,29 @@ class Bridge:
         self.session.close()
 
 
+def tls_config(conf, args: argparse.Namespace) -> None:
+    """Zenoh's TLS with client certificates (mutual TLS): the bridge
+    shows its certificate on its tls/ endpoints, both ways, and takes only
+    peers whose certificate the CA signed."""
+    if not args.tls_ca:
+        return
+    for k, v in (
+        ("root_ca_certificate", args.tls_ca),
+        ("listen_certificate", args.tls_cert),
+        ("listen_private_key", args.tls_key),
+        ("connect_certificate", args.tls_cert),
+        ("connect_private_key", args.tls_key),
+    ):
+        conf.insert_json5(f"transport/link/tls/{k}", json.dumps(str(v)))
+    conf.insert_json5("transport/link/tls/enable_mtls", "true")
+
+
+def add_tls_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tls-ca", default=None, help="the CA certificate (PEM) that signs every peer's certificate; with --tls-cert and --tls-key: mutual TLS on tls/ endpoints")
+    p.add_argument("--tls-cert", default=None, help="this side's certificate (PEM)")
+    p.add_argument("--tls-key", default=None, help="this side's private key (PEM)")
+
+
 def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="pliant ros2",
@@ -591,6 +615,7 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     p.add_argument("--iceoryx2-prefix", default=None)
     p.add_argument("--iceoryx2-config", default=None)
     p.add_argument("--duration", type=float, default=None, help="stop after this long, s (default: until SIGINT or SIGTERM)")
+    add_tls_args(p)
     return p.parse_args(argv)
 
 
@@ -633,7 +658,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     log(
         f"node /{bridge.ns}/{args.node_name} on domain {args.domain} ({endpoints}; zid {bridge.zid}); "
         f"commands from the network {'taken' if bridge.allow_commands else 'refused'}; "
-        f"{'peers authenticated by ' + str(args.auth_dictionary) if args.auth_dictionary else 'no authentication'}"
+        f"{'peers authenticated by ' + str(args.auth_dictionary) if args.auth_dictionary else 'no password required'}; "
+        f"{'mutual TLS, peers signed by ' + str(args.tls_ca) if args.tls_ca else 'no TLS'}"
     )
     end = math.inf if args.duration is None else time.monotonic() + args.duration
     try:

@@ -16,7 +16,7 @@ import time
 from typing import List, Optional
 
 from .. import ipc
-from . import relay
+from . import bridge, relay
 
 
 def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
@@ -29,6 +29,7 @@ def parse_args(argv: Optional[List[str]] = None) -> argparse.Namespace:
     p.add_argument("--auth-user", default=None)
     p.add_argument("--auth-password-file", default=None)
     p.add_argument("--duration", type=float, default=None)
+    bridge.add_tls_args(p)
     return p.parse_args(argv)
 
 
@@ -40,7 +41,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("connect/endpoints", json.dumps(args.connect))
-    conf.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:0"]))
+    scheme = "tls" if args.tls_ca else "tcp"
+    conf.insert_json5("listen/endpoints", json.dumps(args.listen or [f"{scheme}/127.0.0.1:0"]))
     if args.auth_user:
         try:
             with open(args.auth_password_file, encoding="utf-8") as f:
@@ -50,6 +52,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             return 2
         conf.insert_json5("transport/auth/usrpwd/user", json.dumps(args.auth_user))
         conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    bridge.tls_config(conf, args)
     stop = [False]
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))

@@ -18,6 +18,53 @@ use system::TargetArgs;
 /// Zenoh's endpoint kinds `--connect`/`--listen` take.
 const ENDPOINT_KINDS: [&str; 5] = ["tcp", "udp", "tls", "quic", "unixsock-stream"];
 
+/// Zenoh's TLS with client certificates, for `ros2` and `remote`.
+#[derive(Debug, Args)]
+pub struct TlsArgs {
+    /// Mutual TLS: the CA certificate (PEM) that must have signed every
+    /// peer's certificate; with --tls-cert and --tls-key, on tls/
+    /// endpoints only (a peer without such a certificate cannot connect).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
+    tls_ca: Option<PathBuf>,
+    /// This side's certificate (PEM), signed by the CA.
+    #[arg(long, value_name = "FILE", requires = "tls_ca")]
+    tls_cert: Option<PathBuf>,
+    /// This side's private key (PEM).
+    #[arg(long, value_name = "FILE", requires = "tls_ca")]
+    tls_key: Option<PathBuf>,
+}
+
+impl TlsArgs {
+    /// The files readable, and every endpoint a tls/ one when TLS is on
+    /// (a tcp/ endpoint beside it would let peers in without a
+    /// certificate); the bridge's arguments.
+    fn check(&self, endpoints: &[String]) -> Result<Vec<std::ffi::OsString>> {
+        let Some(ca) = &self.tls_ca else {
+            if let Some(e) = endpoints.iter().find(|e| e.starts_with("tls/")) {
+                bail!("{e:?}: a tls/ endpoint needs --tls-ca, --tls-cert and --tls-key");
+            }
+            return Ok(Vec::new());
+        };
+        if let Some(e) = endpoints.iter().find(|e| !e.starts_with("tls/")) {
+            bail!(
+                "{e:?} with --tls-ca: accepted tls/ endpoints only (a peer on another would need no certificate)"
+            );
+        }
+        let mut out = Vec::new();
+        for (option, f) in [
+            ("--tls-ca", Some(ca)),
+            ("--tls-cert", self.tls_cert.as_ref()),
+            ("--tls-key", self.tls_key.as_ref()),
+        ] {
+            let f = f.expect("clap requires all three");
+            std::fs::File::open(f).with_context(|| format!("{option} {}", f.display()))?;
+            out.push(option.into());
+            out.push(f.clone().into_os_string());
+        }
+        Ok(out)
+    }
+}
+
 /// `pliant ros2`.
 #[derive(Debug, Args)]
 pub struct Ros2Args {
@@ -65,6 +112,8 @@ pub struct Ros2Args {
     /// command line, where `ps` shows it).
     #[arg(long, value_name = "FILE", requires = "auth_user")]
     auth_password_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: TlsArgs,
     /// Stop after this long, s (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -152,12 +201,18 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     let mut c = std::process::Command::new(&a.python);
     c.args(["-m", "pliant.ros2", "--robot-info", &robot_info(&pkg)?]);
     c.args(["--ns", ns.as_str(), "--domain", &a.domain.to_string()]);
+    let tls = a
+        .tls
+        .check(&[a.connect.clone(), a.listen.clone()].concat())?;
+    // The defaults speak TLS too when it is on: a tcp/ listener beside it
+    // would take peers without a certificate.
+    let scheme = if tls.is_empty() { "tcp" } else { "tls" };
     let (connect, listen) = match (a.connect.is_empty(), a.listen.is_empty()) {
         (true, true) => (
-            vec!["tcp/127.0.0.1:7447".to_string()],
-            vec!["tcp/127.0.0.1:0".to_string()],
+            vec![format!("{scheme}/127.0.0.1:7447")],
+            vec![format!("{scheme}/127.0.0.1:0")],
         ),
-        (_, true) => (a.connect.clone(), vec!["tcp/127.0.0.1:0".to_string()]),
+        (_, true) => (a.connect.clone(), vec![format!("{scheme}/127.0.0.1:0")]),
         _ => (a.connect.clone(), a.listen.clone()),
     };
     for e in &connect {
@@ -186,6 +241,7 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
             .arg("--auth-password-file")
             .arg(f);
     }
+    c.args(tls);
     if let Some(p) = &a.robot.iceoryx2_prefix {
         c.args(["--iceoryx2-prefix", p]);
     }
@@ -229,6 +285,8 @@ pub struct RemoteArgs {
     /// A file whose first line is the password of --auth-user.
     #[arg(long, value_name = "FILE", requires = "auth_user")]
     auth_password_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: TlsArgs,
     /// Stop after this long, s (default: until Ctrl-C).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -254,9 +312,11 @@ fn remote_command(a: &RemoteArgs) -> Result<std::process::Command> {
     if let Some(f) = &a.auth_password_file {
         std::fs::File::open(f).with_context(|| format!("--auth-password-file {}", f.display()))?;
     }
+    let tls = a.tls.check(&a.connect)?;
     let ns = a.robot.namespace().context("--ns")?;
     let mut c = std::process::Command::new(&a.python);
     c.args(["-m", "pliant.ros2.remote", "--ns", ns.as_str()]);
+    c.args(tls);
     for e in &a.connect {
         c.args(["--connect", e]);
     }
