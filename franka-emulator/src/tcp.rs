@@ -278,6 +278,14 @@ fn answer(
         },
         Command::SetLoad => match Load::decode(msg).ok().and_then(|l| robot.loaded(&l)) {
             Some(m) => {
+                // Once per SetLoad, on the TCP thread: what the robot took,
+                // for the operator and for libfranka's tests.
+                wire::log_line!(
+                    "franka-emulator: load {} kg, centre of mass {:?} m in the flange frame, inertia {:?} kg m^2",
+                    m.0.mass,
+                    m.0.com,
+                    m.0.inertia
+                );
                 let mut s = lock(shared);
                 s.load = m.0;
                 // The clock thread takes it at its next tick (built here:

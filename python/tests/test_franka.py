@@ -252,6 +252,26 @@ def test_read_once_returns_the_emulators_joint_state(emulator, protocol):
 
 
 @pytest.mark.parametrize("protocol", [10, 5])
+def test_libfrankas_set_load_is_what_the_emulator_takes(emulator, protocol):
+    """SetLoad as Franka's own code encodes it (the message the franka
+    backend sends too): mass, centre of mass in the flange frame and the
+    inertia, each field where the emulator reads it."""
+    emu = emulator(protocol)
+    make, _ = CLIENTS[protocol]
+    robot = make(emu.address)
+    robot.set_load(0.75, [0.01, -0.02, 0.15], [0.001, 0.0, 0.0, 0.0, 0.002, 0.0, 0.0, 0.0, 0.003])
+    want = (
+        "load 0.75 kg, centre of mass [0.01, -0.02, 0.15] m in the flange frame, "
+        "inertia [0.001, 0.0, 0.0, 0.0, 0.002, 0.0, 0.0, 0.0, 0.003] kg m^2"
+    )
+    end = time.monotonic() + 10
+    while want not in emu.output() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert want in emu.output(), emu.output()
+    del robot
+
+
+@pytest.mark.parametrize("protocol", [10, 5])
 def test_a_torque_loop_holds_the_arm_against_gravity_and_moves_one_joint(emulator, protocol):
     emu = emulator(protocol)
     r = loop_in_own_process(protocol, emu.address, CYCLES)
