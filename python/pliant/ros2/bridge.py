@@ -41,6 +41,8 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
+import numpy as np
+
 from .. import ipc, wire
 from ..client import Robot, _qconj, _qmul, _rotation_vector
 from . import cdr, relay, rmw
@@ -383,17 +385,25 @@ class Bridge:
             self._sent.popitem(last=False)
         log(f"took {source['topic']} #{source['seq']} from {source['source']}")
 
-    def take_joint_target(self, sample) -> None:
-        source = self._source("target_joint", sample)
-        if not self._check_type(self.sub_joint, sample, source):
-            return
+    def _take(self, sub: Subscription, sample, message):
+        """(source, the decoded ``message``) of a goal from the network, or
+        (source, None) once it was refused: another type, commands not
+        enabled, malformed CDR."""
+        source = self._source(sub.topic, sample)
+        if not self._check_type(sub, sample, source):
+            return source, None
         if not self.allow_commands:
             self._drop("dropped_not_allowed", source, "commands from the network are not enabled (pliant ros2 --allow-commands)")
-            return
+            return source, None
         try:
-            m = cdr.JointState.decode(sample.payload.to_bytes())
+            return source, message.decode(sample.payload.to_bytes())
         except cdr.CdrError as e:
             self._drop("dropped_malformed", source, f"malformed CDR: {e}")
+            return source, None
+
+    def take_joint_target(self, sample) -> None:
+        source, m = self._take(self.sub_joint, sample, cdr.JointState)
+        if m is None:
             return
         if sorted(m.name) != sorted(self.names) or len(set(m.name)) != len(m.name):
             self._drop("dropped_joint_names", source, f"name = {m.name}: accepted each of {self.names} once")
@@ -433,16 +443,8 @@ class Bridge:
         self._send(sp, source)
 
     def take_pose_target(self, sample) -> None:
-        source = self._source("target_pose", sample)
-        if not self._check_type(self.sub_pose, sample, source):
-            return
-        if not self.allow_commands:
-            self._drop("dropped_not_allowed", source, "commands from the network are not enabled (pliant ros2 --allow-commands)")
-            return
-        try:
-            m = cdr.PoseStamped.decode(sample.payload.to_bytes())
-        except cdr.CdrError as e:
-            self._drop("dropped_malformed", source, f"malformed CDR: {e}")
+        source, m = self._take(self.sub_pose, sample, cdr.PoseStamped)
+        if m is None:
             return
         if m.header.frame_id not in ("", self.info.base_frame):
             self._drop(
@@ -473,8 +475,6 @@ class Bridge:
         streaming = dt < STREAM_GAP_S and self._prev_target is not None and self._prev_target[0] == "pose"
         if streaming:
             p0, o0 = self._prev_target[1]
-            import numpy as np
-
             v = (np.asarray(m.position) - np.asarray(p0)) / dt
             omega = _rotation_vector(_qmul(np.asarray(o), _qconj(np.asarray(o0)))) / dt
             for k in range(3):
@@ -485,16 +485,8 @@ class Bridge:
         self._send(sp, source)
 
     def take_wrench(self, sample) -> None:
-        source = self._source("wrench", sample)
-        if not self._check_type(self.sub_wrench, sample, source):
-            return
-        if not self.allow_commands or self.tx_wrench is None:
-            self._drop("dropped_not_allowed", source, "commands from the network are not enabled (pliant ros2 --allow-commands)")
-            return
-        try:
-            m = cdr.WrenchStamped.decode(sample.payload.to_bytes())
-        except cdr.CdrError as e:
-            self._drop("dropped_malformed", source, f"malformed CDR: {e}")
+        source, m = self._take(self.sub_wrench, sample, cdr.WrenchStamped)
+        if m is None:
             return
         link = m.header.frame_id
         if link not in self.info.links:
@@ -517,6 +509,7 @@ class Bridge:
         w.duration_ns = 0 if all(v == 0.0 for v in values) else round(WRENCH_HOLD_S * 1e9)
         w.seq = ipc.monotonic_ns()
         w.stamp_ns = w.seq
+        assert self.tx_wrench is not None  # made with --allow-commands
         self.tx_wrench.update_connections()
         self.tx_wrench.send(w)
         self.counters["wrenches_taken"] += 1

@@ -18,9 +18,19 @@ use system::TargetArgs;
 /// Zenoh's endpoint kinds `--connect`/`--listen` take.
 const ENDPOINT_KINDS: [&str; 5] = ["tcp", "udp", "tls", "quic", "unixsock-stream"];
 
-/// Zenoh's TLS with client certificates, for `ros2` and `remote`.
+/// What `ros2` and `remote` share: how their Zenoh session proves who
+/// it is (user/password, mutual TLS), how long it runs, and the Python
+/// that runs it.
 #[derive(Debug, Args)]
-pub struct TlsArgs {
+pub struct SessionArgs {
+    /// The user this side presents where the router or peer it connects
+    /// to asks (with --auth-password-file; the bridge's --auth-dictionary).
+    #[arg(long, value_name = "USER", requires = "auth_password_file")]
+    auth_user: Option<String>,
+    /// A file whose first line is the password of --auth-user (not on the
+    /// command line, where `ps` shows it).
+    #[arg(long, value_name = "FILE", requires = "auth_user")]
+    auth_password_file: Option<PathBuf>,
     /// Mutual TLS: the CA certificate (PEM) that must have signed every
     /// peer's certificate; with --tls-cert and --tls-key, on tls/
     /// endpoints only (a peer without such a certificate cannot connect).
@@ -32,36 +42,91 @@ pub struct TlsArgs {
     /// This side's private key (PEM).
     #[arg(long, value_name = "FILE", requires = "tls_ca")]
     tls_key: Option<PathBuf>,
+    /// Stop after this long, s (default: until Ctrl-C).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// The Python interpreter with the `pliant` package and eclipse-zenoh
+    /// (`pip install './python[ros2]'`).
+    #[arg(
+        long,
+        value_name = "PATH",
+        env = "PLIANT_PYTHON",
+        default_value = "python3"
+    )]
+    python: PathBuf,
 }
 
-impl TlsArgs {
-    /// The files readable, and every endpoint a tls/ one when TLS is on
-    /// (a tcp/ endpoint beside it would let peers in without a
-    /// certificate); the bridge's arguments.
+impl SessionArgs {
+    /// Whether mutual TLS is on.
+    fn tls(&self) -> bool {
+        self.tls_ca.is_some()
+    }
+
+    /// The options checked (the duration's range, the files readable,
+    /// every endpoint a tls/ one when TLS is on: a tcp/ endpoint beside it
+    /// would let peers in without a certificate), as the Python side's
+    /// arguments.
     fn check(&self, endpoints: &[String]) -> Result<Vec<std::ffi::OsString>> {
-        let Some(ca) = &self.tls_ca else {
-            if let Some(e) = endpoints.iter().find(|e| e.starts_with("tls/")) {
-                bail!("{e:?}: a tls/ endpoint needs --tls-ca, --tls-cert and --tls-key");
+        let mut out: Vec<std::ffi::OsString> = Vec::new();
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0) {
+                bail!("--duration {d} s: accepted > 0");
             }
-            return Ok(Vec::new());
-        };
-        if let Some(e) = endpoints.iter().find(|e| !e.starts_with("tls/")) {
-            bail!(
-                "{e:?} with --tls-ca: accepted tls/ endpoints only (a peer on another would need no certificate)"
-            );
+            out.extend(["--duration".into(), d.to_string().into()]);
         }
-        let mut out = Vec::new();
+        if self.tls() {
+            if let Some(e) = endpoints.iter().find(|e| !e.starts_with("tls/")) {
+                bail!(
+                    "{e:?} with --tls-ca: accepted tls/ endpoints only (a peer on another would need no certificate)"
+                );
+            }
+        } else if let Some(e) = endpoints.iter().find(|e| e.starts_with("tls/")) {
+            bail!("{e:?}: a tls/ endpoint needs --tls-ca, --tls-cert and --tls-key");
+        }
+        if let Some(u) = &self.auth_user {
+            out.extend(["--auth-user".into(), u.into()]);
+        }
         for (option, f) in [
-            ("--tls-ca", Some(ca)),
-            ("--tls-cert", self.tls_cert.as_ref()),
-            ("--tls-key", self.tls_key.as_ref()),
+            ("--auth-password-file", &self.auth_password_file),
+            ("--tls-ca", &self.tls_ca),
+            ("--tls-cert", &self.tls_cert),
+            ("--tls-key", &self.tls_key),
         ] {
-            let f = f.expect("clap requires all three");
-            std::fs::File::open(f).with_context(|| format!("{option} {}", f.display()))?;
-            out.push(option.into());
-            out.push(f.clone().into_os_string());
+            if let Some(f) = f {
+                std::fs::File::open(f).with_context(|| format!("{option} {}", f.display()))?;
+                out.extend([option.into(), f.clone().into_os_string()]);
+            }
         }
         Ok(out)
+    }
+
+    /// Becomes `command` (checked), or says why not: exit 2 for bad
+    /// options, 1 for a Python that cannot run.
+    fn exec(&self, name: &str, command: Result<std::process::Command>) -> ExitCode {
+        match command {
+            Ok(mut c) => {
+                let e = c.exec();
+                eprintln!(
+                    "pliant {name}: error: --python {}: cannot run it: {e} (a Python >= 3.11 with `pip install './python[ros2]'`)",
+                    self.python.display()
+                );
+                ExitCode::FAILURE
+            }
+            Err(e) => {
+                eprintln!("pliant {name}: error: {e:#}");
+                ExitCode::from(2)
+            }
+        }
+    }
+}
+
+/// The system's iceoryx2 options, handed on.
+fn iceoryx2_args(c: &mut std::process::Command, robot: &TargetArgs) {
+    if let Some(p) = &robot.iceoryx2_prefix {
+        c.args(["--iceoryx2-prefix", p]);
+    }
+    if let Some(p) = &robot.iceoryx2_config {
+        c.arg("--iceoryx2-config").arg(p);
     }
 }
 
@@ -104,28 +169,8 @@ pub struct Ros2Args {
     /// goals never arrive).
     #[arg(long, value_name = "FILE")]
     auth_dictionary: Option<PathBuf>,
-    /// The user this bridge presents where the router or peer it connects
-    /// to asks (with --auth-password-file).
-    #[arg(long, value_name = "USER", requires = "auth_password_file")]
-    auth_user: Option<String>,
-    /// A file whose first line is the password of --auth-user (not on the
-    /// command line, where `ps` shows it).
-    #[arg(long, value_name = "FILE", requires = "auth_user")]
-    auth_password_file: Option<PathBuf>,
     #[command(flatten)]
-    tls: TlsArgs,
-    /// Stop after this long, s (default: until Ctrl-C).
-    #[arg(long, value_name = "S")]
-    duration: Option<f64>,
-    /// The Python interpreter with the `pliant` package and eclipse-zenoh
-    /// (`pip install './python[ros2]'`).
-    #[arg(
-        long,
-        value_name = "PATH",
-        env = "PLIANT_PYTHON",
-        default_value = "python3"
-    )]
-    python: PathBuf,
+    session: SessionArgs,
 }
 
 /// `proto/address` with a known proto, or an error naming the option and
@@ -177,36 +222,26 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     {
         bail!("--rate {r} Hz: accepted 0 < HZ <= 1000");
     }
-    if let Some(d) = a.duration
-        && !(d.is_finite() && d > 0.0)
-    {
-        bail!("--duration {d} s: accepted > 0");
-    }
     for e in &a.connect {
         check_endpoint("--connect", e)?;
     }
     for e in &a.listen {
         check_endpoint("--listen", e)?;
     }
-    for (option, f) in [
-        ("--auth-dictionary", &a.auth_dictionary),
-        ("--auth-password-file", &a.auth_password_file),
-    ] {
-        if let Some(f) = f {
-            std::fs::File::open(f).with_context(|| format!("{option} {}", f.display()))?;
-        }
+    if let Some(f) = &a.auth_dictionary {
+        std::fs::File::open(f).with_context(|| format!("--auth-dictionary {}", f.display()))?;
     }
+    let session = a
+        .session
+        .check(&[a.connect.clone(), a.listen.clone()].concat())?;
     let pkg = a.robot.package().context("--robot")?;
     let ns = a.robot.namespace().context("--ns")?;
-    let mut c = std::process::Command::new(&a.python);
+    let mut c = std::process::Command::new(&a.session.python);
     c.args(["-m", "pliant.ros2", "--robot-info", &robot_info(&pkg)?]);
     c.args(["--ns", ns.as_str(), "--domain", &a.domain.to_string()]);
-    let tls = a
-        .tls
-        .check(&[a.connect.clone(), a.listen.clone()].concat())?;
     // The defaults speak TLS too when it is on: a tcp/ listener beside it
     // would take peers without a certificate.
-    let scheme = if tls.is_empty() { "tcp" } else { "tls" };
+    let scheme = if a.session.tls() { "tls" } else { "tcp" };
     let (connect, listen) = match (a.connect.is_empty(), a.listen.is_empty()) {
         (true, true) => (
             vec![format!("{scheme}/127.0.0.1:7447")],
@@ -224,9 +259,6 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     if let Some(r) = a.rate {
         c.args(["--rate", &r.to_string()]);
     }
-    if let Some(d) = a.duration {
-        c.args(["--duration", &d.to_string()]);
-    }
     if a.allow_commands {
         c.arg("--allow-commands");
     }
@@ -236,37 +268,14 @@ fn command(a: &Ros2Args) -> Result<std::process::Command> {
     if let Some(f) = &a.auth_dictionary {
         c.arg("--auth-dictionary").arg(f);
     }
-    if let (Some(u), Some(f)) = (&a.auth_user, &a.auth_password_file) {
-        c.args(["--auth-user", u])
-            .arg("--auth-password-file")
-            .arg(f);
-    }
-    c.args(tls);
-    if let Some(p) = &a.robot.iceoryx2_prefix {
-        c.args(["--iceoryx2-prefix", p]);
-    }
-    if let Some(p) = &a.robot.iceoryx2_config {
-        c.arg("--iceoryx2-config").arg(p);
-    }
+    c.args(session);
+    iceoryx2_args(&mut c, &a.robot);
     Ok(c)
 }
 
 /// Run `pliant ros2`: checked, then replaced by the bridge process.
 pub fn run(a: Ros2Args) -> ExitCode {
-    match command(&a) {
-        Ok(mut c) => {
-            let e = c.exec();
-            eprintln!(
-                "pliant ros2: error: --python {}: cannot run it: {e} (a Python >= 3.11 with `pip install './python[ros2]'`)",
-                a.python.display()
-            );
-            ExitCode::FAILURE
-        }
-        Err(e) => {
-            eprintln!("pliant ros2: error: {e:#}");
-            ExitCode::from(2)
-        }
-    }
+    a.session.exec("ros2", command(&a))
 }
 
 /// `pliant remote`.
@@ -278,79 +287,27 @@ pub struct RemoteArgs {
     /// e.g. tcp/10.0.0.2:7448; repeatable.
     #[arg(long, value_name = "ENDPOINT", required = true)]
     connect: Vec<String>,
-    /// The user this host presents (with --auth-password-file), where the
-    /// robot host's bridge asks (--auth-dictionary).
-    #[arg(long, value_name = "USER", requires = "auth_password_file")]
-    auth_user: Option<String>,
-    /// A file whose first line is the password of --auth-user.
-    #[arg(long, value_name = "FILE", requires = "auth_user")]
-    auth_password_file: Option<PathBuf>,
     #[command(flatten)]
-    tls: TlsArgs,
-    /// Stop after this long, s (default: until Ctrl-C).
-    #[arg(long, value_name = "S")]
-    duration: Option<f64>,
-    /// The Python interpreter with the `pliant` package and eclipse-zenoh.
-    #[arg(
-        long,
-        value_name = "PATH",
-        env = "PLIANT_PYTHON",
-        default_value = "python3"
-    )]
-    python: PathBuf,
+    session: SessionArgs,
 }
 
 fn remote_command(a: &RemoteArgs) -> Result<std::process::Command> {
     for e in &a.connect {
         check_endpoint("--connect", e)?;
     }
-    if let Some(d) = a.duration
-        && !(d.is_finite() && d > 0.0)
-    {
-        bail!("--duration {d} s: accepted > 0");
-    }
-    if let Some(f) = &a.auth_password_file {
-        std::fs::File::open(f).with_context(|| format!("--auth-password-file {}", f.display()))?;
-    }
-    let tls = a.tls.check(&a.connect)?;
+    let session = a.session.check(&a.connect)?;
     let ns = a.robot.namespace().context("--ns")?;
-    let mut c = std::process::Command::new(&a.python);
+    let mut c = std::process::Command::new(&a.session.python);
     c.args(["-m", "pliant.ros2.remote", "--ns", ns.as_str()]);
-    c.args(tls);
     for e in &a.connect {
         c.args(["--connect", e]);
     }
-    if let (Some(u), Some(f)) = (&a.auth_user, &a.auth_password_file) {
-        c.args(["--auth-user", u])
-            .arg("--auth-password-file")
-            .arg(f);
-    }
-    if let Some(d) = a.duration {
-        c.args(["--duration", &d.to_string()]);
-    }
-    if let Some(p) = &a.robot.iceoryx2_prefix {
-        c.args(["--iceoryx2-prefix", p]);
-    }
-    if let Some(p) = &a.robot.iceoryx2_config {
-        c.arg("--iceoryx2-config").arg(p);
-    }
+    c.args(session);
+    iceoryx2_args(&mut c, &a.robot);
     Ok(c)
 }
 
 /// Run `pliant remote`: checked, then replaced by the mirror process.
 pub fn run_remote(a: RemoteArgs) -> ExitCode {
-    match remote_command(&a) {
-        Ok(mut c) => {
-            let e = c.exec();
-            eprintln!(
-                "pliant remote: error: --python {}: cannot run it: {e} (a Python >= 3.11 with `pip install './python[ros2]'`)",
-                a.python.display()
-            );
-            ExitCode::FAILURE
-        }
-        Err(e) => {
-            eprintln!("pliant remote: error: {e:#}");
-            ExitCode::from(2)
-        }
-    }
+    a.session.exec("remote", remote_command(&a))
 }
