@@ -60,6 +60,10 @@ pub(crate) struct Derived {
     pub substeps: u32,
     /// Friction observer static bound, breakaway / (B K_l K_lp), rad.
     pub observer_bound: Vec<f64>,
+    /// The links' contact spheres.
+    pub spheres: Vec<sim_plant::scene::ContactSphere>,
+    /// Where they came from, in words.
+    pub spheres_from: String,
 }
 
 impl Derived {
@@ -123,7 +127,10 @@ impl Derived {
         } else {
             1.0
         };
+        let (spheres, spheres_from) = crate::spheres::contact_spheres(&model, &src.text);
         let mut d = Self {
+            spheres,
+            spheres_from,
             name,
             urdf_name: src.urdf_name.clone(),
             source: src.file.clone(),
@@ -203,7 +210,7 @@ impl Derived {
         let bv = JointVector::from_column_slice(&self.b);
         let omega_max = [JointVector::zeros(n), q.clone()]
             .iter()
-            .map(|qq| sim_plant::max_natural_frequency(model, &params, &stops, &bv, qq))
+            .map(|qq| sim_plant::max_natural_frequency(model, &params, &stops, &bv, qq, None))
             .fold(0.0, f64::max);
         if !omega_max.is_finite() {
             bail!(

@@ -35,6 +35,7 @@
 mod chain;
 mod derive;
 mod home;
+mod spheres;
 mod text;
 
 use std::path::PathBuf;

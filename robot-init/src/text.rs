@@ -123,6 +123,20 @@ impl Derived {
              substeps = {}\n",
             self.omega_max, self.substeps
         );
+        let _ = writeln!(
+            s,
+            "# The spheres each link touches the scene's obstacles with (centre m in the\n\
+             # link's frame, radius m): {}. Edit freely.\ncontact_sphere = [",
+            self.spheres_from
+        );
+        for c in &self.spheres {
+            let _ = writeln!(
+                s,
+                "    {{ link = {:?}, center = [{:?}, {:?}, {:?}], radius = {:?} }},",
+                c.link, c.center[0], c.center[1], c.center[2], c.radius
+            );
+        }
+        let _ = writeln!(s, "]\n");
         for (i, j) in self.model.joints().iter().enumerate() {
             let _ = writeln!(
                 s,

@@ -130,6 +130,9 @@ pub struct Package {
     pub plant: toml::Table,
     /// `[hal]` as written.
     pub hal: toml::Table,
+    /// `[scene]` as written (empty when absent): the static world the
+    /// simulated arm can touch, merged into the plant's `scene`.
+    pub scene: toml::Table,
     /// `[gripper]`, when the arm carries a hand with its own controller.
     pub gripper: Option<GripperSection>,
 }
@@ -149,7 +152,15 @@ pub struct PackageError {
 }
 
 /// The tables `robot.toml` may hold.
-pub const TABLES: [&str; 6] = ["robot", "demo", "controller", "plant", "hal", "gripper"];
+pub const TABLES: [&str; 7] = [
+    "robot",
+    "demo",
+    "controller",
+    "plant",
+    "scene",
+    "hal",
+    "gripper",
+];
 
 impl Package {
     /// The built-in package `name`.

@@ -55,6 +55,7 @@ impl Package {
         let controller = table("controller", true)?;
         let plant = table("plant", true)?;
         let hal = table("hal", true)?;
+        let scene = table("scene", false)?;
         let gripper_t = root.remove("gripper");
         let robot: RobotSection = typed(robot_t, "robot").map_err(|(k, m)| err(&k, m))?;
         let demo: DemoSection = typed(demo_t, "demo").map_err(|(k, m)| err(&k, m))?;
@@ -87,6 +88,7 @@ impl Package {
             controller,
             plant,
             hal,
+            scene,
             gripper,
         })
     }

@@ -1,6 +1,6 @@
 //! Compliant contact between a link's contact sphere and a static
-//! obstacle (issue 28's first step: the model, pure and tested alone; the
-//! plant does not call it yet).
+//! obstacle: the model, pure and tested alone. The plant applies it to
+//! its links' spheres inside its substeps (`Plant`'s crate docs).
 //!
 //! # The model
 //! - **Geometry.** A link carries spheres (centre, radius); an obstacle is
@@ -117,9 +117,24 @@ pub struct Contact {
 /// The contact of the sphere at `center` (world, m) with `radius` (m) and
 /// `obstacle`, if they overlap.
 pub fn detect(obstacle: &Obstacle, center: &Point3<f64>, radius: f64) -> Option<Contact> {
-    let c = obstacle.pose.inverse_transform_point(center);
-    // Signed distance from the sphere's centre to the surface and the
-    // outward normal there, in the obstacle's frame.
+    let (distance, n) = signed_distance(obstacle, center)?;
+    let depth = radius - distance;
+    if depth <= 0.0 {
+        return None;
+    }
+    Some(Contact {
+        depth,
+        normal: n,
+        point: center - n * radius,
+    })
+}
+
+/// Signed distance (m) from `point` (world) to the obstacle's surface,
+/// negative inside, and the outward unit normal there (world axes);
+/// `None` at the very centre of a sphere or on a capsule's axis (no
+/// direction to push).
+pub fn signed_distance(obstacle: &Obstacle, point: &Point3<f64>) -> Option<(f64, Vector3)> {
+    let c = obstacle.pose.inverse_transform_point(point);
     let (distance, normal) = match obstacle.shape {
         Shape::Plane => (c.z, Vector3::z()),
         Shape::Sphere { radius: r } => away_from(&c.coords, r)?,
@@ -132,16 +147,7 @@ pub fn detect(obstacle: &Obstacle, center: &Point3<f64>, radius: f64) -> Option<
         }
         Shape::Box { half } => box_distance(&c.coords, &half)?,
     };
-    let depth = radius - distance;
-    if depth <= 0.0 {
-        return None;
-    }
-    let n = obstacle.pose.rotation * normal;
-    Some(Contact {
-        depth,
-        normal: n,
-        point: center - n * radius,
-    })
+    Some((distance, obstacle.pose.rotation * normal))
 }
 
 /// Distance from a sphere of radius `r` at the origin to `v`, and the

@@ -16,12 +16,19 @@ pub struct Energy {
     pub potential: f64,
     /// ½ K_stop · penetration² summed over end stops in contact, J.
     pub stops: f64,
+    /// ½ k δ² summed over the contact spheres in an obstacle, J.
+    pub contact: f64,
 }
 
 impl Energy {
     /// Sum of all terms, J.
     pub fn total(&self) -> f64 {
-        self.kinetic_link + self.kinetic_motor + self.spring + self.potential + self.stops
+        self.kinetic_link
+            + self.kinetic_motor
+            + self.spring
+            + self.potential
+            + self.stops
+            + self.contact
     }
 }
 
@@ -69,7 +76,13 @@ impl Plant {
                 potential -= g.dot(&self.data.sub_h[i + 1]);
             }
         }
+        // The gravity pass left the placements at q.
+        let contact = self
+            .contacts
+            .as_ref()
+            .map_or(0.0, |c| c.potential(&self.data));
         Energy {
+            contact,
             kinetic_link,
             kinetic_motor,
             spring,

@@ -82,6 +82,7 @@ impl Plant {
         if self.params.switches.rigid {
             for _ in 0..substeps {
                 self.external_torque();
+                self.contact_torque_exact();
                 self.substep_rigid(braked);
             }
         } else {
@@ -89,6 +90,7 @@ impl Plant {
                 Integrator::AbaPerSubstep => {
                     for _ in 0..substeps {
                         self.external_torque();
+                        self.contact_torque_exact();
                         self.substep_aba(braked);
                     }
                 }
@@ -118,8 +120,21 @@ impl Plant {
             for i in 0..self.model.nq() {
                 self.ws.qd_chunk[i] = self.state.qd[i];
             }
+            if let Some(c) = &mut self.contacts {
+                // The link-side call left the placements at q_m in `data`.
+                c.prepare(
+                    &self.model,
+                    &self.data,
+                    &self.ws.q_mid,
+                    &self.ws.qd_mid,
+                    tau,
+                );
+            }
             for _ in 0..len {
                 self.external_torque_multi_rate();
+                if let Some(c) = &mut self.contacts {
+                    c.torque(&self.state.q, &self.state.qd, &mut self.ws.tau_contact);
+                }
                 self.substep_multi_rate(braked);
             }
             for i in 0..self.model.nq() {
@@ -192,6 +207,7 @@ impl Plant {
         let (q, qd) = (&s.q.as_slice()[..n], &s.qd.as_slice()[..n]);
         let (th, thd) = (&s.theta.as_slice()[..n], &s.theta_dot.as_slice()[..n]);
         let (jt_f, bias) = (&ws.jt_f.as_slice()[..n], &ws.bias.as_slice()[..n]);
+        let tau_c = &ws.tau_contact.as_slice()[..n];
         let stops = &self.stops[..n];
         let tau_j_out = &mut s.tau_j.as_mut_slice()[..n];
         let rhs = &mut ws.rhs.as_mut_slice()[..n];
@@ -199,7 +215,8 @@ impl Plant {
         for i in 0..n {
             let tau_j = ks[i] * (th[i] - q[i]) + ds[i] * (thd[i] - qd[i]);
             tau_j_out[i] = tau_j;
-            rhs[i] = tau_j + jt_f[i] + stop_torque(q[i], qd[i], stops[i], limits) - bias[i];
+            rhs[i] =
+                tau_j + jt_f[i] + tau_c[i] + stop_torque(q[i], qd[i], stops[i], limits) - bias[i];
         }
         // q̈ = M⁻¹ rhs: M⁻¹ is symmetric, so row i is column i, contiguous
         // in the column-major storage; one dot product per joint keeps each
@@ -227,6 +244,7 @@ impl Plant {
             s.tau_j[i] = tau_j;
             ws.tau_link[i] = tau_j
                 + ws.jt_f[i]
+                + ws.tau_contact[i]
                 + stop_torque(s.q[i], s.qd[i], self.stops[i], &self.params.limits);
         }
         // Midpoint-predicted velocity for C(q, q̇) q̇ (module docs).
@@ -320,7 +338,7 @@ impl Plant {
             let nle = nonlinear_effects(&self.model, &mut self.data, &s.q, &s.qd);
             for i in 0..n {
                 let stop = stop_torque(s.q[i], s.qd[i], self.stops[i], &self.params.limits);
-                let net = ws.tau_m[i] + ws.jt_f[i] + stop - nle[i];
+                let net = ws.tau_m[i] + ws.jt_f[i] + ws.tau_contact[i] + stop - nle[i];
                 let f = karnopp(s.qd[i], net, &self.friction[i]);
                 ws.tau_f[i] = f.tau;
                 ws.stuck[i] = f.stuck;
@@ -328,7 +346,7 @@ impl Plant {
         }
         for i in 0..n {
             let stop = stop_torque(s.q[i], s.qd[i], self.stops[i], &self.params.limits);
-            ws.tau_link[i] = ws.tau_m[i] - ws.tau_f[i] + ws.jt_f[i] + stop;
+            ws.tau_link[i] = ws.tau_m[i] - ws.tau_f[i] + ws.jt_f[i] + ws.tau_contact[i] + stop;
         }
         if self.params.switches.no_rotor_inertia {
             let qdd = aba(&self.model, &mut self.data, &s.q, &s.qd, &ws.tau_link);
@@ -364,6 +382,22 @@ impl Plant {
             s.q[i] += h * s.qd[i];
             s.theta[i] = s.q[i];
             s.theta_dot[i] = s.qd[i];
+        }
+    }
+
+    /// The exact schemes' contact torque: the spheres at the substep's own
+    /// state (kinematics, Jacobians, pairs) into `ws.tau_contact`.
+    fn contact_torque_exact(&mut self) {
+        if let Some(c) = &mut self.contacts {
+            forward_kinematics(&self.model, &mut self.data, &self.state.q);
+            c.prepare(
+                &self.model,
+                &self.data,
+                &self.state.q,
+                &self.state.qd,
+                self.h,
+            );
+            c.torque(&self.state.q, &self.state.qd, &mut self.ws.tau_contact);
         }
     }
 

@@ -59,7 +59,9 @@ pub mod friction;
 pub mod integrate;
 pub mod params;
 mod plant;
+pub mod scene;
 mod stability;
+mod touch;
 mod validate;
 
 pub use energy::Energy;
@@ -71,3 +73,4 @@ pub use params::{
 };
 pub use plant::{Command, MAX_OMEGA_H, Plant, Readings, TrueState, quantise};
 pub use stability::max_natural_frequency;
+pub use touch::ActiveContact;

@@ -66,6 +66,8 @@
 //!   0.03 Nm standard deviation, no bias.
 
 use serde::{Deserialize, Serialize};
+
+use crate::scene::{ContactSphere, SceneParams};
 use thiserror::Error;
 
 /// The embedded Gen3 parameter file.
@@ -201,6 +203,11 @@ pub struct PlantParams {
     pub sensor: SensorParams,
     /// End stops.
     pub limits: LimitParams,
+    /// The spheres the links touch obstacles with (none: no contact).
+    #[serde(default)]
+    pub contact_sphere: Vec<ContactSphere>,
+    /// The static obstacles and their contact law.
+    pub scene: SceneParams,
     /// One entry per model joint, in model order.
     pub joint: Vec<JointParams>,
 }
@@ -252,6 +259,15 @@ pub enum ParamsError {
         /// Value as given, kg·m².
         value: f64,
     },
+    /// A value that is not a number out of range: a name, a missing or
+    /// extra key.
+    #[error("plant parameter {field}: {message}")]
+    Invalid {
+        /// Field path, e.g. `scene.obstacle[0].radius`.
+        field: String,
+        /// What is wrong and what is accepted.
+        message: String,
+    },
     /// `no_rotor_inertia` without `rigid`.
     #[error(
         "switches.no_rotor_inertia requires switches.rigid: an elastic joint needs rotor inertia"
@@ -266,10 +282,15 @@ impl PlantParams {
             .expect("the built-in Gen3 package's [plant] parses (tested)")
     }
 
-    /// A robot package's plant: its `[plant]` table merged over
-    /// [`DEFAULTS_TOML`]. Does not validate against a model.
+    /// A robot package's plant: its `[plant]` table, with its `[scene]` as
+    /// `scene`, merged over [`DEFAULTS_TOML`]. Does not validate against a
+    /// model.
     pub fn for_package(pkg: &robots::Package) -> Result<Self, ParamsError> {
-        Self::defaults_merged(pkg.plant.clone())?
+        let mut plant = pkg.plant.clone();
+        if !pkg.scene.is_empty() {
+            plant.insert("scene".into(), toml::Value::Table(pkg.scene.clone()));
+        }
+        Self::defaults_merged(plant)?
             .try_into()
             .map_err(|e: toml::de::Error| ParamsError::Parse(e.to_string()))
     }

@@ -7,8 +7,9 @@ use crate::error::{PlantError, StateError, StepError, WrenchError};
 use crate::friction::FrictionParams;
 use crate::params::PlantParams;
 use crate::stability::max_natural_frequency;
+use crate::touch::{ActiveContact, ContactSet};
 use model::math::{Jacobian, JointMatrix, JointVector, Vector6};
-use model::{Data, FrameId, Model, gravity};
+use model::{Data, FrameId, Model, forward_kinematics, gravity};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -110,6 +111,8 @@ pub(crate) struct Workspace {
     /// Multi-rate: mean link acceleration over the last chunk, rad/s² (0
     /// after a reset).
     pub qdd_mean: JointVector,
+    /// Σ Jᵀ F of the contacts of the last substep, Nm.
+    pub tau_contact: JointVector,
 }
 
 /// The simulated elastic-joint arm. See the crate docs for the model.
@@ -144,6 +147,8 @@ pub struct Plant {
     /// Evaluations of the link dynamics by the multi-rate scheme since
     /// construction (not reset).
     pub(crate) link_evaluations: u64,
+    /// The links' spheres against the scene; `None` when nothing can touch.
+    pub(crate) contacts: Option<ContactSet>,
 }
 
 impl TrueState {
@@ -199,6 +204,7 @@ impl Workspace {
             qd_mid: z(),
             qd_chunk: z(),
             qdd_mean: z(),
+            tau_contact: z(),
         }
     }
 }
@@ -243,7 +249,27 @@ impl Plant {
                 }
             }),
         );
-        let omega_max = max_natural_frequency(&model, &params, &stops, &b, &JointVector::zeros(n));
+        let mut contacts =
+            ContactSet::new(&model, &params.contact_sphere, params.scene.obstacles());
+        // What contact can add to the link stiffness, at q = 0 like the
+        // rest of the check: the stiffest obstacle's k on every sphere.
+        let k_contact = contacts.as_mut().map(|c| {
+            let k = c
+                .obstacles()
+                .iter()
+                .fold(0.0_f64, |k, o| k.max(o.params.stiffness));
+            let mut data = Data::new(&model);
+            forward_kinematics(&model, &mut data, &JointVector::zeros(n));
+            c.jt_j(&model, &data) * k
+        });
+        let omega_max = max_natural_frequency(
+            &model,
+            &params,
+            &stops,
+            &b,
+            &JointVector::zeros(n),
+            k_contact.as_ref(),
+        );
         if omega_max * h > MAX_OMEGA_H {
             let min_substeps = (omega_max * params.control_period / MAX_OMEGA_H).ceil() as u64;
             return Err(PlantError::SubstepTooLong {
@@ -293,6 +319,7 @@ impl Plant {
             periods: 0,
             wrench: None,
             link_evaluations: 0,
+            contacts,
         };
         plant.update_readings();
         Ok(plant)
@@ -365,6 +392,10 @@ impl Plant {
         self.ws.tau_f.fill(0.0);
         self.ws.qdd.fill(0.0);
         self.ws.qdd_mean.fill(0.0);
+        self.ws.tau_contact.fill(0.0);
+        if let Some(c) = &mut self.contacts {
+            c.clear();
+        }
         self.update_tau_j();
         self.update_readings();
         Ok(())
@@ -472,6 +503,17 @@ impl Plant {
     /// (0 once the wrench has ended and another substep ran).
     pub fn external_joint_torque(&self) -> &JointVector {
         &self.ws.jt_f
+    }
+
+    /// The contacts of the last substep: each touching sphere–obstacle
+    /// pair's point, normal, depth and force (empty without a scene).
+    pub fn contacts(&self) -> &[ActiveContact] {
+        self.contacts.as_ref().map_or(&[], |c| c.active())
+    }
+
+    /// Joint torque of the contacts of the last substep, Σ Jᵀ F, Nm.
+    pub fn contact_joint_torque(&self) -> &JointVector {
+        &self.ws.tau_contact
     }
 
     /// Advance one control period.

@@ -2,22 +2,27 @@
 //! check: ω_max² is the largest eigenvalue of M_full⁻¹ K_full.
 //!
 //! Elastic: coordinates (q, θ), M_full = diag(M(q), B),
-//! K_full = [[Ks + K_stop, −Ks], [−Ks, Ks]] (K_stop on joints with end stops,
-//! since the link may sit in one). Rigid: M(q) + B against K_stop alone.
+//! K_full = [[Ks + K_stop + K_c, −Ks], [−Ks, Ks]] (K_stop on joints with end
+//! stops, since the link may sit in one; K_c = k Σ Jᵀ J over the contact
+//! spheres with the stiffest obstacle's k, as if every sphere pressed in
+//! every direction at once). Rigid: M(q) + B against K_stop + K_c.
 //! Gravity and velocity terms are slow beside the springs and are left out.
 
 use crate::params::PlantParams;
 use model::math::{JointMatrix, JointVector};
 use model::{Data, Model, crba};
 
-/// ω_max (rad/s) at link position `q`, with stops `(lower, upper)` and rotor
-/// inertia `b` in use. Allocates (construction only).
+/// ω_max (rad/s) at link position `q`, with stops `(lower, upper)`, rotor
+/// inertia `b` in use and `k_contact`, the joint-space stiffness contact
+/// can add to the link (Nm/rad; `None`: no scene). Allocates
+/// (construction only).
 pub fn max_natural_frequency(
     model: &Model,
     params: &PlantParams,
     stops: &[(f64, f64)],
     b: &JointVector,
     q: &JointVector,
+    k_contact: Option<&JointMatrix>,
 ) -> f64 {
     let n = model.nq();
     let mut data = Data::new(model);
@@ -50,6 +55,11 @@ pub fn max_natural_frequency(
         }
         (mass, stiff)
     };
+    let mut stiff = stiff;
+    if let Some(k) = k_contact {
+        let mut link = stiff.view_mut((0, 0), (n, n));
+        link += k;
+    }
     let Some(chol) = mass.cholesky() else {
         return f64::INFINITY;
     };

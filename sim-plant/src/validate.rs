@@ -98,7 +98,8 @@ impl PlantParams {
             }
             j.validate(i, p.switches.rigid)?;
         }
-        Ok(())
+        crate::scene::check_spheres(&p.contact_sphere, model)?;
+        p.scene.check()
     }
 }
 

@@ -32,3 +32,28 @@ pub fn step(plant: &mut Plant, current: &[f64]) {
         }))
         .unwrap();
 }
+
+/// The lowest point of the plant's contact spheres at link position `q`,
+/// world z, m, and the sphere's index.
+pub fn lowest_sphere(plant: &Plant, q: &[f64]) -> (f64, usize) {
+    let model = plant.model();
+    let mut data = model::Data::new(model);
+    model::forward_kinematics(model, &mut data, &nalgebra::DVector::from_column_slice(q));
+    let mut low = (f64::INFINITY, 0);
+    for (i, s) in plant.params().contact_sphere.iter().enumerate() {
+        let id = model.frame_id(&s.link).unwrap();
+        let f = model::frame_placement(model, &data, id);
+        let c = f * nalgebra::Point3::from(s.center);
+        if c.z - s.radius < low.0 {
+            low = (c.z - s.radius, i);
+        }
+    }
+    low
+}
+
+/// `[scene]` with one obstacle given as TOML (a `[[scene.obstacle]]` body).
+pub fn with_obstacle(p: &mut PlantParams, obstacle: &str) {
+    *p = p
+        .merged_with_toml(&format!("[[scene.obstacle]]\n{obstacle}\n"))
+        .unwrap();
+}

@@ -9,4 +9,5 @@ static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 mod alloc;
 mod behaviour;
 mod common;
+mod contact;
 mod energy;

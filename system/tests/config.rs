@@ -144,7 +144,7 @@ fn unknown_keys_and_tables_are_refused_with_their_path() {
         &e,
         "plantt",
         Some(1),
-        &["unknown table", "controller, plant, hal"],
+        &["unknown table", "controller, plant, scene, hal"],
     );
 }
 

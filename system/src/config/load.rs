@@ -12,7 +12,7 @@ use robots::{LineIndex, value_at};
 use serde::de::DeserializeOwned;
 use sim_plant::{ParamsError, Plant, PlantError, PlantParams};
 
-use super::{ConfigError, LAW_NAMES, SystemConfig, TABLES};
+use super::{ConfigError, LAW_NAMES, SystemConfig};
 
 /// Where a refusal points: the file's name and its lines, for a key path.
 struct Place<'a> {
@@ -63,10 +63,10 @@ pub(super) fn load_over(
     // No value of any table means anything as NaN or infinity, enabled or
     // not: refused here, before a disabled extension could hide one.
     for (table, t) in [("controller", &c), ("plant", &p), ("hal", &h)] {
-        finite(t, table).map_err(|e| place.at(e))?;
+        finite(t, table).map_err(|e| place.at(scene_key(e)))?;
     }
     let controller: ControllerConfig = typed(c, "controller", &c_over).map_err(|e| place.at(e))?;
-    let plant: PlantParams = typed(p, "plant", &p_over).map_err(|e| place.at(e))?;
+    let plant: PlantParams = typed(p, "plant", &p_over).map_err(|e| place.at(scene_key(e)))?;
     let mut hal = HalConfig::from_table(&h).map_err(|e| hal_table_error(&place, e))?;
     check_law(&controller, &place)?;
     let c_params = controller.validate(model).map_err(|e| {
@@ -74,7 +74,7 @@ pub(super) fn load_over(
         place.err(Some(key), format!("controller.{e}"))
     })?;
     if let Err(e) = Plant::new(model.clone(), plant.clone()) {
-        return Err(place.at(plant_error(&plant, &e)));
+        return Err(place.at(scene_key(plant_error(&plant, &e))));
     }
     let actuators = hal.actuators().map_err(|e| actuator_error(&place, e))?;
     if actuators.n_joints() != model.nq() {
@@ -112,14 +112,25 @@ fn user_tables(text: &str, place: &Place, skip: &[&str]) -> Result<[toml::Table;
         message: format!("not valid TOML: {}", e.message()),
     })?;
     let mut tables: [toml::Table; 3] = Default::default();
+    let mut scene = None;
     for (key, value) in user.iter() {
         if skip.contains(&key.as_str()) {
             continue;
         }
-        let Some(i) = TABLES.iter().position(|t| t == key) else {
+        if key == "scene" {
+            let toml::Value::Table(t) = value else {
+                return Err(place.err(
+                    Some(key.clone()),
+                    format!("scene = {value}: accepted a table ([scene])"),
+                ));
+            };
+            scene = Some(t.clone());
+            continue;
+        }
+        let Some(i) = ["controller", "plant", "hal"].iter().position(|t| t == key) else {
             return Err(place.err(
                 Some(key.clone()),
-                format!("unknown table [{key}]: accepted tables controller, plant, hal"),
+                format!("unknown table [{key}]: accepted tables controller, plant, scene, hal"),
             ));
         };
         let toml::Value::Table(t) = value else {
@@ -130,7 +141,28 @@ fn user_tables(text: &str, place: &Place, skip: &[&str]) -> Result<[toml::Table;
         };
         tables[i] = t.clone();
     }
+    if tables[1].contains_key("scene") {
+        return Err(place.err(
+            Some("plant.scene".into()),
+            "[plant.scene]: accepted [scene], a table of its own (the world, not the arm)".into(),
+        ));
+    }
+    if let Some(t) = scene {
+        tables[1].insert("scene".into(), toml::Value::Table(t));
+    }
     Ok(tables)
+}
+
+/// A plant refusal's key and message as the file spells it: the plant's
+/// `scene` is the file's own `[scene]` table.
+fn scene_key((key, message): (String, String)) -> (String, String) {
+    match key.strip_prefix("plant.scene") {
+        Some(rest) => (
+            format!("scene{rest}"),
+            message.replacen("plant.scene", "scene", 1),
+        ),
+        None => (key, message),
+    }
 }
 
 /// `controller.law` names a law the `controller` binary runs.
@@ -410,6 +442,10 @@ fn plant_error(p: &PlantParams, e: &PlantError) -> (String, String) {
                     "plant.joint[{index}].name = '{given}': accepted '{expected}' (the model's joint at that index; entries merge by index)"
                 ),
             ),
+            ParamsError::Invalid { field, message } => (
+                format!("plant.{field}"),
+                format!("plant.{field}: {message}"),
+            ),
             ParamsError::NoRotorInertiaNeedsRigid => (
                 "plant.switches.no_rotor_inertia".into(),
                 "plant.switches.no_rotor_inertia = true: accepted only with plant.switches.rigid = true (an elastic joint needs rotor inertia)".into(),
@@ -423,8 +459,13 @@ fn plant_error(p: &PlantParams, e: &PlantError) -> (String, String) {
         } => (
             "plant.substeps".into(),
             format!(
-                "plant.substeps = {} (substep h = {substep} s): the plant's stability check fails: the fastest mode has omega_max = {omega_max:.1} rad/s, accepted omega_max * h <= {}, i.e. substeps >= {min_substeps} at control_period = {} s",
+                "plant.substeps = {} (substep h = {substep} s): the plant's stability check fails: the fastest mode has omega_max = {omega_max:.1} rad/s{}, accepted omega_max * h <= {}, i.e. substeps >= {min_substeps} at control_period = {} s",
                 p.substeps,
+                if p.scene.obstacle.is_empty() || p.contact_sphere.is_empty() {
+                    ""
+                } else {
+                    " (the scene's contact stiffness on every contact sphere included)"
+                },
                 sim_plant::MAX_OMEGA_H,
                 p.control_period
             ),

@@ -41,8 +41,9 @@ use load::load_over;
 /// The laws the `controller` binary runs (`controller.law`).
 pub use controller::LAW_NAMES;
 
-/// The tables a system file may hold.
-pub const TABLES: [&str; 3] = ["controller", "plant", "hal"];
+/// The tables a system file may hold. `[scene]` (the static world) is the
+/// plant's: it is merged into [`SystemConfig::plant`]'s `scene`.
+pub const TABLES: [&str; 4] = ["controller", "plant", "scene", "hal"];
 
 /// A whole system's configuration, merged and validated.
 #[derive(Debug, Clone, PartialEq)]
@@ -204,7 +205,13 @@ impl SystemConfig {
                 toml::Table::try_from(&self.controller).expect("controller config is TOML data"),
             ),
         );
-        t.insert("plant".into(), toml::Value::Table(self.plant.to_table()));
+        // The plant's scene is the file's own [scene] table.
+        let mut plant = self.plant.to_table();
+        let scene = plant.remove("scene");
+        t.insert("plant".into(), toml::Value::Table(plant));
+        if let Some(scene) = scene {
+            t.insert("scene".into(), scene);
+        }
         t.insert("hal".into(), toml::Value::Table(hal_table(&self.hal)));
         t
     }
@@ -216,7 +223,9 @@ impl SystemConfig {
         dir: &Path,
     ) -> anyhow::Result<Vec<(String, std::path::PathBuf)>> {
         let mut out = Vec::new();
-        let t = self.to_table();
+        let mut t = self.to_table();
+        // The sim-plant's own file holds its scene.
+        t.insert("plant".into(), toml::Value::Table(self.plant.to_table()));
         for (table, process) in [
             ("plant", "sim-plant"),
             ("hal", "hal"),
