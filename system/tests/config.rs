@@ -338,3 +338,65 @@ fn show_output_is_a_system_file_that_loads_to_the_same_config() {
     );
     assert_eq!(ok(&shown), c);
 }
+
+#[test]
+fn a_scene_is_its_own_table_checked_key_by_key_and_shown() {
+    let good = "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [0.5, 0.0, 0.1]\nhalf_extents = [0.3, 0.3, 0.05]\n";
+    let c = load_str(good, "sys.toml").unwrap();
+    assert_eq!(c.plant.scene.obstacle.len(), 1);
+    assert_eq!(
+        c.plant.scene.obstacle[0].half_extents,
+        Some([0.3, 0.3, 0.05])
+    );
+    let shown = c.to_annotated_toml();
+    assert!(
+        shown.contains("[[scene.obstacle]]\nhalf_extents = [0.3, 0.3, 0.05]  # m, > 0 each (box)"),
+        "{shown}"
+    );
+    assert!(shown.contains("[scene.contact]"), "{shown}");
+    // What `config show` prints loads again as a system file.
+    let again = load_str(&shown, "sys.toml").unwrap();
+    assert_eq!(again.plant, c.plant);
+    let cases = [
+        (
+            good.replace("half_extents = [0.3, 0.3, 0.05]\n", "radius = 0.1\n"),
+            "scene.obstacle[0].half_extents",
+            None,
+            "missing: shape = \"box\" needs it",
+        ),
+        (
+            good.replace("0.3, 0.3, 0.05", "0.3, -0.3, 0.05"),
+            "scene.obstacle[0].half_extents[1]",
+            Some(5),
+            "= -0.3: accepted > 0 m",
+        ),
+        (
+            good.replace("shape = \"box\"", "shape = \"cone\""),
+            "scene.obstacle[0].shape",
+            Some(3),
+            "cone",
+        ),
+        (
+            format!("{good}[scene.contact]\nstiffness = -5.0\n"),
+            "scene.contact.stiffness",
+            Some(7),
+            "= -5: accepted > 0 N/m",
+        ),
+        (
+            format!("{good}friction = -1.0\n"),
+            "scene.obstacle[0].friction",
+            Some(6),
+            "= -1: accepted >= 0",
+        ),
+        (
+            "[plant.scene]\nobstacle = []\n".to_string(),
+            "plant.scene",
+            Some(1),
+            "accepted [scene]",
+        ),
+    ];
+    for (text, key, line, part) in cases {
+        let e = load_str(&text, "sys.toml").unwrap_err();
+        assert_err(&e, key, line, &[part]);
+    }
+}

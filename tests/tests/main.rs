@@ -3,6 +3,7 @@
 
 mod black_box;
 mod compare;
+mod contact;
 mod fault_campaign;
 mod faults;
 mod franka_demo;

@@ -18,7 +18,7 @@ pub enum ConfigCommand {
     /// 0 and print OK, or exit 1 with the error (file, line, key, value,
     /// range).
     Check {
-        /// System configuration file (tables `controller`, `plant`, `hal`).
+        /// System configuration file (tables `controller`, `plant`, `scene`, `hal`).
         file: PathBuf,
         /// The robot: a built-in name (gen3, panda) or a robot package folder.
         #[arg(long, default_value = robots::DEFAULT_ROBOT, value_name = "NAME|DIR")]
@@ -29,7 +29,7 @@ pub enum ConfigCommand {
     /// what the running controller of --robot/--ns runs now (its
     /// `[controller]` table, changes by `pliant set gains|law` included).
     Show {
-        /// System configuration file (tables `controller`, `plant`, `hal`).
+        /// System configuration file (tables `controller`, `plant`, `scene`, `hal`).
         #[arg(conflicts_with = "live")]
         file: Option<PathBuf>,
         #[command(flatten)]

@@ -27,7 +27,7 @@ pub struct UpArgs {
     /// `--hal kortex-emulated` or `franka-emulated`).
     #[arg(long)]
     realtime: bool,
-    /// System configuration file (TOML tables `controller`, `plant`, `hal`).
+    /// System configuration file (TOML tables `controller`, `plant`, `scene`, `hal`).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// The control law: compliant (the formulation, default),
