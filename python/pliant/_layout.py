@@ -269,6 +269,26 @@ SAMPLES = [
             ("hand_address", 56, "u8", 64, "", "Where the publisher reaches the hand (IP:PORT, NUL-padded UTF-8): what pliant gripper commands without --address."),
         ],
     ),
+    (
+        "Contact",
+        "pliant/Contact/v1",
+        "One contact of the simulated arm with its scene at the end of a plant step: a link's contact sphere inside an obstacle, where and with what force. sim-plant publishes one sample per contact of the step (index 0 ..count, all with the step's seq and device time), and, on the step the last contact ends, one with count 0: a step without samples has the contacts of the last one that had some, none after a count 0. A real HAL never publishes it.",
+        [
+            ("seq", 0, "u64", None, "", "Plant sample counter, the seq of the readings and truth of the same step."),
+            ("stamp_ns", 8, "u64", None, "ns", "CLOCK_MONOTONIC when published, ns."),
+            ("device_time_ns", 16, "u64", None, "ns", "Simulated time, ns since the plant started."),
+            ("index", 24, "u32", None, "", "This contact's place among the step's, 0 ..count."),
+            ("count", 28, "u32", None, "", "Contacts of the step (0: none any more; may exceed the MAX_CONTACTS sent)."),
+            ("sphere", 32, "u32", None, "", "Index of the touching sphere in the plant's contact_sphere list."),
+            ("obstacle", 36, "u32", None, "", "Index of the obstacle in the scene's obstacle list."),
+            ("link_name", 40, "u8", 64, "", "The link the sphere is on (URDF link), NUL-padded UTF-8."),
+            ("obstacle_name", 104, "u8", 32, "", "The obstacle's name, NUL-padded UTF-8."),
+            ("point", 136, "f64", 3, "m", "The sphere's deepest point, world, m."),
+            ("normal", 160, "f64", 3, "1", "Unit normal from the obstacle into the sphere, world axes (dimensionless, 1)."),
+            ("force", 184, "f64", 3, "N", "Force of the obstacle on the link, world axes, N (normal and friction)."),
+            ("depth", 208, "f64", None, "m", "Penetration depth, m."),
+        ],
+    ),
 ]
 
 CONSTANTS = {

@@ -73,6 +73,12 @@ def truth(ns: str) -> ServiceSpec[wire.Truth]:
     return _spec(ns, "plant/truth", wire.Truth, 0, 1, "sim-plant")
 
 
+def contacts(ns: str) -> ServiceSpec[wire.Contact]:
+    """``pliant/<ns>/plant/contacts``: sim-plant → tools, one sample per
+    contact of a step."""
+    return _spec(ns, "plant/contacts", wire.Contact, 0, 1, "sim-plant")
+
+
 def currents(ns: str) -> ServiceSpec[wire.Currents]:
     """``pliant/<ns>/hal/currents``: HAL → sim-plant (one publisher)."""
     return _spec(ns, "hal/currents", wire.Currents, 0, 1, "hal")

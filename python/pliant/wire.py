@@ -274,6 +274,16 @@ class GripperState(_Sample):
         return bytes(self.hand_address).split(b"\0", 1)[0].decode("utf-8", errors="replace")
 
 
+class Contact(_Sample):
+    def link_str(self) -> str:
+        """The link of the touching sphere (empty in a ``count`` 0 sample)."""
+        return bytes(self.link_name).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+
+    def obstacle_str(self) -> str:
+        """The obstacle's name."""
+        return bytes(self.obstacle_name).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+
+
 def _all_types() -> List[Type[_Sample]]:
     missing = [name for name in _TABLE if name not in _BUILT]
     if missing:

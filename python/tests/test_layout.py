@@ -19,7 +19,7 @@ def rust_layout() -> dict:
 def test_every_mirror_matches_pliant_wire_layout():
     rust = rust_layout()
     assert rust["schema"] == "pliant-wire-layout/v1"
-    assert len(rust["types"]) == len(wire.ALL_TYPES) == 15
+    assert len(rust["types"]) == len(wire.ALL_TYPES) == 16
     assert wire.check_layout(rust) == []
 
 

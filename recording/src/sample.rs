@@ -5,8 +5,8 @@ use anyhow::Result;
 use serde_json::Value;
 use wire::service::{self, Namespace};
 use wire::{
-    Currents, GripperState, HalControl, HalOwner, Readings, Sensors, Setpoint, SetpointReply,
-    Status, SupervisorRequest, Torques, Truth, Wrench,
+    Contact, Currents, GripperState, HalControl, HalOwner, Readings, Sensors, Setpoint,
+    SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
 };
 
 use crate::schema::{self, Recordable};
@@ -88,6 +88,7 @@ samples! {
     Status: Status = service::status, Timing::Own, true;
     Sensors: Sensors = service::sensors, Timing::Own, true;
     Truth: Truth = service::truth, Timing::Own, true;
+    Contact: Contact = service::contacts, Timing::Own, false;
     Readings: Readings = service::readings, Timing::Own, true;
     SetpointReply: SetpointReply = service::setpoint_reply, Timing::Newest, false;
     Setpoint: Setpoint = service::setpoint, Timing::Newest, false;

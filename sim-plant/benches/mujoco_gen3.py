@@ -11,6 +11,19 @@ controller would hold it.
 
 Prints one JSON object: {"mujoco": version, "us_per_step": best of the
 repeats, "steps": per repeat, "repeats": n}.
+
+With --table, the package's contact spheres (`[[plant.contact_sphere]]`)
+become sphere geoms of their links and a plane lies 5 mm into the lowest
+sphere of the end frame's body, which the arm presses down on with --press N
+(a constant generalized force J_p^T F added to the gravity torque at home):
+the timing then includes MuJoCo's collision detection and contact solver.
+
+With --static-press N, nothing is timed: one sphere of 3 cm on the end frame,
+a plane 1 mm below it at --q0, and a law recomputed every step,
+tau = qfrc_bias + J_p^T (0, 0, -N) - 2 qvel, until the arm rests; prints
+{"mujoco": version, "normal_force": the contacts' summed normal force, N,
+"max_speed": rad/s at the end}. Pliant's plant gives its figure for the same
+press in sim-plant/tests/contact.rs (a_known_torque_presses_with_its_force).
 """
 
 import argparse
@@ -23,20 +36,63 @@ import mujoco
 import numpy as np
 
 
-def build(package: pathlib.Path) -> tuple[mujoco.MjModel, np.ndarray]:
-    robot = tomllib.loads((package / "robot.toml").read_text())
-    urdf_name = robot["robot"]["urdf"]
-    urdf = (package / urdf_name).read_text()
+def urdf_model(package: pathlib.Path, robot: dict) -> mujoco.MjModel:
+    urdf = (package / robot["robot"]["urdf"]).read_text()
     # MuJoCo reads compiler options from a <mujoco> element inside <robot>.
     urdf = urdf.replace(
         "</robot>",
         '<mujoco><compiler angle="radian" discardvisual="true" '
         'fusestatic="false" balanceinertia="false"/></mujoco></robot>',
     )
-    model = mujoco.MjModel.from_xml_string(urdf)
+    return mujoco.MjModel.from_xml_string(urdf)
+
+
+def with_geoms(model: mujoco.MjModel, spheres: list, plane_z: float) -> mujoco.MjModel:
+    """The model again from its MJCF, each (body, centre, radius) a sphere
+    geom of its body and a plane at z = plane_z in the world."""
+    path = pathlib.Path("/tmp") / f"pliant-mujoco-{id(model)}.xml"
+    mujoco.mj_saveLastXML(str(path), model)
+    spec = mujoco.MjSpec.from_file(str(path))
+    path.unlink()
+    for body, centre, radius in spheres:
+        b = spec.body(body)
+        if b is None:
+            raise SystemExit(f"contact sphere on {body!r}: no such MuJoCo body")
+        # The arm's spheres touch the plane only, not each other (Pliant
+        # has no self-collision): contype 1, conaffinity 0 against the
+        # plane's 0 and 1.
+        b.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[radius, 0, 0],
+            pos=centre,
+            contype=1,
+            conaffinity=0,
+        )
+    spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[2.0, 2.0, 0.1],
+        pos=[0.0, 0.0, plane_z],
+        contype=0,
+        conaffinity=1,
+    )
+    return spec.compile()
+
+
+def build(
+    package: pathlib.Path, table: bool = False, spheres: list | None = None, plane_z: float = 0.0
+) -> tuple[mujoco.MjModel, np.ndarray]:
+    robot = tomllib.loads((package / "robot.toml").read_text())
+    model = urdf_model(package, robot)
+    if table:
+        if spheres is None:
+            spheres = [
+                (s["link"], s["center"], s["radius"]) for s in robot["plant"]["contact_sphere"]
+            ]
+        model = with_geoms(model, spheres, plane_z)
     model.opt.timestep = 0.001
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    if not table:
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     joints = robot["plant"]["joint"]
     if len(joints) != model.nv:
         raise SystemExit(
@@ -53,27 +109,134 @@ def build(package: pathlib.Path) -> tuple[mujoco.MjModel, np.ndarray]:
     return model, home
 
 
+def end_body(model: mujoco.MjModel, robot: dict) -> int:
+    name = robot["robot"].get("end_frame", "end_effector_link")
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if b < 0:
+        raise SystemExit(f"end frame {name!r} is not a MuJoCo body")
+    return b
+
+
+def press_torque(model, data, body: int, force: float) -> np.ndarray:
+    """J_p^T (0, 0, -force) at `body`'s origin, Nm."""
+    jacp = np.zeros((3, model.nv))
+    mujoco.mj_jac(model, data, jacp, None, data.xpos[body], body)
+    return -force * jacp[2]
+
+
+def lowest_sphere(model, robot: dict, home: np.ndarray) -> float:
+    """World z of the lowest point of the end body's contact spheres at home."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = home
+    mujoco.mj_forward(model, data)
+    end = end_body(model, robot)
+    low = float("inf")
+    for s in robot["plant"]["contact_sphere"]:
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, s["link"])
+        # The end frame's body in Pliant's model is every MuJoCo body
+        # welded to it (fixed joints keep their own bodies here).
+        if model.body_weldid[b] != model.body_weldid[end]:
+            continue
+        c = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.array(s["center"])
+        low = min(low, c[2] - s["radius"])
+    if low == float("inf"):
+        raise SystemExit("no contact sphere on the end frame's body")
+    return low
+
+
+def static_press(package: pathlib.Path, force: float, q0: np.ndarray) -> dict:
+    robot = tomllib.loads((package / "robot.toml").read_text())
+    bare = urdf_model(package, robot)
+    data = mujoco.MjData(bare)
+    data.qpos[:] = q0
+    mujoco.mj_forward(bare, data)
+    end = end_body(bare, robot)
+    name = mujoco.mj_id2name(bare, mujoco.mjtObj.mjOBJ_BODY, end)
+    r = 0.03
+    plane_z = float(data.xpos[end][2]) - r - 1.0e-3
+    model, _ = build(package, table=True, spheres=[(name, [0.0, 0.0, 0.0], r)], plane_z=plane_z)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q0
+    for _ in range(3000):
+        mujoco.mj_forward(model, data)
+        data.qfrc_applied[:] = (
+            data.qfrc_bias + press_torque(model, data, end, force) - 2.0 * data.qvel
+        )
+        mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    normal = 0.0
+    f6 = np.zeros(6)
+    for i in range(data.ncon):
+        mujoco.mj_contactForce(model, data, i, f6)
+        normal += f6[0]
+    return {
+        "mujoco": mujoco.__version__,
+        "normal_force": normal,
+        "contacts": int(data.ncon),
+        "max_speed": float(np.max(np.abs(data.qvel))),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", required=True, help="robot package folder (robot.toml + URDF)")
     ap.add_argument("--steps", type=int, default=100_000, help="steps per repeat")
     ap.add_argument("--repeats", type=int, default=5, help="repeats; the best is reported")
+    ap.add_argument(
+        "--table", action="store_true", help="contact spheres and a table under the end body"
+    )
+    ap.add_argument("--press", type=float, default=0.0, help="with --table: press down, N")
+    ap.add_argument(
+        "--static-press", type=float, default=None, help="measure the resting force of a press, N"
+    )
+    ap.add_argument("--q0", default=None, help="with --static-press: the pose, rad, comma-separated")
     a = ap.parse_args()
     if a.steps < 1 or a.repeats < 1:
         raise SystemExit(f"--steps {a.steps} / --repeats {a.repeats}: accepted >= 1")
-    model, home = build(pathlib.Path(a.robot))
+    package = pathlib.Path(a.robot)
+    if a.static_press is not None:
+        robot = tomllib.loads((package / "robot.toml").read_text())
+        q0 = (
+            np.array([float(x) for x in a.q0.split(",")])
+            if a.q0
+            else np.array(robot["robot"]["home"], dtype=float)
+        )
+        print(json.dumps(static_press(package, a.static_press, q0)))
+        return
+    plane_z = 0.0
+    if a.table:
+        robot = tomllib.loads((package / "robot.toml").read_text())
+        bare = urdf_model(package, robot)
+        plane_z = lowest_sphere(bare, robot, np.array(robot["robot"]["home"], dtype=float)) + 0.005
+    model, home = build(package, table=a.table, plane_z=plane_z)
     data = mujoco.MjData(model)
     best = float("inf")
+    # Like the plant benchmark, which restarts from home every 2000 steps
+    # so that the arm never runs away (with --table it would otherwise
+    # roll over onto the table under the constant press).
+    chunk = min(a.steps, 2000)
+    contacts = 0
     for _ in range(a.repeats):
-        mujoco.mj_resetData(model, data)
-        data.qpos[:] = home
-        mujoco.mj_forward(model, data)
-        # Gravity torque at rest: qfrc_bias with zero velocity.
-        data.qfrc_applied[:] = data.qfrc_bias
-        t0 = time.perf_counter_ns()
-        # nstep: the loop runs inside MuJoCo, so no Python call per step.
-        mujoco.mj_step(model, data, nstep=a.steps)
-        best = min(best, (time.perf_counter_ns() - t0) / a.steps / 1000.0)
+        elapsed = 0
+        done = 0
+        while done < a.steps:
+            n = min(chunk, a.steps - done)
+            mujoco.mj_resetData(model, data)
+            data.qpos[:] = home
+            mujoco.mj_forward(model, data)
+            # Gravity torque at rest: qfrc_bias with zero velocity (and the
+            # press, with --table).
+            data.qfrc_applied[:] = data.qfrc_bias
+            if a.table and a.press:
+                robot = tomllib.loads((package / "robot.toml").read_text())
+                data.qfrc_applied[:] += press_torque(model, data, end_body(model, robot), a.press)
+            t0 = time.perf_counter_ns()
+            # nstep: the loop runs inside MuJoCo, so no Python call per step.
+            mujoco.mj_step(model, data, nstep=n)
+            elapsed += time.perf_counter_ns() - t0
+            done += n
+            contacts = max(contacts, int(data.ncon))
+        best = min(best, elapsed / a.steps / 1000.0)
     drift = float(np.max(np.abs(data.qpos - home)))
     print(
         json.dumps(
@@ -83,6 +246,7 @@ def main() -> None:
                 "steps": a.steps,
                 "repeats": a.repeats,
                 "max_drift_rad": drift,
+                "contacts": contacts,
             }
         )
     )

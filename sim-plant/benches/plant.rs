@@ -123,7 +123,60 @@ fn benches(c: &mut Criterion) {
         hold[i] = g[i] / j.torque_constant;
     }
     bench_with(c, "elastic_multi_rate_held_10khz_substeps", held, hold);
+    // Held, pressing 20 N down on a table that cuts 5 mm into the lowest
+    // sphere of the end frame's body at home (issue 28: the same contact as
+    // MuJoCo's `--table --press 20` in vs-mujoco).
+    let (pressing, press) = pressing_table(&g, 20.0);
+    bench_with(
+        c,
+        "elastic_multi_rate_pressing_table_10khz_substeps",
+        pressing,
+        press,
+    );
     bench_with(c, "elastic_full_held_10khz_substeps", plant(aba), hold);
+}
+
+/// The Gen3 at home with a table 5 mm into the lowest sphere of its end
+/// frame's body, and the current that holds it (gravity `g` at home) and
+/// presses `force` N down at the end frame: (g + J_pᵀ (0, 0, −force)) / k_t.
+fn pressing_table(g: &JointVector, force: f64) -> (Plant, [f64; 7]) {
+    let model = Model::gen3();
+    let mut data = Data::new(&model);
+    let q0 = JointVector::from_column_slice(&Q0);
+    model::forward_kinematics(&model, &mut data, &q0);
+    let end = model.end_frame();
+    let end_body = model.frames()[end.0].body;
+    let params = PlantParams::gen3();
+    let low = params
+        .contact_sphere
+        .iter()
+        .filter(|s| model.frames()[model.frame_id(&s.link).unwrap().0].body == end_body)
+        .map(|s| {
+            let f = model::frame_placement(&model, &data, model.frame_id(&s.link).unwrap());
+            (f * nalgebra::Point3::from(s.center)).z - s.radius
+        })
+        .fold(f64::INFINITY, f64::min);
+    let params = params
+        .merged_with_toml(&format!(
+            "[[scene.obstacle]]\nname = \"table\"\nshape = \"plane\"\nposition = [0.0, 0.0, {}]\n",
+            low + 0.005
+        ))
+        .unwrap();
+    let mut jac = model::math::Jacobian::zeros(7);
+    model::frame_jacobian(
+        &model,
+        &data,
+        end,
+        model::ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let mut current = [0.0; 7];
+    for (i, j) in params.joint.iter().enumerate() {
+        current[i] = (g[i] - jac[(2, i)] * force) / j.torque_constant;
+    }
+    let mut plant = Plant::new(model, params).unwrap();
+    plant.reset_at_rest(&Q0).unwrap();
+    (plant, current)
 }
 
 criterion_group!(plant_benches, benches);

@@ -178,6 +178,17 @@ pub fn start(tag: &str, extra: &Extra) -> TestSession {
 /// `pliant up` plans them, each a guarded child of the test; the session's
 /// ports are open before the first starts.
 pub fn start_timed(tag: &str, timing: &str, extra: &Extra) -> TestSession {
+    start_configured(tag, timing, extra, None)
+}
+
+/// [`start_timed`] with a system file (`pliant up --config`), given as
+/// its text: written into the session's folder as `system.toml`.
+pub fn start_configured(
+    tag: &str,
+    timing: &str,
+    extra: &Extra,
+    config: Option<&str>,
+) -> TestSession {
     let ns = TestNamespace::new(tag);
     let dir = tempfile::tempdir().unwrap();
     let timing = match timing {
@@ -185,10 +196,15 @@ pub fn start_timed(tag: &str, timing: &str, extra: &Extra) -> TestSession {
         "realtime" => TimingMode::Realtime,
         other => panic!("timing {other:?}: accepted lockstep or realtime"),
     };
+    let config = config.map(|text| {
+        let path = dir.path().join("system.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    });
     let opts = SystemOptions {
         robot: target(&ns),
         timing,
-        config: None,
+        config,
         law: None,
         pin: None,
         fifo: None,

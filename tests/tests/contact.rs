@@ -18,6 +18,39 @@ use controller::{Controller, Reading, Setpoint};
 use model::math::Vector3;
 use model::{Data, forward_kinematics, frame_placement};
 use sim_plant::{Command, Plant};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+use tests::{ChildGuard, Extra, args, bin};
+
+/// `[[scene.obstacle]]` "table": a box under the package's end frame at
+/// home, clear of the base, its top `cut` m above the lowest contact
+/// sphere of the end frame's body (negative: below it, a gap).
+fn table_under_the_end_frame(pkg: &robots::Package, cut: f64) -> String {
+    let model = system::config::package_model(pkg).unwrap();
+    let base = system::config::package_config(pkg, &model).unwrap();
+    let mut data = Data::new(&model);
+    let home = nalgebra::DVector::from_column_slice(&pkg.robot.home);
+    forward_kinematics(&model, &mut data, &home);
+    let end = model.end_frame();
+    let end_body = model.frames()[end.0].body;
+    let x_home = frame_placement(&model, &data, end);
+    let low = base
+        .plant
+        .contact_sphere
+        .iter()
+        .filter(|s| model.frames()[model.frame_id(&s.link).unwrap().0].body == end_body)
+        .map(|s| {
+            let f = frame_placement(&model, &data, model.frame_id(&s.link).unwrap());
+            (f * nalgebra::Point3::from(s.center)).z - s.radius
+        })
+        .fold(f64::INFINITY, f64::min);
+    format!(
+        "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{}, {}, {}]\nhalf_extents = [0.15, 0.15, 0.05]\n",
+        x_home.translation.x,
+        x_home.translation.y,
+        low + cut - 0.05
+    )
+}
 
 /// How far above the lowest sphere at home the table's top is, m, and how
 /// far below the stopped end frame the goal is.
@@ -37,30 +70,14 @@ fn held_at_the_surface(robot: &str, frictionless: bool) {
     let pkg = robots::Package::builtin(robot).unwrap();
     let model = system::config::package_model(&pkg).unwrap();
     let base = system::config::package_config(&pkg, &model).unwrap();
-    // The table: under the end frame, clear of the base, its top GAP below
-    // the lowest contact sphere of the end frame's body at home.
     let mut data = Data::new(&model);
+    let end = model.end_frame();
     let home = nalgebra::DVector::from_column_slice(&pkg.robot.home);
     forward_kinematics(&model, &mut data, &home);
-    let end = model.end_frame();
-    let end_body = model.frames()[end.0].body;
     let x_home = frame_placement(&model, &data, end);
-    let low = base
-        .plant
-        .contact_sphere
-        .iter()
-        .filter(|s| model.frames()[model.frame_id(&s.link).unwrap().0].body == end_body)
-        .map(|s| {
-            let f = frame_placement(&model, &data, model.frame_id(&s.link).unwrap());
-            (f * nalgebra::Point3::from(s.center)).z - s.radius
-        })
-        .fold(f64::INFINITY, f64::min);
-    let top = low - GAP;
     let scene = format!(
-        "[plant.switches]\nfrictionless = {frictionless}\n[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{}, {}, {}]\nhalf_extents = [0.15, 0.15, 0.05]\n",
-        x_home.translation.x,
-        x_home.translation.y,
-        top - 0.05
+        "[plant.switches]\nfrictionless = {frictionless}\n{}",
+        table_under_the_end_frame(&pkg, -GAP)
     );
     let system = system::config::load_str_over(&scene, "scene.toml", &model, &base).unwrap();
     let k_z = match &system.controller.gains.ktp {
@@ -159,4 +176,100 @@ fn held_at_the_surface(robot: &str, frictionless: bool) {
         "{robot}: {}",
         z_e - goal.z
     );
+}
+
+/// A whole lockstep system (real binaries, real shared memory) whose
+/// system file puts a table 1 cm under the arm's wrist at home, and a goal
+/// 3 cm below home that presses the wrist onto it: `pliant record` takes
+/// the plant's contacts like any channel, and each message
+/// decodes back into a `wire::Contact` naming the link and the table, the
+/// table pushing up.
+#[test]
+fn a_recording_holds_the_contacts() {
+    let _machine = tests::exclusive();
+    let pkg = robots::Package::gen3();
+    let config = table_under_the_end_frame(&pkg, -0.01);
+    let slow = || args(&["--spin-us", "0"]);
+    let extra = Extra {
+        plant: slow(),
+        hal: slow(),
+        controller: slow(),
+    };
+    let mut s = tests::start_configured("contact-rec", "lockstep", &extra, Some(&config));
+    s.wait_running(tests::STARTUP).unwrap();
+    // A goal 3 cm below home: the wrist comes down onto the table 1 cm
+    // below it and presses.
+    let model = system::config::package_model(&pkg).unwrap();
+    let mut data = Data::new(&model);
+    forward_kinematics(
+        &model,
+        &mut data,
+        &nalgebra::DVector::from_column_slice(&pkg.robot.home),
+    );
+    let x = frame_placement(&model, &data, model.end_frame());
+    let p = x.translation.vector;
+    let r = x.rotation.quaternion();
+    let goal = wire::Setpoint::pose([p.x, p.y, p.z - 0.03], [r.w, r.i, r.j, r.k]).unwrap();
+    s.set(goal, Vec::new()).unwrap();
+    s.advance(2.0).unwrap();
+    let out = s.processes.dir.path().join("run.mcap");
+    let a = args(&[
+        "record",
+        "--ns",
+        &s.processes.ns.ns,
+        "--iceoryx2-prefix",
+        &s.processes.ns.prefix,
+        "--duration",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.processes.dir.path());
+    let end = Instant::now() + Duration::from_secs(120);
+    while rec.is_running() {
+        assert!(Instant::now() < end, "pliant record did not finish");
+        s.pump().unwrap();
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
+    assert!(status.success(), "pliant record failed: {stderr}");
+    let bytes = std::fs::read(&out).unwrap();
+    let topic = format!("pliant/{}/plant/contacts", s.processes.ns.ns);
+    let joints: Vec<String> = (1..=7).map(|i| format!("joint_{i}")).collect();
+    let mut per_seq: BTreeMap<u64, Vec<wire::Contact>> = BTreeMap::new();
+    let mut schema = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != topic {
+            continue;
+        }
+        schema.get_or_insert_with(|| m.channel.schema.as_ref().unwrap().name.clone());
+        assert_eq!(m.channel.message_encoding, "json");
+        let c: wire::Contact = tools::record::schema::decode(&m.data, &joints).unwrap();
+        assert_eq!(m.log_time, c.device_time_ns, "logged at its device time");
+        per_seq.entry(c.seq).or_default().push(c);
+    }
+    assert_eq!(schema.as_deref(), Some("pliant/Contact/v1"));
+    println!(
+        "{} steps with contacts recorded in 1 s, {} contacts in the last",
+        per_seq.len(),
+        per_seq.values().last().map_or(0, Vec::len)
+    );
+    assert!(
+        per_seq.len() >= 900,
+        "contacts in {} steps only",
+        per_seq.len()
+    );
+    for contacts in per_seq.values() {
+        let count = contacts[0].count as usize;
+        assert!(count >= 1);
+        assert_eq!(contacts.len(), count.min(16), "one message per contact");
+        for (k, c) in contacts.iter().enumerate() {
+            assert_eq!(c.index as usize, k);
+            assert_eq!(c.link(), "bracelet_link");
+            assert_eq!(c.obstacle(), "table");
+            assert!(c.force[2] > 0.0 && c.depth > 0.0, "{c:?}");
+        }
+    }
+    s.into_processes().stop_and_check_clean();
 }

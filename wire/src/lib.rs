@@ -47,6 +47,7 @@
 //! | [`ConfigRequest`] | tools → controller | `pliant/ConfigRequest/v1` |
 //! | [`ConfigReply`] | controller → tools | `pliant/ConfigReply/v1` |
 //! | [`GripperState`] | gripper node → tools | `pliant/GripperState/v1` |
+//! | [`Contact`] | plant → tools | `pliant/Contact/v1` |
 //!
 //! Layout history: v2 of `Readings`, `Sensors` and `Torques` added the
 //! CLOCK_MONOTONIC stamps (ns, u64) that split each hop of `pliant latency`
@@ -89,6 +90,7 @@ pub mod service;
 pub use iceoryx2;
 
 mod config_request;
+mod contact;
 mod currents;
 mod gripper;
 mod hal_control;
@@ -104,6 +106,7 @@ mod truth;
 mod wrench;
 
 pub use config_request::{CONFIG_TEXT_CAPACITY, ConfigReply, ConfigRequest, ConfigTextTooLong};
+pub use contact::{Contact, MAX_CONTACTS, OBSTACLE_NAME_CAPACITY, pad_name};
 pub use currents::Currents;
 pub use gripper::{GripperState, HAND_ADDRESS_CAPACITY};
 pub use hal_control::HalControl;
@@ -419,4 +422,5 @@ fixed_layout! {
     ConfigRequest => 3 * 8 + 2 * 4 + CONFIG_TEXT_CAPACITY,
     ConfigReply => 5 * 8 + 3 * 8 + 6 * 4 + CONFIG_TEXT_CAPACITY,
     GripperState => 6 * 8 + 2 * 4 + HAND_ADDRESS_CAPACITY,
+    Contact => 3 * 8 + 4 * 4 + LINK_NAME_CAPACITY + OBSTACLE_NAME_CAPACITY + 10 * 8,
 }

@@ -18,6 +18,7 @@
 //! | `pliant/<ns>/tools/config_request` | [`ConfigRequest`] | tools → controller | 0 | 8 | 4 | 8 |
 //! | `pliant/<ns>/controller/config_reply` | [`ConfigReply`] | controller → tools | 0 | 8 | 1 | 8 |
 //! | `pliant/<ns>/gripper/state` | [`GripperState`] | gripper → tools | 1 | 256 | 1 | 8 |
+//! | `pliant/<ns>/plant/contacts` | [`Contact`] | sim-plant → tools | 0 | 256 | 1 | 8 |
 //!
 //! Why these settings:
 //! - Commands (`currents`, `torques`) and measurements keep **no history**: a
@@ -51,8 +52,8 @@
 use core::marker::PhantomData;
 
 use crate::{
-    ConfigReply, ConfigRequest, Currents, GripperState, HalControl, HalOwner, Readings, Sensors,
-    Setpoint, SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
+    ConfigReply, ConfigRequest, Contact, Currents, GripperState, HalControl, HalOwner, Readings,
+    Sensors, Setpoint, SetpointReply, Status, SupervisorRequest, Torques, Truth, Wrench,
 };
 
 /// Event ids used on every event service.
@@ -282,6 +283,12 @@ fn spec<T>(
 /// `pliant/<ns>/plant/readings`: device readings, sim-plant → HAL.
 pub fn readings(ns: &Namespace) -> ServiceSpec<Readings> {
     spec(ns, "plant/readings", 0, 1, "sim-plant")
+}
+
+/// `pliant/<ns>/plant/contacts`: the simulated arm's contacts with its
+/// scene, one sample per contact of a step, sim-plant → tools.
+pub fn contacts(ns: &Namespace) -> ServiceSpec<Contact> {
+    spec(ns, "plant/contacts", 0, 1, "sim-plant")
 }
 
 /// `pliant/<ns>/plant/truth`: true plant state, sim-plant → tools.

@@ -48,7 +48,10 @@ use sim_plant::{Command, Plant};
 use wire::ipc::{Receiver, RecvError, Sender};
 use wire::schedule::Schedule;
 use wire::service::{self, Buffer};
-use wire::{Currents, Readings, Truth, Wrench, monotonic_ns};
+use wire::{
+    Contact, Currents, LINK_NAME_CAPACITY, MAX_CONTACTS, OBSTACLE_NAME_CAPACITY, Readings, Truth,
+    Wrench, monotonic_ns, pad_name,
+};
 
 use crate::log::TrueStateLog;
 use crate::samples::{fill_readings, fill_truth};
@@ -82,12 +85,15 @@ pub struct Stats {
     wrenches: u64,
     /// Wrenches refused (unknown link, non-finite values).
     wrenches_rejected: u64,
+    /// Steps that ended with the arm touching its scene.
+    contact_steps: u64,
 }
 
 /// The ports of the plant process.
 struct Ports {
     readings: Sender<Readings>,
     truth: Sender<Truth>,
+    contacts: Sender<Contact>,
     currents: Receiver<Currents>,
     wrench: Receiver<Wrench>,
 }
@@ -104,6 +110,8 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
         readings: Sender::create(&node, &service::readings(&robot))
             .map_err(|e| startup(e.into()))?,
         truth: Sender::create(&node, &service::truth(&robot)).map_err(|e| startup(e.into()))?,
+        contacts: Sender::create(&node, &service::contacts(&robot))
+            .map_err(|e| startup(e.into()))?,
         currents: Receiver::create(&node, &service::currents(&robot), Buffer::Latest)
             .map_err(|e| startup(e.into()))?,
         wrench: Receiver::create(&node, &service::wrench(&robot), Buffer::Latest)
@@ -136,7 +144,7 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
     let log_result = log.as_ref().map(|l| (l.write(), l));
     wire::log_line!(
         "sim-plant: stopped at t = {:.3} s after {} steps ({} commanded, {} without command), \
-         {} stale and {} refused commands ignored, {} re-publications, {} wrenches ({} refused){}",
+         {} stale and {} refused commands ignored, {} re-publications, {} wrenches ({} refused), {} steps in contact{}",
         plant.true_state().t,
         s.steps_commanded + s.steps_idle,
         s.steps_commanded,
@@ -146,6 +154,7 @@ pub fn run(common: &CommonArgs, setup: Setup) -> Result<(), RunError> {
         s.republished,
         s.wrenches,
         s.wrenches_rejected,
+        s.contact_steps,
         match &log_result {
             None => String::new(),
             Some((Ok(()), l)) => format!(
@@ -212,6 +221,15 @@ struct Loop {
     /// A wrench was taken since the last step: the next truth says so
     /// ([`Truth::WRENCH_TAKEN`]).
     wrench_taken: bool,
+    /// The contact sample being filled.
+    contact: Contact,
+    /// Per contact sphere, its link's name as the wire writes it.
+    sphere_links: Vec<[u8; LINK_NAME_CAPACITY]>,
+    /// Per obstacle, its name as the wire writes it.
+    obstacle_names: Vec<[u8; OBSTACLE_NAME_CAPACITY]>,
+    /// The last step published contacts: the next without any says so
+    /// (a `count` 0 sample).
+    touching: bool,
 }
 
 impl Node for Loop {
@@ -311,7 +329,24 @@ impl Loop {
             l.record(plant.true_state());
         }
         let now = monotonic_ns();
+        let sphere_links = plant
+            .params()
+            .contact_sphere
+            .iter()
+            .map(|s| pad_name(&s.link))
+            .collect();
+        let obstacle_names = plant
+            .params()
+            .scene
+            .obstacle
+            .iter()
+            .map(|o| pad_name(&o.name))
+            .collect();
         Self {
+            contact: Contact::ZERO,
+            sphere_links,
+            obstacle_names,
+            touching: false,
             spin_ns,
             spin_until: 0,
             readings: Readings::new(n).expect("joint count checked at start-up"),
@@ -416,7 +451,46 @@ impl Loop {
             self.truth.flags |= Truth::WRENCH_TAKEN;
         }
         self.ports.truth.send(&self.truth)?;
+        self.publish_contacts()?;
         self.last_publish_ns = monotonic_ns();
+        Ok(())
+    }
+
+    /// The step's contacts, one sample each (at most [`MAX_CONTACTS`]), or
+    /// one with `count` 0 on the step the last one ended; nothing while
+    /// nothing touches.
+    fn publish_contacts(&mut self) -> anyhow::Result<()> {
+        let contacts = self.plant.contacts();
+        if contacts.is_empty() && !self.touching {
+            return Ok(());
+        }
+        self.touching = !contacts.is_empty();
+        if self.touching {
+            self.stats.contact_steps += 1;
+        }
+        let c = &mut self.contact;
+        *c = Contact::ZERO;
+        c.seq = self.latest;
+        c.device_time_ns = self.truth.device_time_ns;
+        c.count = u32::try_from(contacts.len()).unwrap_or(u32::MAX);
+        if contacts.is_empty() {
+            c.stamp_ns = monotonic_ns();
+            self.ports.contacts.send(c)?;
+            return Ok(());
+        }
+        for (k, a) in contacts.iter().take(MAX_CONTACTS as usize).enumerate() {
+            c.index = k as u32;
+            c.sphere = a.sphere as u32;
+            c.obstacle = a.obstacle as u32;
+            c.link_name = self.sphere_links[a.sphere];
+            c.obstacle_name = self.obstacle_names[a.obstacle];
+            c.point = [a.point.x, a.point.y, a.point.z];
+            c.normal = [a.normal.x, a.normal.y, a.normal.z];
+            c.force = [a.force.x, a.force.y, a.force.z];
+            c.depth = a.depth;
+            c.stamp_ns = monotonic_ns();
+            self.ports.contacts.send(c)?;
+        }
         Ok(())
     }
 

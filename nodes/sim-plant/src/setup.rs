@@ -140,7 +140,7 @@ pub(crate) fn start_line(
         }
     }
     format!(
-        "sim-plant: robot {}, {} joints, timing {}{}, period {} s x {} substeps, seed {}, switches:{}, log {}; brakes engaged until the first command",
+        "sim-plant: robot {}, {} joints, timing {}{}, period {} s x {} substeps, seed {}, switches:{}, scene: {} obstacles, {} contact spheres, log {}; brakes engaged until the first command",
         common
             .target
             .namespace()
@@ -157,6 +157,8 @@ pub(crate) fn start_line(
         } else {
             &switches
         },
+        p.scene.obstacle.len(),
+        p.contact_sphere.len(),
         log.map_or("off".to_string(), |l| format!(
             "{} ({} rows)",
             l.path().display(),

@@ -13,7 +13,7 @@ use test_support::{ChildGuard, TestNamespace};
 use wire::iceoryx2::config::Config;
 use wire::ipc::{self, IpcNode, Receiver, Sender};
 use wire::service::{self, Buffer, Namespace};
-use wire::{Currents, Readings, Truth, WireSample, Wrench};
+use wire::{Contact, Currents, Readings, Truth, WireSample, Wrench};
 
 /// Longest any single wait may take before the test is declared hung.
 const WATCHDOG: Duration = Duration::from_secs(20);
@@ -70,6 +70,7 @@ fn next<T: WireSample>(rx: &Receiver<T>, mut pred: impl FnMut(&T) -> bool) -> T 
 struct Peer {
     readings: Receiver<Readings>,
     truth: Receiver<Truth>,
+    contacts: Receiver<Contact>,
     currents: Sender<Currents>,
     wrench: Sender<Wrench>,
     // Dropped last: ports before their node.
@@ -83,6 +84,7 @@ impl Peer {
         Self {
             readings: Receiver::create(&node, &service::readings(&robot), Buffer::All).unwrap(),
             truth: Receiver::create(&node, &service::truth(&robot), Buffer::All).unwrap(),
+            contacts: Receiver::create(&node, &service::contacts(&robot), Buffer::All).unwrap(),
             currents: Sender::create(&node, &service::currents(&robot)).unwrap(),
             wrench: Sender::create(&node, &service::wrench(&robot)).unwrap(),
             _node: node,
@@ -262,6 +264,63 @@ fn lockstep_round_trip_figure() {
     println!("lockstep round trip incl. one plant step: {per_step:?} per period ({steps} periods)");
     let (status, _) = plant.terminate();
     assert_eq!(status.code(), Some(0));
+    drop(peer);
+    ns.assert_clean();
+}
+
+/// A table in the plant's own file (`[scene]`, merged over the package's
+/// plant) under the wrist, 2 mm into the bracelet's lowest sphere at the
+/// start pose: every
+/// step publishes its contacts, each naming the link and the obstacle,
+/// with the step's seq and device time.
+#[test]
+fn a_scene_in_the_plants_file_publishes_each_steps_contacts() {
+    let ns = TestNamespace::new("ct");
+    let robot = ns.ns.clone();
+    let model = model::Model::gen3();
+    let params = sim_plant::PlantParams::gen3();
+    let mut data = model::Data::new(&model);
+    model::forward_kinematics(
+        &model,
+        &mut data,
+        &nalgebra::DVector::from_column_slice(&Q0),
+    );
+    let bracelet = model::frame_placement(&model, &data, model.frame_id("bracelet_link").unwrap());
+    let low = params
+        .contact_sphere
+        .iter()
+        .filter(|s| s.link == "bracelet_link")
+        .map(|s| (bracelet * nalgebra::Point3::from(s.center)).z - s.radius)
+        .fold(f64::INFINITY, f64::min);
+    let (x, y) = (bracelet.translation.x, bracelet.translation.y);
+    let file = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(
+        file.path(),
+        format!(
+            "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{x}, {y}, {}]\nhalf_extents = [0.1, 0.1, 0.05]\n",
+            low + 0.002 - 0.05
+        ),
+    )
+    .unwrap();
+    let plant = Plant::start(&ns, &robot, &["--config", file.path().to_str().unwrap()]);
+    let peer = Peer::open(&ns.config, &robot);
+    let mut latest = next(&peer.readings, |_| true).seq;
+    for k in 1..=20 {
+        peer.currents.send(&command(k, latest)).unwrap();
+        latest = next(&peer.readings, |r| r.seq != latest).seq;
+    }
+    let c = next(&peer.contacts, |c| c.seq == latest);
+    assert!(c.count >= 1 && c.index < c.count, "{c:?}");
+    assert_eq!(c.link(), "bracelet_link");
+    assert_eq!(c.obstacle(), "table");
+    assert_eq!(c.obstacle, 0);
+    assert_eq!(c.device_time_ns, (latest - 1) * 1_000_000);
+    assert!(c.depth > 0.0 && c.depth < 0.01, "{c:?}");
+    assert!((c.normal[2] - 1.0).abs() < 1e-12, "{c:?}");
+    assert!(c.force[2] > 0.0, "the table pushes up: {c:?}");
+    assert!((c.point[2] - (low + 0.002)).abs() < 0.01, "{c:?}");
+    let (status, stderr) = plant.terminate();
+    assert_eq!(status.code(), Some(0), "stderr:\n{stderr}");
     drop(peer);
     ns.assert_clean();
 }

@@ -36,8 +36,8 @@ pub(crate) use declare::sample;
 pub use text::plain;
 
 use crate::{
-    CONFIG_TEXT_CAPACITY, ConfigReply, ConfigRequest, Currents, GripperState, HalControl, HalOwner,
-    LINK_NAME_CAPACITY, MAX_JOINTS, Readings, SETPOINT_REPLY_MESSAGE_CAPACITY,
+    CONFIG_TEXT_CAPACITY, ConfigReply, ConfigRequest, Contact, Currents, GripperState, HalControl,
+    HalOwner, LINK_NAME_CAPACITY, MAX_JOINTS, Readings, SETPOINT_REPLY_MESSAGE_CAPACITY,
     SUPERVISOR_ARGS_CAPACITY, Sensors, Setpoint, SetpointReply, Status, SupervisorRequest, Torques,
     Truth, WireSample, Wrench,
 };
@@ -319,7 +319,7 @@ pub trait Sample: WireSample + Plain {
 
 /// Every sample type of the wire contract, in a fixed order (that of the
 /// Python mirrors).
-const ALL: [&TypeLayout; 15] = [
+const ALL: [&TypeLayout; 16] = [
     Readings::LAYOUT,
     Currents::LAYOUT,
     Sensors::LAYOUT,
@@ -335,6 +335,7 @@ const ALL: [&TypeLayout; 15] = [
     ConfigRequest::LAYOUT,
     ConfigReply::LAYOUT,
     GripperState::LAYOUT,
+    Contact::LAYOUT,
 ];
 
 /// Every sample type of the wire contract.

@@ -33,6 +33,7 @@ fn every_sample_is_in_the_table_once_and_agrees_with_the_compiler() {
         agrees::<ConfigRequest>("ConfigRequest"),
         agrees::<ConfigReply>("ConfigReply"),
         agrees::<GripperState>("GripperState"),
+        agrees::<Contact>("Contact"),
     ];
     assert_eq!(
         all(),
