@@ -13,8 +13,8 @@ Prints one JSON object: {"mujoco": version, "us_per_step": best of the
 repeats, "steps": per repeat, "repeats": n}.
 
 With --table, the package's contact spheres (`[[plant.contact_sphere]]`)
-become sphere geoms of their links and a plane lies 5 mm into the lowest
-sphere of the end frame's body, which the arm presses down on with --press N
+become sphere geoms of their links and a table (a 30 x 30 x 10 cm box under
+the end frame) cuts 5 mm into the lowest sphere of the end frame's body, which the arm presses down on with --press N
 (a constant generalized force J_p^T F added to the gravity torque at home):
 the timing then includes MuJoCo's collision detection and contact solver.
 
@@ -47,9 +47,12 @@ def urdf_model(package: pathlib.Path, robot: dict) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(urdf)
 
 
-def with_geoms(model: mujoco.MjModel, spheres: list, plane_z: float) -> mujoco.MjModel:
+def with_geoms(
+    model: mujoco.MjModel, spheres: list, plane_z: float, table_xy: list | None = None
+) -> mujoco.MjModel:
     """The model again from its MJCF, each (body, centre, radius) a sphere
-    geom of its body and a plane at z = plane_z in the world."""
+    geom of its body and, in the world, a plane at z = plane_z or, with
+    table_xy, a 30 x 30 x 10 cm box there whose top is at plane_z."""
     path = pathlib.Path("/tmp") / f"pliant-mujoco-{id(model)}.xml"
     mujoco.mj_saveLastXML(str(path), model)
     spec = mujoco.MjSpec.from_file(str(path))
@@ -68,18 +71,31 @@ def with_geoms(model: mujoco.MjModel, spheres: list, plane_z: float) -> mujoco.M
             contype=1,
             conaffinity=0,
         )
-    spec.worldbody.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[2.0, 2.0, 0.1],
-        pos=[0.0, 0.0, plane_z],
-        contype=0,
-        conaffinity=1,
-    )
+    if table_xy is None:
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[2.0, 2.0, 0.1],
+            pos=[0.0, 0.0, plane_z],
+            contype=0,
+            conaffinity=1,
+        )
+    else:
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.15, 0.15, 0.05],
+            pos=[table_xy[0], table_xy[1], plane_z - 0.05],
+            contype=0,
+            conaffinity=1,
+        )
     return spec.compile()
 
 
 def build(
-    package: pathlib.Path, table: bool = False, spheres: list | None = None, plane_z: float = 0.0
+    package: pathlib.Path,
+    table: bool = False,
+    spheres: list | None = None,
+    plane_z: float = 0.0,
+    table_xy: list | None = None,
 ) -> tuple[mujoco.MjModel, np.ndarray]:
     robot = tomllib.loads((package / "robot.toml").read_text())
     model = urdf_model(package, robot)
@@ -88,7 +104,7 @@ def build(
             spheres = [
                 (s["link"], s["center"], s["radius"]) for s in robot["plant"]["contact_sphere"]
             ]
-        model = with_geoms(model, spheres, plane_z)
+        model = with_geoms(model, spheres, plane_z, table_xy)
     model.opt.timestep = 0.001
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     if not table:
@@ -124,8 +140,9 @@ def press_torque(model, data, body: int, force: float) -> np.ndarray:
     return -force * jacp[2]
 
 
-def lowest_sphere(model, robot: dict, home: np.ndarray) -> float:
-    """World z of the lowest point of the end body's contact spheres at home."""
+def lowest_sphere(model, robot: dict, home: np.ndarray) -> tuple[float, list]:
+    """World z of the lowest point of the end body's contact spheres at home,
+    and the end body's x, y there."""
     data = mujoco.MjData(model)
     data.qpos[:] = home
     mujoco.mj_forward(model, data)
@@ -141,7 +158,7 @@ def lowest_sphere(model, robot: dict, home: np.ndarray) -> float:
         low = min(low, c[2] - s["radius"])
     if low == float("inf"):
         raise SystemExit("no contact sphere on the end frame's body")
-    return low
+    return low, [float(data.xpos[end][0]), float(data.xpos[end][1])]
 
 
 def static_press(package: pathlib.Path, force: float, q0: np.ndarray) -> dict:
@@ -203,12 +220,13 @@ def main() -> None:
         )
         print(json.dumps(static_press(package, a.static_press, q0)))
         return
-    plane_z = 0.0
+    plane_z, xy = 0.0, None
     if a.table:
         robot = tomllib.loads((package / "robot.toml").read_text())
         bare = urdf_model(package, robot)
-        plane_z = lowest_sphere(bare, robot, np.array(robot["robot"]["home"], dtype=float)) + 0.005
-    model, home = build(package, table=a.table, plane_z=plane_z)
+        low, xy = lowest_sphere(bare, robot, np.array(robot["robot"]["home"], dtype=float))
+        plane_z = low + 0.005
+    model, home = build(package, table=a.table, plane_z=plane_z, table_xy=xy)
     data = mujoco.MjData(model)
     best = float("inf")
     # Like the plant benchmark, which restarts from home every 2000 steps

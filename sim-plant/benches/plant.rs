@@ -136,9 +136,10 @@ fn benches(c: &mut Criterion) {
     bench_with(c, "elastic_full_held_10khz_substeps", plant(aba), hold);
 }
 
-/// The Gen3 at home with a table 5 mm into the lowest sphere of its end
-/// frame's body, and the current that holds it (gravity `g` at home) and
-/// presses `force` N down at the end frame: (g + J_pᵀ (0, 0, −force)) / k_t.
+/// The Gen3 at home with a table (a 30 × 30 × 10 cm box under the end
+/// frame) 5 mm into the lowest sphere of its end frame's body, and the
+/// current that holds it (gravity `g` at home) and presses `force` N down
+/// at the end frame: (g + J_pᵀ (0, 0, −force)) / k_t.
 fn pressing_table(g: &JointVector, force: f64) -> (Plant, [f64; 7]) {
     let model = Model::gen3();
     let mut data = Data::new(&model);
@@ -156,10 +157,13 @@ fn pressing_table(g: &JointVector, force: f64) -> (Plant, [f64; 7]) {
             (f * nalgebra::Point3::from(s.center)).z - s.radius
         })
         .fold(f64::INFINITY, f64::min);
+    let x = model::frame_placement(&model, &data, end).translation;
     let params = params
         .merged_with_toml(&format!(
-            "[[scene.obstacle]]\nname = \"table\"\nshape = \"plane\"\nposition = [0.0, 0.0, {}]\n",
-            low + 0.005
+            "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{}, {}, {}]\nhalf_extents = [0.15, 0.15, 0.05]\n",
+            x.x,
+            x.y,
+            low + 0.005 - 0.05
         ))
         .unwrap();
     let mut jac = model::math::Jacobian::zeros(7);

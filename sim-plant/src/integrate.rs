@@ -122,13 +122,7 @@ impl Plant {
             }
             if let Some(c) = &mut self.contacts {
                 // The link-side call left the placements at q_m in `data`.
-                c.prepare(
-                    &self.model,
-                    &self.data,
-                    &self.ws.q_mid,
-                    &self.ws.qd_mid,
-                    tau,
-                );
+                c.prepare(&self.data, &self.ws.q_mid, &self.ws.qd_mid, tau);
             }
             for _ in 0..len {
                 self.external_torque_multi_rate();
@@ -390,13 +384,7 @@ impl Plant {
     fn contact_torque_exact(&mut self) {
         if let Some(c) = &mut self.contacts {
             forward_kinematics(&self.model, &mut self.data, &self.state.q);
-            c.prepare(
-                &self.model,
-                &self.data,
-                &self.state.q,
-                &self.state.qd,
-                self.h,
-            );
+            c.prepare(&self.data, &self.state.q, &self.state.qd, self.h);
             c.torque(&self.state.q, &self.state.qd, &mut self.ws.tau_contact);
         }
     }
