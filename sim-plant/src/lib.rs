@@ -73,4 +73,4 @@ pub use params::{
 };
 pub use plant::{Command, MAX_OMEGA_H, Plant, Readings, TrueState, quantise};
 pub use stability::max_natural_frequency;
-pub use touch::ActiveContact;
+pub use touch::{ActiveContact, ContactProbe};

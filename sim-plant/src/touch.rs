@@ -387,3 +387,46 @@ impl ContactSet {
         m
     }
 }
+
+/// The contacts of a link state, outside the plant: what the plant's
+/// substep would find at (q, q̇) for `params`' spheres and scene, for
+/// figures read off a recorded run (`system::scenario`). Built once,
+/// then allocation-free.
+#[derive(Debug, Clone)]
+pub struct ContactProbe {
+    set: Option<ContactSet>,
+    data: Data,
+    q: JointVector,
+    qd: JointVector,
+    tau: JointVector,
+}
+
+impl ContactProbe {
+    /// The probe for `params`' contact spheres and scene on `model`
+    /// (parameters validated against it before).
+    pub fn new(model: &Model, params: &crate::PlantParams) -> Self {
+        let n = model.nq();
+        Self {
+            set: ContactSet::new(model, &params.contact_sphere, params.scene.obstacles()),
+            data: Data::new(model),
+            q: JointVector::zeros(n),
+            qd: JointVector::zeros(n),
+            tau: JointVector::zeros(n),
+        }
+    }
+
+    /// The contacts at link position `q` (rad) and velocity `qd` (rad/s),
+    /// each sphere's centre and velocity exact (kinematics at `q`); empty
+    /// without a scene.
+    pub fn at(&mut self, model: &Model, q: &[f64], qd: &[f64]) -> &[ActiveContact] {
+        let Some(set) = &mut self.set else {
+            return &[];
+        };
+        self.q.copy_from_slice(q);
+        self.qd.copy_from_slice(qd);
+        model::forward_kinematics(model, &mut self.data, &self.q);
+        set.prepare(&self.data, &self.q, &self.qd, 0.0);
+        set.torque(&self.q, &self.qd, &mut self.tau);
+        set.active()
+    }
+}

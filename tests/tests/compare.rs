@@ -2,8 +2,9 @@
 //! law on the same seeded plant in lockstep prints a table per law and the
 //! summary, and writes its plot; the formulation's friction observer leaves
 //! a smaller static error against stiction than joint impedance at the
-//! same K_p (the claim the comparison is for). A law name nobody knows is
-//! refused before anything starts.
+//! same K_p (the claim the comparison is for); the contact table gives
+//! each pose law's impact peak, press force error and slide ripple. A law
+//! name nobody knows is refused before anything starts.
 
 use std::time::Duration;
 
@@ -66,11 +67,49 @@ fn compare_prints_a_table_per_law_and_writes_its_plot() {
         compliant < joint_impedance,
         "the friction observer left {compliant} rad, joint impedance {joint_impedance} rad:\n{out}"
     );
+    // The contact table: per law that takes pose goals, the impact's peak,
+    // the press's force error and the slide's ripple, N; "-" for the
+    // joint-only law.
+    let contact = out
+        .split("\ncontact ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no contact table:\n{out}"));
+    assert!(
+        contact.starts_with("                impact peak  press force err   slide ripple"),
+        "{contact}"
+    );
+    for law in ["compliant", "cartesian-impedance"] {
+        let row = contact
+            .lines()
+            .find(|l| l.starts_with(law))
+            .unwrap_or_else(|| panic!("no contact row for {law}:\n{out}"));
+        let v: Vec<f64> = row
+            .split_whitespace()
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        assert_eq!(v.len(), 3, "{row}");
+        assert!(
+            v[0] > 0.0 && v.iter().all(|x| x.is_finite() && *x >= 0.0),
+            "{row}"
+        );
+        // The press's error stays within the force itself.
+        assert!(v[1] < 10.0, "{row}");
+    }
+    let row = contact
+        .lines()
+        .find(|l| l.starts_with("joint-impedance"))
+        .unwrap();
+    assert_eq!(
+        row.split_whitespace().skip(1).collect::<Vec<_>>(),
+        ["-", "-", "-"],
+        "{row}"
+    );
     let svg = std::fs::read_to_string(&plot).unwrap();
     assert!(
         svg.contains("<svg") && svg.contains("joint-impedance"),
         "plot"
     );
+    assert!(svg.contains("table force"), "the contact panel");
 }
 
 #[test]

@@ -288,7 +288,7 @@ fn demo_twice_prints_the_same_figures_to_the_last_digit() {
     println!("{out1}");
     // The table: a row per bound, every phase, figures to five digits.
     let rows = out1.lines().filter(|l| l.ends_with(" yes")).count();
-    assert_eq!(rows, 11, "{out1}");
+    assert_eq!(rows, 16, "{out1}");
     for phase in [
         "hold",
         "joint step",
@@ -296,6 +296,7 @@ fn demo_twice_prints_the_same_figures_to_the_last_digit() {
         "push",
         "release",
         "observer",
+        "contact",
     ] {
         assert!(
             out1.lines().any(|l| l.starts_with(phase)),

@@ -18,7 +18,11 @@
 //! 4. **task move** at 9.2 s: the end frame at the stiction goal, moved by
 //!    `demo.task_move` (laws that take pose goals), 4 s;
 //! 5. **push** at 13.2 s: `demo.push_force` along world x on the end frame
-//!    for 2 s (read at 15.0 s), then **release** until 18.2 s.
+//!    for 2 s (read at 15.0 s), then **release** until 18.2 s;
+//! 6. **contact** at 18.2 s (laws that take pose goals): the contact phase
+//!    of [`crate::contact_phase`] from the task move's goal, pressing with
+//!    `demo.push_force` on a table under it, 11 s: the impact's peak force,
+//!    the press's force error, the slide's normal-force ripple.
 //!
 //! Which goals a law takes is asked of the law before the run. Static
 //! errors are the mean over the last 0.5 s of a phase of the true link
@@ -87,6 +91,11 @@ pub struct LawResult {
     pub stiction: PhaseResult,
     /// Whether the stiction phase was a joint step (else a 2 cm task move).
     pub stiction_joint: bool,
+    /// The contact phase's figures (None: the law takes no pose goal).
+    pub contact: Option<crate::contact_phase::Figures>,
+    /// The table's force along z over the contact phase, (s, N), one point
+    /// per 5 ms.
+    pub contact_trace: Vec<(f64, f64)>,
     /// The trace of the whole run (5 ms points).
     pub trace: Vec<Trace>,
     /// Simulated seconds, wall seconds.
@@ -183,8 +192,42 @@ pub fn goals(
     })
 }
 
-/// The scenario of goals `g` on `model` (push: `push_force` N).
-pub fn phases(model: &Model, g: &Goals, push_force: f64) -> Result<Scenario> {
+/// The contact phase's plan for a law that takes pose goals: the table
+/// under the task move's goal, pressing with `push_force` N, clear of the
+/// run's earlier joint goals.
+pub fn contact_plan(
+    model: &Model,
+    system: &SystemConfig,
+    home: &[f64],
+    g: &Goals,
+    push_force: f64,
+) -> Result<Option<crate::contact_phase::Plan>> {
+    if !g.takes_pose {
+        return Ok(None);
+    }
+    let [w, i, j, k] = g.r_d;
+    let start = model::math::Isometry3::from_parts(
+        g.p_d.into(),
+        model::math::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, j, k)),
+    );
+    let mut before = vec![home.to_vec()];
+    if g.takes_joint {
+        before.push(g.q_step.clone());
+        before.push(g.q_stiction.clone());
+    }
+    Ok(Some(crate::contact_phase::Plan::new(
+        model, system, &start, push_force, &before,
+    )?))
+}
+
+/// The scenario of goals `g` on `model` (push: `push_force` N), ending
+/// with the contact phase of `contact` at [`END_NS`] when given.
+pub fn phases(
+    model: &Model,
+    g: &Goals,
+    push_force: f64,
+    contact: Option<&crate::contact_phase::Plan>,
+) -> Result<Scenario> {
     let n = model.nq();
     let frame = &model.frames()[model.end_frame().0].name;
     let p = |v: Vector3| [v.x, v.y, v.z];
@@ -207,10 +250,15 @@ pub fn phases(model: &Model, g: &Goals, push_force: f64) -> Result<Scenario> {
     } else {
         Input::pose(STICTION_AT_NS, p(g.p_stiction), g.r_d, n)?
     });
-    Scenario::new(
-        vec![Phase::new("hold", 0), step, stiction, task, push],
-        END_NS,
-    )
+    let mut all = vec![Phase::new("hold", 0), step, stiction, task, push];
+    let end = match contact {
+        None => END_NS,
+        Some(plan) => {
+            all.push(plan.phase(END_NS, n)?);
+            END_NS + plan.length_ns()
+        }
+    };
+    Scenario::new(all, end)
 }
 
 /// Figures of the trace points from `t0` to `t_end` (s, the phase), for a
@@ -367,9 +415,14 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
     // The laws are compared on their answer to a step: goals go to the law
     // as steps, not through the trajectory generator.
     let over = format!("[controller]\nlaw = {law:?}\n[controller.trajectory]\nenabled = false\n");
-    let system = system::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
+    let mut system = system::config::load_str_over(&over, &format!("--laws {law}"), &model, &base)?;
     let g = goals(&model, &system, &pkg.robot.home, &pkg.demo)?;
-    let sc = phases(&model, &g, pkg.demo.push_force)?;
+    let plan = contact_plan(&model, &system, &pkg.robot.home, &g, pkg.demo.push_force)?;
+    if let Some(plan) = &plan {
+        system =
+            system::config::load_str_over(&plan.scene, "the comparison's table", &model, &system)?;
+    }
+    let sc = phases(&model, &g, pkg.demo.push_force, plan.as_ref())?;
     let target = Target {
         robot,
         system: &system,
@@ -398,6 +451,19 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
         }
         false => None,
     };
+    let (contact, contact_trace) = match &plan {
+        None => (None, Vec::new()),
+        Some(plan) => {
+            let f = crate::contact_phase::figures(&r, plan, END_NS)?;
+            let trace = r
+                .contact_forces(END_NS, END_NS + plan.length_ns())
+                .into_iter()
+                .step_by(5)
+                .map(|(t, f)| (t, f.z))
+                .collect();
+            (Some(f), trace)
+        }
+    };
     let before = r.pose_at(PUSH_AT_NS)?.translation.vector;
     let q_push = r.q_at(PUSHED_AT_NS)?;
     let pushed = r.pose(&q_push).translation.vector;
@@ -411,8 +477,10 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
         release_error: (r.pose_at(END_NS)?.translation.vector - before).norm(),
         stiction: stiction(&r, &trace, &g)?,
         stiction_joint: g.takes_joint,
+        contact,
+        contact_trace,
         trace,
-        times: (s(END_NS), out.wall_s),
+        times: (s(sc.end_ns), out.wall_s),
     })
 }
 
@@ -421,7 +489,16 @@ pub fn run_law(robot: &TargetArgs, law: &str) -> Result<LawResult> {
 pub fn plot(rs: &[LawResult]) -> anyhow::Result<String> {
     let mut err = Vec::new();
     let mut tau = Vec::new();
+    let mut table = Vec::new();
     for (k, r) in rs.iter().enumerate() {
+        if !r.contact_trace.is_empty() {
+            table.push(crate::plot::Series {
+                label: format!("{} table force F_z", r.law),
+                color: crate::plot::color(k),
+                points: r.contact_trace.clone(),
+                dashed: false,
+            });
+        }
         // Largest joint error against the joint goal (where there is one).
         err.push(crate::plot::Series {
             label: format!("{} max |q - q_d|", r.law),
@@ -453,21 +530,29 @@ pub fn plot(rs: &[LawResult]) -> anyhow::Result<String> {
             dashed: false,
         });
     }
+    let mut panels = vec![
+        crate::plot::Panel {
+            title: "largest joint error against a joint goal".into(),
+            y_label: "rad".into(),
+            series: err,
+        },
+        crate::plot::Panel {
+            title: "largest commanded joint torque".into(),
+            y_label: "Nm".into(),
+            series: tau,
+        },
+    ];
+    if !table.is_empty() {
+        panels.push(crate::plot::Panel {
+            title: "contact: the table's force along z (approach, press, slide, lift off)".into(),
+            y_label: "N".into(),
+            series: table,
+        });
+    }
     crate::plot::svg(
-        "pliant compare: hold, joint step, task move, push and release, stiction",
+        "pliant compare: hold, joint step, task move, push and release, stiction, contact",
         "simulated time [s]",
-        &[
-            crate::plot::Panel {
-                title: "largest joint error against a joint goal".into(),
-                y_label: "rad".into(),
-                series: err,
-            },
-            crate::plot::Panel {
-                title: "largest commanded joint torque".into(),
-                y_label: "Nm".into(),
-                series: tau,
-            },
-        ],
+        &panels,
         &[],
     )
 }

@@ -153,12 +153,15 @@ pub fn phases(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result
 /// period `dt` (s) is over, the step back to the joint step's goal,
 /// settled [`SETTLE_NS`]: its motor-side static error against the
 /// observer-on step's; the observer on again, and after its blend the task
-/// move from the joint step's goal and the push.
+/// move from the joint step's goal and the push; with `contact`, once the
+/// release is read, the contact phase ([`crate::contact_phase`]) from the
+/// task move's goal, where the release left the arm.
 pub fn scenario(
     model: &Model,
     home: &[f64],
     spec: &robots::DemoSection,
     dt: f64,
+    contact: Option<&crate::contact_phase::Plan>,
 ) -> Result<Scenario> {
     let g = goals(model, home, spec)?;
     let blend_ns = (f64::from(MAX_BLEND_PERIODS + MIN_BLEND_PERIODS) * dt * 1e9) as u64;
@@ -172,7 +175,43 @@ pub fn scenario(
     all.push(Phase::new("observer on", off_end).with(Input::change(off_end, "")));
     all.push(task_move(model, spec.task_move, &g.q_step, task_at)?);
     all.push(push(model, spec.push_force, push_at)?);
-    Scenario::new(all, push_at + RELEASED_AFTER_NS)
+    let released = push_at + RELEASED_AFTER_NS;
+    match contact {
+        None => Scenario::new(all, released),
+        Some(plan) => {
+            all.push(plan.phase(released, model.nq())?);
+            Scenario::new(all, released + plan.length_ns())
+        }
+    }
+}
+
+/// Where the demo's task move puts the end frame, and with it where its
+/// contact phase begins: the joint step's pose moved by `demo.task_move`.
+pub fn task_goal(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result<Isometry3> {
+    let g = goals(model, home, spec)?;
+    let x = pose(model, &g.q_step);
+    let [mx, my, mz] = spec.task_move;
+    Ok(Isometry3::from_parts(
+        (x.translation.vector + Vector3::new(mx, my, mz)).into(),
+        x.rotation,
+    ))
+}
+
+/// The contact phase's plan for the package's demo (a table under the task
+/// move's goal, pressing with `demo.push_force`), and the system with its
+/// table in the scene.
+pub fn contact_plan(
+    model: &Model,
+    system: &system::config::SystemConfig,
+    home: &[f64],
+    spec: &robots::DemoSection,
+) -> Result<(crate::contact_phase::Plan, system::config::SystemConfig)> {
+    let start = task_goal(model, home, spec)?;
+    let g = goals(model, home, spec)?;
+    let before = [home.to_vec(), g.q_step, g.q_obs];
+    let plan = crate::contact_phase::Plan::new(model, system, &start, spec.push_force, &before)?;
+    let with_table = system::config::load_str_over(&plan.scene, "the demo's table", model, system)?;
+    Ok((plan, with_table))
 }
 
 fn hold() -> Phase {
@@ -373,11 +412,14 @@ pub fn run(
     let sc = if real_arm_phases(hal) {
         Scenario::new(phases(&model, &pkg.robot.home, &pkg.demo)?, BATCH_END_NS)?
     } else {
+        let (plan, with_table) = contact_plan(&model, &system, &pkg.robot.home, &pkg.demo)?;
+        system = with_table;
         scenario(
             &model,
             &pkg.robot.home,
             &pkg.demo,
             system.plant.control_period,
+            Some(&plan),
         )?
     };
     let target = Target {
@@ -441,7 +483,7 @@ mod tests {
     fn the_demo_shares_the_batch_joint_phases_and_adds_the_observer_off() {
         let pkg = robots::Package::gen3();
         let model = Model::from_package(&pkg).unwrap();
-        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
+        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001, None).unwrap();
         let names: Vec<&str> = sc.phases.iter().map(|p| p.name).collect();
         assert_eq!(
             names,
@@ -466,7 +508,7 @@ mod tests {
         assert_eq!(s.wrenches[0].at_device_time_ns, 23_200 * MS);
         assert_eq!(sc.end_ns, 30_200 * MS);
         // At 2 ms the blend is twice as long.
-        let slow = scenario(&model, &pkg.robot.home, &pkg.demo, 0.002).unwrap();
+        let slow = scenario(&model, &pkg.robot.home, &pkg.demo, 0.002, None).unwrap();
         let slow: Vec<u64> = slow
             .schedules(7)
             .unwrap()
@@ -493,7 +535,7 @@ mod tests {
         let pkg = robots::Package::gen3();
         let model = Model::from_package(&pkg).unwrap();
         let system = system::config::package_config(&pkg, &model).unwrap();
-        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001).unwrap();
+        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001, None).unwrap();
         let out = system::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
         let r = Reader::new(&model, &system, &out);
         let m = sc.measure(&r).unwrap();
@@ -529,6 +571,41 @@ mod tests {
             goals(&model, &pkg.robot.home, &pkg.demo).unwrap().q_step
         );
         assert_eq!(sc.marks().len(), 7);
+    }
+
+    /// The contact phase follows the release: a table under the task
+    /// move's goal that no earlier pose's sphere comes near, the press's
+    /// goal its force's offset below touching, and a still run (the arm at
+    /// home, never reaching the table) touches nothing and so fails the
+    /// press.
+    #[test]
+    fn the_contact_phase_follows_the_release_over_a_table_the_arm_has_not_touched() {
+        let pkg = robots::Package::gen3();
+        let model = Model::from_package(&pkg).unwrap();
+        let base = system::config::package_config(&pkg, &model).unwrap();
+        let (plan, system) = contact_plan(&model, &base, &pkg.robot.home, &pkg.demo).unwrap();
+        assert_eq!(system.plant.scene.obstacle.len(), 1);
+        assert_eq!(system.plant.scene.obstacle[0].name, "table");
+        assert_eq!(plan.force, pkg.demo.push_force);
+        assert!(plan.descent.is_empty(), "{:?}", plan.descent);
+        let start = task_goal(&model, &pkg.robot.home, &pkg.demo).unwrap();
+        assert!((start.translation.z - plan.z_touch - crate::contact_phase::GAP).abs() < 1e-12);
+        let sc = scenario(&model, &pkg.robot.home, &pkg.demo, 0.001, Some(&plan)).unwrap();
+        assert_eq!(sc.phases.last().unwrap().name, "contact");
+        assert_eq!(sc.end_ns, 30_200 * MS + plan.length_ns());
+        let s = sc.schedules(7).unwrap();
+        let press = &s.setpoints[4];
+        assert_eq!(press.at_device_time_ns, 30_200 * MS);
+        let out = system::scenario::still_outcome(&sc, &pkg.robot.home, 100 * MS);
+        let r = Reader::new(&model, &system, &out);
+        let m = sc.measure(&r).unwrap();
+        let get = |n: &str| m.iter().find(|m| m.name == n).unwrap();
+        assert_eq!(get("contact_before").value, 0.0);
+        assert!(get("contact_before").ok());
+        assert_eq!(get("press_force").value, 0.0);
+        assert!(!get("press_err").ok());
+        assert!(!get("slide_min").ok());
+        assert!(get("impact_peak").min.is_none() && get("slide_ripple").max.is_none());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 pub mod batch;
 pub mod compare;
+pub mod contact_phase;
 pub mod demo;
 pub mod latency_plot;
 pub mod live;

@@ -99,6 +99,7 @@ pub struct Reader<'a> {
     pub log: &'a Log,
     outcome: &'a Outcome,
     data: RefCell<Data>,
+    probe: RefCell<sim_plant::ContactProbe>,
 }
 
 impl<'a> Reader<'a> {
@@ -110,7 +111,35 @@ impl<'a> Reader<'a> {
             log: &outcome.log,
             outcome,
             data: RefCell::new(Data::new(model)),
+            probe: RefCell::new(sim_plant::ContactProbe::new(model, &system.plant)),
         }
+    }
+
+    /// The summed force of the run's scene on the arm at device time
+    /// `at_ns`, world axes, N: the plant's contact law at the logged link
+    /// state (q, q̇); zero without a scene or contact.
+    pub fn contact_force_at(&self, at_ns: u64) -> Result<Vector3> {
+        let t = self.log.truth_at(at_ns)?;
+        Ok(self.contact_force(t))
+    }
+
+    /// (device time s, summed contact force N) of every logged period from
+    /// `from_ns` to `to_ns`.
+    pub fn contact_forces(&self, from_ns: u64, to_ns: u64) -> Vec<(f64, Vector3)> {
+        self.log
+            .window(from_ns, to_ns)
+            .map(|t| (t.device_time_ns as f64 * 1e-9, self.contact_force(t)))
+            .collect()
+    }
+
+    fn contact_force(&self, t: &wire::Truth) -> Vector3 {
+        let n = self.n();
+        let mut probe = self.probe.borrow_mut();
+        probe
+            .at(self.model, &t.q[..n], &t.qd[..n])
+            .iter()
+            .map(|c| c.force)
+            .sum()
     }
 
     /// Joints.

@@ -152,6 +152,13 @@ fn table(r: &LawResult) {
         s.tau_peak,
         s.tau_rms
     );
+    match &r.contact {
+        None => println!("  contact     not run (the law takes no pose goal)"),
+        Some(c) => println!(
+            "  contact     impact peak {:.2} N; press {:.3} N, error {:.3} N; slide ripple {:.3} N (smallest {:.3} N); lift off {:.3} N",
+            c.impact_peak, c.press_force, c.press_err, c.slide_ripple, c.slide_min, c.lift_force
+        ),
+    }
     println!(
         "  ({:.1} s simulated in {:.1} s wall)",
         r.times.0, r.times.1
@@ -179,6 +186,20 @@ fn summary(rs: &[LawResult]) {
             r.stiction.tau_peak,
             r.stiction.tau_rms
         );
+    }
+    println!();
+    println!(
+        "{:<20} {:>14} {:>16} {:>14}",
+        "contact", "impact peak", "press force err", "slide ripple"
+    );
+    for r in rs {
+        match &r.contact {
+            Some(c) => println!(
+                "{:<20} {:>12.2} N {:>14.3} N {:>12.3} N",
+                r.law, c.impact_peak, c.press_err, c.slide_ripple
+            ),
+            None => println!("{:<20} {:>14} {:>16} {:>14}", r.law, "-", "-", "-"),
+        }
     }
     let find = |n: &str| rs.iter().find(|r| r.law == n && r.stiction_joint);
     if let (Some(c), Some(j)) = (find("compliant"), find("joint-impedance")) {

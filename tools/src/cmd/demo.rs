@@ -120,6 +120,14 @@ fn report(r: &DemoResult) -> bool {
     );
     let mut ok = true;
     for m in &r.metrics {
+        if m.min.is_none() && m.max.is_none() {
+            // A figure without a bound (the impact's peak force, the
+            // slide's ripple): shown, judged by nothing.
+            println!(
+                "{:<11} {:<58} {:>12.4e} {:>3} {:>12} {:<4} -",
+                m.phase, m.what, m.value, "", "-", m.unit
+            );
+        }
         for (op, bound, pass) in checks(m) {
             ok &= pass;
             println!(
