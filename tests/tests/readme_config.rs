@@ -80,6 +80,8 @@ fn status_text(ns: &TestNamespace, dir: &Path) -> (bool, String) {
 
 #[test]
 fn readme_example_starts_a_system_with_pliant_up() {
+    // Three spinning processes: never beside a test that holds the machine.
+    let _machine = tests::shared();
     let ns = TestNamespace::new("readmecfg");
     let dir = tempfile::tempdir().unwrap();
     write_example(dir.path());

@@ -215,8 +215,13 @@ pub fn contact_plan(
         before.push(g.q_step.clone());
         before.push(g.q_stiction.clone());
     }
+    let near = if g.takes_joint {
+        &g.q_stiction
+    } else {
+        &before[0]
+    };
     Ok(Some(crate::contact_phase::Plan::new(
-        model, system, &start, push_force, &before,
+        model, system, &start, push_force, &before, near,
     )?))
 }
 

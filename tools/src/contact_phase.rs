@@ -22,7 +22,9 @@
 //!   K_tp,z times the friction observer's static bound carried to the end
 //!   frame, where the law's own pose may rest, and at most half of F).
 //! - **Slide** [`SETTLE_NS`] later: the goal moves [`SLIDE`] along world x
-//!   at the same depth; over its last 3 s the normal force's ripple
+//!   at the same depth, in [`SLIDE_STEPS`] goals over 2 s (2 cm/s; an arm
+//!   of fewer than 6 joints turning its end frame as it must to keep its
+//!   height, [`slide_turn`]); over its last 3 s the normal force's ripple
 //!   (max − min) and its smallest value (bound: the arm stays pressed,
 //!   at least half of F).
 //! - **Lift off** [`SETTLE_NS`] later: the goal [`GAP`] above touching,
@@ -46,6 +48,10 @@ pub const MAX_OFFSET: f64 = 0.05;
 pub const HALF: f64 = 0.15;
 /// How far the slide moves the goal along world x, m.
 pub const SLIDE: f64 = 0.04;
+/// The slide's goals: how many, and how far apart in time, ns.
+pub const SLIDE_STEPS: usize = 20;
+/// See [`SLIDE_STEPS`].
+pub const SLIDE_STEP_NS: u64 = 100 * MS;
 /// Time given to the approach and to the slide, ns.
 pub const SETTLE_NS: u64 = 4_000 * MS;
 /// Time given to the lift-off, ns.
@@ -73,6 +79,81 @@ pub struct Plan {
     /// at most [`DESCENT_STEP`] down to [`GAP`] above touching, where the
     /// table lies lower than [`GAP`] under the start (empty otherwise).
     pub descent: Vec<f64>,
+    /// The end frame's turn over the slide ([`slide_turn`]): none for an
+    /// arm of 6 joints or more.
+    pub slide_turn: model::math::UnitQuaternion,
+}
+
+/// The slide's goals: [`SLIDE_STEPS`] pose goals [`SLIDE_STEP_NS`] apart
+/// from `at`, each a share of the way along world x at height `z` from `p`,
+/// turned the same share of `turn` from `rotation`: a slide at
+/// SLIDE / (SLIDE_STEPS × SLIDE_STEP_NS) (2 cm/s), not a jump, so that
+/// what is measured is sliding friction, not an impact.
+fn slide_ramp(
+    at: u64,
+    p: Vector3,
+    z: f64,
+    rotation: &model::math::UnitQuaternion,
+    turn: &model::math::UnitQuaternion,
+    n: usize,
+) -> Result<Vec<Input>> {
+    (1..=SLIDE_STEPS)
+        .map(|k| {
+            let share = k as f64 / SLIDE_STEPS as f64;
+            let r = (turn.powf(share) * rotation).into_inner();
+            Input::pose(
+                at + (k - 1) as u64 * SLIDE_STEP_NS,
+                [p.x + SLIDE * share, p.y, z],
+                [r.w, r.i, r.j, r.k],
+                n,
+            )
+        })
+        .collect()
+}
+
+/// How far an arm of fewer than 6 joints must turn its end frame to move it
+/// [`SLIDE`] along world x at constant height, near joint positions `q`:
+/// of the joint motions δq that move the frame by (SLIDE, 0, 0), the one
+/// that turns it least, δq = A⁻¹ J_pᵀ (J_p A⁻¹ J_pᵀ)⁻¹ Δp with A = J_ωᵀ J_ω
+/// (+ 1e-9 I), turning it by J_ω δq. Such an arm cannot keep its
+/// orientation along a line (its reachable poses are n-dimensional), and a
+/// goal that asked it to would have the law trade height for orientation
+/// and lift off the table. None (identity) with 6 joints or more.
+pub fn slide_turn(model: &Model, q: &[f64]) -> model::math::UnitQuaternion {
+    let n = model.nq();
+    if n >= 6 {
+        return model::math::UnitQuaternion::identity();
+    }
+    let mut data = model::Data::new(model);
+    let mut jac = model::math::Jacobian::zeros(n);
+    model::forward_kinematics(
+        model,
+        &mut data,
+        &model::math::JointVector::from_column_slice(q),
+    );
+    model::frame_jacobian(
+        model,
+        &data,
+        model.end_frame(),
+        model::ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let jp = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a, b)]);
+    let jw = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a + 3, b)]);
+    let a = jw.transpose() * &jw + model::math::JointMatrix::identity(n, n) * 1e-9;
+    let (Some(a_inv), dp) = (
+        a.try_inverse(),
+        nalgebra::DVector::from_vec(vec![SLIDE, 0.0, 0.0]),
+    ) else {
+        return model::math::UnitQuaternion::identity();
+    };
+    let s = &jp * &a_inv * jp.transpose();
+    let Some(s_inv) = s.try_inverse() else {
+        return model::math::UnitQuaternion::identity();
+    };
+    let dq = &a_inv * jp.transpose() * s_inv * dp;
+    let w = &jw * dq;
+    model::math::UnitQuaternion::from_scaled_axis(Vector3::new(w[0], w[1], w[2]))
 }
 
 impl Plan {
@@ -88,6 +169,7 @@ impl Plan {
         start: &Isometry3,
         force: f64,
         before: &[Vec<f64>],
+        q_near: &[f64],
     ) -> Result<Plan> {
         // The end body's spheres in the end frame: rigid with it, so their
         // height at `start` needs no joint positions.
@@ -160,6 +242,7 @@ impl Plan {
             force,
             k_z,
             descent,
+            slide_turn: slide_turn(model, q_near),
         })
     }
 
@@ -183,6 +266,8 @@ impl Plan {
     pub fn phase(&self, at: u64, n: usize) -> Result<Phase> {
         let q = self.start.rotation.quaternion();
         let r = [q.w, q.i, q.j, q.k];
+        let turned = (self.slide_turn * self.start.rotation).into_inner();
+        let r_slid = [turned.w, turned.i, turned.j, turned.k];
         let p = self.start.translation.vector;
         let z = self.press_z();
         let press_at = at + self.press_after_ns();
@@ -200,10 +285,17 @@ impl Plan {
                 n,
             )?);
         }
+        phase = phase.with(Input::pose(press_at, [p.x, p.y, z], r, n)?);
+        for input in slide_ramp(slide_at, p, z, &self.start.rotation, &self.slide_turn, n)? {
+            phase = phase.with(input);
+        }
         Ok(phase
-            .with(Input::pose(press_at, [p.x, p.y, z], r, n)?)
-            .with(Input::pose(slide_at, [p.x + SLIDE, p.y, z], r, n)?)
-            .with(Input::pose(lift_at, [lifted.x, lifted.y, lifted.z], r, n)?)
+            .with(Input::pose(
+                lift_at,
+                [lifted.x, lifted.y, lifted.z],
+                r_slid,
+                n,
+            )?)
             .measuring(move |rd| {
                 let f = figures(rd, &plan, at)?;
                 let q = rd.q_at(at)?;

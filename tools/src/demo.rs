@@ -29,8 +29,9 @@
 //! observer's static bound F_s / (K_r K_l K_lp) plus five encoder quanta
 //! per joint, carried to the end frame through the Jacobian for task
 //! figures; the apparent push stiffness within 0.7..1.3 of the configured
-//! K_tp,x; with the observer off, a larger motor-side static error than
-//! with it on.
+//! K_tp,x (of what an arm of fewer than 6 joints realises of it,
+//! [`push_stiffness`]); with the observer off, a larger motor-side static
+//! error than with it on.
 
 use anyhow::{Result, bail};
 use controller_node::{MAX_BLEND_PERIODS, MIN_BLEND_PERIODS};
@@ -208,8 +209,15 @@ pub fn contact_plan(
 ) -> Result<(crate::contact_phase::Plan, system::config::SystemConfig)> {
     let start = task_goal(model, home, spec)?;
     let g = goals(model, home, spec)?;
-    let before = [home.to_vec(), g.q_step, g.q_obs];
-    let plan = crate::contact_phase::Plan::new(model, system, &start, spec.push_force, &before)?;
+    let before = [home.to_vec(), g.q_step.clone(), g.q_obs];
+    let plan = crate::contact_phase::Plan::new(
+        model,
+        system,
+        &start,
+        spec.push_force,
+        &before,
+        &g.q_step,
+    )?;
     let with_table = system::config::load_str_over(&plan.scene, "the demo's table", model, system)?;
     Ok((plan, with_table))
 }
@@ -358,7 +366,8 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
             let before = r.pose(&q).translation.vector;
             let (b_lin, _) = r.frame_bound(&q, &r.static_bound()?);
             let dx = r.pose_at(at + PUSHED_AFTER_NS)?.translation.vector.x - before.x;
-            let k_cfg = r.system.controller.validate(r.model)?.ktp[(0, 0)];
+            let ktp = r.system.controller.validate(r.model)?.ktp;
+            let k_cfg = push_stiffness(r.model, &q, &ktp);
             let back = r.pose_at(at + RELEASED_AFTER_NS)?.translation.vector;
             let what = "apparent stiffness / configured Ktp_x";
             Ok(vec![
@@ -376,6 +385,44 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
                 .at_most(b_lin),
             ])
         }))
+}
+
+/// The stiffness along world x the task law's `ktp` (6×6, translation
+/// then rotation) gives the end frame at `q`, N/m: K_tp,x itself for an
+/// arm of 6 joints or more, which can move its end frame along every task
+/// axis; for fewer, what the arm can realise of it. A static force f on
+/// the end frame moves the joints by δq = (Jᵀ K J)⁻¹ Jᵀ f (Jᵀ K J is
+/// n×n and invertible for a J of full rank n < 6), so the frame moves
+/// δx = J δq along x: the stiffness is 1 / (e_xᵀ J (Jᵀ K J)⁻¹ Jᵀ e_x),
+/// larger than K_tp,x where the arm's missing axes stiffen it (the SO-101,
+/// 5 joints: 1.8 × K_tp,x at its home pose).
+pub fn push_stiffness(model: &Model, q: &[f64], ktp: &model::math::Matrix6) -> f64 {
+    let n = model.nq();
+    if n >= 6 {
+        return ktp[(0, 0)];
+    }
+    let mut data = model::Data::new(model);
+    let mut jac = model::math::Jacobian::zeros(n);
+    model::forward_kinematics(
+        model,
+        &mut data,
+        &model::math::JointVector::from_column_slice(q),
+    );
+    model::frame_jacobian(
+        model,
+        &data,
+        model.end_frame(),
+        model::ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let j = model::math::JointMatrix::from_fn(6, n, |a, b| jac[(a, b)]);
+    let k = model::math::JointMatrix::from_fn(6, 6, |a, b| ktp[(a, b)]);
+    let jkj = j.transpose() * k * &j;
+    let Some(inv) = jkj.try_inverse() else {
+        return ktp[(0, 0)];
+    };
+    let c = &j * inv * j.transpose();
+    1.0 / c[(0, 0)]
 }
 
 /// Whether the demo behind `hal` runs without its observer-off phases
