@@ -157,10 +157,11 @@ fn init_then_demo_xarm6() {
 /// gripper_frame_link`). Its push is read against the stiffness its 5
 /// joints realise of K_tp (`tools::demo::push_stiffness`): it passes that,
 /// the release and the contact phase's press and lift-off. Not its slide:
-/// at its derived gains (K_tp,z 16 N/m, rotation 1.1–3.3 Nm/rad, from
-/// its 0.6 kg) sliding friction tips its wrist so that the table's force
-/// drops to 0 N for a moment (four times the gains do the same). That one
-/// row, and only it, misses; the demo says so and exits 1.
+/// at its derived gains (K_tp,z 16 N/m, from its 0.6 kg) the wrist hops as
+/// it slides, the table's force swinging between 0 and about 2.4 N in step
+/// with the slide's goals (a frictionless table and four times the gains
+/// do the same; why is open, issue 28). That one row, and only it, misses;
+/// the demo says so and exits 1.
 #[test]
 fn init_then_demo_so101_five_joints() {
     let (dir, pkg, tag) = init_package(
