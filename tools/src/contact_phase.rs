@@ -22,14 +22,16 @@
 //!   K_tp,z times the friction observer's static bound carried to the end
 //!   frame, where the law's own pose may rest, and at most half of F).
 //! - **Slide** [`SETTLE_NS`] later: the goal moves [`SLIDE`] along world x
-//!   at the same depth, in [`SLIDE_STEPS`] goals over 2 s (2 cm/s; an arm
-//!   of fewer than 6 joints turning its end frame as it must to keep its
-//!   height, [`slide_turn`]); over its last 3 s the normal force's ripple
+//!   at the same depth, in [`SLIDE_STEPS`] goals over 2 s (2 cm/s); over its last 3 s the normal force's ripple
 //!   (max − min) and its smallest value (bound: the arm stays pressed,
 //!   at least half of F).
 //! - **Lift off** [`SETTLE_NS`] later: the goal [`GAP`] above touching,
 //!   over the slide's end; [`LIFT_NS`] later no force (bound 0) and the
 //!   end frame at the goal (bound: the static bound at the frame).
+//!
+//! An arm of fewer than 6 joints gets, for every goal, the pose it can
+//! take nearest to it ([`reachable`]): the position asked, the orientation
+//! nearest the start's.
 //!
 //! Forces are read off the logged link state with the run's own contact
 //! law ([`Reader::contact_force_at`]), every period.
@@ -79,81 +81,61 @@ pub struct Plan {
     /// at most [`DESCENT_STEP`] down to [`GAP`] above touching, where the
     /// table lies lower than [`GAP`] under the start (empty otherwise).
     pub descent: Vec<f64>,
-    /// The end frame's turn over the slide ([`slide_turn`]): none for an
-    /// arm of 6 joints or more.
-    pub slide_turn: model::math::UnitQuaternion,
+    /// For an arm of fewer than 6 joints, its model and joint positions
+    /// near the start: each goal of the phase is then the pose it can
+    /// take nearest to it ([`reachable`]). None with 6 joints or more.
+    pub reach: Option<(Model, Vec<f64>)>,
 }
 
-/// The slide's goals: [`SLIDE_STEPS`] pose goals [`SLIDE_STEP_NS`] apart
-/// from `at`, each a share of the way along world x at height `z` from `p`,
-/// turned the same share of `turn` from `rotation`: a slide at
-/// SLIDE / (SLIDE_STEPS × SLIDE_STEP_NS) (2 cm/s), not a jump, so that
-/// what is measured is sliding friction, not an impact.
-fn slide_ramp(
-    at: u64,
+/// The pose an arm of fewer than 6 joints can take nearest to a goal:
+/// its end frame at `p` (world, m) exactly, turned as near to `r` as that
+/// allows, found from joint positions `seed` (rad) by damped least squares
+/// on J_pᵀ J_p + w J_ωᵀ J_ω with a small w (position first). Such an arm
+/// cannot keep its orientation along a line (its reachable poses are
+/// n-dimensional), and a goal that asked it to would have the law trade
+/// height for orientation: off a table it presses on. Returns the joint
+/// positions and the orientation.
+pub fn reachable(
+    model: &Model,
+    seed: &[f64],
     p: Vector3,
-    z: f64,
-    rotation: &model::math::UnitQuaternion,
-    turn: &model::math::UnitQuaternion,
-    n: usize,
-) -> Result<Vec<Input>> {
-    (1..=SLIDE_STEPS)
-        .map(|k| {
-            let share = k as f64 / SLIDE_STEPS as f64;
-            let r = (turn.powf(share) * rotation).into_inner();
-            Input::pose(
-                at + (k - 1) as u64 * SLIDE_STEP_NS,
-                [p.x + SLIDE * share, p.y, z],
-                [r.w, r.i, r.j, r.k],
-                n,
-            )
-        })
-        .collect()
-}
-
-/// How far an arm of fewer than 6 joints must turn its end frame to move it
-/// [`SLIDE`] along world x at constant height, near joint positions `q`:
-/// of the joint motions δq that move the frame by (SLIDE, 0, 0), the one
-/// that turns it least, δq = A⁻¹ J_pᵀ (J_p A⁻¹ J_pᵀ)⁻¹ Δp with A = J_ωᵀ J_ω
-/// (+ 1e-9 I), turning it by J_ω δq. Such an arm cannot keep its
-/// orientation along a line (its reachable poses are n-dimensional), and a
-/// goal that asked it to would have the law trade height for orientation
-/// and lift off the table. None (identity) with 6 joints or more.
-pub fn slide_turn(model: &Model, q: &[f64]) -> model::math::UnitQuaternion {
+    r: &model::math::UnitQuaternion,
+) -> (Vec<f64>, model::math::UnitQuaternion) {
+    const W: f64 = 1e-3;
     let n = model.nq();
-    if n >= 6 {
-        return model::math::UnitQuaternion::identity();
-    }
+    let mut q = model::math::JointVector::from_column_slice(seed);
     let mut data = model::Data::new(model);
     let mut jac = model::math::Jacobian::zeros(n);
-    model::forward_kinematics(
-        model,
-        &mut data,
-        &model::math::JointVector::from_column_slice(q),
-    );
-    model::frame_jacobian(
-        model,
-        &data,
-        model.end_frame(),
-        model::ReferenceFrame::LocalWorldAligned,
-        &mut jac,
-    );
-    let jp = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a, b)]);
-    let jw = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a + 3, b)]);
-    let a = jw.transpose() * &jw + model::math::JointMatrix::identity(n, n) * 1e-9;
-    let (Some(a_inv), dp) = (
-        a.try_inverse(),
-        nalgebra::DVector::from_vec(vec![SLIDE, 0.0, 0.0]),
-    ) else {
-        return model::math::UnitQuaternion::identity();
-    };
-    let s = &jp * &a_inv * jp.transpose();
-    let Some(s_inv) = s.try_inverse() else {
-        return model::math::UnitQuaternion::identity();
-    };
-    let dq = &a_inv * jp.transpose() * s_inv * dp;
-    let w = &jw * dq;
-    model::math::UnitQuaternion::from_scaled_axis(Vector3::new(w[0], w[1], w[2]))
+    let mut rotation = *r;
+    for _ in 0..200 {
+        model::forward_kinematics(model, &mut data, &q);
+        let x = model::frame_placement(model, &data, model.end_frame());
+        rotation = x.rotation;
+        let e_p = p - x.translation.vector;
+        let e_r = (r * x.rotation.inverse()).scaled_axis();
+        model::frame_jacobian(
+            model,
+            &data,
+            model.end_frame(),
+            model::ReferenceFrame::LocalWorldAligned,
+            &mut jac,
+        );
+        let jp = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a, b)]);
+        let jw = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a + 3, b)]);
+        let h = jp.transpose() * &jp
+            + jw.transpose() * &jw * W
+            + model::math::JointMatrix::identity(n, n) * 1e-9;
+        let g = jp.transpose() * nalgebra::DVector::from_column_slice(e_p.as_slice())
+            + jw.transpose() * nalgebra::DVector::from_column_slice(e_r.as_slice()) * W;
+        let Some(dq) = h.lu().solve(&g) else {
+            break;
+        };
+        q += &dq;
+        if dq.norm() < 1e-12 {
+            break;
+        }
+    }
+    (q.as_slice().to_vec(), rotation)
 }
 
 impl Plan {
@@ -242,7 +224,7 @@ impl Plan {
             force,
             k_z,
             descent,
-            slide_turn: slide_turn(model, q_near),
+            reach: (model.nq() < 6).then(|| (model.clone(), q_near.to_vec())),
         })
     }
 
@@ -264,10 +246,6 @@ impl Plan {
     /// The phase from `at` (ns): approach, slide, lift off, each a pose
     /// goal for a robot of `n` joints, and its figures.
     pub fn phase(&self, at: u64, n: usize) -> Result<Phase> {
-        let q = self.start.rotation.quaternion();
-        let r = [q.w, q.i, q.j, q.k];
-        let turned = (self.slide_turn * self.start.rotation).into_inner();
-        let r_slid = [turned.w, turned.i, turned.j, turned.k];
         let p = self.start.translation.vector;
         let z = self.press_z();
         let press_at = at + self.press_after_ns();
@@ -275,92 +253,101 @@ impl Plan {
         let lift_at = slide_at + SETTLE_NS;
         let end = lift_at + LIFT_NS;
         let lifted = Vector3::new(p.x + SLIDE, p.y, self.z_touch + GAP);
-        let plan = self.clone();
+        // Each goal's position, and when it is given.
+        let mut goals: Vec<(u64, Vector3)> = self
+            .descent
+            .iter()
+            .enumerate()
+            .map(|(k, dz)| (at + k as u64 * DESCENT_STEP_NS, Vector3::new(p.x, p.y, *dz)))
+            .collect();
+        goals.push((press_at, Vector3::new(p.x, p.y, z)));
+        for k in 1..=SLIDE_STEPS {
+            let share = k as f64 / SLIDE_STEPS as f64;
+            goals.push((
+                slide_at + (k - 1) as u64 * SLIDE_STEP_NS,
+                Vector3::new(p.x + SLIDE * share, p.y, z),
+            ));
+        }
+        goals.push((lift_at, lifted));
+        let mut seed = self.reach.as_ref().map(|(_, q)| q.clone());
         let mut phase = Phase::new("contact", at);
-        for (k, dz) in self.descent.iter().enumerate() {
-            phase = phase.with(Input::pose(
-                at + k as u64 * DESCENT_STEP_NS,
-                [p.x, p.y, *dz],
-                r,
-                n,
-            )?);
+        for (t, g) in goals {
+            let r = match (&self.reach, &mut seed) {
+                (Some((model, _)), Some(q)) => {
+                    let (q_next, r) = reachable(model, q, g, &self.start.rotation);
+                    *q = q_next;
+                    r
+                }
+                _ => self.start.rotation,
+            };
+            let r = r.into_inner();
+            phase = phase.with(Input::pose(t, [g.x, g.y, g.z], [r.w, r.i, r.j, r.k], n)?);
         }
-        phase = phase.with(Input::pose(press_at, [p.x, p.y, z], r, n)?);
-        for input in slide_ramp(slide_at, p, z, &self.start.rotation, &self.slide_turn, n)? {
-            phase = phase.with(input);
-        }
-        Ok(phase
-            .with(Input::pose(
-                lift_at,
-                [lifted.x, lifted.y, lifted.z],
-                r_slid,
-                n,
-            )?)
-            .measuring(move |rd| {
-                let f = figures(rd, &plan, at)?;
-                let q = rd.q_at(at)?;
-                let (b_lin, _) = rd.frame_bound(&q, &rd.static_bound()?);
-                // Where the law's own pose may rest, at most half the force.
-                let force_bound = (0.1 * plan.force + plan.k_z * b_lin).min(0.5 * plan.force);
-                let back = (rd.pose_at(end)?.translation.vector - lifted).norm();
-                Ok(vec![
-                    Metric::new(
-                        "contact",
-                        "contact_before",
-                        "largest table force before the phase",
-                        "N",
-                        f.before,
-                    )
-                    .at_most(0.0),
-                    Metric::new(
-                        "contact",
-                        "impact_peak",
-                        "impact: peak table force",
-                        "N",
-                        f.impact_peak,
-                    ),
-                    Metric::new(
-                        "contact",
-                        "press_force",
-                        "press: mean table force (target F)",
-                        "N",
-                        f.press_force,
-                    ),
-                    Metric::new(
-                        "contact",
-                        "press_err",
-                        "press: |mean force - F|",
-                        "N",
-                        f.press_err,
-                    )
-                    .at_most(force_bound),
-                    Metric::new(
-                        "contact",
-                        "slide_ripple",
-                        "slide: normal force max - min",
-                        "N",
-                        f.slide_ripple,
-                    ),
-                    Metric::new(
-                        "contact",
-                        "slide_min",
-                        "slide: smallest normal force",
-                        "N",
-                        f.slide_min,
-                    )
-                    .at_least(0.5 * plan.force),
-                    Metric::new(
-                        "contact",
-                        "lift_force",
-                        "lift off: table force",
-                        "N",
-                        f.lift_force,
-                    )
-                    .at_most(0.0),
-                    Metric::new("contact", "lift_err", "lift off: |p - p_d|", "m", back)
-                        .at_most(b_lin),
-                ])
-            }))
+        let plan = self.clone();
+        Ok(phase.measuring(move |rd| {
+            let f = figures(rd, &plan, at)?;
+            let q = rd.q_at(at)?;
+            let (b_lin, _) = rd.frame_bound(&q, &rd.static_bound()?);
+            // Where the law's own pose may rest, at most half the force.
+            let force_bound = (0.1 * plan.force + plan.k_z * b_lin).min(0.5 * plan.force);
+            let back = (rd.pose_at(end)?.translation.vector - lifted).norm();
+            Ok(vec![
+                Metric::new(
+                    "contact",
+                    "contact_before",
+                    "largest table force before the phase",
+                    "N",
+                    f.before,
+                )
+                .at_most(0.0),
+                Metric::new(
+                    "contact",
+                    "impact_peak",
+                    "impact: peak table force",
+                    "N",
+                    f.impact_peak,
+                ),
+                Metric::new(
+                    "contact",
+                    "press_force",
+                    "press: mean table force (target F)",
+                    "N",
+                    f.press_force,
+                ),
+                Metric::new(
+                    "contact",
+                    "press_err",
+                    "press: |mean force - F|",
+                    "N",
+                    f.press_err,
+                )
+                .at_most(force_bound),
+                Metric::new(
+                    "contact",
+                    "slide_ripple",
+                    "slide: normal force max - min",
+                    "N",
+                    f.slide_ripple,
+                ),
+                Metric::new(
+                    "contact",
+                    "slide_min",
+                    "slide: smallest normal force",
+                    "N",
+                    f.slide_min,
+                )
+                .at_least(0.5 * plan.force),
+                Metric::new(
+                    "contact",
+                    "lift_force",
+                    "lift off: table force",
+                    "N",
+                    f.lift_force,
+                )
+                .at_most(0.0),
+                Metric::new("contact", "lift_err", "lift off: |p - p_d|", "m", back).at_most(b_lin),
+            ])
+        }))
     }
 }
 
