@@ -211,14 +211,32 @@ impl<T: WireSample> Sender<T> {
                 },
             }
         })?;
-        let notifier = ev
-            .notifier_builder()
-            .default_event_id(EventId::new(event_id::DATA))
-            .create()
-            .map_err(|source| PortError::Notifier {
-                service: spec.name.clone(),
-                source,
-            })?;
+        // A predecessor that released the service drops its publisher
+        // before its notifier (field order): a successor that took the
+        // publisher slot at once can find the notifier slot still held for
+        // a moment, so it waits for it (at most 200 ms) as it waited for
+        // the publisher.
+        let mut waited = 0;
+        let notifier = loop {
+            use iceoryx2::port::notifier::NotifierCreateError as N;
+            match ev
+                .notifier_builder()
+                .default_event_id(EventId::new(event_id::DATA))
+                .create()
+            {
+                Ok(n) => break n,
+                Err(N::ExceedsMaxSupportedNotifiers) if waited < 200 => {
+                    waited += 1;
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(source) => {
+                    return Err(PortError::Notifier {
+                        service: spec.name.clone(),
+                        source,
+                    });
+                }
+            }
+        };
         Ok(Self {
             name: spec.name.clone(),
             publisher,
