@@ -54,8 +54,9 @@ pub enum Shape {
     },
 }
 
-/// How an obstacle pushes back.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How an obstacle pushes back (`[scene.contact]` in TOML).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ContactParams {
     /// Normal stiffness k, N/m (> 0).
     pub stiffness: f64,
@@ -71,7 +72,7 @@ pub struct ContactParams {
 impl ContactParams {
     /// Every field in its range, or the first that is not: its name, its
     /// value and the accepted range.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), (&'static str, f64, &'static str)> {
         let fields = [
             ("stiffness", self.stiffness, "> 0 N/m", self.stiffness > 0.0),
             ("damping", self.damping, ">= 0 s/m", self.damping >= 0.0),
@@ -85,7 +86,7 @@ impl ContactParams {
         ];
         for (name, v, range, ok) in fields {
             if !(v.is_finite() && ok) {
-                return Err(format!("{name} = {v}: accepted finite and {range}"));
+                return Err((name, v, range));
             }
         }
         Ok(())
@@ -345,15 +346,12 @@ mod tests {
             stiffness: -1.0,
             ..TABLE
         };
-        assert_eq!(
-            bad.check().unwrap_err(),
-            "stiffness = -1: accepted finite and > 0 N/m"
-        );
+        assert_eq!(bad.check().unwrap_err(), ("stiffness", -1.0, "> 0 N/m"));
         let bad = ContactParams {
             slip_velocity: f64::NAN,
             ..TABLE
         };
-        assert!(bad.check().unwrap_err().starts_with("slip_velocity = NaN"));
+        assert_eq!(bad.check().unwrap_err().0, "slip_velocity");
         assert_eq!(TABLE.check(), Ok(()));
     }
 }

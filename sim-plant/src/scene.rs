@@ -40,24 +40,10 @@ use crate::params::ParamsError;
 #[serde(deny_unknown_fields)]
 pub struct SceneParams {
     /// The contact law of every obstacle that does not give its own.
-    pub contact: ContactLaw,
+    pub contact: ContactParams,
     /// The obstacles (none: the arm touches nothing).
     #[serde(default)]
     pub obstacle: Vec<ObstacleParams>,
-}
-
-/// A contact law as written ([`ContactParams`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ContactLaw {
-    /// Normal stiffness k, N/m (> 0).
-    pub stiffness: f64,
-    /// Hunt–Crossley damping d, s/m (≥ 0).
-    pub damping: f64,
-    /// Coulomb friction coefficient μ (≥ 0).
-    pub friction: f64,
-    /// Slip velocity v_s of the regularised friction, m/s (> 0).
-    pub slip_velocity: f64,
 }
 
 /// An obstacle's shape, as `shape` names it.
@@ -158,34 +144,21 @@ fn finite_and(
     }
 }
 
-impl ContactLaw {
-    /// The law with obstacle `o`'s overrides.
-    pub fn for_obstacle(&self, o: &ObstacleParams) -> ContactParams {
-        ContactParams {
-            stiffness: o.stiffness.unwrap_or(self.stiffness),
-            damping: o.damping.unwrap_or(self.damping),
-            friction: o.friction.unwrap_or(self.friction),
-            slip_velocity: o.slip_velocity.unwrap_or(self.slip_velocity),
-        }
+/// `law` with obstacle `o`'s overrides.
+fn law_of(law: &ContactParams, o: &ObstacleParams) -> ContactParams {
+    ContactParams {
+        stiffness: o.stiffness.unwrap_or(law.stiffness),
+        damping: o.damping.unwrap_or(law.damping),
+        friction: o.friction.unwrap_or(law.friction),
+        slip_velocity: o.slip_velocity.unwrap_or(law.slip_velocity),
     }
 }
 
-/// Each field of `p` in its range, refusals named `{prefix}.{field}`.
+/// `p` in its ranges ([`ContactParams::check`]), a refusal named
+/// `{prefix}.{field}`.
 fn check_law(p: &ContactParams, prefix: &str) -> Result<(), ParamsError> {
-    for (name, v, range, ok) in [
-        ("stiffness", p.stiffness, "> 0 N/m", p.stiffness > 0.0),
-        ("damping", p.damping, ">= 0 s/m", p.damping >= 0.0),
-        ("friction", p.friction, ">= 0", p.friction >= 0.0),
-        (
-            "slip_velocity",
-            p.slip_velocity,
-            "> 0 m/s",
-            p.slip_velocity > 0.0,
-        ),
-    ] {
-        finite_and(|| format!("{prefix}.{name}"), v, ok, range)?;
-    }
-    Ok(())
+    p.check()
+        .map_err(|(name, value, range)| out_of_range(format!("{prefix}.{name}"), value, range))
 }
 
 impl ObstacleParams {
@@ -276,15 +249,7 @@ impl SceneParams {
     /// The law, each obstacle's keys and the names (unique, not empty).
     pub fn check(&self) -> Result<(), ParamsError> {
         let c = &self.contact;
-        check_law(
-            &ContactParams {
-                stiffness: c.stiffness,
-                damping: c.damping,
-                friction: c.friction,
-                slip_velocity: c.slip_velocity,
-            },
-            "scene.contact",
-        )?;
+        check_law(c, "scene.contact")?;
         for (i, o) in self.obstacle.iter().enumerate() {
             let at = format!("scene.obstacle[{i}]");
             if o.name.is_empty() || self.obstacle[..i].iter().any(|p| p.name == o.name) {
@@ -297,7 +262,7 @@ impl SceneParams {
                 });
             }
             o.check(&at)?;
-            check_law(&c.for_obstacle(o), &at)?;
+            check_law(&law_of(c, o), &at)?;
         }
         Ok(())
     }
@@ -309,7 +274,7 @@ impl SceneParams {
             .map(|o| Obstacle {
                 pose: o.pose(),
                 shape: o.shape(),
-                params: self.contact.for_obstacle(o),
+                params: law_of(&self.contact, o),
             })
             .collect()
     }

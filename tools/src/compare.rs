@@ -226,7 +226,7 @@ pub fn contact_plan(
 }
 
 /// The scenario of goals `g` on `model` (push: `push_force` N), ending
-/// with the contact phase of `contact` at [`END_NS`] when given.
+/// with the contact phase of `contact` at 18.2 s when given.
 pub fn phases(
     model: &Model,
     g: &Goals,
@@ -369,19 +369,10 @@ fn k_configured(r: &Reader<'_>, q: &[f64], joint_only: bool) -> Result<f64> {
     if !joint_only {
         return Ok(params.ktp[(0, 0)]);
     }
-    let mut data = model::Data::new(r.model);
-    let mut jac = model::math::Jacobian::zeros(r.n());
-    model::forward_kinematics(
+    let (_, jac) = crate::contact_phase::end_frame_at(
         r.model,
-        &mut data,
+        &mut model::Data::new(r.model),
         &model::math::JointVector::from_column_slice(q),
-    );
-    model::frame_jacobian(
-        r.model,
-        &data,
-        r.model.end_frame(),
-        model::ReferenceFrame::LocalWorldAligned,
-        &mut jac,
     );
     let kp_inv = params
         .kp

@@ -87,6 +87,25 @@ pub struct Plan {
     pub reach: Option<(Model, Vec<f64>)>,
 }
 
+/// The end frame's pose and its 6×n Jacobian (world-aligned: linear then
+/// angular rows) at joint positions `q`, `data` the scratch.
+pub fn end_frame_at(
+    model: &Model,
+    data: &mut model::Data,
+    q: &model::math::JointVector,
+) -> (Isometry3, model::math::Jacobian) {
+    model::forward_kinematics(model, data, q);
+    let mut jac = model::math::Jacobian::zeros(model.nq());
+    model::frame_jacobian(
+        model,
+        data,
+        model.end_frame(),
+        model::ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    (model::frame_placement(model, data, model.end_frame()), jac)
+}
+
 /// The pose an arm of fewer than 6 joints can take nearest to a goal:
 /// its end frame at `p` (world, m) exactly, turned as near to `r` as that
 /// allows, found from joint positions `seed` (rad) by damped least squares
@@ -105,25 +124,15 @@ pub fn reachable(
     let n = model.nq();
     let mut q = model::math::JointVector::from_column_slice(seed);
     let mut data = model::Data::new(model);
-    let mut jac = model::math::Jacobian::zeros(n);
     let mut rotation = *r;
     for _ in 0..200 {
-        model::forward_kinematics(model, &mut data, &q);
-        let x = model::frame_placement(model, &data, model.end_frame());
+        let (x, jac) = end_frame_at(model, &mut data, &q);
         rotation = x.rotation;
         let e_p = p - x.translation.vector;
         let e_r = (r * x.rotation.inverse()).scaled_axis();
-        model::frame_jacobian(
-            model,
-            &data,
-            model.end_frame(),
-            model::ReferenceFrame::LocalWorldAligned,
-            &mut jac,
-        );
-        let jp = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a, b)]);
-        let jw = model::math::JointMatrix::from_fn(3, n, |a, b| jac[(a + 3, b)]);
-        let h = jp.transpose() * &jp
-            + jw.transpose() * &jw * W
+        let (jp, jw) = (jac.rows(0, 3), jac.rows(3, 3));
+        let h = jp.transpose() * jp
+            + jw.transpose() * jw * W
             + model::math::JointMatrix::identity(n, n) * 1e-9;
         let g = jp.transpose() * nalgebra::DVector::from_column_slice(e_p.as_slice())
             + jw.transpose() * nalgebra::DVector::from_column_slice(e_r.as_slice()) * W;

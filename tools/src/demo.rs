@@ -401,23 +401,12 @@ pub fn push_stiffness(model: &Model, q: &[f64], ktp: &model::math::Matrix6) -> f
     if n >= 6 {
         return ktp[(0, 0)];
     }
-    let mut data = model::Data::new(model);
-    let mut jac = model::math::Jacobian::zeros(n);
-    model::forward_kinematics(
+    let (_, j) = crate::contact_phase::end_frame_at(
         model,
-        &mut data,
+        &mut model::Data::new(model),
         &model::math::JointVector::from_column_slice(q),
     );
-    model::frame_jacobian(
-        model,
-        &data,
-        model.end_frame(),
-        model::ReferenceFrame::LocalWorldAligned,
-        &mut jac,
-    );
-    let j = model::math::JointMatrix::from_fn(6, n, |a, b| jac[(a, b)]);
-    let k = model::math::JointMatrix::from_fn(6, 6, |a, b| ktp[(a, b)]);
-    let jkj = j.transpose() * k * &j;
+    let jkj = j.transpose() * ktp * &j;
     let Some(inv) = jkj.try_inverse() else {
         return ktp[(0, 0)];
     };
