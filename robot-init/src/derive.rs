@@ -37,7 +37,11 @@ pub(crate) struct Derived {
     pub kp: Vec<f64>,
     pub kd: Vec<f64>,
     pub ktp: Vec<f64>,
-    pub ktd: Vec<f64>,
+    /// K_td, 6×6 rows (translation then rotation), N s/m and Nm s/rad.
+    pub ktd: Vec<Vec<f64>>,
+    /// The task law's slowest joint-space mode at home with a diagonal
+    /// K_td = 2 ζ √(K_tp Λ_ii) instead: (rad/s, damping ratio).
+    pub diagonal_slowest: (f64, f64),
     /// Nm.
     pub coulomb: Vec<f64>,
     /// Nm.
@@ -98,9 +102,11 @@ impl Derived {
             .iter()
             .map(|l| sig(l * OMEGA_TASK * OMEGA_TASK, 2))
             .collect();
-        let ktd: Vec<f64> = (0..6)
-            .map(|i| sig(2.0 * ZETA_TASK * (ktp[i] * lambda[i]).sqrt(), 2))
+        let diagonal: Vec<f64> = (0..6)
+            .map(|i| 2.0 * ZETA_TASK * (ktp[i] * lambda[i]).sqrt())
             .collect();
+        let (ktd, diagonal_slowest) =
+            task_damping(&model, &mut data, &q, &m, &b, &end_frame, &ktp, &diagonal)?;
         let coulomb: Vec<f64> = effort
             .iter()
             .map(|t| sig(COULOMB_FRACTION * t, 3))
@@ -146,6 +152,7 @@ impl Derived {
             kd,
             ktp,
             ktd,
+            diagonal_slowest,
             coulomb,
             breakaway,
             viscous,
@@ -223,6 +230,125 @@ impl Derived {
 
 /// Λ_ii of the 6×6 task inertia through the nominal motor (the law acts on
 /// M + B), x, y, z, rx, ry, rz.
+/// A matrix as rows.
+type Rows = Vec<Vec<f64>>;
+
+/// K_td that damps every joint-space mode of the task law at home at
+/// ζ = [`ZETA_TASK`]: with A = M + B and K_q = Jᵀ K_tp J (the law's
+/// stiffness in joint space, N m/rad), D_q = 2 ζ A^½ (A^-½ K_q A^-½)^½ A^½
+/// (each mode of A q̈ + D_q q̇ + K_q q = 0 then has ratio ζ) and
+/// K_td = J⁺ᵀ D_q J⁺ (J⁺ the pseudo-inverse: Jᵀ K_td J = D_q, since D_q
+/// is zero where J is). A diagonal 2 ζ √(K_tp,ii Λ_ii) damps each task
+/// axis alone and leaves the modes that move several (an arm of fewer
+/// than 6 joints above all) under-damped: the SO-101's slowest, 0.22 Hz,
+/// at ζ = 0.16, overshot every pose goal by a fifth and was still moving
+/// 3 s later. An arm of fewer than 6 joints cannot move along some task
+/// twists: there K_td gets its own smallest damping, which acts on
+/// nothing at home and keeps the matrix definite once rounded.
+///
+/// Returns the rows (3 significant digits, or more where fewer would
+/// leave the matrix indefinite) and, for the note, the slowest mode's
+/// (ω rad/s, ζ) under the diagonal `diagonal` instead.
+#[allow(clippy::too_many_arguments)]
+fn task_damping(
+    model: &Model,
+    data: &mut Data,
+    q: &JointVector,
+    m: &JointMatrix,
+    b: &[f64],
+    end_frame: &str,
+    ktp: &[f64],
+    diagonal: &[f64],
+) -> Result<(Rows, (f64, f64))> {
+    use nalgebra::{DMatrix, Matrix6, Vector6};
+    let n = model.nq();
+    let mut a = DMatrix::from_iterator(n, n, m.iter().cloned());
+    for i in 0..n {
+        a[(i, i)] += b[i];
+    }
+    forward_kinematics(model, data, q);
+    let mut jac = Jacobian::zeros(n);
+    frame_jacobian(
+        model,
+        data,
+        frame_of(model, end_frame),
+        ReferenceFrame::LocalWorldAligned,
+        &mut jac,
+    );
+    let j = DMatrix::from_iterator(6, n, jac.iter().cloned());
+    let k = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(ktp));
+    let kq = j.transpose() * &k * &j;
+    let root = |s: &DMatrix<f64>, f: fn(f64) -> f64| {
+        let e = s.clone().symmetric_eigen();
+        &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(f)) * e.eigenvectors.transpose()
+    };
+    let a_half = root(&a, |v| v.sqrt());
+    let a_half_inv = root(&a, |v| 1.0 / v.sqrt());
+    let inner = &a_half_inv * &kq * &a_half_inv;
+    let dq = &a_half * root(&inner, |v| v.max(0.0).sqrt()) * &a_half * (2.0 * ZETA_TASK);
+    let j_pinv = j
+        .clone()
+        .pseudo_inverse(1e-12)
+        .map_err(|e| anyhow::anyhow!("the end frame's Jacobian at home: {e}"))?;
+    let d = j_pinv.transpose() * dq * &j_pinv;
+    let mut d6 = Matrix6::from_iterator(d.iter().cloned());
+    d6 = (d6 + d6.transpose()) * 0.5;
+    // The twists the arm cannot make: J Jᵀ's null space.
+    let jj = Matrix6::from_iterator((&j * j.transpose()).iter().cloned());
+    let e = jj.symmetric_eigen();
+    let top = e.eigenvalues.max();
+    let de = d6.symmetric_eigen();
+    let smallest = de
+        .eigenvalues
+        .iter()
+        .copied()
+        .filter(|v| *v > 1e-9 * de.eigenvalues.max())
+        .fold(f64::INFINITY, f64::min);
+    for (i, ev) in e.eigenvalues.iter().enumerate() {
+        if *ev < 1e-9 * top {
+            let v: Vector6<f64> = e.eigenvectors.column(i).into();
+            d6 += v * v.transpose() * smallest;
+        }
+    }
+    let rows = (3..=12)
+        .map(|digits| {
+            (0..6)
+                .map(|r| {
+                    (0..6)
+                        .map(|c| sig(d6[(r, c)], digits))
+                        .collect::<Vec<f64>>()
+                })
+                .collect::<Vec<_>>()
+        })
+        .find(|rows| {
+            let m = Matrix6::from_fn(|r, c| rows[r][c]);
+            m.symmetric_eigenvalues().min() > 0.0
+        })
+        .context("K_td at home is not definite")?;
+    // The slowest mode under the diagonal damping, for the note.
+    let dd = j.transpose()
+        * DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(diagonal))
+        * &j;
+    let a_inv = a
+        .clone()
+        .try_inverse()
+        .context("M(q_home) + B is singular")?;
+    let mut sys = DMatrix::zeros(2 * n, 2 * n);
+    sys.view_mut((0, n), (n, n)).fill_with_identity();
+    sys.view_mut((n, 0), (n, n)).copy_from(&(-(&a_inv * &kq)));
+    sys.view_mut((n, n), (n, n)).copy_from(&(-(&a_inv * dd)));
+    let slowest = sys
+        .complex_eigenvalues()
+        .iter()
+        .filter(|l| l.norm() > 1e-6)
+        .map(|l| (l.norm(), -l.re / l.norm()))
+        .fold(
+            (f64::INFINITY, 1.0),
+            |best, m| if m.0 < best.0 { m } else { best },
+        );
+    Ok((rows, slowest))
+}
+
 fn task_inertia(
     model: &Model,
     data: &mut Data,

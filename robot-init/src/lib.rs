@@ -15,8 +15,8 @@
 //! | K_d | 2 ζ √(K_p (M_ii + B_i)), ζ = 0.5 |
 //! | K_l, K_lp | 75, 5 1/s (the Gen3's observer rates) |
 //! | K_tp (i = x, y, z, rx, ry, rz) | Λ_ii ω_t², Λ = (J (M + B)⁻¹ Jᵀ)⁻¹, ω_t = 2π · 1 Hz |
-//! | K_td | 2 ζ √(K_tp Λ_ii), ζ = 0.7 |
-//! | Coulomb friction | 3 % of τ_i; breakaway 1.3 × Coulomb; viscous Coulomb / v_i |
+//! | K_td (6×6) | every joint-space mode of the task law at home damped at ζ = 0.7: J⁺ᵀ D_q J⁺, D_q = 2 ζ A^½ (A^-½ Jᵀ K_tp J A^-½)^½ A^½, A = M + B (a diagonal 2 ζ √(K_tp Λ_ii) left the SO-101's slowest mode at ζ 0.16) |
+//! | Coulomb friction | 3 % of τ_i; breakaway = Coulomb (no Stribeck dip: identify it); viscous Coulomb / v_i |
 //! | spring damping D_s | 2 · 0.05 √(K_s M_ii) (5 % of critical on the joint mode) |
 //! | torque noise | 0.13 % of τ_i (the Gen3's 0.05 Nm at 39 Nm) |
 //! | substeps | the smallest ≥ 10 with ω_max · dt / substeps ≤ 0.4 (the plant accepts ≤ 0.5) |
@@ -53,7 +53,16 @@ pub(crate) const ZETA_TASK: f64 = 0.7;
 pub(crate) const KL: f64 = 75.0;
 pub(crate) const KLP: f64 = 5.0;
 pub(crate) const COULOMB_FRACTION: f64 = 0.03;
-pub(crate) const BREAKAWAY_RATIO: f64 = 1.3;
+/// Breakaway over Coulomb: 1, no Stribeck dip. A dip (breakaway above the
+/// Coulomb level, the Gen3's 1.3) makes friction fall as a joint starts to
+/// move, and a joint that creeps, as one does while the arm slides along a
+/// surface, then sticks and slips at the friction observer's rate: on the
+/// SO-101 (0.39 Nm breakaway against 0.3 Nm Coulomb on a 3 Nm/rad joint)
+/// the shoulder's slips hopped the wrist off a table it pressed on with
+/// 0.8 N. How deep an arm's dip is can only be identified; the derivation
+/// does not guess one (the Panda's identified friction, Gaz et al., has
+/// none either).
+pub(crate) const BREAKAWAY_RATIO: f64 = 1.0;
 pub(crate) const SPRING_ZETA: f64 = 0.05;
 pub(crate) const NOISE_FRACTION: f64 = 0.0013;
 pub(crate) const HOME_MARGIN: f64 = 0.4;

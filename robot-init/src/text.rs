@@ -17,6 +17,14 @@ fn list(v: &[f64]) -> String {
     )
 }
 
+/// A TOML matrix, a list of rows.
+fn rows(m: &[Vec<f64>]) -> String {
+    format!(
+        "[{}]",
+        m.iter().map(|r| list(r)).collect::<Vec<_>>().join(", ")
+    )
+}
+
 /// A TOML float (always with a decimal point or exponent).
 fn num(x: f64) -> String {
     let s = format!("{x}");
@@ -102,7 +110,10 @@ impl Derived {
              # K_l, K_lp, 1/s: the Gen3's observer rates.\nkl = {}\nklp = {}\n\
              # Lambda_ii of the task inertia (J (M + K_r)^-1 J^T)^-1 at home: {}\n\
              # K_tp = Lambda_ii w_t^2, w_t = 2 pi 1 Hz: N/m (x y z), Nm/rad (rotation).\nktp = {}\n\
-             # K_td = 2 zeta sqrt(K_tp Lambda_ii), zeta = {ZETA_TASK}.\nktd = {}\n",
+             # K_td, N s/m and Nm s/rad: every joint-space mode of the task law at home damped at\n\
+             # zeta = {ZETA_TASK}: D_q = 2 zeta A^1/2 (A^-1/2 J^T K_tp J A^-1/2)^1/2 A^1/2, A = M + K_r, and\n\
+             # K_td = J^+T D_q J^+ (J^+ the pseudo-inverse; rows x y z rx ry rz). A diagonal\n\
+             # 2 zeta sqrt(K_tp Lambda_ii) would leave the slowest mode ({:.2} Hz) at zeta {:.2}.\nktd = {}\n",
             num(DT),
             list(&mii),
             list(&self.kp),
@@ -113,7 +124,9 @@ impl Derived {
             list(&vec![KLP; n]),
             list(&self.lambda.iter().map(|v| sig(*v, 3)).collect::<Vec<_>>()),
             list(&self.ktp),
-            list(&self.ktd),
+            self.diagonal_slowest.0 / (2.0 * std::f64::consts::PI),
+            self.diagonal_slowest.1,
+            rows(&self.ktd),
         );
         let _ = writeln!(
             s,
@@ -145,7 +158,7 @@ impl Derived {
                  # K_s = effort / {DEFLECTION_AT_RATED} rad = {} Nm / {DEFLECTION_AT_RATED} rad.\nstiffness = {}\n\
                  # D_s = 2 x {SPRING_ZETA} sqrt(K_s M_ii).\ndamping = {}\n\
                  # Torque-commanded: 1 Nm per unit, the limit = the effort limit.\ntorque_constant = 1.0\ncurrent_limit = {}\n\
-                 # Coulomb = {COULOMB_FRACTION} x effort; breakaway = {BREAKAWAY_RATIO} x Coulomb; viscous = Coulomb / velocity limit ({} rad/s).\n\
+                 # Coulomb = {COULOMB_FRACTION} x effort; breakaway = {BREAKAWAY_RATIO} x Coulomb (no Stribeck dip: a dip is identified, not derived; with one, a creeping joint sticks and slips); viscous = Coulomb / velocity limit ({} rad/s).\n\
                  coulomb = {}\nbreakaway = {}\nviscous = {}\nstribeck_velocity = 0.02\nstick_velocity = 0.001\n\
                  # The Gen3's encoder figures; torque noise = {NOISE_FRACTION} x effort.\n\
                  position_resolution = 2.4e-5\nvelocity_resolution = 1.0e-4\ntorque_noise = {}\ntorque_bias = 0.0\n",

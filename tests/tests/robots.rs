@@ -155,13 +155,14 @@ fn init_then_demo_xarm6() {
 /// Issue 28's first arm: the SO-101 of example-robot-data, 5 joints of
 /// 10 Nm, its jaw locked (off the chain to `--end-frame
 /// gripper_frame_link`). Its push is read against the stiffness its 5
-/// joints realise of K_tp (`tools::demo::push_stiffness`): it passes that,
-/// the release and the contact phase's press and lift-off. Not its slide:
-/// at its derived gains (K_tp,z 16 N/m, from its 0.6 kg) the wrist hops as
-/// it slides, the table's force swinging between 0 and about 2.4 N in step
-/// with the slide's goals (a frictionless table and four times the gains
-/// do the same; why is open, issue 28). That one row, and only it, misses;
-/// the demo says so and exits 1.
+/// joints realise of K_tp (`tools::demo::push_stiffness`), its contact
+/// goals are poses it can take (`tools::contact_phase::reachable`), and
+/// its friction has no Stribeck dip (`robot init` derives breakaway =
+/// Coulomb): with the Gen3's 1.3 × Coulomb, the shoulder_lift joint,
+/// creeping as the arm slides, stuck and slipped at the friction
+/// observer's rate and hopped the wrist off the table (smallest force
+/// 0 N, ripple 4.0 N for a 0.8 N press; 0.50 N and 0.70 N without the
+/// dip). Every phase passes, the slide's included.
 #[test]
 fn init_then_demo_so101_five_joints() {
     let (dir, pkg, tag) = init_package(
@@ -169,18 +170,14 @@ fn init_then_demo_so101_five_joints() {
         5,
         &["--end-frame", "gripper_frame_link"],
     );
-    let (code, out, err) = demo_run(pkg.to_str().unwrap(), &tag, dir.path());
-    let missed: Vec<&str> = out.lines().filter(|l| l.ends_with(" NO")).collect();
-    assert_eq!(code, Some(1), "{out}\n{err}");
-    assert_eq!(missed.len(), 1, "{out}");
-    assert!(
-        missed[0].starts_with("contact     slide: smallest normal force"),
-        "{out}"
-    );
-    assert!(
-        out.lines().filter(|l| l.ends_with(" yes")).count() >= 15,
-        "{out}"
-    );
+    let toml = std::fs::read_to_string(pkg.join("robot.toml")).unwrap();
+    assert!(toml.contains("coulomb = 0.3\nbreakaway = 0.3\n"), "{toml}");
+    let out = demo(pkg.to_str().unwrap(), &tag, dir.path());
+    let slide = out
+        .lines()
+        .find(|l| l.starts_with("contact     slide: smallest normal force"))
+        .unwrap_or_else(|| panic!("no slide row:\n{out}"));
+    assert!(slide.ends_with(" yes"), "{out}");
 }
 
 /// Issue 28's second: the Panda with its hand, the hand's frame as the

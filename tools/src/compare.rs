@@ -136,7 +136,10 @@ pub struct Goals {
     q_stiction: Vec<f64>,
     p_d: Vector3,
     p_stiction: Vector3,
+    /// The task move's orientation (w, x, y, z).
     r_d: [f64; 4],
+    /// The pose laws' stiction step's orientation (w, x, y, z).
+    r_stiction: [f64; 4],
 }
 
 /// The goals for the law `system` names, on `model`: which kinds it
@@ -180,7 +183,22 @@ pub fn goals(
     };
     let [mx, my, mz] = spec.task_move;
     let p_d = base + Vector3::new(mx, my, mz);
-    let r = x.rotation.quaternion();
+    // Same orientation; for an arm of fewer than 6 joints, the pose it can
+    // take nearest to that, as in the demo.
+    let (r_stiction, r) = if n < 6 {
+        use crate::contact_phase::reachable;
+        let from = if takes_joint { &q_stiction } else { home };
+        let (q_s, r_s) = reachable(model, from, p_stiction, &x.rotation);
+        let seed = if takes_joint { from } else { &q_s };
+        let r_s = if takes_joint { x.rotation } else { r_s };
+        (r_s, reachable(model, seed, p_d, &x.rotation).1)
+    } else {
+        (x.rotation, x.rotation)
+    };
+    let quat = |r: model::math::UnitQuaternion| {
+        let q = r.quaternion();
+        [q.w, q.i, q.j, q.k]
+    };
     Ok(Goals {
         takes_joint,
         takes_pose,
@@ -188,7 +206,8 @@ pub fn goals(
         q_stiction,
         p_d,
         p_stiction,
-        r_d: [r.w, r.i, r.j, r.k],
+        r_d: quat(r),
+        r_stiction: quat(r_stiction),
     })
 }
 
@@ -253,7 +272,7 @@ pub fn phases(
     let stiction = Phase::new("stiction", STICTION_AT_NS).with(if g.takes_joint {
         Input::joint(STICTION_AT_NS, &g.q_stiction)?
     } else {
-        Input::pose(STICTION_AT_NS, p(g.p_stiction), g.r_d, n)?
+        Input::pose(STICTION_AT_NS, p(g.p_stiction), g.r_stiction, n)?
     });
     let mut all = vec![Phase::new("hold", 0), step, stiction, task, push];
     let end = match contact {

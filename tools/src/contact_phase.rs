@@ -2,24 +2,28 @@
 //! under the end frame, and the arm comes down onto it, presses with a
 //! target force, slides along it and lifts off (issue 28).
 //!
-//! - **The table** ([`Plan::new`]): a 30 × 30 × 10 cm box (`[scene]`
-//!   obstacle `table`, the default contact law) centred under the end frame
-//!   at the phase's start pose, its top [`GAP`] below the lowest contact
-//!   sphere of the end frame's body there, and lower where a sphere of an
-//!   earlier phase's pose would come nearer (the home pose, the joint
-//!   goals). It is in the scene from the
-//!   run's start: the `contact_before` figure says it was not touched
-//!   before the phase.
+//! - **The table** ([`Plan::new`]): a 10 cm high box (`[scene]` obstacle
+//!   `table`, the default contact law) under the end body's sphere
+//!   nearest the end frame at the phase's start pose and along the
+//!   slide's way, two of its radii wider on every side, narrower where
+//!   another link's sphere would lie over it as low as the end body (a
+//!   light arm's gripper can slope up from its wrist); its top [`GAP`]
+//!   below the lowest sphere over it, and lower where a sphere of an
+//!   earlier phase's pose, or of the joint-space way between them, would
+//!   come nearer (the home pose, the joint goals). It is in the scene
+//!   from the run's start: the `contact_before` figure says it was not
+//!   touched before the phase.
 //! - **Descent**, only where the table lies lower than [`GAP`] under the
 //!   start: pose goals [`DESCENT_STEP_NS`] apart, each at most
 //!   [`DESCENT_STEP`] lower, down to [`GAP`] above touching.
 //! - **Approach and press** after the descent: a pose goal
-//!   F / K_tp,z below where the end frame touches the table (the goal's
-//!   offset is the force: at rest the law pushes with K_tp,z times it; F
-//!   the demo's push force, at most K_tp,z × [`MAX_OFFSET`]),
+//!   F / K_z below where the end frame touches the table (the goal's
+//!   offset is the force: at rest the law pushes with K_z times it; K_z
+//!   what K_tp gives along z, [`crate::demo::realized_stiffness`]; F the
+//!   demo's push force, at most K_z × [`MAX_OFFSET`]),
 //!   same orientation; read [`SETTLE_NS`] later: the impact's peak force
 //!   and the mean force of the last 0.5 s against F (bound: 10 % of F plus
-//!   K_tp,z times the friction observer's static bound carried to the end
+//!   K_z times the friction observer's static bound carried to the end
 //!   frame, where the law's own pose may rest, and at most half of F).
 //! - **Slide** [`SETTLE_NS`] later: the goal moves [`SLIDE`] along world x
 //!   at the same depth, in [`SLIDE_STEPS`] goals over 2 s (2 cm/s); over its last 3 s the normal force's ripple
@@ -46,8 +50,13 @@ use system::scenario::{Input, MS, Metric, Phase, Reader};
 pub const GAP: f64 = 0.05;
 /// The press goal's largest depth below touching, m.
 pub const MAX_OFFSET: f64 = 0.05;
-/// Half the table's side, m.
+/// The table's largest margin around the end body's sphere nearest the
+/// end frame, m.
 pub const HALF: f64 = 0.15;
+/// How much higher than the end body's lowest sphere any other link's
+/// sphere over the table should be at the phase's start, m (the table
+/// narrows to keep them off it).
+pub const CLEAR: f64 = 0.005;
 /// How far the slide moves the goal along world x, m.
 pub const SLIDE: f64 = 0.04;
 /// The slide's goals: how many, and how far apart in time, ns.
@@ -75,7 +84,8 @@ pub struct Plan {
     pub z_touch: f64,
     /// The force to press with, N.
     pub force: f64,
-    /// The law's task stiffness along z, N/m.
+    /// What the law's task stiffness gives along z at the start,
+    /// N/m ([`crate::demo::realized_stiffness`]).
     pub k_z: f64,
     /// The heights of the descent's goals before the press, m: steps of
     /// at most [`DESCENT_STEP`] down to [`GAP`] above touching, where the
@@ -104,6 +114,66 @@ pub fn end_frame_at(
         &mut jac,
     );
     (model::frame_placement(model, data, model.end_frame()), jac)
+}
+
+/// A contact sphere where joint positions put it.
+struct Placed {
+    body: usize,
+    /// Centre, world, m.
+    c: nalgebra::Point3<f64>,
+    radius: f64,
+    /// Its lowest point's height, m.
+    bottom: f64,
+}
+
+/// How far past its goal a joint step's way is followed, as a share of
+/// the step: a joint law damped at ζ = 0.5 (`robot init`'s K_d)
+/// overshoots by e^(−πζ/√(1−ζ²)) = 16 %.
+pub const OVERSHOOT: f64 = 0.25;
+
+/// Joint positions along the straight joint-space way through `poses`
+/// (rad), each step followed to [`OVERSHOOT`] past its goal, every 5 % of
+/// it.
+fn steps_between(poses: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = poses.first().cloned().into_iter().collect();
+    for w in poses.windows(2) {
+        let k_end = (20.0 * (1.0 + OVERSHOOT)).round() as usize;
+        for k in 1..=k_end {
+            let s = k as f64 / 20.0;
+            out.push(
+                w[0].iter()
+                    .zip(&w[1])
+                    .map(|(a, b)| a + s * (b - a))
+                    .collect(),
+            );
+        }
+    }
+    out
+}
+
+/// Every contact sphere of `system`'s plant at joint positions `q` (rad).
+fn sphere_bottoms(model: &Model, system: &SystemConfig, q: &[f64]) -> Vec<Placed> {
+    let mut data = model::Data::new(model);
+    model::forward_kinematics(
+        model,
+        &mut data,
+        &model::math::JointVector::from_column_slice(q),
+    );
+    system
+        .plant
+        .contact_sphere
+        .iter()
+        .filter_map(|s| {
+            let id = model.frame_id(&s.link).ok()?;
+            let c = model::frame_placement(model, &data, id) * nalgebra::Point3::from(s.center);
+            Some(Placed {
+                body: model.frames()[id.0].body,
+                c,
+                radius: s.radius,
+                bottom: c.z - s.radius,
+            })
+        })
+        .collect()
 }
 
 /// The pose an arm of fewer than 6 joints can take nearest to a goal:
@@ -149,11 +219,22 @@ pub fn reachable(
 
 impl Plan {
     /// The table under the end frame at pose `start` (the end frame's
-    /// pose where the phase begins), for pressing with `force` N under
-    /// `system`'s law, or with K_tp,z × [`MAX_OFFSET`] if that is less (the
-    /// press's goal offset is at most that). `before`: joint positions (rad) the arm holds in
-    /// earlier phases; the table is lowered until no sphere above its
-    /// footprint comes within [`GAP`] of it at any of them.
+    /// pose where the phase begins, taken from joint positions near
+    /// `q_near`, rad), for pressing with `force` N under `system`'s law,
+    /// or with K_z × [`MAX_OFFSET`] if that is less (the press's goal
+    /// offset is at most that). `before`: joint positions (rad) the arm
+    /// holds in earlier phases, in their order; the table is lowered until
+    /// no sphere above its top comes within [`GAP`] of it at any of them
+    /// or on the way between them ([`OVERSHOOT`] included).
+    ///
+    /// The table's top is a block under the end body's sphere nearest
+    /// the end frame and along the slide's way ([`SLIDE`] along x), wider
+    /// by two of its radii, and narrowed until no sphere of another link
+    /// lies over it less than [`CLEAR`] above the end body's lowest (a
+    /// light arm's gripper may slope up from its wrist: a wide table would
+    /// meet the wrist first, and the phase would press through the wrong
+    /// link). Where no width does (a bare flange beside its wrist's
+    /// housing), the widest, and what lies lowest over it touches it.
     pub fn new(
         model: &Model,
         system: &SystemConfig,
@@ -162,57 +243,84 @@ impl Plan {
         before: &[Vec<f64>],
         q_near: &[f64],
     ) -> Result<Plan> {
-        // The end body's spheres in the end frame: rigid with it, so their
-        // height at `start` needs no joint positions.
-        let end = &model.frames()[model.end_frame().0];
-        let low = system
-            .plant
-            .contact_sphere
-            .iter()
-            .filter_map(|s| {
-                let id = model.frame_id(&s.link).ok()?;
-                let f = &model.frames()[id.0];
-                (f.body == end.body).then(|| {
-                    let c =
-                        end.placement.inverse() * f.placement * nalgebra::Point3::from(s.center);
-                    (start * c).z - s.radius
-                })
-            })
-            .fold(f64::INFINITY, f64::min);
-        if !low.is_finite() {
+        let q_start = reachable(model, q_near, start.translation.vector, &start.rotation).0;
+        let spheres = sphere_bottoms(model, system, &q_start);
+        let end_body = model.frames()[model.end_frame().0].body;
+        let ends: Vec<&Placed> = spheres.iter().filter(|s| s.body == end_body).collect();
+        if ends.is_empty() {
             anyhow::bail!(
                 "the contact phase needs a contact sphere on the end frame's body: the package's [[plant.contact_sphere]] has none there"
             );
         }
         let p = start.translation.vector;
-        // Any sphere over the table's footprint at an earlier pose.
+        // The block's footprint: around the end body's sphere nearest the
+        // end frame, along the slide's way (+x) too, `margin` wider.
+        let tip = ends
+            .iter()
+            .min_by(|a, b| (a.c.coords - p).norm().total_cmp(&(b.c.coords - p).norm()))
+            .expect("not empty");
+        let (x0, x1, y) = (tip.c.x, tip.c.x + SLIDE, tip.c.y);
+        let over = |s: &Placed, m: f64| {
+            let reach = m + tip.radius + s.radius;
+            s.c.x > x0 - reach && s.c.x < x1 + reach && (s.c.y - y).abs() < reach
+        };
+        let mut margin = (2.0 * tip.radius).min(HALF - tip.radius);
+        // The end body's lowest over the block, and any other link's
+        // sphere over it that is not clearly higher, m.
+        let lowest = |m: f64| {
+            let low = ends
+                .iter()
+                .filter(|s| over(s, m))
+                .map(|s| s.bottom)
+                .fold(f64::INFINITY, f64::min);
+            let other = spheres
+                .iter()
+                .filter(|s| s.body != end_body && s.bottom < low + CLEAR && over(s, m))
+                .min_by(|a, b| a.bottom.total_cmp(&b.bottom));
+            (low, other)
+        };
+        // Narrow the margin until only the end body is lowest over it.
+        // Where no margin does (a bare flange beside its wrist's housing,
+        // as low as it), the widest block, and whatever lies lowest over
+        // it touches it first.
+        let widest = margin;
+        let low = loop {
+            let (low, other) = lowest(margin);
+            match other {
+                None => break low,
+                Some(_) if margin > 0.0 => margin = (margin - 1e-3).max(0.0),
+                Some(_) => {
+                    margin = widest;
+                    let (low, other) = lowest(margin);
+                    break other.map_or(low, |o| low.min(o.bottom));
+                }
+            }
+        };
+        let half = margin + tip.radius;
+        let (lo_x, hi_x) = (x0 - half, x1 + half);
+        let (lo_y, hi_y) = (y - half, y + half);
+        // Any sphere over the footprint at an earlier pose, or on the way
+        // from one to the next, overshoot included.
         let mut top = low - GAP;
-        let mut data = model::Data::new(model);
-        for q in before {
-            model::forward_kinematics(
-                model,
-                &mut data,
-                &model::math::JointVector::from_column_slice(q),
-            );
-            for s in &system.plant.contact_sphere {
-                let Ok(id) = model.frame_id(&s.link) else {
-                    continue;
-                };
-                let c = model::frame_placement(model, &data, id) * nalgebra::Point3::from(s.center);
-                let over =
-                    (c.x - p.x).abs() < HALF + s.radius && (c.y - p.y).abs() < HALF + s.radius;
-                if over {
-                    top = top.min(c.z - s.radius - GAP);
+        for q in steps_between(before) {
+            for s in sphere_bottoms(model, system, &q) {
+                if over(&s, margin) {
+                    top = top.min(s.bottom - GAP);
                 }
             }
         }
         let scene = format!(
-            "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{}, {}, {}]\nhalf_extents = [{HALF}, {HALF}, 0.05]\n",
-            p.x,
-            p.y,
-            top - 0.05
+            "[[scene.obstacle]]\nname = \"table\"\nshape = \"box\"\nposition = [{}, {}, {}]\nhalf_extents = [{}, {}, 0.05]\n",
+            0.5 * (lo_x + hi_x),
+            0.5 * (lo_y + hi_y),
+            top - 0.05,
+            0.5 * (hi_x - lo_x),
+            0.5 * (hi_y - lo_y),
         );
-        let k_z = system.controller.validate(model)?.ktp[(2, 2)];
+        // What the law's K_tp gives along z (an arm of fewer than 6
+        // joints: what it realises of it, its other axes giving way).
+        let ktp = system.controller.validate(model)?.ktp;
+        let k_z = crate::demo::realized_stiffness(model, &q_start, &ktp, 2);
         let force = force.min(k_z * MAX_OFFSET);
         let z_touch = start.translation.z - (low - top);
         // Down to GAP above touching in steps the controller takes.
@@ -283,7 +391,12 @@ impl Plan {
         for (t, g) in goals {
             let r = match (&self.reach, &mut seed) {
                 (Some((model, _)), Some(q)) => {
-                    let (q_next, r) = reachable(model, q, g, &self.start.rotation);
+                    // A goal below the surface is an offset for the
+                    // force: its orientation is the one the arm takes on
+                    // the surface above it, where it rests (the one at the
+                    // goal itself would turn the wrist against the press).
+                    let on = Vector3::new(g.x, g.y, g.z.max(self.z_touch));
+                    let (q_next, r) = reachable(model, q, on, &self.start.rotation);
                     *q = q_next;
                     r
                 }

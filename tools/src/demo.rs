@@ -187,15 +187,28 @@ pub fn scenario(
 }
 
 /// Where the demo's task move puts the end frame, and with it where its
-/// contact phase begins: the joint step's pose moved by `demo.task_move`.
+/// contact phase begins: the joint step's pose moved by `demo.task_move`,
+/// same orientation (for an arm of fewer than 6 joints, the pose it can
+/// take nearest to that).
 pub fn task_goal(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Result<Isometry3> {
     let g = goals(model, home, spec)?;
-    let x = pose(model, &g.q_step);
-    let [mx, my, mz] = spec.task_move;
-    Ok(Isometry3::from_parts(
-        (x.translation.vector + Vector3::new(mx, my, mz)).into(),
-        x.rotation,
-    ))
+    Ok(moved(model, &g.q_step, spec.task_move))
+}
+
+/// The end frame at joint positions `from` (rad) moved by `by` (m, world
+/// axes), same orientation. An arm of fewer than 6 joints cannot, in
+/// general, move its end frame and keep its orientation: for it, the
+/// pose it can take nearest to that
+/// ([`crate::contact_phase::reachable`]), as in the contact phase.
+fn moved(model: &Model, from: &[f64], by: [f64; 3]) -> Isometry3 {
+    let x = pose(model, from);
+    let p = x.translation.vector + Vector3::new(by[0], by[1], by[2]);
+    let r = if model.nq() < 6 {
+        crate::contact_phase::reachable(model, from, p, &x.rotation).1
+    } else {
+        x.rotation
+    };
+    Isometry3::from_parts(p.into(), r)
 }
 
 /// The contact phase's plan for the package's demo (a table under the task
@@ -209,7 +222,8 @@ pub fn contact_plan(
 ) -> Result<(crate::contact_phase::Plan, system::config::SystemConfig)> {
     let start = task_goal(model, home, spec)?;
     let g = goals(model, home, spec)?;
-    let before = [home.to_vec(), g.q_step.clone(), g.q_obs];
+    // In the order the arm takes them: the observer-off phase steps back.
+    let before = [home.to_vec(), g.q_step.clone(), g.q_obs, g.q_step.clone()];
     let plan = crate::contact_phase::Plan::new(
         model,
         system,
@@ -324,12 +338,11 @@ fn observer_off(g: &Goals, step_at: u64, end: u64) -> Result<Phase> {
         }))
 }
 
-/// A pose goal at `at`: the end frame at joint goal `from`, moved by
-/// `by` (m, world axes), same orientation; its error after [`SETTLE_NS`].
+/// A pose goal at `at`: [`moved`] from joint goal `from` by `by`; its
+/// error after [`SETTLE_NS`].
 fn task_move(model: &Model, by: [f64; 3], from: &[f64], at: u64) -> Result<Phase> {
-    let x = pose(model, from);
-    let p_d = x.translation.vector + Vector3::new(by[0], by[1], by[2]);
-    let r_d = x.rotation;
+    let x_d = moved(model, from, by);
+    let (p_d, r_d) = (x_d.translation.vector, x_d.rotation);
     let q = r_d.quaternion();
     let n = model.nq();
     let goal = Input::pose(at, [p_d.x, p_d.y, p_d.z], [q.w, q.i, q.j, q.k], n)?;
@@ -388,18 +401,30 @@ fn push(model: &Model, force: f64, at: u64) -> Result<Phase> {
 }
 
 /// The stiffness along world x the task law's `ktp` (6×6, translation
-/// then rotation) gives the end frame at `q`, N/m: K_tp,x itself for an
-/// arm of 6 joints or more, which can move its end frame along every task
-/// axis; for fewer, what the arm can realise of it. A static force f on
-/// the end frame moves the joints by δq = (Jᵀ K J)⁻¹ Jᵀ f (Jᵀ K J is
-/// n×n and invertible for a J of full rank n < 6), so the frame moves
-/// δx = J δq along x: the stiffness is 1 / (e_xᵀ J (Jᵀ K J)⁻¹ Jᵀ e_x),
-/// larger than K_tp,x where the arm's missing axes stiffen it (the SO-101,
-/// 5 joints: 1.8 × K_tp,x at its home pose).
+/// then rotation) gives the end frame at `q`, N/m
+/// ([`realized_stiffness`] along x).
 pub fn push_stiffness(model: &Model, q: &[f64], ktp: &model::math::Matrix6) -> f64 {
+    realized_stiffness(model, q, ktp, 0)
+}
+
+/// The stiffness along task axis `axis` (0..3: world x, y, z) the task
+/// law's `ktp` (6×6, translation then rotation) gives the end frame at
+/// `q`, N/m: K_tp's own entry for an arm of 6 joints or more, which can
+/// move its end frame along every task axis; for fewer, what the arm can
+/// realise of it. A static force f on the end frame moves the joints by
+/// δq = (Jᵀ K J)⁻¹ Jᵀ f (Jᵀ K J is n×n and invertible for a J of full
+/// rank n < 6), so the frame moves δx = J δq: the stiffness is
+/// 1 / (e_aᵀ J (Jᵀ K J)⁻¹ Jᵀ e_a), what the arm's other axes leave of
+/// K_tp,aa once they give way.
+pub fn realized_stiffness(
+    model: &Model,
+    q: &[f64],
+    ktp: &model::math::Matrix6,
+    axis: usize,
+) -> f64 {
     let n = model.nq();
     if n >= 6 {
-        return ktp[(0, 0)];
+        return ktp[(axis, axis)];
     }
     let (_, j) = crate::contact_phase::end_frame_at(
         model,
@@ -408,10 +433,10 @@ pub fn push_stiffness(model: &Model, q: &[f64], ktp: &model::math::Matrix6) -> f
     );
     let jkj = j.transpose() * ktp * &j;
     let Some(inv) = jkj.try_inverse() else {
-        return ktp[(0, 0)];
+        return ktp[(axis, axis)];
     };
     let c = &j * inv * j.transpose();
-    1.0 / c[(0, 0)]
+    1.0 / c[(axis, axis)]
 }
 
 /// Whether the demo behind `hal` runs without its observer-off phases
