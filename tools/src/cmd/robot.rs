@@ -110,6 +110,9 @@ pub fn run(c: RobotCommand) -> ExitCode {
                     println!(
                         "  (observer bound = breakaway / (K_r K_l K_lp): the static motor-side error the friction observer leaves)"
                     );
+                    println!(
+                        "  friction is derived (Coulomb 3 % of the effort limit, breakaway = Coulomb): put your arm's identified [[plant.joint]] coulomb and breakaway in; a Stribeck dip (breakaway above Coulomb) makes a slowly moving joint stick and slip"
+                    );
                     println!("next: pliant demo --robot {}", opts.out.display());
                     ExitCode::SUCCESS
                 }
