@@ -518,3 +518,70 @@ pub fn figures(r: &Reader<'_>, plan: &Plan, start: u64) -> Result<Figures> {
         lift_force,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The SO-101's gripper slopes up from its wrist at the demo's start
+    /// pose: a table as wide as the Gen3's would meet the wrist first.
+    /// The plan's table lies under the gripper, and nothing of another
+    /// link over it comes within [`CLEAR`] of the gripper's lowest sphere.
+    #[test]
+    fn a_light_arms_table_lies_under_its_gripper_not_its_wrist() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("so101");
+        let opts = robot_init::InitOptions {
+            urdf: std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../tests/fixtures/urdf/so101.urdf"),
+            out: out.clone(),
+            name: None,
+            end_frame: Some("gripper_frame_link".into()),
+            lock: Vec::new(),
+            home: None,
+            force: false,
+        };
+        robot_init::init(&opts, |_| Ok(())).unwrap();
+        let pkg = robots::Package::from_dir(&out).unwrap();
+        let model = Model::from_package(&pkg).unwrap();
+        let base = system::config::package_config(&pkg, &model).unwrap();
+        let (plan, with_table) =
+            crate::demo::contact_plan(&model, &base, &pkg.robot.home, &pkg.demo).unwrap();
+        let table = &with_table.plant.scene.obstacle[0];
+        let (c, h) = (table.position, table.half_extents.unwrap());
+        let top = c[2] + h[2];
+        let reach = plan.reach.as_ref().unwrap();
+        let start = plan.start.translation.vector;
+        let q = reachable(&model, &reach.1, start, &plan.start.rotation).0;
+        let spheres = sphere_bottoms(&model, &with_table, &q);
+        let end_body = model.frames()[model.end_frame().0].body;
+        let over = |s: &Placed, c: [f64; 3], h: [f64; 3]| {
+            (s.c.x - c[0]).abs() < h[0] + s.radius && (s.c.y - c[1]).abs() < h[1] + s.radius
+        };
+        let lowest = |c: [f64; 3], h: [f64; 3]| {
+            spheres
+                .iter()
+                .filter(|s| over(s, c, h))
+                .min_by(|a, b| a.bottom.total_cmp(&b.bottom))
+                .unwrap()
+        };
+        let low = lowest(c, h);
+        assert_eq!(low.body, end_body, "the gripper meets the table first");
+        // GAP below it, or lower (clear of the earlier poses' ways).
+        assert!(top <= low.bottom - GAP + 1e-9, "{} {top}", low.bottom);
+        for s in spheres
+            .iter()
+            .filter(|s| s.body != end_body && over(s, c, h))
+        {
+            assert!(
+                s.bottom >= low.bottom + CLEAR,
+                "{} {}",
+                s.bottom,
+                low.bottom
+            );
+        }
+        // A 30 × 30 cm table under the end frame would meet another link.
+        let wide = lowest([start.x, start.y, 0.0], [HALF, HALF, 0.0]);
+        assert_ne!(wide.body, end_body);
+    }
+}
