@@ -29,9 +29,10 @@ fn column(out: &str, law: &str, col: usize) -> f64 {
 fn compare_prints_a_table_per_law_and_writes_its_plot() {
     let _machine = tests::shared();
     let dir = tempfile::tempdir().unwrap();
-    let plot = dir.path().join("compare.svg");
+    // As the README runs it: the plot goes to the working directory.
+    let plot = dir.path().join("pliant-compare.svg");
     let prefix = format!("tcmp{}_", std::process::id());
-    let argv = args(&["compare", "--plot", plot.to_str().unwrap()]);
+    let argv = args(&["compare"]);
     let mut run = (
         ChildGuard::spawn_env(
             "compare",

@@ -46,8 +46,9 @@ fn demo_run(robot: &str, tag: &str, dir: &Path) -> (Option<i32>, String, String)
     let _machine = tests::shared();
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let prefix = format!("trob{tag}{}_", std::process::id());
-    let plot = dir.join(format!("{tag}.svg"));
-    let argv = args(&["demo", "--robot", robot, "--plot", plot.to_str().unwrap()]);
+    // As the README runs it: the plot goes to the working directory.
+    let plot = dir.join("pliant-demo.svg");
+    let argv = args(&["demo", "--robot", robot]);
     // Dropped in order: the demo (killed and reaped), then the prefix guard.
     let mut run = (
         ChildGuard::spawn_env(
@@ -94,11 +95,11 @@ fn init(urdf: &Path, out: &Path, extra: &[&str]) -> String {
 #[test]
 fn the_builtin_panda_passes_the_demo() {
     let dir = tempfile::tempdir().unwrap();
-    let out = demo("panda", "panda", dir.path());
-    assert!(
-        out.contains("robot 'panda'") || out.contains("panda"),
-        "{out}"
-    );
+    let (code, out, err) = demo_run("panda", "panda", dir.path());
+    assert_eq!(code, Some(0), "{out}\n{err}");
+    // The built-in package's plant: the Panda's 7 joints.
+    assert!(err.contains("sim-plant: robot panda, 7 joints"), "{err}");
+    assert!(out.contains("all phases met their bounds"), "{out}");
 }
 
 fn init_then_demo(urdf: &str, joints: usize) {
