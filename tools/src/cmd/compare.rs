@@ -154,6 +154,14 @@ fn table(r: &LawResult) {
     );
     match &r.contact {
         None => println!("  contact     not run (the law takes no pose goal)"),
+        // Not an error of the run: a law that leaves the arm short of
+        // the table (static friction against a soft spring) gives zeros.
+        Some(c) if c.impact_peak == 0.0 && c.press_force == 0.0 && c.slide_ripple == 0.0 => {
+            println!(
+                "  contact     never touched the table: no force in the approach, the press or the slide (press error = the target, {:.3} N)",
+                c.press_err
+            )
+        }
         Some(c) => println!(
             "  contact     impact peak {:.2} N; press {:.3} N, error {:.3} N; slide ripple {:.3} N (smallest {:.3} N); lift off {:.3} N",
             c.impact_peak, c.press_force, c.press_err, c.slide_ripple, c.slide_min, c.lift_force
