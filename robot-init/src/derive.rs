@@ -39,9 +39,9 @@ pub(crate) struct Derived {
     pub ktp: Vec<f64>,
     /// K_td, 6×6 rows (translation then rotation), N s/m and Nm s/rad.
     pub ktd: Vec<Vec<f64>>,
-    /// The task law's slowest joint-space mode at home with a diagonal
-    /// K_td = 2 ζ √(K_tp Λ_ii) instead: (rad/s, damping ratio).
-    pub diagonal_slowest: (f64, f64),
+    /// The task law's least damped joint-space mode at home with a
+    /// diagonal K_td = 2 ζ √(K_tp Λ_ii) instead: (rad/s, damping ratio).
+    pub diagonal_least_damped: (f64, f64),
     /// Nm.
     pub coulomb: Vec<f64>,
     /// Nm.
@@ -105,7 +105,7 @@ impl Derived {
         let diagonal: Vec<f64> = (0..6)
             .map(|i| 2.0 * ZETA_TASK * (ktp[i] * lambda[i]).sqrt())
             .collect();
-        let (ktd, diagonal_slowest) =
+        let (ktd, diagonal_least_damped) =
             task_damping(&model, &mut data, &q, &m, &b, &end_frame, &ktp, &diagonal)?;
         let coulomb: Vec<f64> = effort
             .iter()
@@ -152,7 +152,7 @@ impl Derived {
             kd,
             ktp,
             ktd,
-            diagonal_slowest,
+            diagonal_least_damped,
             coulomb,
             breakaway,
             viscous,
@@ -240,14 +240,14 @@ type Rows = Vec<Vec<f64>>;
 /// K_td = J⁺ᵀ D_q J⁺ (J⁺ the pseudo-inverse: Jᵀ K_td J = D_q, since D_q
 /// is zero where J is). A diagonal 2 ζ √(K_tp,ii Λ_ii) damps each task
 /// axis alone and leaves the modes that move several (an arm of fewer
-/// than 6 joints above all) under-damped: the SO-101's slowest, 0.22 Hz,
+/// than 6 joints above all) under-damped: the SO-101's least damped, 0.22 Hz,
 /// at ζ = 0.16, overshot every pose goal by a fifth and was still moving
 /// 3 s later. An arm of fewer than 6 joints cannot move along some task
 /// twists: there K_td gets its own smallest damping, which acts on
 /// nothing at home and keeps the matrix definite once rounded.
 ///
 /// Returns the rows (3 significant digits, or more where fewer would
-/// leave the matrix indefinite) and, for the note, the slowest mode's
+/// leave the matrix indefinite) and, for the note, the least damped mode's
 /// (ω rad/s, ζ) under the diagonal `diagonal` instead.
 #[allow(clippy::too_many_arguments)]
 fn task_damping(
@@ -325,7 +325,7 @@ fn task_damping(
             m.symmetric_eigenvalues().min() > 0.0
         })
         .context("K_td at home is not definite")?;
-    // The slowest mode under the diagonal damping, for the note.
+    // The least damped mode under the diagonal damping, for the note.
     let dd = j.transpose()
         * DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(diagonal))
         * &j;
@@ -337,16 +337,16 @@ fn task_damping(
     sys.view_mut((0, n), (n, n)).fill_with_identity();
     sys.view_mut((n, 0), (n, n)).copy_from(&(-(&a_inv * &kq)));
     sys.view_mut((n, n), (n, n)).copy_from(&(-(&a_inv * dd)));
-    let slowest = sys
+    let least_damped = sys
         .complex_eigenvalues()
         .iter()
         .filter(|l| l.norm() > 1e-6)
         .map(|l| (l.norm(), -l.re / l.norm()))
         .fold(
-            (f64::INFINITY, 1.0),
-            |best, m| if m.0 < best.0 { m } else { best },
+            (0.0, f64::INFINITY),
+            |best, m| if m.1 < best.1 { m } else { best },
         );
-    Ok((rows, slowest))
+    Ok((rows, least_damped))
 }
 
 fn task_inertia(
@@ -524,7 +524,7 @@ mod tests {
         }
     }
 
-    /// The SO-101's slowest mode, 0.22 Hz, had ζ 0.16 with a diagonal K_td;
+    /// The SO-101's least damped mode, 0.22 Hz, had ζ 0.16 with a diagonal K_td;
     /// the file says so beside the matrix that damps it at 0.7.
     #[test]
     fn every_task_mode_of_a_five_joint_arm_is_damped_at_0_7() {
@@ -532,7 +532,7 @@ mod tests {
         assert_eq!(modes.len(), 10, "{modes:?}");
         assert_damped(&modes, &text);
         assert!(
-            text.contains("would leave the slowest mode (0.22 Hz) at zeta 0.16"),
+            text.contains("would leave its least damped mode (0.22 Hz) at zeta 0.16"),
             "{text}"
         );
     }

@@ -15,7 +15,7 @@
 //! | K_d | 2 ζ √(K_p (M_ii + B_i)), ζ = 0.5 |
 //! | K_l, K_lp | 75, 5 1/s (the Gen3's observer rates) |
 //! | K_tp (i = x, y, z, rx, ry, rz) | Λ_ii ω_t², Λ = (J (M + B)⁻¹ Jᵀ)⁻¹, ω_t = 2π · 1 Hz |
-//! | K_td (6×6) | every joint-space mode of the task law at home damped at ζ = 0.7: J⁺ᵀ D_q J⁺, D_q = 2 ζ A^½ (A^-½ Jᵀ K_tp J A^-½)^½ A^½, A = M + B (a diagonal 2 ζ √(K_tp Λ_ii) left the SO-101's slowest mode at ζ 0.16) |
+//! | K_td (6×6) | every joint-space mode of the task law at home damped at ζ = 0.7: J⁺ᵀ D_q J⁺, D_q = 2 ζ A^½ (A^-½ Jᵀ K_tp J A^-½)^½ A^½, A = M + B (a diagonal 2 ζ √(K_tp Λ_ii) left the SO-101's least damped mode, 0.22 Hz, at ζ 0.16) |
 //! | Coulomb friction | 3 % of τ_i; breakaway = Coulomb (no Stribeck dip: identify it); viscous Coulomb / v_i |
 //! | spring damping D_s | 2 · 0.05 √(K_s M_ii) (5 % of critical on the joint mode) |
 //! | torque noise | 0.13 % of τ_i (the Gen3's 0.05 Nm at 39 Nm) |

@@ -113,7 +113,7 @@ impl Derived {
              # K_td, N s/m and Nm s/rad: every joint-space mode of the task law at home damped at\n\
              # zeta = {ZETA_TASK}: D_q = 2 zeta A^1/2 (A^-1/2 J^T K_tp J A^-1/2)^1/2 A^1/2, A = M + K_r, and\n\
              # K_td = J^+T D_q J^+ (J^+ the pseudo-inverse; rows x y z rx ry rz). A diagonal\n\
-             # 2 zeta sqrt(K_tp Lambda_ii) would leave the slowest mode ({:.2} Hz) at zeta {:.2}.\nktd = {}\n",
+             # 2 zeta sqrt(K_tp Lambda_ii) would leave its least damped mode ({:.2} Hz) at zeta {:.2}.\nktd = {}\n",
             num(DT),
             list(&mii),
             list(&self.kp),
@@ -124,8 +124,8 @@ impl Derived {
             list(&vec![KLP; n]),
             list(&self.lambda.iter().map(|v| sig(*v, 3)).collect::<Vec<_>>()),
             list(&self.ktp),
-            self.diagonal_slowest.0 / (2.0 * std::f64::consts::PI),
-            self.diagonal_slowest.1,
+            self.diagonal_least_damped.0 / (2.0 * std::f64::consts::PI),
+            self.diagonal_least_damped.1,
             rows(&self.ktd),
         );
         let _ = writeln!(

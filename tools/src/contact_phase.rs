@@ -183,7 +183,9 @@ fn sphere_bottoms(model: &Model, system: &SystemConfig, q: &[f64]) -> Vec<Placed
 /// cannot keep its orientation along a line (its reachable poses are
 /// n-dimensional), and a goal that asked it to would have the law trade
 /// height for orientation: off a table it presses on. Returns the joint
-/// positions and the orientation.
+/// positions and the orientation. For an arm that can take the pose
+/// (6 joints or more, the goal in reach), the joint positions that take
+/// it: [`Plan::new`] places its table by them.
 pub fn reachable(
     model: &Model,
     seed: &[f64],
