@@ -97,7 +97,8 @@ impl Derived {
         let kd: Vec<f64> = (0..n)
             .map(|i| sig(2.0 * ZETA_JOINT * (kp[i] * (m[(i, i)] + b[i])).sqrt(), 2))
             .collect();
-        let lambda = task_inertia(&model, &mut data, &q, &m, &b, &end_frame)?;
+        let (a, jac) = inertia_and_jacobian(&model, &mut data, &q, &m, &b, &end_frame);
+        let lambda = task_inertia(&a, &jac)?;
         let ktp: Vec<f64> = lambda
             .iter()
             .map(|l| sig(l * OMEGA_TASK * OMEGA_TASK, 2))
@@ -105,8 +106,7 @@ impl Derived {
         let diagonal: Vec<f64> = (0..6)
             .map(|i| 2.0 * ZETA_TASK * (ktp[i] * lambda[i]).sqrt())
             .collect();
-        let (ktd, diagonal_least_damped) =
-            task_damping(&model, &mut data, &q, &m, &b, &end_frame, &ktp, &diagonal)?;
+        let (ktd, diagonal_least_damped) = task_damping(&a, &jac, &ktp, &diagonal)?;
         let coulomb: Vec<f64> = effort
             .iter()
             .map(|t| sig(COULOMB_FRACTION * t, 3))
@@ -249,32 +249,14 @@ type Rows = Vec<Vec<f64>>;
 /// Returns the rows (3 significant digits, or more where fewer would
 /// leave the matrix indefinite) and, for the note, the least damped mode's
 /// (ω rad/s, ζ) under the diagonal `diagonal` instead.
-#[allow(clippy::too_many_arguments)]
 fn task_damping(
-    model: &Model,
-    data: &mut Data,
-    q: &JointVector,
-    m: &JointMatrix,
-    b: &[f64],
-    end_frame: &str,
+    a: &JointMatrix,
+    jac: &Jacobian,
     ktp: &[f64],
     diagonal: &[f64],
 ) -> Result<(Rows, (f64, f64))> {
     use nalgebra::{DMatrix, Matrix6, Vector6};
-    let n = model.nq();
-    let mut a = DMatrix::from_iterator(n, n, m.iter().cloned());
-    for i in 0..n {
-        a[(i, i)] += b[i];
-    }
-    forward_kinematics(model, data, q);
-    let mut jac = Jacobian::zeros(n);
-    frame_jacobian(
-        model,
-        data,
-        frame_of(model, end_frame),
-        ReferenceFrame::LocalWorldAligned,
-        &mut jac,
-    );
+    let n = a.nrows();
     let j = DMatrix::from_iterator(6, n, jac.iter().cloned());
     let k = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(ktp));
     let kq = j.transpose() * &k * &j;
@@ -282,8 +264,8 @@ fn task_damping(
         let e = s.clone().symmetric_eigen();
         &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(f)) * e.eigenvectors.transpose()
     };
-    let a_half = root(&a, |v| v.sqrt());
-    let a_half_inv = root(&a, |v| 1.0 / v.sqrt());
+    let a_half = root(a, |v| v.sqrt());
+    let a_half_inv = root(a, |v| 1.0 / v.sqrt());
     let inner = &a_half_inv * &kq * &a_half_inv;
     let dq = &a_half * root(&inner, |v| v.max(0.0).sqrt()) * &a_half * (2.0 * ZETA_TASK);
     let j_pinv = j
@@ -329,19 +311,8 @@ fn task_damping(
     let dd = j.transpose()
         * DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(diagonal))
         * &j;
-    let a_inv = a
-        .clone()
-        .try_inverse()
-        .context("M(q_home) + B is singular")?;
-    let mut sys = DMatrix::zeros(2 * n, 2 * n);
-    sys.view_mut((0, n), (n, n)).fill_with_identity();
-    sys.view_mut((n, 0), (n, n)).copy_from(&(-(&a_inv * &kq)));
-    sys.view_mut((n, n), (n, n)).copy_from(&(-(&a_inv * dd)));
-    let least_damped = sys
-        .complex_eigenvalues()
-        .iter()
-        .filter(|l| l.norm() > 1e-6)
-        .map(|l| (l.norm(), -l.re / l.norm()))
+    let least_damped = modes(a, &kq, &dd)?
+        .into_iter()
         .fold(
             (0.0, f64::INFINITY),
             |best, m| if m.1 < best.1 { m } else { best },
@@ -349,21 +320,43 @@ fn task_damping(
     Ok((rows, least_damped))
 }
 
-fn task_inertia(
+/// (ω rad/s, ζ) of every mode of A q̈ + D_q q̇ + K_q q = 0 (joint space,
+/// n×n each) but those of zero stiffness (an arm of more than 6 joints
+/// has null-space modes the task law leaves alone).
+fn modes(a: &JointMatrix, kq: &JointMatrix, dq: &JointMatrix) -> Result<Vec<(f64, f64)>> {
+    let n = a.nrows();
+    let a_inv = a
+        .clone()
+        .try_inverse()
+        .context("M(q_home) + B is singular")?;
+    let mut sys = JointMatrix::zeros(2 * n, 2 * n);
+    sys.view_mut((0, n), (n, n)).fill_with_identity();
+    sys.view_mut((n, 0), (n, n)).copy_from(&(-(&a_inv * kq)));
+    sys.view_mut((n, n), (n, n)).copy_from(&(-(&a_inv * dq)));
+    Ok(sys
+        .complex_eigenvalues()
+        .iter()
+        .filter(|l| l.norm() > 1e-3)
+        .map(|l| (l.norm(), -l.re / l.norm()))
+        .collect())
+}
+
+/// A = M(q) + B (joint-space inertia with the rotors, kg m²) and the end
+/// frame's 6×n Jacobian at `q`, world-aligned.
+fn inertia_and_jacobian(
     model: &Model,
     data: &mut Data,
     q: &JointVector,
     m: &JointMatrix,
     b: &[f64],
     end_frame: &str,
-) -> Result<Vec<f64>> {
-    let n = model.nq();
-    let mut mb = m.clone();
-    for i in 0..n {
-        mb[(i, i)] += b[i];
+) -> (JointMatrix, Jacobian) {
+    let mut a = m.clone();
+    for (i, bi) in b.iter().enumerate() {
+        a[(i, i)] += bi;
     }
     forward_kinematics(model, data, q);
-    let mut jac = Jacobian::zeros(n);
+    let mut jac = Jacobian::zeros(model.nq());
     frame_jacobian(
         model,
         data,
@@ -371,11 +364,17 @@ fn task_inertia(
         ReferenceFrame::LocalWorldAligned,
         &mut jac,
     );
+    (a, jac)
+}
+
+/// Λ_ii of Λ = (J A⁻¹ Jᵀ)⁻¹, A = M + B (see [`inertia_and_jacobian`]).
+fn task_inertia(mb: &JointMatrix, jac: &Jacobian) -> Result<Vec<f64>> {
+    let n = mb.nrows();
     let mb_inv = mb
         .clone()
         .try_inverse()
         .context("M(q_home) + B is singular")?;
-    let lambda_inv = &jac * mb_inv * jac.transpose();
+    let lambda_inv = jac * mb_inv * jac.transpose();
     // For fewer than 6 joints (or a singular direction) the inverse's
     // diagonal 1/(Λ⁻¹)_ii is used, the inertia felt along that one
     // direction alone.
@@ -477,39 +476,17 @@ mod tests {
             .map(floats)
             .collect();
         let kr = floats(&gains["kr"]);
-        let n = model.nq();
         let q = model::math::JointVector::from_column_slice(&pkg.robot.home);
         let mut data = model::Data::new(&model);
         let m = model::crba(&model, &mut data, &q).clone();
-        model::forward_kinematics(&model, &mut data, &q);
-        let mut jac = model::math::Jacobian::zeros(n);
-        model::frame_jacobian(
-            &model,
-            &data,
-            model.end_frame(),
-            model::ReferenceFrame::LocalWorldAligned,
-            &mut jac,
-        );
-        let j = DMatrix::from_iterator(6, n, jac.iter().cloned());
+        let end = &model.frames()[model.end_frame().0].name;
+        let (a, jac) = super::inertia_and_jacobian(&model, &mut data, &q, &m, &kr, end);
+        let j = DMatrix::from_iterator(6, model.nq(), jac.iter().cloned());
         let k = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(ktp));
         let d = DMatrix::from_fn(6, 6, |r, c| ktd[r][c]);
-        let mut a = DMatrix::from_iterator(n, n, m.iter().cloned());
-        for i in 0..n {
-            a[(i, i)] += kr[i];
-        }
-        let a_inv = a.try_inverse().unwrap();
-        let mut sys = DMatrix::zeros(2 * n, 2 * n);
-        sys.view_mut((0, n), (n, n)).fill_with_identity();
-        sys.view_mut((n, 0), (n, n))
-            .copy_from(&(-(&a_inv * j.transpose() * &k * &j)));
-        sys.view_mut((n, n), (n, n))
-            .copy_from(&(-(&a_inv * j.transpose() * &d * &j)));
-        let modes = sys
-            .complex_eigenvalues()
-            .iter()
-            .filter(|l| l.norm() > 1e-3)
-            .map(|l| (l.norm(), -l.re / l.norm()))
-            .collect();
+        let kq = j.transpose() * &k * &j;
+        let dq = j.transpose() * &d * &j;
+        let modes = super::modes(&a, &kq, &dq).unwrap();
         (modes, text)
     }
 
