@@ -19,8 +19,7 @@ use model::math::Vector3;
 use model::{Data, forward_kinematics, frame_placement};
 use sim_plant::{Command, Plant};
 use std::collections::BTreeMap;
-use std::time::{Duration, Instant};
-use tests::{ChildGuard, Extra, args, bin};
+use tests::{Extra, args};
 
 /// `[[scene.obstacle]]` "table": a box under the package's end frame at
 /// home, clear of the base, its top `cut` m above the lowest contact
@@ -213,26 +212,7 @@ fn a_recording_holds_the_contacts() {
     s.set(goal, Vec::new()).unwrap();
     s.advance(2.0).unwrap();
     let out = s.processes.dir.path().join("run.mcap");
-    let a = args(&[
-        "record",
-        "--ns",
-        &s.processes.ns.ns,
-        "--iceoryx2-prefix",
-        &s.processes.ns.prefix,
-        "--duration",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let mut rec = ChildGuard::spawn("pliant-record", &bin("pliant"), &a, s.processes.dir.path());
-    let end = Instant::now() + Duration::from_secs(120);
-    while rec.is_running() {
-        assert!(Instant::now() < end, "pliant record did not finish");
-        s.pump().unwrap();
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    let (status, stderr) = rec.wait_exit(Duration::from_secs(5));
-    assert!(status.success(), "pliant record failed: {stderr}");
+    crate::record::record(&mut s, "1", &out);
     let bytes = std::fs::read(&out).unwrap();
     let topic = format!("pliant/{}/plant/contacts", s.processes.ns.ns);
     let joints: Vec<String> = (1..=7).map(|i| format!("joint_{i}")).collect();

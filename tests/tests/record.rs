@@ -20,7 +20,7 @@ const LOOP: [&str; 6] = [
 /// Runs `pliant record` on `s` for `duration` s of device time into
 /// `out`, taking every status sample the test's own subscriber sees
 /// meanwhile; returns the recorder's stdout and those samples by seq.
-fn record(
+pub(crate) fn record(
     s: &mut tests::TestSession,
     duration: &str,
     out: &std::path::Path,

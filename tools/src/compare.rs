@@ -173,28 +173,21 @@ pub fn goals(
                 }
         })
         .collect();
-    // The task move starts where the stiction step's goal put the end frame.
-    let x = pose(if takes_joint { &q_stiction } else { home });
-    let p_stiction = x.translation.vector + Vector3::new(STICTION_MOVE, 0.0, 0.0);
-    let base = if takes_joint {
-        x.translation.vector
-    } else {
-        p_stiction
-    };
+    // The task move starts where the stiction step's goal put the end
+    // frame; same orientation (an arm of fewer than 6 joints: the pose it
+    // can take nearest to that, as in the demo).
     let [mx, my, mz] = spec.task_move;
-    let p_d = base + Vector3::new(mx, my, mz);
-    // Same orientation; for an arm of fewer than 6 joints, the pose it can
-    // take nearest to that, as in the demo.
-    let (r_stiction, r) = if n < 6 {
-        use crate::contact_phase::reachable;
-        let from = if takes_joint { &q_stiction } else { home };
-        let (q_s, r_s) = reachable(model, from, p_stiction, &x.rotation);
-        let seed = if takes_joint { from } else { &q_s };
-        let r_s = if takes_joint { x.rotation } else { r_s };
-        (r_s, reachable(model, seed, p_d, &x.rotation).1)
+    let (stiction, task) = if takes_joint {
+        let x = pose(&q_stiction);
+        (x, crate::demo::moved(model, &q_stiction, spec.task_move))
     } else {
-        (x.rotation, x.rotation)
+        (
+            crate::demo::moved(model, home, [STICTION_MOVE, 0.0, 0.0]),
+            crate::demo::moved(model, home, [STICTION_MOVE + mx, my, mz]),
+        )
     };
+    let (p_stiction, r_stiction) = (stiction.translation.vector, stiction.rotation);
+    let (p_d, r) = (task.translation.vector, task.rotation);
     let quat = |r: model::math::UnitQuaternion| {
         let q = r.quaternion();
         [q.w, q.i, q.j, q.k]

@@ -200,7 +200,7 @@ pub fn task_goal(model: &Model, home: &[f64], spec: &robots::DemoSection) -> Res
 /// general, move its end frame and keep its orientation: for it, the
 /// pose it can take nearest to that
 /// ([`crate::contact_phase::reachable`]), as in the contact phase.
-fn moved(model: &Model, from: &[f64], by: [f64; 3]) -> Isometry3 {
+pub(crate) fn moved(model: &Model, from: &[f64], by: [f64; 3]) -> Isometry3 {
     let x = pose(model, from);
     let p = x.translation.vector + Vector3::new(by[0], by[1], by[2]);
     let r = if model.nq() < 6 {
