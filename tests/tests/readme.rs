@@ -125,28 +125,18 @@ fn every_file_the_readme_names_exists() {
     );
 }
 
-/// Whether a block runs something that needs the machine alone: a
-/// real-time system (`--realtime`, an emulated arm's link, a `pliant up`
-/// that is not `--lockstep`) or a recorder or viewer that must keep up.
-/// Lockstep blocks only load the machine: they run beside other tests.
-fn needs_the_machine_alone(block: &Block) -> bool {
-    let Ok(cmds) = readme::commands(block) else {
-        return true;
-    };
-    cmds.iter().flat_map(|c| &c.list).any(|w| {
-        let sub = w.get(1).map(String::as_str);
-        w.iter()
-            .any(|x| x == "--realtime" || x.ends_with("-emulated"))
-            || matches!(sub, Some("record" | "view"))
-            || (sub == Some("up") && !w.iter().any(|x| x == "--lockstep"))
-    })
-}
-
-/// Runs `blocks` one after the other, each in its own namespace; a panic
-/// in one (the leftover check) is reported with the block's line like any
-/// failure.
-fn run_blocks(blocks: &[&Block]) {
+#[test]
+fn every_sh_block_runs_as_written() {
+    // The blocks run real-time systems and recorders: the machine alone.
+    let _machine = tests::exclusive();
+    let blocks: Vec<Block> = readme::all_blocks()
+        .into_iter()
+        .filter(|b| COMMAND_LANGS.contains(&b.lang.as_str()))
+        .collect();
     assert!(!blocks.is_empty());
+    // One block after the other (the real-time ones would compete for the
+    // CPUs with the others), each in its own namespace; a panic in one (the
+    // leftover check) is reported with the block's line like any failure.
     let results: Vec<(usize, Result<String, String>)> = blocks
         .iter()
         .map(|b| {
@@ -168,46 +158,6 @@ fn run_blocks(blocks: &[&Block]) {
         }
     }
     assert!(failed.is_empty(), "{}", failed.join("\n\n"));
-}
-
-fn sh_blocks() -> Vec<Block> {
-    readme::all_blocks()
-        .into_iter()
-        .filter(|b| COMMAND_LANGS.contains(&b.lang.as_str()))
-        .collect()
-}
-
-/// The blocks with real-time systems and recorders: the machine alone,
-/// one block after the other (they would compete for the CPUs).
-#[test]
-fn every_realtime_sh_block_runs_as_written() {
-    let _machine = tests::exclusive();
-    let blocks = sh_blocks();
-    run_blocks(
-        &blocks
-            .iter()
-            .filter(|b| needs_the_machine_alone(b))
-            .collect::<Vec<_>>(),
-    );
-}
-
-/// The lockstep blocks (the demo, `compare`, `robot init`, `sim batch`,
-/// lockstep systems): beside other tests that only load the machine.
-#[test]
-fn every_lockstep_sh_block_runs_as_written() {
-    let _machine = tests::shared();
-    let blocks = sh_blocks();
-    let lockstep: Vec<&Block> = blocks
-        .iter()
-        .filter(|b| !needs_the_machine_alone(b))
-        .collect();
-    // The first block (build and demo) is among them.
-    assert!(
-        lockstep.iter().any(|b| b.line == blocks[0].line),
-        "{:?}",
-        blocks[0].line
-    );
-    run_blocks(&lockstep);
 }
 
 /// One block's scratch: namespace, directory, environment, background jobs.
